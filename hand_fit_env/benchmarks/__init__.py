@@ -1,0 +1,1 @@
+"""Benchmark commands (speed of the objective)."""

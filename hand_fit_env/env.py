@@ -1,0 +1,313 @@
+"""HandFitEnv: one episode is one depth sequence, one step commits the pose of one frame."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from hand_fit_env.camera import Camera
+from hand_fit_env.drawing import side_by_side
+from hand_fit_env.evaluation import FrameEvaluator
+from hand_fit_env.model import HandModel
+from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, likelihood
+from hand_fit_env.render import make_renderer
+from hand_fit_env.segmentation import segment_depth_band
+from hand_fit_env.sequences import Sequence, make_sequence
+
+OUT_OF_BOUNDS_POLICIES = ("reject", "clip")
+
+
+class HandFitEnv(gym.Env):
+    """Model-based hand tracking as a Gymnasium environment.
+
+    Observation (``Dict``):
+        ``"depth"``: ``(H, W)`` float32, the segmented observed frame in mm (0 = no hand).
+        ``"previous_estimate"``: ``(D,)`` float64, the pose committed for the previous
+        frame (after ``reset``: the initial pose).
+
+    Action: ``(D,)`` float64 pose in mm and degrees, within ``[lower, upper]``.
+
+    ``step(pose)`` scores ``pose`` against the current frame, reward ``= -E`` (eq. 1
+    with ``Em`` against the previous estimate), commits it as the new previous
+    estimate and shows the next frame; ``terminated`` after the last frame.
+
+    Search budget: :meth:`evaluate` and :meth:`likelihood` score hypotheses
+    without advancing; every hypothesis they score is counted in
+    ``info["evaluations"]`` (``"frame"``: this frame so far, ``"total"``: this
+    episode). The one scoring of the committed pose inside ``step`` is not a
+    search evaluation and is not counted.
+
+    Out-of-bound poses (any DOF outside ``[lower, upper]``) are rejected with a
+    ``ValueError`` by default; ``out_of_bounds="clip"`` clips them instead, in
+    ``step`` and ``evaluate`` alike. NaN, infinite, wrongly shaped or non-numeric
+    poses are always rejected.
+
+    Args:
+        sequence: ``"paper-synthetic"`` or a :class:`~hand_fit_env.sequences.Sequence`.
+        model_path: an MJCF hand (default: the bundled ``assets/hand.xml``).
+        camera: intrinsics for synthetic sequences (default Kinect v1, 640 x 480);
+            a recorded sequence brings its own, and a different one here is an error.
+        render_mode: ``None`` or ``"rgb_array"``.
+        max_depth_mm: observation upper bound; observed pixels farther than this
+            are treated as no data (set to 0).
+        lambda_d, lambda_s, lambda_m, depth_clamp_mm, lambda_e: objective constants
+            (paper defaults, see :class:`~hand_fit_env.objective.ObjectiveWeights`).
+        roi_margin_px: region-of-interest margin for rendering hypotheses (``None``:
+            always full frame). Errors are the full-frame errors either way.
+        segment_band_mm: if set, observed frames are segmented with
+            :func:`~hand_fit_env.segmentation.segment_depth_band`; ``None`` (default)
+            takes frames as already segmented (synthetic frames are).
+        out_of_bounds: ``"reject"`` or ``"clip"``.
+        backend: the depth renderer (``"egl"``).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        sequence: str | Sequence = "paper-synthetic",
+        *,
+        model_path: str | os.PathLike[str] | None = None,
+        camera: Camera | None = None,
+        render_mode: str | None = None,
+        max_depth_mm: float = 2000.0,
+        lambda_d: float = ObjectiveWeights.lambda_d,
+        lambda_s: float = ObjectiveWeights.lambda_s,
+        lambda_m: float = ObjectiveWeights.lambda_m,
+        depth_clamp_mm: float = ObjectiveWeights.depth_clamp_mm,
+        lambda_e: float = ObjectiveWeights.lambda_e,
+        roi_margin_px: int | None = 16,
+        segment_band_mm: float | None = None,
+        out_of_bounds: str = "reject",
+        backend: str = "egl",
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if out_of_bounds not in OUT_OF_BOUNDS_POLICIES:
+            raise ValueError(f"out_of_bounds must be one of {OUT_OF_BOUNDS_POLICIES}, got {out_of_bounds!r}")
+        if not np.isfinite(max_depth_mm) or max_depth_mm <= 0:
+            raise ValueError(f"max_depth_mm must be a finite number > 0, got {max_depth_mm!r}")
+        self.render_mode = render_mode
+        self.out_of_bounds = out_of_bounds
+        self.max_depth_mm = float(max_depth_mm)
+        self.segment_band_mm = segment_band_mm
+        self.weights = ObjectiveWeights(lambda_d, lambda_s, lambda_m, depth_clamp_mm, lambda_e)
+        self.model = HandModel(model_path)
+        self.sequence = make_sequence(sequence, self.model) if isinstance(sequence, str) else sequence
+        if not isinstance(self.sequence, Sequence) or len(self.sequence) == 0:
+            raise ValueError(
+                f"sequence must be 'paper-synthetic' or a non-empty Sequence object, got {sequence!r}"
+            )
+        gt = self.sequence.ground_truth
+        if gt is not None and np.shape(gt)[1] != self.model.dim:
+            raise ValueError(f"sequence ground truth has {np.shape(gt)[1]} DOF, the model has {self.model.dim}")
+        seq_camera = self.sequence.camera
+        if seq_camera is not None and camera is not None and camera != seq_camera:
+            raise ValueError(f"camera={camera} differs from the sequence's own camera {seq_camera}")
+        self.camera = seq_camera or camera or Camera()
+
+        self._renderer = None
+        self._renderer = make_renderer(self.model, self.camera, backend)
+        self._evaluator = FrameEvaluator(self._renderer, self.weights, roi_margin_px)
+
+        lower, upper = self.model.lower, self.model.upper
+        self.action_space = spaces.Box(lower, upper, shape=(self.model.dim,), dtype=np.float64)
+        self.observation_space = spaces.Dict(
+            {
+                "depth": spaces.Box(0.0, self.max_depth_mm, shape=self.camera.shape, dtype=np.float32),
+                "previous_estimate": spaces.Box(lower, upper, shape=(self.model.dim,), dtype=np.float64),
+            }
+        )
+        self._t = 0
+        self._observed: np.ndarray | None = None
+        self._previous: np.ndarray | None = None
+        self._frame_evaluations = 0
+        self._total_evaluations = 0
+        self._needs_reset = True
+        self._closed = False
+
+    # ---------------------------------------------------------------- properties
+    @property
+    def frame_index(self) -> int:
+        """Index of the frame currently observed."""
+        return self._t
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.sequence)
+
+    @property
+    def previous_estimate(self) -> np.ndarray:
+        self._check_running()
+        return self._previous.copy()
+
+    @property
+    def evaluations(self) -> dict[str, int]:
+        """Hypotheses scored so far: ``{"frame": ..., "total": ...}``."""
+        return {"frame": self._frame_evaluations, "total": self._total_evaluations}
+
+    # ------------------------------------------------------------------ gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Start the sequence again at frame 0.
+
+        ``options["initial_pose"]`` overrides the initial pose; otherwise it is the
+        ground truth of frame 0 where known, else the rest pose moved to the observed
+        hand's 3-D centroid. The sequence itself is deterministic: ``seed`` only seeds
+        ``self.np_random`` for users.
+        """
+        self._check_open()
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"initial_pose"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; supported: ['initial_pose']")
+        self._t = 0
+        self._frame_evaluations = 0
+        self._total_evaluations = 0
+        self._observed = self._load_frame(0)
+        if options.get("initial_pose") is not None:
+            initial = self._check_pose(options["initial_pose"], "options['initial_pose']")
+        elif self.sequence.ground_truth is not None:
+            initial = np.asarray(self.sequence.ground_truth[0], dtype=np.float64).copy()
+        else:
+            initial = self.pose_at_centroid(self._observed)
+        self._previous = initial
+        self._evaluator.set_frame(self._observed, self._previous)
+        self._needs_reset = False
+        info = {"frame": 0, "initial_pose": initial.copy(), "evaluations": self.evaluations}
+        return self._observation(), info
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        self._check_running()
+        pose = self._check_pose(action, "action")
+        terms = self._evaluator.terms(pose[None, :])
+        info: dict[str, Any] = {
+            "frame": self._t,
+            "matching_error": float(terms.E[0]),
+            "Ed": float(terms.Ed[0]),
+            "Es": float(terms.Es[0]),
+            "Em": float(terms.Em[0]),
+            "evaluations": self.evaluations,
+        }
+        gt = self.sequence.ground_truth
+        if gt is not None:
+            info["joint_angle_error_deg"] = float(self.model.finger_angle_error_deg(pose, gt[self._t]))
+        reward = -float(terms.E[0])
+        self._previous = pose
+        self._frame_evaluations = 0
+        terminated = self._t + 1 >= len(self.sequence)
+        if terminated:
+            self._needs_reset = True
+        else:
+            self._t += 1
+            self._observed = self._load_frame(self._t)
+            self._evaluator.set_frame(self._observed, self._previous)
+        return self._observation(), reward, terminated, False, info
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: observed depth | current estimate | silhouette overlay, ``(H, 3W, 3)``."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
+            return None
+        self._check_running(allow_finished=True)
+        estimate = self._renderer.render(self._previous[None, :])[0]
+        return side_by_side(self._observed, estimate, label=f"frame {self._t}")
+
+    def close(self) -> None:
+        """Free the renderer. Safe to call more than once."""
+        if getattr(self, "_renderer", None) is not None:
+            self._renderer.close()
+            self._renderer = None
+        self._closed = True
+
+    # ------------------------------------------------------ batched evaluation
+    def evaluate_terms(self, poses: np.ndarray) -> ErrorTerms:
+        """``E, Ed, Es, Em`` (each ``(N,)``) of ``poses`` ``(N, D)`` against the current frame.
+
+        Does not advance; counts ``N`` evaluations.
+        """
+        self._check_running()
+        batch = self._check_poses(poses, "poses")
+        terms = self._evaluator.terms(batch)
+        self._frame_evaluations += batch.shape[0]
+        self._total_evaluations += batch.shape[0]
+        return terms
+
+    def evaluate(self, poses: np.ndarray) -> np.ndarray:
+        """Matching errors ``E`` ``(N,)`` float64 of ``poses`` ``(N, D)`` (mm, degrees)."""
+        return self.evaluate_terms(poses).E
+
+    def likelihood(self, poses: np.ndarray) -> np.ndarray:
+        """Eq. (2) ``exp(-lambda_e E)`` ``(N,)`` of ``poses`` ``(N, D)``; counted like :meth:`evaluate`."""
+        return likelihood(self.evaluate(poses), self.weights.lambda_e)
+
+    def pose_at_centroid(self, observed_mm: np.ndarray) -> np.ndarray:
+        """The rest pose with its translation at the 3-D centroid of the observed hand (mm).
+
+        The centroid is the mean of the back-projected hand pixels; the result is
+        clipped into the bounds. With no hand pixels, the rest pose itself.
+        """
+        pose = self.model.rest_pose.copy()
+        v, u = np.nonzero(observed_mm > 0)
+        if u.size:
+            centroid = self.camera.backproject(u, v, observed_mm[v, u]).mean(axis=0)
+            pose[self.model.translation_dofs[:3]] = centroid[: len(self.model.translation_dofs[:3])]
+        return np.clip(pose, self.model.lower, self.model.upper)
+
+    # ----------------------------------------------------------------- helpers
+    def _observation(self) -> dict[str, np.ndarray]:
+        return {"depth": self._observed.copy(), "previous_estimate": self._previous.copy()}
+
+    def _load_frame(self, t: int) -> np.ndarray:
+        depth = np.asarray(self.sequence.observed_depth(t, self._evaluator.draw_observation), dtype=np.float32)
+        if depth.shape != self.camera.shape:
+            raise ValueError(
+                f"frame {t} of sequence {self.sequence.name!r} has shape {depth.shape}, expected {self.camera.shape}"
+            )
+        if self.segment_band_mm is not None:
+            depth = segment_depth_band(depth, self.segment_band_mm, self.max_depth_mm)
+        else:
+            depth = np.where((depth > 0) & (depth <= self.max_depth_mm), depth, 0.0).astype(np.float32)
+        return depth
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("this HandFitEnv is closed; create a new one with gym.make('HandFit-v0')")
+
+    def _check_running(self, allow_finished: bool = False) -> None:
+        self._check_open()
+        if self._previous is None:
+            raise RuntimeError("call reset() before step(), evaluate() or render()")
+        if self._needs_reset and not allow_finished:
+            raise RuntimeError(
+                f"the episode is over (all {len(self.sequence)} frames were stepped); call reset() first"
+            )
+
+    def _check_poses(self, poses: object, name: str) -> np.ndarray:
+        batch = self.model.validate_poses(poses, name=name)
+        outside = self.model.out_of_bounds(batch)
+        if outside.any():
+            if self.out_of_bounds == "clip":
+                return np.clip(batch, self.model.lower, self.model.upper)
+            row = batch[int(np.argmax(outside))]
+            bad = np.flatnonzero((row < self.model.lower) | (row > self.model.upper))
+            detail = ", ".join(
+                f"{self.model.dof_names[i]}={row[i]:g} not in [{self.model.lower[i]:g}, {self.model.upper[i]:g}]"
+                for i in bad[:4]
+            )
+            raise ValueError(
+                f"{name}: {int(outside.sum())} pose(s) outside the joint limits ({detail}); "
+                "keep poses within action_space or create the env with out_of_bounds='clip'"
+            )
+        return batch
+
+    def _check_pose(self, pose: object, name: str) -> np.ndarray:
+        if np.ndim(pose) != 1:
+            raise ValueError(f"{name} must be one pose of shape ({self.model.dim},), got shape {np.shape(pose)}")
+        return self._check_poses(pose, name)[0].copy()

@@ -1,0 +1,131 @@
+"""Scoring many pose hypotheses against one observed frame.
+
+:class:`FrameEvaluator` joins a renderer and the objective. It renders only a
+region of interest (the observed hand's bounding box plus a margin) and falls
+back to the full image for any hypothesis whose rendering reaches the region's
+border (or draws nothing there), so the returned errors equal full-frame errors:
+the bundled hand is one connected body, so a projection that leaves the region
+must cross its border. The only difference from full-frame rendering is float
+rounding of the depth (well under 0.01 mm, checked in ``tests/test_evaluation.py``).
+
+Synthetic frames are drawn with :meth:`FrameEvaluator.draw_observation`, through
+the same region path, so a ground-truth hypothesis reproduces its frame bit for
+bit (``Ed = Es = 0`` exactly).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hand_fit_env.camera import RegionOfInterest
+from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine, pixel_sums
+from hand_fit_env.render.base import DepthRenderer
+
+
+def _leaves_region(rendered: np.ndarray, region: RegionOfInterest, shape: tuple[int, int]) -> np.ndarray:
+    """``(N,)`` bool: silhouette empty, or touching a region edge that is inside the image."""
+    sil = rendered > 0
+    leaves = ~sil.reshape(sil.shape[0], -1).any(axis=1)
+    height, width = shape
+    if region.y0 > 0:
+        leaves |= sil[:, 0, :].any(axis=1)
+    if region.y1 < height:
+        leaves |= sil[:, -1, :].any(axis=1)
+    if region.x0 > 0:
+        leaves |= sil[:, :, 0].any(axis=1)
+    if region.x1 < width:
+        leaves |= sil[:, :, -1].any(axis=1)
+    return leaves
+
+
+class FrameEvaluator:
+    """Matching errors of hypothesis batches against the current frame.
+
+    Args:
+        renderer: any :class:`~hand_fit_env.render.DepthRenderer`.
+        weights: objective constants (the paper's by default).
+        roi_margin_px: margin around the observed hand's bounding box; ``None``
+            renders the full image always.
+    """
+
+    def __init__(
+        self,
+        renderer: DepthRenderer,
+        weights: ObjectiveWeights | None = None,
+        roi_margin_px: int | None = 16,
+    ) -> None:
+        if roi_margin_px is not None and (int(roi_margin_px) != roi_margin_px or roi_margin_px < 1):
+            raise ValueError(f"roi_margin_px must be an integer >= 1 or None, got {roi_margin_px!r}")
+        self.renderer = renderer
+        self.weights = weights or ObjectiveWeights()
+        self.roi_margin_px = roi_margin_px
+        self._observed: np.ndarray | None = None
+        self._previous: np.ndarray | None = None
+        self.region: RegionOfInterest | None = None
+        self.fallbacks = 0  # hypotheses re-rendered at full frame, for diagnostics
+
+    def region_for(self, observed_mm: np.ndarray) -> RegionOfInterest | None:
+        """The region hypotheses are rendered in for ``observed_mm``; ``None`` = full image."""
+        if self.roi_margin_px is None:
+            return None
+        camera = self.renderer.camera
+        region = camera.region_around(np.asarray(observed_mm) > 0, int(self.roi_margin_px))
+        return region if region != camera.full_region else None
+
+    def draw_observation(self, pose: np.ndarray) -> np.ndarray:
+        """Render ``pose`` ``(D,)`` as an observed frame ``(H, W)`` mm, the way hypotheses are drawn.
+
+        The full frame gives the region; the pose is drawn again inside that region
+        and pasted into an empty frame (outside it the frame is empty anyway),
+        repeated until the region is stable (at most 3 times).
+        """
+        pose = np.asarray(pose, dtype=np.float64)[None, :]
+        depth = self.renderer.render(pose)[0]
+        region = self.region_for(depth)
+        for _ in range(3):
+            if region is None:
+                return depth
+            depth = np.zeros_like(depth)
+            depth[region.slices] = self.renderer.render(pose, region)[0]
+            again = self.region_for(depth)
+            if again == region:
+                break
+            region = again
+        return depth
+
+    def set_frame(self, observed_mm: np.ndarray, previous_estimate: np.ndarray | None) -> None:
+        """Set the segmented observed depth ``(H, W)`` mm and the previous estimate ``(D,)``."""
+        camera = self.renderer.camera
+        observed_mm = np.asarray(observed_mm, dtype=np.float32)
+        if observed_mm.shape != camera.shape:
+            raise ValueError(f"observed depth has shape {observed_mm.shape}, expected {camera.shape}")
+        self._observed = observed_mm
+        self._previous = None if previous_estimate is None else np.asarray(previous_estimate, np.float64)
+        self.region = self.region_for(observed_mm)
+
+    def terms(self, poses: np.ndarray) -> ErrorTerms:
+        """All terms for ``poses`` ``(N, D)`` (already validated, mm and degrees)."""
+        if self._observed is None:
+            raise RuntimeError("set_frame() must be called before scoring hypotheses")
+        clamp = self.weights.depth_clamp_mm
+        if self.region is None:
+            sums = pixel_sums(self._observed, self.renderer.render(poses), clamp)
+            return combine(sums, poses, self._previous, self.weights)
+        region = self.region
+        rendered = self.renderer.render(poses, region)
+        sums = pixel_sums(self._observed[region.slices], rendered, clamp)
+        redo = np.flatnonzero(_leaves_region(rendered, region, self._observed.shape))
+        if redo.size:
+            self.fallbacks += int(redo.size)
+            full = pixel_sums(self._observed, self.renderer.render(poses[redo]), clamp)
+            sums = _replace(sums, redo, full)
+        return combine(sums, poses, self._previous, self.weights)
+
+
+def _replace(sums: PixelSums, index: np.ndarray, new: PixelSums) -> PixelSums:
+    fields = {}
+    for name in PixelSums.__dataclass_fields__:
+        values = getattr(sums, name).copy()
+        values[index] = getattr(new, name)
+        fields[name] = values
+    return PixelSums(**fields)

@@ -1,0 +1,183 @@
+"""HandModel: an MJCF hand as named pose dimensions with bounds in pose units.
+
+Pose vectors are what users see everywhere: translations in millimetres, angles in
+degrees. MuJoCo works in metres and radians. :meth:`HandModel.pose_to_qpos` and
+:meth:`HandModel.qpos_to_pose` are the one place where the two meet.
+"""
+
+from __future__ import annotations
+
+import os
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+BUNDLED_MODEL_NAME = "hand.xml"
+
+
+def bundled_model_path() -> Path:
+    """Path of the bundled ``assets/hand.xml``.
+
+    Looks in the source checkout first (``<repo>/assets``), then in the installed
+    wheel (``hand_fit_env/assets``), so both layouts work.
+    """
+    checkout = Path(__file__).resolve().parents[1] / "assets" / BUNDLED_MODEL_NAME
+    if checkout.is_file():
+        return checkout
+    try:
+        installed = resources.files("hand_fit_env.assets") / BUNDLED_MODEL_NAME
+    except ModuleNotFoundError:
+        installed = None
+    if installed is not None and installed.is_file():
+        return Path(str(installed))
+    raise FileNotFoundError(
+        f"the bundled hand model {BUNDLED_MODEL_NAME!r} was found neither at {checkout} "
+        "nor inside the installed package (hand_fit_env/assets); reinstall hand-fit-env "
+        "or pass model_path= explicitly"
+    )
+
+
+class HandModel:
+    """An articulated hand loaded from MJCF, seen as a pose vector.
+
+    Requirements on the MJCF (the bundled model satisfies them):
+
+    - every joint is a limited ``hinge`` or ``slide`` (no free or ball joints), so
+      ``nq == njnt`` and each joint is one pose dimension, in MJCF order;
+    - the global DOF are the joints of the first jointed body (the palm); the finger
+      DOF are all other joints.
+
+    Pose units: slides in millimetres and measured as the absolute position of the
+    jointed body along the slide axis (the body's MJCF position included), hinges
+    in degrees.
+
+    Attributes:
+        path: the MJCF file.
+        mj_model: the compiled ``mujoco.MjModel`` (owned by this object).
+        dof_names: ``(D,)`` joint names, the pose order.
+        lower, upper: ``(D,)`` float64 bounds in pose units (mm, degrees).
+        finger_dofs: ``(F,)`` int indices of the finger DOF within the pose.
+        global_dofs: ``(D - F,)`` int indices of the global (palm) DOF.
+        rest_pose: ``(D,)`` float64, all joints at zero (open flat hand at the
+            palm's MJCF position), clipped into the bounds.
+    """
+
+    def __init__(self, path: str | os.PathLike[str] | None = None) -> None:
+        self.path = Path(path) if path is not None else bundled_model_path()
+        if not self.path.is_file():
+            raise FileNotFoundError(
+                f"hand model file not found: {str(self.path)!r}; expected an MJCF .xml file "
+                "(leave model_path unset to use the bundled hand)"
+            )
+        try:
+            self.mj_model = mujoco.MjModel.from_xml_path(str(self.path))
+        except ValueError as exc:
+            raise ValueError(f"could not load the MJCF hand {str(self.path)!r}: {exc}") from exc
+        m = self.mj_model
+        if m.njnt == 0:
+            raise ValueError(f"{self.path}: the model has no joints; expected an articulated hand")
+        allowed = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        for j in range(m.njnt):
+            if int(m.jnt_type[j]) not in allowed:
+                raise ValueError(
+                    f"{self.path}: joint {m.joint(j).name!r} is not a hinge or slide joint; "
+                    "HandModel expects one scalar joint per pose dimension"
+                )
+            if not m.jnt_limited[j]:
+                raise ValueError(
+                    f"{self.path}: joint {m.joint(j).name!r} has no range; every pose "
+                    "dimension needs anatomical limits (set range=\"lo hi\")"
+                )
+        if m.nq != m.njnt:
+            raise ValueError(f"{self.path}: nq={m.nq} but njnt={m.njnt}; expected one qpos per joint")
+
+        self.dof_names: tuple[str, ...] = tuple(m.joint(j).name for j in range(m.njnt))
+        self._is_slide = np.asarray(m.jnt_type == int(mujoco.mjtJoint.mjJNT_SLIDE))
+        # pose = scale * qpos + offset
+        self._scale = np.where(self._is_slide, 1000.0, 180.0 / np.pi)
+        offset = np.zeros(m.njnt)
+        for j in np.flatnonzero(self._is_slide):
+            body = m.jnt_bodyid[j]
+            offset[j] = 1000.0 * float(np.dot(m.body_pos[body], m.jnt_axis[j]))
+        self._offset = offset
+        rng = np.asarray(m.jnt_range, dtype=np.float64)
+        self.lower = self._scale * rng[:, 0] + self._offset
+        self.upper = self._scale * rng[:, 1] + self._offset
+        root_body = m.jnt_bodyid[0]
+        is_global = np.asarray(m.jnt_bodyid == root_body)
+        self.global_dofs = np.flatnonzero(is_global)
+        self.finger_dofs = np.flatnonzero(~is_global)
+        self.rest_pose = np.clip(self.qpos_to_pose(np.zeros(m.nq)), self.lower, self.upper)
+        for arr in (self.lower, self.upper, self.rest_pose, self.global_dofs, self.finger_dofs):
+            arr.setflags(write=False)
+
+    @property
+    def dim(self) -> int:
+        """Number of pose dimensions D (26 for the bundled hand)."""
+        return len(self.dof_names)
+
+    @property
+    def translation_dofs(self) -> np.ndarray:
+        """Indices of the slide (translation, mm) DOF."""
+        return np.flatnonzero(self._is_slide)
+
+    def index(self, name: str) -> int:
+        """Pose index of the DOF called ``name``."""
+        try:
+            return self.dof_names.index(name)
+        except ValueError:
+            raise KeyError(f"no DOF named {name!r}; known DOF: {', '.join(self.dof_names)}") from None
+
+    def pose_to_qpos(self, poses: np.ndarray) -> np.ndarray:
+        """Pose(s) in mm/degrees -> MuJoCo qpos in m/radians; shape ``(..., D)`` kept."""
+        poses = np.asarray(poses, dtype=np.float64)
+        return (poses - self._offset) / self._scale
+
+    def qpos_to_pose(self, qpos: np.ndarray) -> np.ndarray:
+        """MuJoCo qpos in m/radians -> pose(s) in mm/degrees; shape ``(..., D)`` kept."""
+        qpos = np.asarray(qpos, dtype=np.float64)
+        return qpos * self._scale + self._offset
+
+    def validate_poses(self, poses: object, *, name: str = "poses") -> np.ndarray:
+        """Check a batch of poses and return it as ``(N, D)`` float64.
+
+        Accepts ``(D,)`` (one pose) or ``(N, D)`` real arrays. Raises ``TypeError``
+        for non-numeric dtypes and ``ValueError`` for wrong shapes or non-finite
+        values. Bounds are not checked here (see :meth:`out_of_bounds`).
+        """
+        arr = np.asarray(poses)
+        if arr.dtype == object or not (
+            np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)
+        ):
+            raise TypeError(
+                f"{name} must be a real numeric array (float or int), got dtype {arr.dtype}"
+            )
+        if arr.ndim == 1:
+            arr = arr[None, :]
+        if arr.ndim != 2 or arr.shape[1] != self.dim:
+            raise ValueError(
+                f"{name} must have shape ({self.dim},) or (N, {self.dim}) in mm and degrees, "
+                f"got shape {np.shape(poses)}"
+            )
+        arr = arr.astype(np.float64, copy=False)
+        if not np.all(np.isfinite(arr)):
+            bad = sorted({int(i) for i in np.argwhere(~np.isfinite(arr))[:, 1]})
+            names = ", ".join(self.dof_names[i] for i in bad[:5])
+            raise ValueError(f"{name} contain NaN or infinite values (in DOF {names})")
+        return arr
+
+    def out_of_bounds(self, poses: np.ndarray) -> np.ndarray:
+        """``(N,)`` bool: which poses leave ``[lower, upper]`` in any DOF."""
+        poses = np.atleast_2d(poses)
+        return np.any((poses < self.lower) | (poses > self.upper), axis=1)
+
+    def finger_angle_error_deg(self, estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+        """Joint-angle error of DESIGN.md section 4.
+
+        Mean absolute difference in degrees over the finger DOF. ``estimate`` and
+        ``truth`` are ``(..., D)``; returns ``(...)``.
+        """
+        diff = np.asarray(estimate)[..., self.finger_dofs] - np.asarray(truth)[..., self.finger_dofs]
+        return np.mean(np.abs(diff), axis=-1)

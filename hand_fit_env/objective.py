@@ -1,0 +1,170 @@
+"""The paper's matching error E (eq. 1) and likelihood (eq. 2), vectorised over a batch.
+
+All depth arrays are in millimetres with 0 meaning "no data / no model". The
+observed depth is the *segmented* frame: the silhouette ``z_s`` is ``z_d > 0`` and
+the rendered silhouette ``r_s`` is ``r_d > 0``.
+
+- ``Ed = sum(min(|z_d - r_d|, T_d)) / sum(z_s | r_s)`` (mm). A pixel seen by only
+  one of the two contributes ``min(depth, T_d)``, i.e. ``T_d`` at any realistic
+  distance. Holes in the observation (``z_d = 0`` inside the hand) are therefore
+  treated as "no hand here", as in the paper.
+- ``Es = sum(z_s (1 - r_s)) / sum(z_s) + sum(r_s (1 - z_s)) / sum(r_s)`` (unitless, 0..2).
+- ``Em = ||x - x_prev||`` over all pose dimensions (mm and degrees mixed, as in the paper).
+- ``E = lambda_d Ed + lambda_s Es + lambda_m Em``; likelihood ``exp(-lambda_e E)``.
+
+Degenerate cases, all finite:
+
+- empty union (nothing observed, nothing rendered): ``Ed = 0``, ``Es = 0``;
+- empty observed silhouette: the first ``Es`` term is 0 (nothing to miss);
+- nothing rendered while something is observed: the second ``Es`` term is 1, so
+  ``Es = 2`` (the worst value): a hypothesis that draws nothing never beats one
+  that draws something.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+PAPER_LAMBDA_D = 1.0
+PAPER_LAMBDA_S = 2.22
+PAPER_LAMBDA_M = 0.005
+PAPER_DEPTH_CLAMP_MM = 40.0
+
+
+@dataclass(frozen=True)
+class ObjectiveWeights:
+    """Constants of eq. (1)-(2). Defaults are the paper's, except ``lambda_e``.
+
+    ``lambda_e`` (the likelihood's inverse observation noise) has no value in the
+    paper; 10.0 is our choice, so that ``E`` differences of 0.1 change the
+    likelihood by a factor ``e``.
+    """
+
+    lambda_d: float = PAPER_LAMBDA_D
+    lambda_s: float = PAPER_LAMBDA_S
+    lambda_m: float = PAPER_LAMBDA_M
+    depth_clamp_mm: float = PAPER_DEPTH_CLAMP_MM
+    lambda_e: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in ("lambda_d", "lambda_s", "lambda_m", "depth_clamp_mm", "lambda_e"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ErrorTerms:
+    """Per-hypothesis terms, each ``(N,)`` float64."""
+
+    E: np.ndarray
+    Ed: np.ndarray
+    Es: np.ndarray
+    Em: np.ndarray
+
+
+@dataclass(frozen=True)
+class PixelSums:
+    """Per-hypothesis pixel sums from which ``Ed`` and ``Es`` follow, each ``(N,)``.
+
+    Sums over disjoint pixel sets add, which lets a caller combine the sums of a
+    region of interest with those of the rest of the image.
+    """
+
+    depth_residual: np.ndarray  # sum of min(|z_d - r_d|, T_d), mm
+    union: np.ndarray  # sum of (z_s | r_s)
+    observed: np.ndarray  # sum of z_s
+    rendered: np.ndarray  # sum of r_s
+    missed: np.ndarray  # sum of z_s (1 - r_s)
+    extra: np.ndarray  # sum of r_s (1 - z_s)
+
+
+def pixel_sums(observed_mm: np.ndarray, rendered_mm: np.ndarray, depth_clamp_mm: float) -> PixelSums:
+    """Pixel sums of ``observed_mm`` ``(H, W)`` against ``rendered_mm`` ``(N, H, W)``."""
+    observed_mm = np.asarray(observed_mm, dtype=np.float32)
+    rendered_mm = np.asarray(rendered_mm, dtype=np.float32)
+    if observed_mm.ndim != 2:
+        raise ValueError(f"observed depth must be (H, W), got shape {observed_mm.shape}")
+    if rendered_mm.ndim != 3 or rendered_mm.shape[1:] != observed_mm.shape:
+        raise ValueError(
+            f"rendered depth must be (N, {observed_mm.shape[0]}, {observed_mm.shape[1]}), "
+            f"got shape {rendered_mm.shape}"
+        )
+    n = rendered_mm.shape[0]
+    z_s = observed_mm > 0
+    r_s = rendered_mm > 0
+    residual = np.minimum(np.abs(rendered_mm - observed_mm), np.float32(depth_clamp_mm))
+    flat = (n, -1)
+    n_observed = np.full(n, float(np.count_nonzero(z_s)))
+    rendered = np.count_nonzero(r_s.reshape(flat), axis=1).astype(np.float64)
+    overlap = np.count_nonzero((r_s & z_s).reshape(flat), axis=1).astype(np.float64)
+    return PixelSums(
+        depth_residual=residual.reshape(flat).sum(axis=1, dtype=np.float64),
+        union=n_observed + rendered - overlap,
+        observed=n_observed,
+        rendered=rendered,
+        missed=n_observed - overlap,
+        extra=rendered - overlap,
+    )
+
+
+def depth_term(sums: PixelSums) -> np.ndarray:
+    """``Ed`` (mm), ``(N,)``; 0 where the union is empty."""
+    return np.divide(sums.depth_residual, sums.union, out=np.zeros_like(sums.union), where=sums.union > 0)
+
+
+def silhouette_term(sums: PixelSums) -> np.ndarray:
+    """``Es`` (0..2), ``(N,)``, with the degenerate cases of the module docstring."""
+    missed = np.divide(sums.missed, sums.observed, out=np.zeros_like(sums.observed), where=sums.observed > 0)
+    nothing_drawn_but_seen = (sums.rendered == 0) & (sums.observed > 0)
+    extra = np.divide(
+        sums.extra, sums.rendered, out=np.where(nothing_drawn_but_seen, 1.0, 0.0), where=sums.rendered > 0
+    )
+    return missed + extra
+
+
+def smoothness_term(poses: np.ndarray, previous_estimate: np.ndarray | None) -> np.ndarray:
+    """``Em = ||x - x_prev||`` for ``poses`` ``(N, D)``; zeros when there is no previous estimate."""
+    poses = np.atleast_2d(poses)
+    if previous_estimate is None:
+        return np.zeros(poses.shape[0])
+    return np.linalg.norm(poses - np.asarray(previous_estimate, dtype=np.float64), axis=1)
+
+
+def combine(
+    sums: PixelSums, poses: np.ndarray, previous_estimate: np.ndarray | None, weights: ObjectiveWeights
+) -> ErrorTerms:
+    """All terms and ``E`` from pixel sums and poses."""
+    ed = depth_term(sums)
+    es = silhouette_term(sums)
+    em = smoothness_term(poses, previous_estimate)
+    e = weights.lambda_d * ed + weights.lambda_s * es + weights.lambda_m * em
+    return ErrorTerms(E=e, Ed=ed, Es=es, Em=em)
+
+
+def matching_error(
+    observed_mm: np.ndarray,
+    rendered_mm: np.ndarray,
+    poses: np.ndarray,
+    previous_estimate: np.ndarray | None = None,
+    weights: ObjectiveWeights | None = None,
+) -> ErrorTerms:
+    """Eq. (1) for a batch.
+
+    Args:
+        observed_mm: ``(H, W)`` segmented observed depth, mm, 0 = no hand.
+        rendered_mm: ``(N, H, W)`` rendered depth of the hypotheses, mm, 0 = no model.
+        poses: ``(N, D)`` the hypotheses (mm, degrees), for ``Em``.
+        previous_estimate: ``(D,)`` the previous frame's estimate, or ``None`` (``Em = 0``).
+        weights: the constants; the paper's by default.
+    """
+    weights = weights or ObjectiveWeights()
+    sums = pixel_sums(observed_mm, rendered_mm, weights.depth_clamp_mm)
+    return combine(sums, poses, previous_estimate, weights)
+
+
+def likelihood(errors: np.ndarray, lambda_e: float) -> np.ndarray:
+    """Eq. (2), unnormalised: ``exp(-lambda_e * E)`` for ``errors`` ``(N,)``."""
+    return np.exp(-lambda_e * np.asarray(errors, dtype=np.float64))

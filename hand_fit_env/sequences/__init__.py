@@ -1,0 +1,33 @@
+"""Depth sequences: the paper's synthetic protocol and in-memory recordings."""
+
+from __future__ import annotations
+
+from hand_fit_env.model import HandModel
+from hand_fit_env.sequences.base import DepthSequence, Sequence
+from hand_fit_env.sequences.synthetic import (
+    PAPER_FRAMES_PER_SEGMENT,
+    SyntheticSequence,
+    interpolate_key_poses,
+    paper_key_poses,
+)
+
+NAMED_SEQUENCES = ("paper-synthetic",)
+
+
+def make_sequence(name: str, model: HandModel) -> Sequence:
+    """A named sequence for ``model``; see :data:`NAMED_SEQUENCES`."""
+    if name == "paper-synthetic":
+        return SyntheticSequence.paper(model)
+    raise ValueError(f"unknown sequence {name!r}; named sequences: {', '.join(NAMED_SEQUENCES)}")
+
+
+__all__ = [
+    "NAMED_SEQUENCES",
+    "PAPER_FRAMES_PER_SEGMENT",
+    "DepthSequence",
+    "Sequence",
+    "SyntheticSequence",
+    "interpolate_key_poses",
+    "make_sequence",
+    "paper_key_poses",
+]

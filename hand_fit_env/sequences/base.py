@@ -1,0 +1,79 @@
+"""What a depth sequence is: frames to observe, optionally with ground-truth poses."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from hand_fit_env.camera import Camera
+
+DrawPose = Callable[[np.ndarray], np.ndarray]
+"""Renders one pose ``(D,)`` (mm, degrees) to a depth frame ``(H, W)`` float32 mm."""
+
+
+@runtime_checkable
+class Sequence(Protocol):
+    """A sequence of depth frames.
+
+    ``observed_depth(t, draw)`` returns frame ``t`` as ``(H, W)`` float32 mm
+    (0 = no data). Synthetic sequences render their ground truth with ``draw``
+    (the environment passes its own renderer's); recorded ones ignore it.
+    ``camera`` is the recording's intrinsics, or ``None`` for a sequence drawn
+    with whatever camera the environment has.
+    """
+
+    name: str
+    camera: Camera | None
+    ground_truth: np.ndarray | None  # (T, D) mm and degrees
+
+    def __len__(self) -> int: ...
+
+    def observed_depth(self, t: int, draw: DrawPose) -> np.ndarray: ...
+
+
+class DepthSequence:
+    """Frames held in memory: ``(T, H, W)`` depth in mm, with their camera.
+
+    Args:
+        frames: ``(T, H, W)`` depth in mm, 0 = no data; any real dtype (uint16 as
+            dumped by depth cameras, or float).
+        camera: intrinsics matching ``(H, W)``.
+        ground_truth: optional ``(T, D)`` poses in mm and degrees.
+        name: shown in results.
+    """
+
+    def __init__(
+        self,
+        frames: np.ndarray,
+        camera: Camera,
+        ground_truth: np.ndarray | None = None,
+        name: str = "depth-sequence",
+    ) -> None:
+        frames = np.asarray(frames)
+        if frames.ndim != 3 or frames.shape[0] == 0:
+            raise ValueError(f"frames must be a non-empty (T, H, W) depth stack in mm, got shape {frames.shape}")
+        if not (np.issubdtype(frames.dtype, np.floating) or np.issubdtype(frames.dtype, np.integer)):
+            raise TypeError(f"frames must hold real depth values in mm, got dtype {frames.dtype}")
+        if frames.shape[1:] != camera.shape:
+            raise ValueError(f"frames are {frames.shape[1:]} (H, W) but the camera is {camera.shape}")
+        frames = frames.astype(np.float32)
+        if not np.all(np.isfinite(frames)) or np.any(frames < 0):
+            raise ValueError("frames must be finite depth values >= 0 mm (0 = no data)")
+        if ground_truth is not None:
+            ground_truth = np.asarray(ground_truth, dtype=np.float64)
+            if ground_truth.ndim != 2 or ground_truth.shape[0] != frames.shape[0]:
+                raise ValueError(
+                    f"ground_truth must be (T, D) with T = {frames.shape[0]} frames, got {ground_truth.shape}"
+                )
+        self.frames = frames
+        self.camera = camera
+        self.ground_truth = ground_truth
+        self.name = name
+
+    def __len__(self) -> int:
+        return self.frames.shape[0]
+
+    def observed_depth(self, t: int, draw: DrawPose | None = None) -> np.ndarray:
+        return self.frames[t]

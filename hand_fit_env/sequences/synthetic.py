@@ -1,0 +1,128 @@
+"""Synthetic sequences of the paper's protocol: key poses, linearly interpolated."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hand_fit_env.model import HandModel
+from hand_fit_env.render.base import DepthRenderer
+from hand_fit_env.sequences.base import DepthSequence, DrawPose
+
+PAPER_FRAMES_PER_SEGMENT = 50
+
+
+def interpolate_key_poses(key_poses: np.ndarray, frames_per_segment: int | list[int]) -> np.ndarray:
+    """Linear interpolation between consecutive key poses.
+
+    Segment ``s`` runs from key ``s`` to key ``s + 1`` *inclusive* in
+    ``frames_per_segment[s]`` frames (``alpha = j / (n - 1)``), so a segment ends
+    exactly on its key pose and the next segment starts on it again.
+
+    Args:
+        key_poses: ``(K, D)`` with ``K >= 2``, mm and degrees.
+        frames_per_segment: one int for every segment, or ``K - 1`` ints, each >= 2.
+
+    Returns:
+        ``(sum(frames_per_segment), D)`` float64 poses.
+    """
+    keys = np.asarray(key_poses, dtype=np.float64)
+    if keys.ndim != 2 or keys.shape[0] < 2:
+        raise ValueError(f"key_poses must be (K, D) with at least 2 key poses, got shape {keys.shape}")
+    if not np.all(np.isfinite(keys)):
+        raise ValueError("key_poses contain NaN or infinite values")
+    counts = [frames_per_segment] * (keys.shape[0] - 1) if np.isscalar(frames_per_segment) else list(frames_per_segment)
+    if len(counts) != keys.shape[0] - 1:
+        raise ValueError(f"{keys.shape[0]} key poses need {keys.shape[0] - 1} segment lengths, got {len(counts)}")
+    if any(int(n) != n or n < 2 for n in counts):
+        raise ValueError(f"every segment needs an integer >= 2 frames, got {counts}")
+    parts = []
+    for s, n in enumerate(counts):
+        alpha = np.linspace(0.0, 1.0, int(n))[:, None]
+        parts.append((1.0 - alpha) * keys[s] + alpha * keys[s + 1])
+    return np.concatenate(parts, axis=0)
+
+
+def paper_key_poses(model: HandModel) -> np.ndarray:
+    """Four key poses of the bundled hand (``(4, D)``, mm and degrees).
+
+    Open hand facing the camera; a grasp with global rotation; spread fingers with
+    a rolled palm; a pointing hand moved sideways. Together they exercise finger
+    flexion, abduction, thumb motion, global rotation and translation.
+    """
+    def pose(**values: float) -> np.ndarray:
+        p = model.rest_pose.copy()
+        for name, value in values.items():
+            p[model.index(name)] = value
+        return p
+
+    open_hand = pose()
+    grasp = pose(
+        global_tx=15.0, global_rx=-10.0, global_ry=25.0,
+        index_mcp_flex=45.0, index_pip_flex=55.0, index_dip_flex=30.0,
+        middle_mcp_flex=50.0, middle_pip_flex=60.0, middle_dip_flex=35.0,
+        ring_mcp_flex=55.0, ring_pip_flex=60.0, ring_dip_flex=35.0,
+        little_mcp_flex=60.0, little_pip_flex=55.0, little_dip_flex=30.0,
+        thumb_tm_flex=30.0, thumb_tm_abd=25.0, thumb_mcp_flex=25.0, thumb_ip_flex=30.0,
+    )
+    spread = pose(
+        global_ty=-20.0, global_tz=620.0, global_rx=15.0, global_rz=-25.0,
+        index_mcp_abd=18.0, middle_mcp_abd=5.0, ring_mcp_abd=-12.0, little_mcp_abd=-22.0,
+        index_mcp_flex=10.0, middle_mcp_flex=5.0, ring_mcp_flex=15.0, little_mcp_flex=20.0,
+        thumb_tm_flex=-10.0, thumb_tm_abd=10.0, thumb_mcp_flex=10.0,
+    )
+    point = pose(
+        global_tx=-30.0, global_ty=10.0, global_ry=-20.0, global_rz=10.0,
+        index_mcp_flex=5.0, index_mcp_abd=5.0, index_pip_flex=5.0,
+        middle_mcp_flex=70.0, middle_pip_flex=80.0, middle_dip_flex=45.0,
+        ring_mcp_flex=70.0, ring_pip_flex=80.0, ring_dip_flex=45.0, ring_mcp_abd=-5.0,
+        little_mcp_flex=70.0, little_pip_flex=75.0, little_dip_flex=40.0, little_mcp_abd=-10.0,
+        thumb_tm_flex=35.0, thumb_tm_abd=30.0, thumb_mcp_flex=35.0, thumb_ip_flex=40.0,
+    )
+    return np.stack([open_hand, grasp, spread, point])
+
+
+class SyntheticSequence:
+    """Depth frames drawn from ground-truth poses by the renderer the env uses.
+
+    Args:
+        poses: ``(T, D)`` ground truth, mm and degrees.
+        name: shown in results.
+
+    Frames are rendered on demand with the environment's ``draw`` (one render per
+    frame), so the observed depth comes from the same model, camera and renderer
+    as the hypotheses.
+    """
+
+    camera = None
+
+    def __init__(self, poses: np.ndarray, name: str = "synthetic") -> None:
+        poses = np.asarray(poses, dtype=np.float64)
+        if poses.ndim != 2 or poses.shape[0] == 0:
+            raise ValueError(f"poses must be a non-empty (T, D) array, got shape {poses.shape}")
+        if not np.all(np.isfinite(poses)):
+            raise ValueError("poses contain NaN or infinite values")
+        self.ground_truth = poses
+        self.ground_truth.setflags(write=False)
+        self.name = name
+
+    @classmethod
+    def from_key_poses(
+        cls, key_poses: np.ndarray, frames_per_segment: int | list[int], name: str = "synthetic"
+    ) -> SyntheticSequence:
+        """A sequence interpolating ``key_poses`` (see :func:`interpolate_key_poses`)."""
+        return cls(interpolate_key_poses(key_poses, frames_per_segment), name=name)
+
+    @classmethod
+    def paper(cls, model: HandModel, frames_per_segment: int = PAPER_FRAMES_PER_SEGMENT) -> SyntheticSequence:
+        """``"paper-synthetic"``: 3 segments of 50 frames between :func:`paper_key_poses`."""
+        return cls.from_key_poses(paper_key_poses(model), frames_per_segment, name="paper-synthetic")
+
+    def __len__(self) -> int:
+        return self.ground_truth.shape[0]
+
+    def observed_depth(self, t: int, draw: DrawPose) -> np.ndarray:
+        return draw(self.ground_truth[t])
+
+    def render(self, renderer: DepthRenderer) -> DepthSequence:
+        """All frames rendered at full frame as an in-memory :class:`DepthSequence` ``(T, H, W)``."""
+        return DepthSequence(renderer.render(self.ground_truth), renderer.camera, self.ground_truth, self.name)
