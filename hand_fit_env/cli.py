@@ -67,17 +67,17 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--out", default="hand-fit-demo.png", help="PNG to write")
     demo.add_argument("--frames", type=int, default=4, help="frames shown in the picture")
     demo.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
-    speed = sub.add_parser("speed", help="measure evaluate() throughput", add_help=False)
-    speed.add_argument("rest", nargs=argparse.REMAINDER)
+    from hand_fit_env.benchmarks import speed as speed_benchmark
+
+    speed = sub.add_parser("speed", help="measure evaluate() throughput")
+    speed_benchmark.add_arguments(speed)
     args = parser.parse_args(argv)
     if args.command == "demo":
         if args.frames < 1:
             parser.error("--frames must be >= 1")
         return _demo(args)
     if args.command == "speed":
-        from hand_fit_env.benchmarks.speed import main as speed_main
-
-        return speed_main(args.rest)
+        return speed_benchmark.run(speed, args)
     return 2
 
 

@@ -9,8 +9,10 @@ must cross its border. The only difference from full-frame rendering is float
 rounding of the depth (well under 0.01 mm, checked in ``tests/test_evaluation.py``).
 
 Synthetic frames are drawn with :meth:`FrameEvaluator.draw_observation`, through
-the same region path, so a ground-truth hypothesis reproduces its frame bit for
-bit (``Ed = Es = 0`` exactly).
+the same region path and the first tile of the buffer, so the ground truth scored
+alone (or first in a batch) reproduces its frame bit for bit (``Ed = Es = 0``
+exactly); elsewhere in a batch it scores ``Es = 0`` and ``Ed`` below 0.01 mm (the
+renderer's tile rounding, see :mod:`hand_fit_env.render.egl`).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from hand_fit_env.render.base import DepthRenderer
 def _leaves_region(rendered: np.ndarray, region: RegionOfInterest, shape: tuple[int, int]) -> np.ndarray:
     """``(N,)`` bool: silhouette empty, or touching a region edge that is inside the image."""
     sil = rendered > 0
-    leaves = ~sil.reshape(sil.shape[0], -1).any(axis=1)
+    leaves = ~sil.any(axis=(1, 2))
     height, width = shape
     if region.y0 > 0:
         leaves |= sil[:, 0, :].any(axis=1)

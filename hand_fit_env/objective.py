@@ -96,7 +96,7 @@ def pixel_sums(observed_mm: np.ndarray, rendered_mm: np.ndarray, depth_clamp_mm:
     z_s = observed_mm > 0
     r_s = rendered_mm > 0
     residual = np.minimum(np.abs(rendered_mm - observed_mm), np.float32(depth_clamp_mm))
-    flat = (n, -1)
+    flat = (n, observed_mm.size)
     n_observed = np.full(n, float(np.count_nonzero(z_s)))
     rendered = np.count_nonzero(r_s.reshape(flat), axis=1).astype(np.float64)
     overlap = np.count_nonzero((r_s & z_s).reshape(flat), axis=1).astype(np.float64)

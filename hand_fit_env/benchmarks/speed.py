@@ -59,12 +59,19 @@ def measure_evaluate(
         env.close()
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hand-fit speed", description=__doc__.splitlines()[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch", type=int, default=512, help="hypotheses per evaluate() call")
     parser.add_argument("--repeats", type=int, default=5, help="timed calls; the median is reported")
     parser.add_argument("--scale", type=float, default=1.0, help="image scale of the 640x480 Kinect camera")
-    args = parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="hand-fit speed", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    return run(parser, parser.parse_args(argv))
+
+
+def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.batch < 1 or args.repeats < 1:
         parser.error("--batch and --repeats must be >= 1")
     result = measure_evaluate(batch=args.batch, repeats=args.repeats, scale=args.scale)

@@ -4,6 +4,11 @@ Many hypotheses are drawn into tiles of one offscreen buffer and read back with
 one ``mjr_readPixels`` per buffer-full. The projection is set directly on the
 scene's GL camera from :class:`~hand_fit_env.camera.Camera`, so a region of
 interest is just another frustum: its pixels are the full image's pixels there.
+
+Precision: the rasteriser's float arithmetic depends on where in the buffer a
+tile lies, so the same pose drawn in two tiles (or in a region and in the full
+frame) gives identical silhouettes and depth equal to within about 0.005 mm
+(bounded at 0.01 mm by ``tests/test_render.py``), not bit for bit.
 """
 
 from __future__ import annotations

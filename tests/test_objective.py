@@ -1,0 +1,92 @@
+import numpy as np
+import pytest
+
+from hand_fit_env.objective import (
+    ObjectiveWeights,
+    likelihood,
+    matching_error,
+    pixel_sums,
+    silhouette_term,
+)
+
+# 2 x 3 observed frame: hand at four pixels, one hole (0) inside at (1, 1)
+OBSERVED = np.array([[600.0, 610.0, 0.0], [620.0, 0.0, 0.0]], dtype=np.float32)
+
+
+def test_each_term_against_hand_computed_values():
+    rendered = np.array(
+        [
+            [[600.0, 630.0, 700.0], [0.0, 0.0, 0.0]],  # hypothesis 0
+            [[600.0, 610.0, 0.0], [620.0, 0.0, 0.0]],  # hypothesis 1: exact
+        ],
+        dtype=np.float32,
+    )
+    poses = np.array([[3.0, 4.0], [0.0, 0.0]])
+    terms = matching_error(OBSERVED, rendered, poses, previous_estimate=np.zeros(2))
+    # hypothesis 0: |diffs| clipped at 40: 0, 20, 40 (700 vs none), 40 (none vs 620) -> 100
+    # union = pixels (0,0) (0,1) (0,2) (1,0) = 4 -> Ed = 25 mm
+    assert terms.Ed[0] == pytest.approx(25.0)
+    # Es: missed 1 of 3 observed + extra 1 of 3 rendered
+    assert terms.Es[0] == pytest.approx(1 / 3 + 1 / 3)
+    assert terms.Em[0] == pytest.approx(5.0)
+    assert terms.E[0] == pytest.approx(1.0 * 25.0 + 2.22 * (2 / 3) + 0.005 * 5.0)
+    assert terms.Ed[1] == 0.0 and terms.Es[1] == 0.0 and terms.E[1] == 0.0
+    assert terms.E.dtype == np.float64 and terms.E.shape == (2,)
+
+
+def test_constants_are_overridable():
+    rendered = np.array([[[600.0, 630.0, 0.0], [620.0, 0.0, 0.0]]], dtype=np.float32)
+    w = ObjectiveWeights(lambda_d=2.0, lambda_s=0.0, lambda_m=1.0, depth_clamp_mm=10.0)
+    terms = matching_error(OBSERVED, rendered, np.array([[1.0]]), np.array([0.0]), w)
+    assert terms.Ed[0] == pytest.approx(10.0 / 3)  # 20 clipped to 10, union of 3
+    assert terms.E[0] == pytest.approx(2.0 * 10.0 / 3 + 1.0)
+    with pytest.raises(ValueError, match="lambda_s"):
+        ObjectiveWeights(lambda_s=-1.0)
+    with pytest.raises(ValueError, match="depth_clamp_mm"):
+        ObjectiveWeights(depth_clamp_mm=float("nan"))
+
+
+def test_degenerate_cases_are_finite_and_documented():
+    empty_obs = np.zeros((2, 3), np.float32)
+    nothing = np.zeros((1, 2, 3), np.float32)
+    something = np.array([[[600.0, 0, 0], [0, 0, 0]]], np.float32)
+    poses = np.zeros((1, 2))
+    both_empty = matching_error(empty_obs, nothing, poses)
+    assert both_empty.Ed[0] == 0.0 and both_empty.Es[0] == 0.0
+    only_model = matching_error(empty_obs, something, poses)
+    assert only_model.Es[0] == 1.0 and only_model.Ed[0] == 40.0
+    only_hand = matching_error(OBSERVED, nothing, poses)
+    assert only_hand.Es[0] == 2.0  # the worst silhouette score
+    assert only_hand.Ed[0] == 40.0  # every observed pixel unexplained, clipped
+    assert np.isfinite(only_hand.E).all()
+
+
+def test_nothing_rendered_never_beats_a_partial_match():
+    partial = np.array([[[600.0, 0, 0], [0, 0, 0]]], np.float32)
+    nothing = np.zeros((1, 2, 3), np.float32)
+    rendered = np.concatenate([partial, nothing])
+    sums = pixel_sums(OBSERVED, rendered, 40.0)
+    es = silhouette_term(sums)
+    assert es[0] < es[1]
+
+
+def test_shapes_are_checked():
+    with pytest.raises(ValueError, match=r"\(N, 2, 3\)"):
+        matching_error(OBSERVED, np.zeros((1, 3, 2), np.float32), np.zeros((1, 2)))
+    with pytest.raises(ValueError, match=r"\(H, W\)"):
+        matching_error(OBSERVED[0], np.zeros((1, 2, 3), np.float32), np.zeros((1, 2)))
+
+
+def test_batch_equals_one_at_a_time(rng):
+    observed = np.where(rng.random((12, 16)) < 0.5, rng.uniform(500, 700, (12, 16)), 0).astype(np.float32)
+    rendered = np.where(rng.random((5, 12, 16)) < 0.5, rng.uniform(500, 700, (5, 12, 16)), 0).astype(np.float32)
+    poses = rng.normal(size=(5, 26))
+    prev = rng.normal(size=26)
+    batch = matching_error(observed, rendered, poses, prev)
+    single = [matching_error(observed, rendered[i:i + 1], poses[i:i + 1], prev).E[0] for i in range(5)]
+    np.testing.assert_allclose(batch.E, single, rtol=1e-12)
+
+
+def test_likelihood_is_eq_2():
+    e = np.array([0.0, 0.1, 1.0])
+    np.testing.assert_allclose(likelihood(e, 10.0), np.exp(-10.0 * e))
