@@ -63,6 +63,9 @@ class HandFitEnv(gym.Env):
             takes frames as already segmented (synthetic frames are).
         out_of_bounds: ``"reject"`` or ``"clip"``.
         backend: the depth renderer (``"egl"``).
+        tessellation: ``(numslices, numstacks)`` of the renderer's primitive meshes;
+            ``None`` keeps the model's (see :class:`~hand_fit_env.render.EGLDepthRenderer`).
+            Observed synthetic frames and hypotheses use the same meshes.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -84,6 +87,7 @@ class HandFitEnv(gym.Env):
         segment_band_mm: float | None = None,
         out_of_bounds: str = "reject",
         backend: str = "egl",
+        tessellation: tuple[int, int] | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -111,7 +115,7 @@ class HandFitEnv(gym.Env):
         self.camera = seq_camera or camera or Camera()
 
         self._renderer = None
-        self._renderer = make_renderer(self.model, self.camera, backend)
+        self._renderer = make_renderer(self.model, self.camera, backend, tessellation)
         self._evaluator = FrameEvaluator(self._renderer, self.weights, roi_margin_px)
 
         lower, upper = self.model.lower, self.model.upper

@@ -100,3 +100,20 @@ def test_missing_camera(tmp_path):
     )
     with pytest.raises(ValueError, match="no camera named 'depth'"):
         EGLDepthRenderer(HandModel(path))
+
+
+def test_coarser_tessellation_moves_depth_a_little(hand, small_camera):
+    pose = hand.rest_pose.copy()
+    pose[hand.index("middle_mcp_flex")] = 35.0
+    with (
+        EGLDepthRenderer(hand, small_camera) as fine,
+        EGLDepthRenderer(hand, small_camera, tessellation=(12, 6)) as coarse,
+    ):
+        assert fine.tessellation == (28, 16) and coarse.tessellation == (12, 6)
+        a, b = fine.render(pose)[0], coarse.render(pose)[0]
+    both = (a > 0) & (b > 0)
+    assert np.abs(a - b).max() > 0  # really coarser
+    assert np.percentile(np.abs(a - b)[both], 95) < 1.5
+    assert ((a > 0) != (b > 0)).sum() <= 0.02 * (a > 0).sum()
+    with pytest.raises(ValueError, match="tessellation"):
+        EGLDepthRenderer(hand, small_camera, tessellation=(2, 1))

@@ -10,10 +10,15 @@ from hand_fit_env.render.egl import EGL_HELP, EGLDepthRenderer
 BACKENDS = ("egl",)
 
 
-def make_renderer(model: HandModel, camera: Camera | None = None, backend: str = "egl") -> DepthRenderer:
+def make_renderer(
+    model: HandModel,
+    camera: Camera | None = None,
+    backend: str = "egl",
+    tessellation: tuple[int, int] | None = None,
+) -> DepthRenderer:
     """Create a depth renderer for ``model`` seen by ``camera`` with ``backend``."""
     if backend == "egl":
-        return EGLDepthRenderer(model, camera)
+        return EGLDepthRenderer(model, camera, tessellation=tessellation)
     raise ValueError(f"unknown renderer backend {backend!r}; available: {', '.join(BACKENDS)}")
 
 

@@ -55,6 +55,11 @@ class EGLDepthRenderer:
         camera_name: which MJCF camera is the depth camera.
         buffer_size: ``(width, height)`` of the offscreen buffer that holds the
             tiles; at least the camera image. Larger buffers mean fewer readbacks.
+        tessellation: ``(numslices, numstacks)`` for the triangle meshes MuJoCo
+            builds for spheres, capsules and ellipsoids; ``None`` keeps the MJCF's
+            ``<visual><quality>`` (MuJoCo's default 28 x 16). Fewer triangles render
+            faster on a software rasteriser and move depth by under a millimetre at
+            (12, 6); the numbers are in the README.
 
     The renderer works on its own copy of ``model.mj_model`` and owns an EGL
     context; call :meth:`close` (or use ``with``) to free it.
@@ -67,6 +72,7 @@ class EGLDepthRenderer:
         *,
         camera_name: str = "depth",
         buffer_size: tuple[int, int] = (2048, 2048),
+        tessellation: tuple[int, int] | None = None,
     ) -> None:
         self.hand = model
         self.camera = camera if camera is not None else Camera()
@@ -78,6 +84,13 @@ class EGLDepthRenderer:
                 f"(cameras: {[m.camera(i).name for i in range(m.ncam)]})"
             )
         self.camera.apply_to_model(m, cam_id)
+        if tessellation is not None:
+            slices, stacks = (int(v) for v in tessellation)
+            if slices < 3 or stacks < 2 or (slices, stacks) != tuple(tessellation):
+                raise ValueError(f"tessellation must be integers (numslices >= 3, numstacks >= 2), got {tessellation}")
+            m.vis.quality.numslices = slices
+            m.vis.quality.numstacks = stacks
+        self.tessellation = (int(m.vis.quality.numslices), int(m.vis.quality.numstacks))
         bw = max(int(buffer_size[0]), int(self.camera.width))
         bh = max(int(buffer_size[1]), int(self.camera.height))
         m.vis.global_.offwidth = bw
