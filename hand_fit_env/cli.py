@@ -68,10 +68,15 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--frames", type=int, default=4, help="frames shown in the picture")
     demo.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
     from hand_fit_env.benchmarks import speed as speed_benchmark
+    from hand_fit_env.benchmarks import table1
 
     speed = sub.add_parser("speed", help="measure evaluate() throughput")
     speed_benchmark.add_arguments(speed)
+    track = sub.add_parser("track", help="track paper-synthetic with several methods and seeds; print Table 1")
+    table1.add_arguments(track)
     args = parser.parse_args(argv)
+    if args.command == "track":
+        return table1.run(track, args)
     if args.command == "demo":
         if args.frames < 1:
             parser.error("--frames must be >= 1")

@@ -1,0 +1,41 @@
+"""Search methods for hand tracking behind one ask/tell protocol.
+
+Built in: ``"pf"`` (SIR particle filter), ``"pso"`` (Gaussian PSO tracker),
+``"psopf"`` (the paper's improved PSOPF). Third-party optimizers subclass
+:class:`Optimizer` and are registered with :func:`register` or declared under the
+``hand_fit_env.optimizers`` entry-point group.
+"""
+
+from __future__ import annotations
+
+from optimizers.base import (
+    ENTRY_POINT_GROUP,
+    Optimizer,
+    OptimizerError,
+    available,
+    make,
+    register,
+    track,
+)
+from optimizers.pf import ParticleFilter
+from optimizers.pso import GaussianPSO
+from optimizers.psopf import ImprovedPSOPF
+from optimizers.results import TrackResult
+
+for _name, _factory in (("pf", ParticleFilter), ("pso", GaussianPSO), ("psopf", ImprovedPSOPF)):
+    if _name not in available():
+        register(_name, _factory)
+
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "GaussianPSO",
+    "ImprovedPSOPF",
+    "Optimizer",
+    "OptimizerError",
+    "ParticleFilter",
+    "TrackResult",
+    "available",
+    "make",
+    "register",
+    "track",
+]

@@ -1,0 +1,231 @@
+"""The ask/tell protocol every search method implements, the registry, and the tracking loop.
+
+A tracker is a per-sequence object. The environment, not the optimizer, decides how
+a batch of hypotheses is scored (one render call, several processes, a GPU)::
+
+    optimizer.set_budget(evaluations_per_frame)   # optional hook, before start()
+    optimizer.start(lower, upper, initial_pose, finger_dofs, rng)
+    for each frame:
+        optimizer.begin_frame()
+        while budget left and not optimizer.frame_done():
+            poses = optimizer.ask()                # (k, D)
+            optimizer.tell(env.evaluate(poses))    # (k,) matching errors, same order
+        env.step(optimizer.estimate())             # (D,)
+
+The registry maps names to factories (a small module-level table, like Gymnasium's
+environment registry); :func:`make` also finds optimizers that installed packages
+declare under the entry-point group ``hand_fit_env.optimizers``.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from importlib import metadata
+from typing import Any
+
+import numpy as np
+
+from optimizers.results import TrackResult
+
+ENTRY_POINT_GROUP = "hand_fit_env.optimizers"
+
+
+class Optimizer(ABC):
+    """A search method driven by ask/tell, one instance per sequence.
+
+    Poses are ``(D,)`` float64 vectors in the environment's units (mm, degrees).
+    """
+
+    #: name shown in results; the registry name when made with :func:`make`
+    name: str = "optimizer"
+
+    def set_budget(self, evaluations_per_frame: int) -> None:  # noqa: B027  (optional hook)
+        """Called by :func:`track` before :meth:`start` with the per-frame budget.
+
+        Methods whose size follows the budget (particles, iterations) adapt here;
+        the default does nothing.
+        """
+
+    @abstractmethod
+    def start(
+        self,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        initial_pose: np.ndarray,
+        finger_dofs: np.ndarray,
+        rng: np.random.Generator,
+    ) -> None:
+        """Once per sequence: bounds ``(D,)``, the initial pose ``(D,)``, finger DOF indices, randomness."""
+
+    @abstractmethod
+    def begin_frame(self) -> None:
+        """A new frame arrived: predict / re-seed."""
+
+    @abstractmethod
+    def ask(self) -> np.ndarray:
+        """``(k, D)`` hypotheses to score next."""
+
+    @abstractmethod
+    def tell(self, errors: np.ndarray) -> None:
+        """``(k,)`` matching errors of the last :meth:`ask`, in the same order."""
+
+    @abstractmethod
+    def frame_done(self) -> bool:
+        """True when this frame's search is over (its own budget or stopping rule)."""
+
+    @abstractmethod
+    def estimate(self) -> np.ndarray:
+        """``(D,)`` the pose to commit for this frame."""
+
+    def params(self) -> dict[str, Any]:
+        """Constructor parameters, for results files (JSON-friendly)."""
+        return {}
+
+
+OptimizerFactory = Callable[..., Optimizer]
+_REGISTRY: dict[str, OptimizerFactory] = {}
+
+
+def register(name: str, factory: OptimizerFactory, *, overwrite: bool = False) -> None:
+    """Register ``factory(**params) -> Optimizer`` under ``name``."""
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"optimizer name must be a non-empty string, got {name!r}")
+    if not callable(factory):
+        raise TypeError(f"factory for {name!r} must be callable, got {factory!r}")
+    if name in _REGISTRY and not overwrite:
+        raise ValueError(f"an optimizer named {name!r} is already registered; pass overwrite=True to replace it")
+    _REGISTRY[name] = factory
+
+
+def _entry_points() -> dict[str, metadata.EntryPoint]:
+    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def available() -> list[str]:
+    """Registered names and entry-point plugin names, sorted."""
+    return sorted(set(_REGISTRY) | set(_entry_points()))
+
+
+def make(name: str, **params: Any) -> Optimizer:
+    """A new optimizer ``name`` built with ``params``."""
+    factory = _REGISTRY.get(name)
+    if factory is None:
+        ep = _entry_points().get(name)
+        if ep is None:
+            raise ValueError(f"unknown optimizer {name!r}; available: {', '.join(available())}")
+        factory = ep.load()
+    optimizer = factory(**params)
+    if not isinstance(optimizer, Optimizer):
+        raise TypeError(f"factory for {name!r} returned {type(optimizer).__name__}, not an optimizers.Optimizer")
+    optimizer.name = name
+    return optimizer
+
+
+class OptimizerError(RuntimeError):
+    """An optimizer broke the ask/tell protocol (bad shape, NaN, out of bounds, over budget)."""
+
+
+def _check_asked(poses: object, optimizer: Optimizer, lower: np.ndarray, upper: np.ndarray, left: int) -> np.ndarray:
+    who = f"optimizer {optimizer.name!r} ({type(optimizer).__name__})"
+    arr = np.asarray(poses)
+    dim = lower.shape[0]
+    if arr.ndim != 2 or arr.shape[1] != dim or arr.shape[0] == 0:
+        raise OptimizerError(f"{who}: ask() must return a non-empty (k, {dim}) array, got shape {arr.shape}")
+    if not np.issubdtype(arr.dtype, np.floating) and not np.issubdtype(arr.dtype, np.integer):
+        raise OptimizerError(f"{who}: ask() returned dtype {arr.dtype}; expected real numbers")
+    arr = arr.astype(np.float64, copy=False)
+    if not np.all(np.isfinite(arr)):
+        raise OptimizerError(f"{who}: ask() returned NaN or infinite poses")
+    if np.any(arr < lower) or np.any(arr > upper):
+        raise OptimizerError(f"{who}: ask() returned poses outside [lower, upper]; keep hypotheses in bounds")
+    if arr.shape[0] > left:
+        raise OptimizerError(
+            f"{who}: ask() returned {arr.shape[0]} hypotheses but only {left} evaluations are left in this frame's "
+            "budget; size batches to the budget (see Optimizer.set_budget)"
+        )
+    return arr
+
+
+def _check_estimate(pose: object, optimizer: Optimizer, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    who = f"optimizer {optimizer.name!r} ({type(optimizer).__name__})"
+    arr = np.asarray(pose, dtype=np.float64) if np.asarray(pose).dtype != object else None
+    if arr is None or arr.shape != lower.shape or not np.all(np.isfinite(arr)):
+        raise OptimizerError(f"{who}: estimate() must return a finite ({lower.shape[0]},) pose, got {pose!r}")
+    if np.any(arr < lower) or np.any(arr > upper):
+        raise OptimizerError(f"{who}: estimate() returned a pose outside [lower, upper]")
+    return arr
+
+
+def track(
+    env: Any,
+    optimizer: Optimizer,
+    evaluations_per_frame: int = 1800,
+    progress: bool = False,
+    seed: int | None = None,
+    max_frames: int | None = None,
+) -> TrackResult:
+    """Track a whole sequence of ``env`` (a ``HandFit-v0`` env) with ``optimizer``.
+
+    Each frame gets exactly ``evaluations_per_frame`` matching-error evaluations at
+    most: the loop stops asking when the budget is spent or ``frame_done()`` says so,
+    and an ``ask()`` larger than what is left raises :class:`OptimizerError` (batches
+    are never silently truncated). The environment is reset with ``seed`` and the
+    optimizer gets ``np.random.default_rng(seed)``; the run is deterministic for a
+    seed.
+
+    Args:
+        max_frames: stop after this many frames (default: the whole sequence).
+        progress: print one line per 10 frames to stderr.
+    """
+    if int(evaluations_per_frame) != evaluations_per_frame or evaluations_per_frame < 1:
+        raise ValueError(f"evaluations_per_frame must be an integer >= 1, got {evaluations_per_frame!r}")
+    budget = int(evaluations_per_frame)
+    hand = env.unwrapped
+    lower = np.asarray(hand.action_space.low, dtype=np.float64)
+    upper = np.asarray(hand.action_space.high, dtype=np.float64)
+    _, info = env.reset(seed=seed)
+    frames = hand.num_frames if max_frames is None else min(int(max_frames), hand.num_frames)
+    if frames < 1:
+        raise ValueError(f"max_frames must be >= 1, got {max_frames!r}")
+    optimizer.set_budget(budget)
+    optimizer.start(lower, upper, np.asarray(info["initial_pose"], np.float64), hand.model.finger_dofs,
+                    np.random.default_rng(seed))
+    estimates, errors, joint_errors, used, wall = [], [], [], [], []
+    for t in range(frames):
+        started = time.perf_counter()
+        optimizer.begin_frame()
+        spent = 0
+        while spent < budget and not optimizer.frame_done():
+            poses = _check_asked(optimizer.ask(), optimizer, lower, upper, budget - spent)
+            optimizer.tell(hand.evaluate(poses))
+            spent += poses.shape[0]
+        pose = _check_estimate(optimizer.estimate(), optimizer, lower, upper)
+        _, _, terminated, _, step_info = env.step(pose)
+        wall.append(time.perf_counter() - started)
+        estimates.append(pose)
+        errors.append(step_info["matching_error"])
+        joint_errors.append(step_info.get("joint_angle_error_deg", np.nan))
+        used.append(spent)
+        if progress and (t % 10 == 0 or t == frames - 1):
+            import sys
+
+            print(f"[{optimizer.name}] frame {t + 1}/{frames}: E = {errors[-1]:.4f}, "
+                  f"joint error {joint_errors[-1]:.2f} deg, {wall[-1]:.2f} s", file=sys.stderr)
+        if terminated:
+            break
+    joint = np.asarray(joint_errors, dtype=np.float64)
+    return TrackResult(
+        method=optimizer.name,
+        sequence=hand.sequence.name,
+        seed=seed,
+        evaluations_per_frame=budget,
+        dof_names=list(hand.model.dof_names),
+        estimates=np.asarray(estimates),
+        matching_errors=np.asarray(errors, dtype=np.float64),
+        joint_angle_errors=None if np.all(np.isnan(joint)) else joint,
+        evaluations=np.asarray(used, dtype=np.int64),
+        wall_time_s=np.asarray(wall, dtype=np.float64),
+        params=optimizer.params(),
+    )

@@ -1,0 +1,88 @@
+"""Pieces the built-in methods share: the frame-transition noise, weights, resampling."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+# Standard deviations of the frame-to-frame transition N(0, Sigma) for the bundled
+# hand's layout (3 translations, 3 rotations, 20 finger angles). The paper sets Sigma
+# "from the largest plausible change between frames" without numbers: these are ours.
+DEFAULT_SIGMA_TRANSLATION_MM = 1.0
+DEFAULT_SIGMA_ROTATION_DEG = 1.0
+DEFAULT_SIGMA_FINGER_DEG = 2.0
+
+
+def default_sigma(dim: int, finger_dofs: np.ndarray) -> np.ndarray:
+    """``(D,)`` transition std devs: fingers, then the global DOF as translations-then-rotations.
+
+    The global (non-finger) DOF are taken to be 3 translations followed by rotations,
+    as in the bundled hand; pass ``sigma=`` for other layouts.
+    """
+    sigma = np.full(dim, DEFAULT_SIGMA_FINGER_DEG)
+    global_dofs = np.setdiff1d(np.arange(dim), finger_dofs)
+    sigma[global_dofs] = DEFAULT_SIGMA_ROTATION_DEG
+    sigma[global_dofs[:3]] = DEFAULT_SIGMA_TRANSLATION_MM
+    return sigma
+
+
+def resolve_sigma(sigma: float | Sequence[float] | np.ndarray | None, dim: int, finger_dofs: np.ndarray) -> np.ndarray:
+    """``sigma`` as a ``(D,)`` array: ``None`` -> :func:`default_sigma`, a scalar -> all DOF."""
+    if sigma is None:
+        return default_sigma(dim, finger_dofs)
+    arr = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (dim,)).copy() if np.ndim(sigma) == 0 else (
+        np.asarray(sigma, dtype=np.float64))
+    if arr.shape != (dim,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ValueError(f"sigma must be a scalar or ({dim},) finite std devs >= 0, got {sigma!r}")
+    return arr
+
+
+def check_sigma_argument(sigma: object) -> None:
+    """Early validation of a user ``sigma`` (shape is checked at ``start``)."""
+    if sigma is None:
+        return
+    arr = np.asarray(sigma, dtype=np.float64)
+    if arr.ndim > 1 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ValueError(f"sigma must be a scalar or a 1-D array of finite std devs >= 0, got {sigma!r}")
+
+
+def perturb(poses: np.ndarray, sigma: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+            rng: np.random.Generator) -> np.ndarray:
+    """``poses + N(0, diag(sigma^2))``, clipped into ``[lower, upper]``."""
+    return np.clip(poses + rng.normal(size=poses.shape) * sigma, lower, upper)
+
+
+def normalised_weights(errors: np.ndarray, lambda_e: float) -> np.ndarray:
+    """``w_i ∝ exp(-lambda_e E_i)`` (eq. 2), summing to 1, computed without overflow."""
+    log_w = -lambda_e * (errors - np.min(errors))
+    w = np.exp(log_w)
+    return w / w.sum()
+
+
+def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Indices of ``len(weights)`` particles drawn by systematic resampling."""
+    n = weights.shape[0]
+    positions = (rng.random() + np.arange(n)) / n
+    cumulative = np.cumsum(weights)
+    cumulative[-1] = 1.0
+    return np.searchsorted(cumulative, positions, side="right").clip(0, n - 1)
+
+
+def check_positive_int(name: str, value: object, minimum: int = 1) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or int(value) != value or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def check_number(name: str, value: float, low: float, high: float, *, low_open: bool = False,
+                 high_open: bool = False) -> float:
+    value = float(value)
+    bad = not np.isfinite(value) or value < low or value > high or (low_open and value == low) or (
+        high_open and value == high)
+    if bad:
+        lo, hi = ("(" if low_open else "["), (")" if high_open else "]")
+        raise ValueError(f"{name} must lie in {lo}{low}, {high}{hi}, got {value!r}")
+    return value

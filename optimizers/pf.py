@@ -1,0 +1,78 @@
+"""Standard SIR particle filter (DESIGN.md section 4)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from optimizers.base import Optimizer
+from optimizers.common import (
+    check_number,
+    check_positive_int,
+    check_sigma_argument,
+    normalised_weights,
+    perturb,
+    resolve_sigma,
+    systematic_resample,
+)
+
+
+class ParticleFilter(Optimizer):
+    """SIR particle filter: predict ``x_t = x_{t-1} + N(0, Sigma)``, weight by ``p(z|x)``, MAP, resample.
+
+    One ask per frame with all particles; the estimate is the particle of highest
+    weight (MAP); particles are then resampled systematically.
+
+    Args:
+        particles: number of particles (paper: 1800). ``None``: the per-frame budget
+            given by :func:`~optimizers.track` (1800 if none is given).
+        sigma: transition std devs ``(D,)`` or a scalar (ours: 5 mm / 5 deg / 5 deg,
+            see :mod:`optimizers.common`); predictions are clipped into the bounds.
+        lambda_e: likelihood sharpness of eq. (2) (ours: 10, as the environment's).
+    """
+
+    def __init__(self, particles: int | None = None, sigma: Any = None, lambda_e: float = 10.0) -> None:
+        self.particles = check_positive_int("particles", particles)
+        check_sigma_argument(sigma)
+        self.sigma = sigma
+        self.lambda_e = check_number("lambda_e", lambda_e, 0.0, np.inf, low_open=True)
+        self._budget: int | None = None
+
+    def params(self) -> dict[str, Any]:
+        return {"particles": self._n if hasattr(self, "_n") else self.particles,
+                "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(), "lambda_e": self.lambda_e}
+
+    def set_budget(self, evaluations_per_frame: int) -> None:
+        self._budget = int(evaluations_per_frame)
+
+    def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
+        self._lower, self._upper, self._rng = np.asarray(lower), np.asarray(upper), rng
+        self._n = self.particles or self._budget or 1800
+        self._sigma = resolve_sigma(self.sigma, self._lower.shape[0], np.asarray(finger_dofs))
+        self._x = np.repeat(np.asarray(initial_pose, np.float64)[None], self._n, axis=0)
+        self._estimate = np.asarray(initial_pose, np.float64).copy()
+        self._told = True
+
+    def begin_frame(self) -> None:
+        self._x = perturb(self._x, self._sigma, self._lower, self._upper, self._rng)
+        self._told = False
+
+    def ask(self) -> np.ndarray:
+        return self._x.copy()
+
+    def tell(self, errors: np.ndarray) -> None:
+        errors = np.asarray(errors, dtype=np.float64)
+        if errors.shape != (self._n,):
+            raise ValueError(f"tell() expects ({self._n},) errors for the last ask, got shape {errors.shape}")
+        weights = normalised_weights(errors, self.lambda_e)
+        self.weights = weights
+        self._estimate = self._x[np.argmax(weights)].copy()
+        self._x = self._x[systematic_resample(weights, self._rng)]
+        self._told = True
+
+    def frame_done(self) -> bool:
+        return self._told
+
+    def estimate(self) -> np.ndarray:
+        return self._estimate.copy()

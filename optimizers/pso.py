@@ -1,0 +1,110 @@
+"""Gaussian PSO (Krohling 2004) as a single-hypothesis tracker, and the swarm step it shares with PSOPF."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from optimizers.base import Optimizer
+from optimizers.common import check_positive_int, check_sigma_argument, perturb, resolve_sigma
+
+
+def gaussian_swarm_step(x: np.ndarray, personal_best: np.ndarray, global_best: np.ndarray, lower: np.ndarray,
+                        upper: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Eq. (3)-(4): ``v = |randn| (p - x) + |randn| (g - x)``, ``x <- x + v``, kept inside the bounds."""
+    r1 = np.abs(rng.normal(size=x.shape))
+    r2 = np.abs(rng.normal(size=x.shape))
+    velocity = r1 * (personal_best - x) + r2 * (global_best - x)
+    return np.clip(x + velocity, lower, upper)
+
+
+class SwarmBudget:
+    """Particles x iterations, the iterations following the per-frame budget when not given."""
+
+    def __init__(self, particles: int, iterations: int | None) -> None:
+        self.particles = check_positive_int("particles", particles)
+        self.iterations = check_positive_int("iterations", iterations)
+        self._budget: int | None = None
+
+    def set_budget(self, evaluations_per_frame: int) -> None:
+        self._budget = int(evaluations_per_frame)
+
+    def resolved_iterations(self) -> int:
+        if self.iterations is not None:
+            return self.iterations
+        if self._budget is None:
+            return 30
+        if self._budget < self.particles:
+            raise ValueError(
+                f"a budget of {self._budget} evaluations per frame is less than one iteration of "
+                f"{self.particles} particles; lower particles="
+            )
+        return self._budget // self.particles
+
+
+class GaussianPSO(Optimizer):
+    """Single-hypothesis Gaussian PSO tracker (DESIGN.md section 4, eq. 3-4).
+
+    Each frame the swarm is seeded around the previous estimate with ``N(0, Sigma)``,
+    the seeds are evaluated (iteration 1), then ``iterations - 1`` swarm steps follow.
+    ``g`` is the best position ever found in the frame and is the estimate.
+
+    Args:
+        particles: swarm size (paper: 60).
+        iterations: evaluations rounds per frame including the seeding (paper: 30);
+            ``None``: ``budget // particles`` under :func:`~optimizers.track`, else 30.
+        sigma: seeding std devs ``(D,)`` or a scalar (ours, see :mod:`optimizers.common`).
+    """
+
+    def __init__(self, particles: int = 60, iterations: int | None = None, sigma: Any = None) -> None:
+        self._size = SwarmBudget(particles, iterations)
+        check_sigma_argument(sigma)
+        self.sigma = sigma
+
+    def params(self) -> dict[str, Any]:
+        return {"particles": self._size.particles, "iterations": self._size.resolved_iterations(),
+                "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist()}
+
+    def set_budget(self, evaluations_per_frame: int) -> None:
+        self._size.set_budget(evaluations_per_frame)
+
+    def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
+        self._lower, self._upper, self._rng = np.asarray(lower), np.asarray(upper), rng
+        self._iterations = self._size.resolved_iterations()
+        self._sigma = resolve_sigma(self.sigma, self._lower.shape[0], np.asarray(finger_dofs))
+        self._g = np.asarray(initial_pose, np.float64).copy()
+
+    def begin_frame(self) -> None:
+        n = self._size.particles
+        self._x = perturb(np.repeat(self._g[None], n, axis=0), self._sigma, self._lower, self._upper, self._rng)
+        self._p = None
+        self._p_err = None
+        self._g_err = np.inf
+        self._k = 0
+
+    def ask(self) -> np.ndarray:
+        if self._k > 0:
+            self._x = gaussian_swarm_step(self._x, self._p, self._g, self._lower, self._upper, self._rng)
+        return self._x.copy()
+
+    def tell(self, errors: np.ndarray) -> None:
+        errors = np.asarray(errors, dtype=np.float64)
+        if errors.shape != (self._x.shape[0],):
+            raise ValueError(f"tell() expects ({self._x.shape[0]},) errors for the last ask, got shape {errors.shape}")
+        if self._p is None:
+            self._p, self._p_err = self._x.copy(), errors.copy()
+        else:
+            better = errors < self._p_err
+            self._p[better] = self._x[better]
+            self._p_err[better] = errors[better]
+        best = int(np.argmin(self._p_err))
+        if self._p_err[best] < self._g_err:
+            self._g, self._g_err = self._p[best].copy(), float(self._p_err[best])
+        self._k += 1
+
+    def frame_done(self) -> bool:
+        return self._k >= self._iterations
+
+    def estimate(self) -> np.ndarray:
+        return self._g.copy()

@@ -1,0 +1,180 @@
+"""The paper's improved PSOPF: Gaussian PSO inside a particle filter, with simulated-annealing
+personal bests (eq. 6) and partial randomisation of finger joints (eq. 7)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from optimizers.base import Optimizer
+from optimizers.common import (
+    check_number,
+    check_sigma_argument,
+    normalised_weights,
+    perturb,
+    resolve_sigma,
+    systematic_resample,
+)
+from optimizers.pso import SwarmBudget, gaussian_swarm_step
+
+
+def annealing_acceptance(candidate_errors: np.ndarray, personal_errors: np.ndarray, reference_error: float,
+                         lambda_e: float, temperature: float) -> np.ndarray:
+    """Eq. (6): probability of taking ``x`` as the new personal best, ``min(1, exp(-dD / T))``.
+
+    ``dD = 1/f(x) - 1/f(p)`` with ``f = p(z|x) = c exp(-lambda_e E)``. The paper's
+    likelihood is defined up to the constant ``c``; we fix ``c`` so that ``f = 1`` at
+    ``reference_error`` (the frame's best error so far), which keeps ``dD`` finite and
+    of order ``lambda_e * dE`` near the optimum.
+    """
+    a = lambda_e * (np.asarray(candidate_errors, np.float64) - reference_error)  # log(1/f(x))
+    b = lambda_e * (np.asarray(personal_errors, np.float64) - reference_error)  # log(1/f(p))
+    with np.errstate(over="ignore", invalid="ignore"):
+        delta = np.exp(b) * np.expm1(np.maximum(a - b, 0.0))  # = 1/f(x) - 1/f(p) where a > b, overflow -> inf
+        return np.where(a <= b, 1.0, np.exp(-delta / temperature))
+
+
+def partial_randomisation(x: np.ndarray, finger_dofs: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                          probability: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (7): each finger coordinate of each particle is redrawn ``U(min_j, max_j)`` with ``probability``.
+
+    Returns the new positions and the ``(N, F)`` bool mask of redrawn coordinates.
+    """
+    mask = rng.random((x.shape[0], finger_dofs.shape[0])) < probability
+    x = x.copy()
+    drawn = rng.uniform(lower[finger_dofs], upper[finger_dofs], size=mask.shape)
+    sub = x[:, finger_dofs]
+    sub[mask] = drawn[mask]
+    x[:, finger_dofs] = sub
+    return x, mask
+
+
+class ImprovedPSOPF(Optimizer):
+    """Improved PSOPF (DESIGN.md section 4; Li & Zhou 2014, section 4).
+
+    Per frame: particles start at the previous frame's resampled personal bests plus
+    ``N(0, Sigma)`` (eq. 5); ``iterations`` rounds of Gaussian PSO (eq. 3-4) on the new
+    frame's ``E``, the first round being the evaluation of those starting positions;
+    personal bests updated by simulated annealing (eq. 6, ``T_{k+1} = alpha T_k``);
+    from the 3rd round on, partial randomisation of finger coordinates (eq. 7). Then
+    weights ``w ∝ p(z|p_i)`` over the personal bests, the estimate is the MAP
+    hypothesis (the best one evaluated this frame, ``g``), and the personal bests are
+    resampled by their weights to seed the next frame.
+
+    Paper values: ``particles=60``, ``iterations=30``, ``alpha=0.8``,
+    ``randomisation_probability=0.01``, randomisation from the 3rd iteration, finger
+    DOF only. Our choices: ``sigma`` (5 mm / 5 deg / 5 deg), ``lambda_e=10``,
+    ``initial_temperature=1`` (with the normalisation of :func:`annealing_acceptance`).
+
+    Args:
+        annealing: ``False`` replaces eq. (6) by the greedy personal-best rule.
+        randomisation: ``False`` turns eq. (7) off. Both off is plain PSOPF.
+        iterations: ``None``: ``budget // particles`` under :func:`~optimizers.track`, else 30.
+    """
+
+    def __init__(
+        self,
+        particles: int = 60,
+        iterations: int | None = None,
+        sigma: Any = None,
+        lambda_e: float = 10.0,
+        initial_temperature: float = 1.0,
+        alpha: float = 0.8,
+        randomisation_probability: float = 0.01,
+        randomisation_from_iteration: int = 3,
+        annealing: bool = True,
+        randomisation: bool = True,
+    ) -> None:
+        self._size = SwarmBudget(particles, iterations)
+        check_sigma_argument(sigma)
+        self.sigma = sigma
+        self.lambda_e = check_number("lambda_e", lambda_e, 0.0, np.inf, low_open=True)
+        self.initial_temperature = check_number("initial_temperature", initial_temperature, 0.0, np.inf,
+                                                low_open=True)
+        self.alpha = check_number("alpha", alpha, 0.0, 1.0, low_open=True, high_open=True)
+        self.randomisation_probability = check_number("randomisation_probability", randomisation_probability, 0, 1)
+        if int(randomisation_from_iteration) != randomisation_from_iteration or randomisation_from_iteration < 1:
+            raise ValueError(
+                f"randomisation_from_iteration must be an integer >= 1, got {randomisation_from_iteration}"
+            )
+        self.randomisation_from_iteration = int(randomisation_from_iteration)
+        self.annealing = bool(annealing)
+        self.randomisation = bool(randomisation)
+        self.randomised_fraction: float = 0.0  # of finger coordinates, over the last frame's eligible iterations
+
+    def params(self) -> dict[str, Any]:
+        return {
+            "particles": self._size.particles, "iterations": self._size.resolved_iterations(),
+            "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(), "lambda_e": self.lambda_e,
+            "initial_temperature": self.initial_temperature, "alpha": self.alpha,
+            "randomisation_probability": self.randomisation_probability,
+            "randomisation_from_iteration": self.randomisation_from_iteration,
+            "annealing": self.annealing, "randomisation": self.randomisation,
+        }
+
+    def set_budget(self, evaluations_per_frame: int) -> None:
+        self._size.set_budget(evaluations_per_frame)
+
+    def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
+        self._lower, self._upper, self._rng = np.asarray(lower), np.asarray(upper), rng
+        self._fingers = np.asarray(finger_dofs, dtype=int)
+        self._iterations = self._size.resolved_iterations()
+        self._sigma = resolve_sigma(self.sigma, self._lower.shape[0], self._fingers)
+        n = self._size.particles
+        self._seeds = np.repeat(np.asarray(initial_pose, np.float64)[None], n, axis=0)
+        self._g = np.asarray(initial_pose, np.float64).copy()
+
+    def begin_frame(self) -> None:
+        self._x = perturb(self._seeds, self._sigma, self._lower, self._upper, self._rng)  # eq. (5)
+        self._p = None
+        self._p_err = None
+        self._g_err = np.inf
+        self._k = 0
+        self._temperature = self.initial_temperature
+        self._randomised = 0
+        self._eligible = 0
+
+    def ask(self) -> np.ndarray:
+        if self._k > 0:
+            self._x = gaussian_swarm_step(self._x, self._p, self._g, self._lower, self._upper, self._rng)
+            if self.randomisation and self._k + 1 >= self.randomisation_from_iteration:
+                self._x, mask = partial_randomisation(self._x, self._fingers, self._lower, self._upper,
+                                                      self.randomisation_probability, self._rng)
+                self._randomised += int(mask.sum())
+                self._eligible += mask.size
+        return self._x.copy()
+
+    def tell(self, errors: np.ndarray) -> None:
+        errors = np.asarray(errors, dtype=np.float64)
+        if errors.shape != (self._x.shape[0],):
+            raise ValueError(f"tell() expects ({self._x.shape[0]},) errors for the last ask, got shape {errors.shape}")
+        if self._p is None:
+            self._p, self._p_err = self._x.copy(), errors.copy()
+        else:
+            if self.annealing:
+                self._temperature *= self.alpha
+                reference = min(self._g_err, float(errors.min()))
+                accept_p = annealing_acceptance(errors, self._p_err, reference, self.lambda_e, self._temperature)
+                take = self._rng.random(errors.shape[0]) < accept_p
+            else:
+                take = errors < self._p_err
+            self._p[take] = self._x[take]
+            self._p_err[take] = errors[take]
+        best = int(np.argmin(errors))
+        if errors[best] < self._g_err:
+            self._g, self._g_err = self._x[best].copy(), float(errors[best])
+        self._k += 1
+        if self._k >= self._iterations:
+            self._finish_frame()
+
+    def _finish_frame(self) -> None:
+        self.weights = normalised_weights(self._p_err, self.lambda_e)
+        self._seeds = self._p[systematic_resample(self.weights, self._rng)]
+        self.randomised_fraction = self._randomised / self._eligible if self._eligible else 0.0
+
+    def frame_done(self) -> bool:
+        return self._k >= self._iterations
+
+    def estimate(self) -> np.ndarray:
+        return self._g.copy()

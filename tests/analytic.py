@@ -1,0 +1,56 @@
+"""A cheap stand-in for HandFit-v0: same interface, quadratic objective, no rendering."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+from gymnasium import spaces
+
+DIM = 8
+FINGERS = np.arange(2, DIM)
+
+
+class AnalyticEnv:
+    """Tracks a moving target; ``E(x) = sum(((x - target_t) / 10)^2)``, joint error on the finger DOF."""
+
+    def __init__(self, frames: int = 5, speed: float = 2.0, dim: int = DIM) -> None:
+        self.dim = dim
+        lower, upper = np.full(dim, -50.0), np.full(dim, 50.0)
+        self.action_space = spaces.Box(lower, upper, dtype=np.float64)
+        self.model = SimpleNamespace(finger_dofs=np.arange(2, dim), dof_names=tuple(f"q{i}" for i in range(dim)))
+        steps = np.arange(frames)[:, None] * speed
+        self.targets = np.clip(np.linspace(-20.0, 20.0, dim) + steps * np.cos(np.arange(dim)), lower, upper)
+        self.sequence = SimpleNamespace(name="analytic")
+        self.evaluated = []
+        self._t = 0
+
+    @property
+    def unwrapped(self) -> AnalyticEnv:
+        return self
+
+    @property
+    def num_frames(self) -> int:
+        return self.targets.shape[0]
+
+    def reset(self, seed=None, options=None):
+        self._t = 0
+        self.evaluated = []
+        return {}, {"initial_pose": self.targets[0].copy()}
+
+    def errors(self, poses: np.ndarray) -> np.ndarray:
+        return np.sum(((poses - self.targets[self._t]) / 10.0) ** 2, axis=1)
+
+    def evaluate(self, poses: np.ndarray) -> np.ndarray:
+        poses = np.asarray(poses, dtype=np.float64)
+        self.evaluated.append(poses.copy())
+        return self.errors(poses)
+
+    def step(self, pose):
+        e = float(self.errors(np.asarray(pose)[None])[0])
+        joint = float(np.mean(np.abs(pose[2:] - self.targets[self._t][2:])))
+        info = {"matching_error": e, "joint_angle_error_deg": joint, "frame": self._t}
+        self._t += 1
+        terminated = self._t >= self.num_frames
+        self._t = min(self._t, self.num_frames - 1)
+        return {}, -e, terminated, False, info

@@ -1,0 +1,47 @@
+import importlib.util
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hand_fit_env
+import optimizers
+
+sys.path.insert(0, str(Path(__file__).parent))
+from analytic import AnalyticEnv  # noqa: E402
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "random_search.py"
+
+
+@pytest.fixture(scope="module")
+def random_search():
+    spec = importlib.util.spec_from_file_location("random_search", EXAMPLE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    source = EXAMPLE.read_text()
+    assert "optimizers." not in source.replace("optimizers.register", "").replace("optimizers.track", "").replace(
+        "optimizers.make", ""
+    ).replace("hand_fit_env.optimizers", "")  # only the public names
+    if "random-search" not in optimizers.available():
+        optimizers.register("random-search", module.RandomSearch)
+    return module
+
+
+def test_third_party_optimizer_runs_under_track(random_search):
+    env = AnalyticEnv(frames=4)
+    result = optimizers.track(env, optimizers.make("random-search", batch=50), evaluations_per_frame=300, seed=0)
+    np.testing.assert_array_equal(result.evaluations, [300] * 4)
+    assert result.method == "random-search" and result.params["batch"] == 50
+
+
+def test_third_party_optimizer_on_the_real_environment(random_search):
+    env = gym.make("HandFit-v0", camera=hand_fit_env.Camera().scaled(0.25))
+    try:
+        result = optimizers.track(env, optimizers.make("random-search", batch=40), evaluations_per_frame=120,
+                                  seed=0, max_frames=2)
+    finally:
+        env.close()
+    assert result.num_frames == 2 and result.sequence == "paper-synthetic"
+    assert np.all(np.isfinite(result.matching_errors)) and result.joint_angle_errors.shape == (2,)

@@ -1,0 +1,301 @@
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import optimizers
+from optimizers import GaussianPSO, ImprovedPSOPF, Optimizer, OptimizerError, ParticleFilter, TrackResult, track
+from optimizers.common import normalised_weights, systematic_resample
+from optimizers.psopf import annealing_acceptance, partial_randomisation
+
+sys.path.insert(0, str(Path(__file__).parent))
+from analytic import DIM, FINGERS, AnalyticEnv  # noqa: E402
+
+METHODS = ["pf", "pso", "psopf"]
+
+
+def run(name, frames=4, budget=600, seed=0, **params):
+    env = AnalyticEnv(frames=frames)
+    result = track(env, optimizers.make(name, **params), evaluations_per_frame=budget, seed=seed)
+    return env, result
+
+
+def test_registry_lists_and_makes_the_built_in_methods():
+    assert {"pf", "pso", "psopf"} <= set(optimizers.available())
+    assert isinstance(optimizers.make("pf"), ParticleFilter)
+    assert isinstance(optimizers.make("pso", particles=10), GaussianPSO)
+    opt = optimizers.make("psopf", annealing=False)
+    assert isinstance(opt, ImprovedPSOPF) and opt.name == "psopf" and not opt.annealing
+    with pytest.raises(ValueError, match="unknown optimizer 'cmaes'.*pf, pso, psopf"):
+        optimizers.make("cmaes")
+    with pytest.raises(ValueError, match="already registered"):
+        optimizers.register("pf", ParticleFilter)
+    with pytest.raises(TypeError, match="not an optimizers.Optimizer"):
+        optimizers.register("not-an-optimizer", dict)
+        try:
+            optimizers.make("not-an-optimizer")
+        finally:
+            optimizers.base._REGISTRY.pop("not-an-optimizer")
+
+
+def test_entry_point_plugins_are_found(tmp_path, monkeypatch):
+    (tmp_path / "plugin_opt.py").write_text(
+        "from optimizers.pso import GaussianPSO\n"
+        "def make(**params):\n    return GaussianPSO(particles=7, **params)\n"
+    )
+    dist = tmp_path / "plugin_opt-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: plugin-opt\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[hand_fit_env.optimizers]\ntiny-pso = plugin_opt:make\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert "tiny-pso" in optimizers.available()
+    opt = optimizers.make("tiny-pso")
+    assert isinstance(opt, GaussianPSO) and opt.name == "tiny-pso" and opt.params()["particles"] == 7
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_bounds_are_kept(name):
+    env = AnalyticEnv(frames=3)
+    env.targets[:] = 50.0  # the target sits on the upper bound
+    track(env, optimizers.make(name, sigma=30.0), evaluations_per_frame=300, seed=1)
+    asked = np.concatenate(env.evaluated)
+    low, high = env.action_space.low, env.action_space.high
+    assert np.all(asked >= low) and np.all(asked <= high)
+    assert np.any(asked == high)  # clipping really happened
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_budget_is_spent_exactly(name):
+    env, result = run(name, frames=3, budget=1800)
+    np.testing.assert_array_equal(result.evaluations, [1800, 1800, 1800])
+    assert [len(b) for b in env.evaluated][:2] == ([1800, 1800] if name == "pf" else [60, 60])
+    _, small = run(name, frames=2, budget=300)
+    np.testing.assert_array_equal(small.evaluations, [300, 300])
+
+
+def test_swarms_use_whole_iterations_of_the_budget():
+    _, result = run("pso", frames=2, budget=1000)  # 16 iterations of 60, 40 evaluations unused
+    np.testing.assert_array_equal(result.evaluations, [960, 960])
+    assert result.params["iterations"] == 16
+    with pytest.raises(ValueError, match="less than one iteration"):
+        run("psopf", frames=1, budget=30)
+
+
+def test_simulated_annealing_acceptance_is_eq_6():
+    lambda_e, temperature, reference = 10.0, 0.5, 0.2
+    cand = np.array([0.1, 0.25, 0.3, 0.3])
+    pers = np.array([0.3, 0.2, 0.3, 0.2])
+    p = annealing_acceptance(cand, pers, reference, lambda_e, temperature)
+    inv_f = lambda e: np.exp(lambda_e * (e - reference))  # noqa: E731  (1/f with f normalised at the reference)
+    expected = np.minimum(1.0, np.exp(-(inv_f(cand) - inv_f(pers)) / temperature))
+    np.testing.assert_allclose(p, expected)
+    assert p[0] == 1.0 and p[2] == 1.0 and 0 < p[3] < p[1] < 1
+    # the normalisation constant of f cancels in direction: scaling f by c scales dD by 1/c
+    assert annealing_acceptance(np.array([5.0]), np.array([0.0]), 0.0, 10.0, 1.0)[0] == 0.0  # no overflow
+
+
+def test_temperature_follows_the_cooling_schedule():
+    env = AnalyticEnv(frames=1)
+    opt = ImprovedPSOPF(particles=10, iterations=6, initial_temperature=2.0, alpha=0.8)
+    opt.start(env.action_space.low, env.action_space.high, env.targets[0], env.model.finger_dofs,
+              np.random.default_rng(0))
+    opt.begin_frame()
+    temps = []
+    while not opt.frame_done():
+        opt.tell(env.errors(opt.ask()))
+        temps.append(opt._temperature)
+    np.testing.assert_allclose(temps, 2.0 * 0.8 ** np.arange(6))
+
+
+def test_annealing_accepts_worse_personal_bests_sometimes_greedy_never():
+    def worse_accepted(annealing):
+        env = AnalyticEnv(frames=1)
+        opt = ImprovedPSOPF(particles=40, iterations=8, annealing=annealing, randomisation=False,
+                            initial_temperature=5.0)
+        opt.start(env.action_space.low, env.action_space.high, env.targets[0], env.model.finger_dofs,
+                  np.random.default_rng(3))
+        opt.begin_frame()
+        count = 0
+        while not opt.frame_done():
+            x = opt.ask()
+            e = env.errors(x)
+            before = None if opt._p_err is None else opt._p_err.copy()
+            opt.tell(e)
+            if before is not None:
+                count += int(np.sum(opt._p_err > before))
+        return count
+
+    assert worse_accepted(True) > 0
+    assert worse_accepted(False) == 0
+
+
+def test_partial_randomisation_touches_finger_coordinates_at_rate_pr():
+    rng = np.random.default_rng(0)
+    lower, upper = np.full(DIM, -50.0), np.full(DIM, 50.0)
+    x = np.zeros((4000, DIM))
+    new, mask = partial_randomisation(x, FINGERS, lower, upper, 0.01, rng)
+    assert mask.shape == (4000, len(FINGERS))
+    assert abs(mask.mean() - 0.01) < 3 * np.sqrt(0.01 * 0.99 / mask.size)
+    np.testing.assert_array_equal(new[:, :2], 0.0)  # global DOF untouched
+    changed = new[:, FINGERS] != 0.0
+    np.testing.assert_array_equal(changed, mask)
+    assert np.all(new >= lower) and np.all(new <= upper)
+
+
+def test_psopf_randomises_from_the_third_iteration_at_rate_pr():
+    env = AnalyticEnv(frames=3)
+    opt = optimizers.make("psopf", particles=60, iterations=30, randomisation_probability=0.01)
+    track(env, opt, evaluations_per_frame=1800, seed=0)
+    eligible = 60 * len(FINGERS) * 28  # iterations 3..30
+    assert abs(opt.randomised_fraction - 0.01) < 4 * np.sqrt(0.01 * 0.99 / eligible)
+    off = optimizers.make("psopf", randomisation=False)
+    track(AnalyticEnv(frames=2), off, evaluations_per_frame=600, seed=0)
+    assert off.randomised_fraction == 0.0
+
+
+def test_resampling_preserves_particle_count():
+    rng = np.random.default_rng(0)
+    w = normalised_weights(np.array([0.0, 0.1, 5.0, 0.05]), 10.0)
+    assert w.sum() == pytest.approx(1.0)
+    idx = systematic_resample(w, rng)
+    assert idx.shape == (4,) and set(idx) <= {0, 1, 3}
+    heavy = systematic_resample(np.array([0.0, 1.0, 0.0]), rng)
+    np.testing.assert_array_equal(heavy, [1, 1, 1])
+    env = AnalyticEnv(frames=3)
+    pf = ParticleFilter(particles=500)
+    track(env, pf, evaluations_per_frame=500, seed=0)
+    assert pf._x.shape == (500, DIM)
+    psopf = ImprovedPSOPF(particles=20, iterations=5)
+    track(AnalyticEnv(frames=3), psopf, evaluations_per_frame=100, seed=0)
+    assert psopf._seeds.shape == (20, DIM)
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_determinism_for_a_fixed_seed(name):
+    _, a = run(name, seed=11)
+    _, b = run(name, seed=11)
+    _, c = run(name, seed=12)
+    np.testing.assert_array_equal(a.estimates, b.estimates)
+    np.testing.assert_array_equal(a.matching_errors, b.matching_errors)
+    assert not np.array_equal(a.estimates, c.estimates)
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_methods_track_the_analytic_target(name):
+    _, result = run(name, frames=6, budget=1200, sigma=3.0)  # sigma matched to the target's speed
+    targets = AnalyticEnv(frames=6).targets
+    standing_still = np.sum(((targets[1:] - targets[:-1]) / 10) ** 2, axis=1)  # committing the last target
+    assert result.matching_errors[1:].mean() < standing_still.mean()
+
+
+def test_estimate_is_the_best_hypothesis_of_the_frame():
+    for opt in (GaussianPSO(particles=10, iterations=4), ImprovedPSOPF(particles=10, iterations=4)):
+        env = AnalyticEnv(frames=1)
+        opt.start(env.action_space.low, env.action_space.high, env.targets[0], env.model.finger_dofs,
+                  np.random.default_rng(0))
+        opt.begin_frame()
+        seen = []
+        while not opt.frame_done():
+            x = opt.ask()
+            e = env.errors(x)
+            seen.append((x, e))
+            opt.tell(e)
+        xs = np.concatenate([x for x, _ in seen])
+        es = np.concatenate([e for _, e in seen])
+        np.testing.assert_array_equal(opt.estimate(), xs[np.argmin(es)])
+
+
+class Broken(Optimizer):
+    def __init__(self, mode):
+        self.mode = mode
+
+    def start(self, lower, upper, initial_pose, finger_dofs, rng):
+        self.x0, self.dim = initial_pose, len(lower)
+
+    def begin_frame(self):
+        self.done = False
+
+    def ask(self):
+        x = np.repeat(self.x0[None], 4, axis=0)
+        if self.mode == "nan":
+            x[0, 0] = np.nan
+        if self.mode == "shape":
+            x = x[:, :3]
+        if self.mode == "bounds":
+            x[0, 0] = 1e6
+        if self.mode == "greedy":
+            x = np.repeat(self.x0[None], 1000, axis=0)
+        return x
+
+    def tell(self, errors):
+        self.done = True
+
+    def frame_done(self):
+        return self.done
+
+    def estimate(self):
+        return np.full(self.dim, np.nan) if self.mode == "bad-estimate" else self.x0
+
+
+@pytest.mark.parametrize(
+    ("mode", "message"),
+    [("nan", "NaN"), ("shape", r"\(k, 8\)"), ("bounds", "outside"), ("greedy", "only 600 evaluations are left"),
+     ("bad-estimate", "estimate")],
+)
+def test_protocol_violations_name_the_optimizer(mode, message):
+    opt = Broken(mode)
+    opt.name = "broken"
+    with pytest.raises(OptimizerError, match=f"broken.*{message}|{message}.*broken"):
+        track(AnalyticEnv(frames=2), opt, evaluations_per_frame=600)
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_tell_with_the_wrong_length_raises(name):
+    env = AnalyticEnv(frames=1)
+    opt = optimizers.make(name)
+    opt.set_budget(120)
+    opt.start(env.action_space.low, env.action_space.high, env.targets[0], env.model.finger_dofs,
+              np.random.default_rng(0))
+    opt.begin_frame()
+    x = opt.ask()
+    with pytest.raises(ValueError, match="tell"):
+        opt.tell(np.zeros(len(x) + 1))
+
+
+def test_parameters_are_validated():
+    with pytest.raises(ValueError, match="particles"):
+        ParticleFilter(particles=0)
+    with pytest.raises(ValueError, match="alpha"):
+        ImprovedPSOPF(alpha=1.0)
+    with pytest.raises(ValueError, match="randomisation_probability"):
+        ImprovedPSOPF(randomisation_probability=1.5)
+    with pytest.raises(ValueError, match="sigma"):
+        GaussianPSO(sigma=-1.0)
+    with pytest.raises(ValueError, match="sigma"):
+        track(AnalyticEnv(frames=1), GaussianPSO(sigma=[1.0, 2.0]), evaluations_per_frame=60)
+    with pytest.raises(ValueError, match="evaluations_per_frame"):
+        track(AnalyticEnv(frames=1), GaussianPSO(), evaluations_per_frame=0)
+
+
+@pytest.mark.parametrize("suffix", [".json", ".npz"])
+def test_track_result_round_trip(tmp_path, suffix):
+    _, result = run("psopf", frames=3, budget=120)
+    path = result.save(tmp_path / f"run{suffix}")
+    loaded = TrackResult.load(path)
+    for name in ("estimates", "matching_errors", "joint_angle_errors", "evaluations", "wall_time_s"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(result, name))
+    assert loaded.method == "psopf" and loaded.seed == 0 and loaded.params == result.params
+    assert loaded.summary() == result.summary()
+    with pytest.raises(ValueError, match=".json or .npz"):
+        result.save(tmp_path / "run.csv")
+
+
+def test_summary_has_table_1_statistics():
+    _, result = run("pso", frames=4, budget=120)
+    s = result.summary()
+    j = result.joint_angle_errors
+    assert s["joint_error_mean"] == pytest.approx(j.mean())
+    assert s["joint_error_std"] == pytest.approx(j.std())
+    assert s["joint_error_max"] == pytest.approx(j.max())
+    assert s["evaluations_per_frame"] == 120
