@@ -15,57 +15,46 @@ def _demo(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import hand_fit_env  # noqa: F401
+    import optimizers
     from hand_fit_env.camera import Camera
+    from hand_fit_env.drawing import side_by_side
 
     out = Path(args.out)
-    if out.parent and not out.parent.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
-    env = gym.make("HandFit-v0", camera=Camera().scaled(args.scale), render_mode="rgb_array")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    env = gym.make("HandFit-v0", camera=Camera().scaled(args.scale), tessellation=(12, 6))
     try:
         hand = env.unwrapped
-        env.reset(seed=0)
-        truth = hand.sequence.ground_truth
-        stride = max(1, len(truth) // args.frames)
-        rows = []
-        print(f"paper-synthetic: {len(truth)} frames at {hand.camera.width}x{hand.camera.height}")
-        print("no optimizer is bundled yet: committing the ground truth and scoring a perturbed pose too")
-        for t in range(len(truth)):
-            if t % stride == 0 and len(rows) < args.frames:
-                wrong = truth[t].copy()
-                wrong[hand.model.index("index_mcp_flex")] += 10.0
-                wrong = np.clip(wrong, hand.model.lower, hand.model.upper)
-                e_true, e_wrong = hand.evaluate(np.stack([truth[t], wrong]))
-                print(f"frame {t:3d}: E(ground truth) = {e_true:.4f}   E(index MCP +10 deg) = {e_wrong:.4f}")
-            _, _, terminated, _, _ = env.step(truth[t])
-            if t % stride == 0 and len(rows) < args.frames:
-                rows.append(_frame_picture(hand, truth[t], t))
-            if terminated:
-                break
+        frames = min(args.frames, hand.num_frames)
+        print(f"paper-synthetic: tracking frames 0-{frames - 1} of {hand.num_frames} at "
+              f"{hand.camera.width}x{hand.camera.height} with {args.method!r}, "
+              f"{args.evaluations_per_frame} evaluations per frame, from frame 0's ground truth")
+        result = optimizers.track(env, optimizers.make(args.method), args.evaluations_per_frame, seed=0,
+                                  max_frames=frames)
+        for t in range(frames):
+            print(f"frame {t:3d}: E = {result.matching_errors[t]:.3f}  "
+                  f"joint-angle error = {result.joint_angle_errors[t]:.2f} deg")
+        shown = np.linspace(0, frames - 1, min(4, frames)).round().astype(int)
+        rows = [side_by_side(hand.observed_frame(t), hand.render_pose(result.estimates[t]), label=f"frame {t}")
+                for t in sorted(set(shown.tolist()))]
         image = np.concatenate(rows, axis=0)
         if not cv2.imwrite(str(out), image[..., ::-1]):
             print(f"error: could not write {out}", file=sys.stderr)
             return 1
-        print(f"wrote {out} ({image.shape[1]}x{image.shape[0]})")
+        print(f"wrote {out} ({image.shape[1]}x{image.shape[0]}): observed depth | estimate | overlay")
         return 0
     finally:
         env.close()
-
-
-def _frame_picture(hand, pose: np.ndarray, t: int) -> np.ndarray:
-    from hand_fit_env.drawing import side_by_side
-
-    observed = hand.sequence.observed_depth(t, hand._evaluator.draw_observation)
-    rendered = hand._renderer.render(pose[None, :])[0]
-    return side_by_side(observed, rendered, label=f"frame {t}")
 
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     parser = argparse.ArgumentParser(prog="hand-fit", description="hand-fit-env: hand tracking from depth")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="render the paper sequence, score poses, write a PNG")
+    demo = sub.add_parser("demo", help="track the start of the paper sequence and write a PNG of the result")
     demo.add_argument("--out", default="hand-fit-demo.png", help="PNG to write")
-    demo.add_argument("--frames", type=int, default=4, help="frames shown in the picture")
+    demo.add_argument("--frames", type=int, default=10, help="frames to track (4 of them are pictured)")
+    demo.add_argument("--method", default="psopf", help="optimizer name (see optimizers.available())")
+    demo.add_argument("--evaluations-per-frame", type=int, default=1800)
     demo.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
     from hand_fit_env.benchmarks import speed as speed_benchmark
     from hand_fit_env.benchmarks import table1
@@ -78,8 +67,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "track":
         return table1.run(track, args)
     if args.command == "demo":
-        if args.frames < 1:
-            parser.error("--frames must be >= 1")
+        import optimizers
+
+        if args.frames < 1 or args.evaluations_per_frame < 1:
+            parser.error("--frames and --evaluations-per-frame must be >= 1")
+        if args.method not in optimizers.available():
+            parser.error(f"unknown method {args.method!r}; available: {', '.join(optimizers.available())}")
         return _demo(args)
     if args.command == "speed":
         return speed_benchmark.run(speed, args)

@@ -220,8 +220,7 @@ class HandFitEnv(gym.Env):
             gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
             return None
         self._check_running(allow_finished=True)
-        estimate = self._renderer.render(self._previous[None, :])[0]
-        return side_by_side(self._observed, estimate, label=f"frame {self._t}")
+        return side_by_side(self._observed, self.render_pose(self._previous), label=f"frame {self._t}")
 
     def close(self) -> None:
         """Free the renderer. Safe to call more than once."""
@@ -250,6 +249,21 @@ class HandFitEnv(gym.Env):
     def likelihood(self, poses: np.ndarray) -> np.ndarray:
         """Eq. (2) ``exp(-lambda_e E)`` ``(N,)`` of ``poses`` ``(N, D)``; counted like :meth:`evaluate`."""
         return likelihood(self.evaluate(poses), self.weights.lambda_e)
+
+    def observed_frame(self, t: int) -> np.ndarray:
+        """The segmented observed depth ``(H, W)`` float32 mm of frame ``t``, as ``step`` shows it."""
+        self._check_open()
+        if int(t) != t or not 0 <= t < len(self.sequence):
+            raise IndexError(f"frame {t!r} is not in 0..{len(self.sequence) - 1}")
+        return self._load_frame(int(t))
+
+    def render_pose(self, pose: np.ndarray) -> np.ndarray:
+        """Full-frame depth ``(H, W)`` float32 mm of one pose ``(D,)``, for pictures.
+
+        Not a search evaluation (not counted); the pose is validated like an action.
+        """
+        self._check_open()
+        return self._renderer.render(self._check_pose(pose, "pose")[None, :])[0]
 
     def pose_at_centroid(self, observed_mm: np.ndarray) -> np.ndarray:
         """The rest pose with its translation at the 3-D centroid of the observed hand (mm).

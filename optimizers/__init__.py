@@ -1,12 +1,16 @@
 """Search methods for hand tracking behind one ask/tell protocol.
 
 Built in: ``"pf"`` (SIR particle filter), ``"pso"`` (Gaussian PSO tracker),
-``"psopf"`` (the paper's improved PSOPF). Third-party optimizers subclass
+``"psopf"`` (the paper's improved PSOPF), and its ablations ``"psopf-sa"``
+(annealing only), ``"psopf-pr"`` (partial randomisation only) and
+``"psopf-plain"`` (neither: plain PSOPF). Third-party optimizers subclass
 :class:`Optimizer` and are registered with :func:`register` or declared under the
 ``hand_fit_env.optimizers`` entry-point group.
 """
 
 from __future__ import annotations
+
+from functools import partial
 
 from optimizers.base import (
     ENTRY_POINT_GROUP,
@@ -22,7 +26,16 @@ from optimizers.pso import GaussianPSO
 from optimizers.psopf import ImprovedPSOPF
 from optimizers.results import TrackResult
 
-for _name, _factory in (("pf", ParticleFilter), ("pso", GaussianPSO), ("psopf", ImprovedPSOPF)):
+_BUILT_IN = (
+    ("pf", ParticleFilter),
+    ("pso", GaussianPSO),
+    ("psopf", ImprovedPSOPF),
+    # ablations of the paper's two improvements
+    ("psopf-sa", partial(ImprovedPSOPF, randomisation=False)),
+    ("psopf-pr", partial(ImprovedPSOPF, annealing=False)),
+    ("psopf-plain", partial(ImprovedPSOPF, annealing=False, randomisation=False)),
+)
+for _name, _factory in _BUILT_IN:
     if _name not in available():
         register(_name, _factory)
 

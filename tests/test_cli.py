@@ -6,11 +6,12 @@ from hand_fit_env.cli import main
 
 def test_demo_writes_a_picture(tmp_path, capsys):
     out = tmp_path / "pics" / "demo.png"
-    assert main(["demo", "--out", str(out), "--frames", "2", "--scale", "0.25"]) == 0
+    args = ["demo", "--out", str(out), "--frames", "2", "--scale", "0.25", "--evaluations-per-frame", "120"]
+    assert main(args) == 0
     image = cv2.imread(str(out))
     assert image.shape == (2 * 120, 3 * 160, 3)
     text = capsys.readouterr().out
-    assert "E(ground truth) = 0.0000" in text and "wrote" in text
+    assert "frame   1: E = " in text and "joint-angle error" in text and "wrote" in text
 
 
 def test_speed_command_reports_throughput(capsys):
@@ -23,3 +24,5 @@ def test_bad_arguments_exit_with_usage():
         main(["demo", "--frames", "0"])
     with pytest.raises(SystemExit):
         main(["fly"])
+    with pytest.raises(SystemExit):
+        main(["demo", "--method", "gradient-descent"])

@@ -229,3 +229,14 @@ def test_objective_constants_are_options(hand):
         assert terms.Em[0] == pytest.approx(2.0)
     finally:
         e.close()
+
+
+def test_observed_frame_and_render_pose_do_not_count_or_advance(env):
+    env.reset(seed=0)
+    hand = env.unwrapped
+    np.testing.assert_array_equal(hand.observed_frame(0), env.reset(seed=0)[0]["depth"])
+    depth = hand.render_pose(hand.sequence.ground_truth[5])
+    assert depth.shape == (120, 160) and (depth > 0).any()
+    assert hand.frame_index == 0 and hand.evaluations == {"frame": 0, "total": 0}
+    with pytest.raises(IndexError, match="frame 150"):
+        hand.observed_frame(150)

@@ -126,8 +126,9 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error("--frames must be >= 1")
     if args.out is not None:
         Path(args.out).mkdir(parents=True, exist_ok=True)
+    # seed-major order: with several workers, every method's first seed finishes first
     jobs = [Job(m, s, args.evaluations_per_frame, args.frames, args.scale, args.tessellation, args.out)
-            for m in methods for s in range(args.seeds)]
+            for s in range(args.seeds) for m in methods]
     started = time.perf_counter()
     if args.workers == 1:
         results = [run_job(job) for job in jobs]

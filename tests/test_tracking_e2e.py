@@ -1,0 +1,54 @@
+"""End-to-end tracking on rendered frames: a small, fast version of the paper's Table 1 run."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hand_fit_env  # noqa: F401
+import optimizers
+from hand_fit_env import Camera, SyntheticSequence
+from hand_fit_env.sequences import paper_key_poses
+
+
+def fast_grasp(hand_model):
+    # open hand -> grasp in 10 frames: fingers flex by up to 6.7 degrees per frame
+    return SyntheticSequence.from_key_poses(paper_key_poses(hand_model)[:2], 10, name="fast-grasp")
+
+
+@pytest.mark.slow
+def test_psopf_tracks_better_than_pf_when_fingers_move_fast(hand):
+    results = {}
+    for method in ("pf", "psopf"):
+        env = gym.make("HandFit-v0", sequence=fast_grasp(hand), camera=Camera().scaled(0.25), tessellation=(12, 6))
+        try:
+            results[method] = optimizers.track(env, optimizers.make(method), evaluations_per_frame=600, seed=0)
+        finally:
+            env.close()
+    pf, psopf = (results[m].summary()["joint_error_mean"] for m in ("pf", "psopf"))
+    assert psopf < 0.7 * pf, (psopf, pf)
+    assert results["psopf"].summary()["mean_matching_error"] < results["pf"].summary()["mean_matching_error"]
+    np.testing.assert_array_equal(results["psopf"].evaluations, 600)
+
+
+@pytest.mark.slow
+def test_track_command_prints_table_1(tmp_path, capsys):
+    from hand_fit_env.cli import main
+
+    out = tmp_path / "table"
+    code = main(["track", "--methods", "pso,psopf", "--seeds", "2", "--frames", "3", "--scale", "0.25",
+                 "--evaluations-per-frame", "120", "--out", str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "| psopf |" in text and "| pso |" in text and "2.29 / 1.66 / 5.93" in text
+    assert sorted(p.name for p in out.glob("*.npz")) == ["pso-seed0.npz", "pso-seed1.npz", "psopf-seed0.npz",
+                                                         "psopf-seed1.npz"]
+    loaded = optimizers.TrackResult.load(out / "psopf-seed1.npz")
+    assert loaded.num_frames == 3 and loaded.seed == 1
+    assert (out / "table1.md").read_text().count("|") > 10
+
+
+def test_track_command_rejects_unknown_methods():
+    from hand_fit_env.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["track", "--methods", "pf,nope"])
