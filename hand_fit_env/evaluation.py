@@ -48,6 +48,8 @@ class FrameEvaluator:
         weights: objective constants (the paper's by default).
         roi_margin_px: margin around the observed hand's bounding box; ``None``
             renders the full image always.
+        chunk_size: hypotheses rendered and reduced at a time, which bounds the
+            memory a large batch needs (``chunk_size * H * W`` floats).
     """
 
     def __init__(
@@ -55,7 +57,11 @@ class FrameEvaluator:
         renderer: DepthRenderer,
         weights: ObjectiveWeights | None = None,
         roi_margin_px: int | None = 16,
+        chunk_size: int = 256,
     ) -> None:
+        if int(chunk_size) != chunk_size or chunk_size < 1:
+            raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+        self.chunk_size = int(chunk_size)
         if roi_margin_px is not None and (int(roi_margin_px) != roi_margin_px or roi_margin_px < 1):
             raise ValueError(f"roi_margin_px must be an integer >= 1 or None, got {roi_margin_px!r}")
         self.renderer = renderer
@@ -109,10 +115,17 @@ class FrameEvaluator:
         """All terms for ``poses`` ``(N, D)`` (already validated, mm and degrees)."""
         if self._observed is None:
             raise RuntimeError("set_frame() must be called before scoring hypotheses")
+        chunks = [self._pixel_sums(poses[i:i + self.chunk_size]) for i in range(0, len(poses), self.chunk_size)]
+        if not chunks:
+            chunks = [self._pixel_sums(poses)]
+        sums = PixelSums(**{name: np.concatenate([getattr(c, name) for c in chunks])
+                            for name in PixelSums.__dataclass_fields__})
+        return combine(sums, poses, self._previous, self.weights)
+
+    def _pixel_sums(self, poses: np.ndarray) -> PixelSums:
         clamp = self.weights.depth_clamp_mm
         if self.region is None:
-            sums = pixel_sums(self._observed, self.renderer.render(poses), clamp)
-            return combine(sums, poses, self._previous, self.weights)
+            return pixel_sums(self._observed, self.renderer.render(poses), clamp)
         region = self.region
         rendered = self.renderer.render(poses, region)
         sums = pixel_sums(self._observed[region.slices], rendered, clamp)
@@ -121,7 +134,7 @@ class FrameEvaluator:
             self.fallbacks += int(redo.size)
             full = pixel_sums(self._observed, self.renderer.render(poses[redo]), clamp)
             sums = _replace(sums, redo, full)
-        return combine(sums, poses, self._previous, self.weights)
+        return sums
 
 
 def _replace(sums: PixelSums, index: np.ndarray, new: PixelSums) -> PixelSums:

@@ -59,3 +59,19 @@ def test_margin_is_validated(renderer):
 def test_scoring_before_a_frame_is_set(renderer, hand):
     with pytest.raises(RuntimeError, match="set_frame"):
         FrameEvaluator(renderer).terms(hand.rest_pose[None])
+
+
+def test_chunked_scoring_matches_one_batch(hand, renderer, frame_pose, rng):
+    whole = FrameEvaluator(renderer, chunk_size=1000)
+    chunked = FrameEvaluator(renderer, chunk_size=7)
+    observed = whole.draw_observation(frame_pose)
+    for ev in (whole, chunked):
+        ev.set_frame(observed, frame_pose)
+    batch = mixed_batch(hand, frame_pose, rng)
+    a, b = whole.terms(batch), chunked.terms(batch)
+    np.testing.assert_array_equal(a.Es, b.Es)
+    np.testing.assert_allclose(a.E, b.E, atol=0.01)
+    np.testing.assert_array_equal(a.E[:7], b.E[:7])  # the first chunk lands in the same tiles
+    assert chunked.terms(batch[:0]).E.shape == (0,)
+    with pytest.raises(ValueError, match="chunk_size"):
+        FrameEvaluator(renderer, chunk_size=0)
