@@ -1,1 +1,16 @@
-"""Benchmark commands (speed of the objective)."""
+"""Benchmark commands: ``hand-fit speed`` (objective throughput) and ``hand-fit track`` (Table 1)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def parse_tessellation(text: str) -> tuple[int, int] | None:
+    """``"12x6"`` -> ``(12, 6)``; ``"default"`` -> ``None`` (the model's own meshes)."""
+    if text in ("", "default", "none"):
+        return None
+    try:
+        slices, stacks = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected SLICESxSTACKS such as 12x6, or 'default'; got {text!r}") from None
+    return slices, stacks

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hand_fit_env.benchmarks import parse_tessellation
+
 PAPER_TABLE_1 = {"pf": (13.83, 10.77, 38.49), "pso": (5.30, 4.02, 13.98), "psopf": (2.29, 1.66, 5.93)}
 
 
@@ -91,23 +93,13 @@ def markdown(rows: list[dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
-def _parse_tessellation(text: str) -> tuple[int, int] | None:
-    if text in ("", "default", "none"):
-        return None
-    try:
-        slices, stacks = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected SLICESxSTACKS such as 12x6, got {text!r}") from None
-    return slices, stacks
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--methods", default="pf,pso,psopf", help="comma-separated optimizer names")
     parser.add_argument("--seeds", type=int, default=3, help="number of seeds (0 .. N-1)")
     parser.add_argument("--evaluations-per-frame", type=int, default=1800)
     parser.add_argument("--frames", type=int, default=None, help="track only the first N frames")
     parser.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
-    parser.add_argument("--tessellation", type=_parse_tessellation, default=(12, 6),
+    parser.add_argument("--tessellation", type=parse_tessellation, default=(12, 6),
                         help="primitive meshes SLICESxSTACKS, or 'default' for MuJoCo's 28x16")
     parser.add_argument("--workers", type=int, default=1, help="parallel processes, each with its own renderer")
     parser.add_argument("--out", default=None, help="folder for per-run .npz files and table1.md")
