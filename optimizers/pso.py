@@ -76,8 +76,7 @@ class GaussianPSO(Optimizer):
         self._g = np.asarray(initial_pose, np.float64).copy()
 
     def begin_frame(self) -> None:
-        n = self._size.particles
-        self._x = perturb(np.repeat(self._g[None], n, axis=0), self._sigma, self._lower, self._upper, self._rng)
+        self._x = self._initial_positions()
         self._p = None
         self._p_err = None
         self._g_err = np.inf
@@ -85,7 +84,7 @@ class GaussianPSO(Optimizer):
 
     def ask(self) -> np.ndarray:
         if self._k > 0:
-            self._x = gaussian_swarm_step(self._x, self._p, self._g, self._lower, self._upper, self._rng)
+            self._x = self._move(self._x)
         return self._x.copy()
 
     def tell(self, errors: np.ndarray) -> None:
@@ -95,12 +94,8 @@ class GaussianPSO(Optimizer):
         if self._p is None:
             self._p, self._p_err = self._x.copy(), errors.copy()
         else:
-            better = errors < self._p_err
-            self._p[better] = self._x[better]
-            self._p_err[better] = errors[better]
-        best = int(np.argmin(self._p_err))
-        if self._p_err[best] < self._g_err:
-            self._g, self._g_err = self._p[best].copy(), float(self._p_err[best])
+            self._update_personal_bests(errors)
+        self._update_global_best(errors)
         self._k += 1
 
     def frame_done(self) -> bool:
@@ -108,3 +103,22 @@ class GaussianPSO(Optimizer):
 
     def estimate(self) -> np.ndarray:
         return self._g.copy()
+
+    # steps a swarm variant may change
+    def _initial_positions(self) -> np.ndarray:
+        """The swarm of a new frame: the previous estimate plus ``N(0, Sigma)``."""
+        seeds = np.repeat(self._g[None], self._size.particles, axis=0)
+        return perturb(seeds, self._sigma, self._lower, self._upper, self._rng)
+
+    def _move(self, x: np.ndarray) -> np.ndarray:
+        return gaussian_swarm_step(x, self._p, self._g, self._lower, self._upper, self._rng)
+
+    def _update_personal_bests(self, errors: np.ndarray) -> None:
+        better = errors < self._p_err
+        self._p[better] = self._x[better]
+        self._p_err[better] = errors[better]
+
+    def _update_global_best(self, errors: np.ndarray) -> None:
+        best = int(np.argmin(self._p_err))
+        if self._p_err[best] < self._g_err:
+            self._g, self._g_err = self._p[best].copy(), float(self._p_err[best])

@@ -7,16 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from optimizers.base import Optimizer
-from optimizers.common import (
-    check_number,
-    check_sigma_argument,
-    normalised_weights,
-    perturb,
-    resolve_sigma,
-    systematic_resample,
-)
-from optimizers.pso import SwarmBudget, gaussian_swarm_step
+from optimizers.common import check_number, normalised_weights, perturb, systematic_resample
+from optimizers.pso import GaussianPSO
 
 
 def annealing_acceptance(candidate_errors: np.ndarray, personal_errors: np.ndarray, reference_error: float,
@@ -50,7 +42,7 @@ def partial_randomisation(x: np.ndarray, finger_dofs: np.ndarray, lower: np.ndar
     return x, mask
 
 
-class ImprovedPSOPF(Optimizer):
+class ImprovedPSOPF(GaussianPSO):
     """Improved PSOPF (DESIGN.md section 4; Li & Zhou 2014, section 4).
 
     Per frame: particles start at the previous frame's resampled personal bests plus
@@ -86,9 +78,7 @@ class ImprovedPSOPF(Optimizer):
         annealing: bool = True,
         randomisation: bool = True,
     ) -> None:
-        self._size = SwarmBudget(particles, iterations)
-        check_sigma_argument(sigma)
-        self.sigma = sigma
+        super().__init__(particles, iterations, sigma)
         self.lambda_e = check_number("lambda_e", lambda_e, 0.0, np.inf, low_open=True)
         self.initial_temperature = check_number("initial_temperature", initial_temperature, 0.0, np.inf,
                                                 low_open=True)
@@ -104,77 +94,60 @@ class ImprovedPSOPF(Optimizer):
         self.randomised_fraction: float = 0.0  # of finger coordinates, over the last frame's eligible iterations
 
     def params(self) -> dict[str, Any]:
-        return {
-            "particles": self._size.particles, "iterations": self._size.resolved_iterations(),
-            "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(), "lambda_e": self.lambda_e,
-            "initial_temperature": self.initial_temperature, "alpha": self.alpha,
+        return super().params() | {
+            "lambda_e": self.lambda_e, "initial_temperature": self.initial_temperature, "alpha": self.alpha,
             "randomisation_probability": self.randomisation_probability,
             "randomisation_from_iteration": self.randomisation_from_iteration,
             "annealing": self.annealing, "randomisation": self.randomisation,
         }
 
-    def set_budget(self, evaluations_per_frame: int) -> None:
-        self._size.set_budget(evaluations_per_frame)
-
     def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
-        self._lower, self._upper, self._rng = np.asarray(lower), np.asarray(upper), rng
+        super().start(lower, upper, initial_pose, finger_dofs, rng)
         self._fingers = np.asarray(finger_dofs, dtype=int)
-        self._iterations = self._size.resolved_iterations()
-        self._sigma = resolve_sigma(self.sigma, self._lower.shape[0], self._fingers)
-        n = self._size.particles
-        self._seeds = np.repeat(np.asarray(initial_pose, np.float64)[None], n, axis=0)
-        self._g = np.asarray(initial_pose, np.float64).copy()
+        self._seeds = np.repeat(np.asarray(initial_pose, np.float64)[None], self._size.particles, axis=0)
 
     def begin_frame(self) -> None:
-        self._x = perturb(self._seeds, self._sigma, self._lower, self._upper, self._rng)  # eq. (5)
-        self._p = None
-        self._p_err = None
-        self._g_err = np.inf
-        self._k = 0
+        super().begin_frame()
         self._temperature = self.initial_temperature
         self._randomised = 0
         self._eligible = 0
 
-    def ask(self) -> np.ndarray:
-        if self._k > 0:
-            self._x = gaussian_swarm_step(self._x, self._p, self._g, self._lower, self._upper, self._rng)
-            if self.randomisation and self._k + 1 >= self.randomisation_from_iteration:
-                self._x, mask = partial_randomisation(self._x, self._fingers, self._lower, self._upper,
-                                                      self.randomisation_probability, self._rng)
-                self._randomised += int(mask.sum())
-                self._eligible += mask.size
-        return self._x.copy()
-
     def tell(self, errors: np.ndarray) -> None:
-        errors = np.asarray(errors, dtype=np.float64)
-        if errors.shape != (self._x.shape[0],):
-            raise ValueError(f"tell() expects ({self._x.shape[0]},) errors for the last ask, got shape {errors.shape}")
-        if self._p is None:
-            self._p, self._p_err = self._x.copy(), errors.copy()
-        else:
-            if self.annealing:
-                self._temperature *= self.alpha
-                reference = min(self._g_err, float(errors.min()))
-                accept_p = annealing_acceptance(errors, self._p_err, reference, self.lambda_e, self._temperature)
-                take = self._rng.random(errors.shape[0]) < accept_p
-            else:
-                take = errors < self._p_err
-            self._p[take] = self._x[take]
-            self._p_err[take] = errors[take]
+        super().tell(errors)
+        if self._k >= self._iterations:
+            self._finish_frame()
+
+    def _initial_positions(self) -> np.ndarray:
+        """Eq. (5): the previous frame's resampled personal bests plus ``N(0, Sigma)``."""
+        return perturb(self._seeds, self._sigma, self._lower, self._upper, self._rng)
+
+    def _move(self, x: np.ndarray) -> np.ndarray:
+        x = super()._move(x)
+        if self.randomisation and self._k + 1 >= self.randomisation_from_iteration:
+            x, mask = partial_randomisation(x, self._fingers, self._lower, self._upper,
+                                            self.randomisation_probability, self._rng)
+            self._randomised += int(mask.sum())
+            self._eligible += mask.size
+        return x
+
+    def _update_personal_bests(self, errors: np.ndarray) -> None:
+        if not self.annealing:
+            super()._update_personal_bests(errors)
+            return
+        self._temperature *= self.alpha
+        reference = min(self._g_err, float(errors.min()))
+        accept_p = annealing_acceptance(errors, self._p_err, reference, self.lambda_e, self._temperature)
+        take = self._rng.random(errors.shape[0]) < accept_p
+        self._p[take] = self._x[take]
+        self._p_err[take] = errors[take]
+
+    def _update_global_best(self, errors: np.ndarray) -> None:
+        # with annealing a personal best can get worse, so g comes from the positions just scored
         best = int(np.argmin(errors))
         if errors[best] < self._g_err:
             self._g, self._g_err = self._x[best].copy(), float(errors[best])
-        self._k += 1
-        if self._k >= self._iterations:
-            self._finish_frame()
 
     def _finish_frame(self) -> None:
         self.weights = normalised_weights(self._p_err, self.lambda_e)
         self._seeds = self._p[systematic_resample(self.weights, self._rng)]
         self.randomised_fraction = self._randomised / self._eligible if self._eligible else 0.0
-
-    def frame_done(self) -> bool:
-        return self._k >= self._iterations
-
-    def estimate(self) -> np.ndarray:
-        return self._g.copy()
