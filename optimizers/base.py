@@ -19,6 +19,7 @@ declare under the entry-point group ``hand_fit_env.optimizers``.
 
 from __future__ import annotations
 
+import sys
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -181,14 +182,14 @@ def track(
     """
     if int(evaluations_per_frame) != evaluations_per_frame or evaluations_per_frame < 1:
         raise ValueError(f"evaluations_per_frame must be an integer >= 1, got {evaluations_per_frame!r}")
+    if max_frames is not None and (int(max_frames) != max_frames or max_frames < 1):
+        raise ValueError(f"max_frames must be an integer >= 1 or None, got {max_frames!r}")
     budget = int(evaluations_per_frame)
     hand = env.unwrapped
     lower = np.asarray(hand.action_space.low, dtype=np.float64)
     upper = np.asarray(hand.action_space.high, dtype=np.float64)
     _, info = env.reset(seed=seed)
     frames = hand.num_frames if max_frames is None else min(int(max_frames), hand.num_frames)
-    if frames < 1:
-        raise ValueError(f"max_frames must be >= 1, got {max_frames!r}")
     optimizer.set_budget(budget)
     optimizer.start(lower, upper, np.asarray(info["initial_pose"], np.float64), hand.model.finger_dofs,
                     np.random.default_rng(seed))
@@ -209,8 +210,6 @@ def track(
         joint_errors.append(step_info.get("joint_angle_error_deg", np.nan))
         used.append(spent)
         if progress and (t % 10 == 0 or t == frames - 1):
-            import sys
-
             print(f"[{optimizer.name}] frame {t + 1}/{frames}: E = {errors[-1]:.4f}, "
                   f"joint error {joint_errors[-1]:.2f} deg, {wall[-1]:.2f} s", file=sys.stderr)
         if terminated:
