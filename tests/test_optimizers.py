@@ -276,6 +276,14 @@ def test_parameters_are_validated():
         track(AnalyticEnv(frames=1), GaussianPSO(sigma=[1.0, 2.0]), evaluations_per_frame=60)
     with pytest.raises(ValueError, match="evaluations_per_frame"):
         track(AnalyticEnv(frames=1), GaussianPSO(), evaluations_per_frame=0)
+    with pytest.raises(ValueError, match="max_frames"):
+        track(AnalyticEnv(frames=1), GaussianPSO(), evaluations_per_frame=60, max_frames=0)
+
+
+def test_progress_lines_go_to_stderr(capsys):
+    track(AnalyticEnv(frames=2), GaussianPSO(particles=10), evaluations_per_frame=60, progress=True)
+    err = capsys.readouterr().err
+    assert "frame 1/2" in err and "frame 2/2" in err
 
 
 @pytest.mark.parametrize("suffix", [".json", ".npz"])
