@@ -46,8 +46,20 @@ def _demo(args: argparse.Namespace) -> int:
         env.close()
 
 
+def _check_scale(parser: argparse.ArgumentParser, scale: float) -> None:
+    from hand_fit_env.camera import Camera
+
+    try:
+        Camera().scaled(scale)
+    except ValueError as exc:
+        parser.error(f"--scale {scale}: {exc}")
+
+
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
+    from hand_fit_env.benchmarks import speed as speed_benchmark
+    from hand_fit_env.benchmarks import table1
+
     parser = argparse.ArgumentParser(prog="hand-fit", description="hand-fit-env: hand tracking from depth")
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="track the start of the paper sequence and write a PNG of the result")
@@ -56,14 +68,13 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--method", default="psopf", help="optimizer name (see optimizers.available())")
     demo.add_argument("--evaluations-per-frame", type=int, default=1800)
     demo.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
-    from hand_fit_env.benchmarks import speed as speed_benchmark
-    from hand_fit_env.benchmarks import table1
 
     speed = sub.add_parser("speed", help="measure evaluate() throughput")
     speed_benchmark.add_arguments(speed)
     track = sub.add_parser("track", help="track paper-synthetic with several methods and seeds; print Table 1")
     table1.add_arguments(track)
     args = parser.parse_args(argv)
+    _check_scale({"demo": demo, "speed": speed, "track": track}[args.command], args.scale)
     if args.command == "track":
         return table1.run(track, args)
     if args.command == "demo":

@@ -26,3 +26,5 @@ def test_bad_arguments_exit_with_usage():
         main(["fly"])
     with pytest.raises(SystemExit):
         main(["demo", "--method", "gradient-descent"])
+    with pytest.raises(SystemExit):
+        main(["speed", "--scale", "0.33"])
