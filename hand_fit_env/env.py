@@ -116,7 +116,11 @@ class HandFitEnv(gym.Env):
 
         self._renderer = None
         self._renderer = make_renderer(self.model, self.camera, backend, tessellation)
-        self._evaluator = FrameEvaluator(self._renderer, self.weights, roi_margin_px)
+        try:
+            self._evaluator = FrameEvaluator(self._renderer, self.weights, roi_margin_px)
+        except Exception:
+            self._renderer.close()
+            raise
 
         lower, upper = self.model.lower, self.model.upper
         self.action_space = spaces.Box(lower, upper, shape=(self.model.dim,), dtype=np.float64)

@@ -240,3 +240,14 @@ def test_observed_frame_and_render_pose_do_not_count_or_advance(env):
     assert hand.frame_index == 0 and hand.evaluations == {"frame": 0, "total": 0}
     with pytest.raises(IndexError, match="frame 150"):
         hand.observed_frame(150)
+
+
+def test_bad_constructor_options_fail_fast(hand):
+    with pytest.raises(ValueError, match="roi_margin_px"):
+        HandFitEnv(short_sequence(hand), camera=SMALL, roi_margin_px=0)
+    with pytest.raises(ValueError, match="lambda_s"):
+        HandFitEnv(short_sequence(hand), camera=SMALL, lambda_s=-1.0)
+    with pytest.raises(ValueError, match="render_mode"):
+        HandFitEnv(short_sequence(hand), camera=SMALL, render_mode="human")
+    with pytest.raises(ValueError, match="unknown sequence"):
+        HandFitEnv("nyu", camera=SMALL)
