@@ -31,8 +31,9 @@ def resolve_sigma(sigma: float | Sequence[float] | np.ndarray | None, dim: int, 
     """``sigma`` as a ``(D,)`` array: ``None`` -> :func:`default_sigma`, a scalar -> all DOF."""
     if sigma is None:
         return default_sigma(dim, finger_dofs)
-    arr = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (dim,)).copy() if np.ndim(sigma) == 0 else (
-        np.asarray(sigma, dtype=np.float64))
+    arr = np.asarray(sigma, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(dim, float(arr))
     if arr.shape != (dim,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise ValueError(f"sigma must be a scalar or ({dim},) finite std devs >= 0, got {sigma!r}")
     return arr

@@ -38,9 +38,10 @@ class ParticleFilter(Optimizer):
         self.sigma = sigma
         self.lambda_e = check_number("lambda_e", lambda_e, 0.0, np.inf, low_open=True)
         self._budget: int | None = None
+        self._n: int | None = None  # particles in use, fixed at start()
 
     def params(self) -> dict[str, Any]:
-        return {"particles": self._n if hasattr(self, "_n") else self.particles,
+        return {"particles": self._n or self.particles,
                 "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(), "lambda_e": self.lambda_e}
 
     def set_budget(self, evaluations_per_frame: int) -> None:

@@ -19,30 +19,6 @@ def gaussian_swarm_step(x: np.ndarray, personal_best: np.ndarray, global_best: n
     return np.clip(x + velocity, lower, upper)
 
 
-class SwarmBudget:
-    """Particles x iterations, the iterations following the per-frame budget when not given."""
-
-    def __init__(self, particles: int, iterations: int | None) -> None:
-        self.particles = check_positive_int("particles", particles)
-        self.iterations = check_positive_int("iterations", iterations)
-        self._budget: int | None = None
-
-    def set_budget(self, evaluations_per_frame: int) -> None:
-        self._budget = int(evaluations_per_frame)
-
-    def resolved_iterations(self) -> int:
-        if self.iterations is not None:
-            return self.iterations
-        if self._budget is None:
-            return 30
-        if self._budget < self.particles:
-            raise ValueError(
-                f"a budget of {self._budget} evaluations per frame is less than one iteration of "
-                f"{self.particles} particles; lower particles="
-            )
-        return self._budget // self.particles
-
-
 class GaussianPSO(Optimizer):
     """Single-hypothesis Gaussian PSO tracker (DESIGN.md section 4, eq. 3-4).
 
@@ -58,20 +34,35 @@ class GaussianPSO(Optimizer):
     """
 
     def __init__(self, particles: int = 60, iterations: int | None = None, sigma: Any = None) -> None:
-        self._size = SwarmBudget(particles, iterations)
+        self.particles = check_positive_int("particles", particles)
+        self.iterations = check_positive_int("iterations", iterations)
         check_sigma_argument(sigma)
         self.sigma = sigma
+        self._budget: int | None = None
 
     def params(self) -> dict[str, Any]:
-        return {"particles": self._size.particles, "iterations": self._size.resolved_iterations(),
+        return {"particles": self.particles, "iterations": self._resolved_iterations(),
                 "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist()}
 
     def set_budget(self, evaluations_per_frame: int) -> None:
-        self._size.set_budget(evaluations_per_frame)
+        self._budget = int(evaluations_per_frame)
+
+    def _resolved_iterations(self) -> int:
+        """``iterations`` if given, else as many whole iterations as the budget holds (30 without one)."""
+        if self.iterations is not None:
+            return self.iterations
+        if self._budget is None:
+            return 30
+        if self._budget < self.particles:
+            raise ValueError(
+                f"a budget of {self._budget} evaluations per frame is less than one iteration of "
+                f"{self.particles} particles; use fewer particles or a larger budget"
+            )
+        return self._budget // self.particles
 
     def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
         self._lower, self._upper, self._rng = np.asarray(lower), np.asarray(upper), rng
-        self._iterations = self._size.resolved_iterations()
+        self._iterations = self._resolved_iterations()
         self._sigma = resolve_sigma(self.sigma, self._lower.shape[0], np.asarray(finger_dofs))
         self._g = np.asarray(initial_pose, np.float64).copy()
 
@@ -107,7 +98,7 @@ class GaussianPSO(Optimizer):
     # steps a swarm variant may change
     def _initial_positions(self) -> np.ndarray:
         """The swarm of a new frame: the previous estimate plus ``N(0, Sigma)``."""
-        seeds = np.repeat(self._g[None], self._size.particles, axis=0)
+        seeds = np.repeat(self._g[None], self.particles, axis=0)
         return perturb(seeds, self._sigma, self._lower, self._upper, self._rng)
 
     def _move(self, x: np.ndarray) -> np.ndarray:

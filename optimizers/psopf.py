@@ -104,7 +104,7 @@ class ImprovedPSOPF(GaussianPSO):
     def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
         super().start(lower, upper, initial_pose, finger_dofs, rng)
         self._fingers = np.asarray(finger_dofs, dtype=int)
-        self._seeds = np.repeat(np.asarray(initial_pose, np.float64)[None], self._size.particles, axis=0)
+        self._seeds = np.repeat(np.asarray(initial_pose, np.float64)[None], self.particles, axis=0)
 
     def begin_frame(self) -> None:
         super().begin_frame()
