@@ -116,10 +116,7 @@ class FrameEvaluator:
         if self._observed is None:
             raise RuntimeError("set_frame() must be called before scoring hypotheses")
         chunks = [self._pixel_sums(poses[i:i + self.chunk_size]) for i in range(0, len(poses), self.chunk_size)]
-        if not chunks:
-            chunks = [self._pixel_sums(poses)]
-        sums = PixelSums(**{name: np.concatenate([getattr(c, name) for c in chunks])
-                            for name in PixelSums.__dataclass_fields__})
+        sums = PixelSums.concatenate(chunks) if chunks else self._pixel_sums(poses)
         return combine(sums, poses, self._previous, self.weights)
 
     def _pixel_sums(self, poses: np.ndarray) -> PixelSums:
@@ -133,14 +130,5 @@ class FrameEvaluator:
         if redo.size:
             self.fallbacks += int(redo.size)
             full = pixel_sums(self._observed, self.renderer.render(poses[redo]), clamp)
-            sums = _replace(sums, redo, full)
+            sums = sums.replaced(redo, full)
         return sums
-
-
-def _replace(sums: PixelSums, index: np.ndarray, new: PixelSums) -> PixelSums:
-    fields = {}
-    for name in PixelSums.__dataclass_fields__:
-        values = getattr(sums, name).copy()
-        values[index] = getattr(new, name)
-        fields[name] = values
-    return PixelSums(**fields)

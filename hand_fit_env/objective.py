@@ -80,6 +80,20 @@ class PixelSums:
     missed: np.ndarray  # sum of z_s (1 - r_s)
     extra: np.ndarray  # sum of r_s (1 - z_s)
 
+    @classmethod
+    def concatenate(cls, parts: list[PixelSums]) -> PixelSums:
+        """The sums of consecutive sub-batches as one batch."""
+        return cls(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in cls.__dataclass_fields__})
+
+    def replaced(self, index: np.ndarray, new: PixelSums) -> PixelSums:
+        """A copy whose hypotheses ``index`` take the sums in ``new`` (same order)."""
+        fields = {}
+        for name in self.__dataclass_fields__:
+            values = getattr(self, name).copy()
+            values[index] = getattr(new, name)
+            fields[name] = values
+        return PixelSums(**fields)
+
 
 def pixel_sums(observed_mm: np.ndarray, rendered_mm: np.ndarray, depth_clamp_mm: float) -> PixelSums:
     """Pixel sums of ``observed_mm`` ``(H, W)`` against ``rendered_mm`` ``(N, H, W)``."""
