@@ -154,6 +154,11 @@ class HandFitEnv(gym.Env):
         return self._previous.copy()
 
     @property
+    def full_frame_renders(self) -> int:
+        """Hypotheses re-rendered at full frame because they left the region of interest (diagnostics)."""
+        return self._evaluator.fallbacks
+
+    @property
     def evaluations(self) -> dict[str, int]:
         """Hypotheses scored so far: ``{"frame": ..., "total": ...}``."""
         return {"frame": self._frame_evaluations, "total": self._total_evaluations}

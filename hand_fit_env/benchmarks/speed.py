@@ -44,7 +44,7 @@ def measure_evaluate(
         sigma = np.where(np.isin(np.arange(hand.model.dim), hand.model.translation_dofs), 5.0, 3.0)
         poses = np.clip(truth + rng.normal(size=(batch, hand.model.dim)) * sigma, hand.model.lower, hand.model.upper)
         hand.evaluate(poses[:8])  # warm-up
-        fallbacks_before = hand._evaluator.fallbacks
+        fallbacks_before = hand.full_frame_renders
         times = []
         for _ in range(repeats):
             start = time.perf_counter()
@@ -58,7 +58,7 @@ def measure_evaluate(
             "tessellation": "x".join(str(v) for v in tessellation) if tessellation else "default (28x16)",
             "seconds_per_call_median": median,
             "evaluations_per_second": batch / median,
-            "full_frame_fallbacks_per_call": (hand._evaluator.fallbacks - fallbacks_before) / repeats,
+            "full_frame_fallbacks_per_call": (hand.full_frame_renders - fallbacks_before) / repeats,
         }
     finally:
         env.close()
