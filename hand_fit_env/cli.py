@@ -57,8 +57,8 @@ def _check_scale(parser: argparse.ArgumentParser, scale: float) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
+    from hand_fit_env.benchmarks import bench as bench_benchmark
     from hand_fit_env.benchmarks import speed as speed_benchmark
-    from hand_fit_env.benchmarks import table1
 
     parser = argparse.ArgumentParser(prog="hand-fit", description="hand-fit-env: hand tracking from depth")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -71,12 +71,13 @@ def main(argv: list[str] | None = None) -> int:
 
     speed = sub.add_parser("speed", help="measure evaluate() throughput")
     speed_benchmark.add_arguments(speed)
-    track = sub.add_parser("track", help="track paper-synthetic with several methods and seeds; print Table 1")
-    table1.add_arguments(track)
+    bench = sub.add_parser("bench", help="compare search methods over seeds and budgets; Table 1, summaries, plots",
+                           description=bench_benchmark.__doc__.split("\n\n")[0])
+    bench_benchmark.add_arguments(bench)
     args = parser.parse_args(argv)
-    _check_scale({"demo": demo, "speed": speed, "track": track}[args.command], args.scale)
-    if args.command == "track":
-        return table1.run(track, args)
+    _check_scale({"demo": demo, "speed": speed, "bench": bench}[args.command], args.scale)
+    if args.command == "bench":
+        return bench_benchmark.run(bench, args)
     if args.command == "demo":
         import optimizers
 

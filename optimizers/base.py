@@ -166,6 +166,7 @@ def track(
     progress: bool = False,
     seed: int | None = None,
     max_frames: int | None = None,
+    on_frame: Callable[[int, int], None] | None = None,
 ) -> TrackResult:
     """Track a whole sequence of ``env`` (a ``HandFit-v0`` env) with ``optimizer``.
 
@@ -179,6 +180,7 @@ def track(
     Args:
         max_frames: stop after this many frames (default: the whole sequence).
         progress: print one line per 10 frames to stderr.
+        on_frame: called as ``on_frame(frames_done, frames)`` after each frame (progress bars).
     """
     if int(evaluations_per_frame) != evaluations_per_frame or evaluations_per_frame < 1:
         raise ValueError(f"evaluations_per_frame must be an integer >= 1, got {evaluations_per_frame!r}")
@@ -212,6 +214,8 @@ def track(
         if progress and (t % 10 == 0 or t == frames - 1):
             print(f"[{optimizer.name}] frame {t + 1}/{frames}: E = {errors[-1]:.4f}, "
                   f"joint error {joint_errors[-1]:.2f} deg, {wall[-1]:.2f} s", file=sys.stderr)
+        if on_frame is not None:
+            on_frame(t + 1, frames)
         if terminated:
             break
     joint = np.asarray(joint_errors, dtype=np.float64)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import io
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,7 +24,8 @@ class TrackResult:
         joint_angle_errors: ``(T,)`` mean absolute finger-joint error in degrees, or
             ``None`` without ground truth.
         evaluations: ``(T,)`` hypotheses scored per frame.
-        wall_time_s: ``(T,)`` seconds per frame (search and step).
+        wall_time_s: ``(T,)`` seconds per frame (search and step), or ``None`` where the
+            timing was kept apart (see ``save(..., timing=False)``).
     """
 
     method: str
@@ -34,7 +37,7 @@ class TrackResult:
     matching_errors: np.ndarray
     joint_angle_errors: np.ndarray | None
     evaluations: np.ndarray
-    wall_time_s: np.ndarray
+    wall_time_s: np.ndarray | None
     params: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -47,29 +50,48 @@ class TrackResult:
         out = {
             "mean_matching_error": float(np.mean(self.matching_errors)),
             "evaluations_per_frame": float(np.mean(self.evaluations)),
-            "wall_time_per_frame_s": float(np.mean(self.wall_time_s)),
         }
+        if self.wall_time_s is not None:
+            out["wall_time_per_frame_s"] = float(np.mean(self.wall_time_s))
         if self.joint_angle_errors is not None:
             j = self.joint_angle_errors
             out.update(joint_error_mean=float(np.mean(j)), joint_error_std=float(np.std(j)),
                        joint_error_max=float(np.max(j)))
         return out
 
-    def save(self, path: str | Path) -> Path:
-        """Write to ``path``: ``.json`` (text) or ``.npz`` (binary), by suffix."""
+    def save(self, path: str | Path, timing: bool = True, extra_meta: dict[str, Any] | None = None) -> Path:
+        """Write to ``path``: ``.json`` (text) or ``.npz`` (binary), by suffix.
+
+        Both formats are byte-deterministic: the same result gives the same bytes
+        (npz members carry a fixed timestamp). ``timing=False`` leaves out
+        ``wall_time_s``, the one field that differs between identical runs.
+        ``extra_meta`` (JSON-friendly) is stored with the metadata and read back by
+        :meth:`load_meta`.
+        """
         path = Path(path)
         meta = {"method": self.method, "sequence": self.sequence, "seed": self.seed,
                 "evaluations_per_frame": self.evaluations_per_frame, "dof_names": self.dof_names,
-                "params": self.params}
-        arrays = {name: getattr(self, name) for name in _ARRAYS if getattr(self, name) is not None}
+                "params": self.params, **(extra_meta or {})}
+        names = [n for n in _ARRAYS if getattr(self, n) is not None and (timing or n != "wall_time_s")]
+        arrays = {name: np.asarray(getattr(self, name)) for name in names}
         if path.suffix == ".json":
             meta.update({name: value.tolist() for name, value in arrays.items()})
             path.write_text(json.dumps(meta, indent=1))
         elif path.suffix == ".npz":
-            np.savez(path, meta=np.array(json.dumps(meta)), **arrays)
+            _write_npz(path, {"meta": np.array(json.dumps(meta, sort_keys=True)), **arrays})
         else:
             raise ValueError(f"save() writes .json or .npz files, got {path.name!r}")
         return path
+
+    @staticmethod
+    def load_meta(path: str | Path) -> dict[str, Any]:
+        """The metadata of a saved result (method, sequence, seed, params, extra_meta) without its arrays."""
+        path = Path(path)
+        if path.suffix == ".json":
+            data = json.loads(path.read_text())
+            return {k: v for k, v in data.items() if k not in _ARRAYS}
+        with np.load(path, allow_pickle=False) as npz:
+            return json.loads(str(npz["meta"]))
 
     @classmethod
     def load(cls, path: str | Path) -> TrackResult:
@@ -93,6 +115,15 @@ class TrackResult:
             joint_angle_errors=(np.asarray(arrays["joint_angle_errors"], dtype=np.float64)
                                 if "joint_angle_errors" in arrays else None),
             evaluations=np.asarray(arrays["evaluations"], dtype=np.int64),
-            wall_time_s=np.asarray(arrays["wall_time_s"], dtype=np.float64),
+            wall_time_s=(np.asarray(arrays["wall_time_s"], dtype=np.float64) if "wall_time_s" in arrays else None),
             params=dict(meta.get("params", {})),
         )
+
+
+def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """``np.savez`` with fixed member timestamps, so equal arrays give equal bytes."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_STORED) as archive:
+        for name, value in arrays.items():
+            buffer = io.BytesIO()
+            np.lib.format.write_array(buffer, np.asanyarray(value), allow_pickle=False)
+            archive.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)), buffer.getvalue())

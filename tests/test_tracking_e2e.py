@@ -28,27 +28,3 @@ def test_psopf_tracks_better_than_pf_when_fingers_move_fast(hand):
     assert psopf < 0.7 * pf, (psopf, pf)
     assert results["psopf"].summary()["mean_matching_error"] < results["pf"].summary()["mean_matching_error"]
     np.testing.assert_array_equal(results["psopf"].evaluations, 600)
-
-
-@pytest.mark.slow
-def test_track_command_prints_table_1(tmp_path, capsys):
-    from hand_fit_env.cli import main
-
-    out = tmp_path / "table"
-    code = main(["track", "--methods", "pso,psopf", "--seeds", "2", "--frames", "3", "--scale", "0.25",
-                 "--evaluations-per-frame", "120", "--out", str(out)])
-    assert code == 0
-    text = capsys.readouterr().out
-    assert "| psopf |" in text and "| pso |" in text and "2.29 / 1.66 / 5.93" in text
-    assert sorted(p.name for p in out.glob("*.npz")) == ["pso-seed0.npz", "pso-seed1.npz", "psopf-seed0.npz",
-                                                         "psopf-seed1.npz"]
-    loaded = optimizers.TrackResult.load(out / "psopf-seed1.npz")
-    assert loaded.num_frames == 3 and loaded.seed == 1
-    assert (out / "table1.md").read_text().count("|") > 10
-
-
-def test_track_command_rejects_unknown_methods():
-    from hand_fit_env.cli import main
-
-    with pytest.raises(SystemExit):
-        main(["track", "--methods", "pf,nope"])

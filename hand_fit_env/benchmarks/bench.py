@@ -1,0 +1,320 @@
+"""Search methods side by side on one objective and budget: ``hand-fit bench``.
+
+Every (sequence, method, evaluations-per-frame, seed) is an independent,
+deterministic job (:mod:`hand_fit_env.benchmarks.jobs`). Finished jobs are files in
+``--out/jobs/``; rerunning the same command skips them, so an interrupted bench
+resumes where it stopped. When all jobs are done the command writes
+``summary.csv``, ``summary.json``, ``summary.md`` (Table 1 statistics per method,
+:mod:`~hand_fit_env.benchmarks.report`) and PNG plots
+(:mod:`~hand_fit_env.benchmarks.plots`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, wait
+from pathlib import Path
+from typing import Any
+
+from hand_fit_env.benchmarks import parse_tessellation
+from hand_fit_env.benchmarks.executors import ExecutorError, open_runner
+from hand_fit_env.benchmarks.jobs import BenchJob, StaleResultError, finished, load_result, run_job, write_output
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 300,900,1800; got {text!r}") \
+            from None
+    if not values:
+        raise argparse.ArgumentTypeError("expected at least one integer")
+    return values
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--list", action="store_true", help="list the registered optimizers (with plugins) and exit")
+    parser.add_argument("--methods", default="pf,pso,psopf", help="comma-separated optimizer names (see --list)")
+    parser.add_argument("--sequence", default="paper-synthetic", help="comma-separated sequence names")
+    parser.add_argument("--seeds", type=int, default=3, help="number of seeds per method (0 .. N-1)")
+    parser.add_argument("--evaluations-per-frame", type=_int_list, default=[1800],
+                        help="budget per frame; a comma-separated list runs a budget sweep")
+    parser.add_argument("--frames", type=int, default=None, help="track only the first N frames")
+    parser.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
+    parser.add_argument("--tessellation", type=parse_tessellation, default=(12, 6),
+                        help="primitive meshes SLICESxSTACKS, or 'default' for MuJoCo's 28x16")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=1, help="local processes, each with its own renderer")
+    where.add_argument("--dask-local", type=int, default=None, metavar="N",
+                       help="start a Dask LocalCluster of N workers (needs hand-fit-env[dask])")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on a Dask cluster, e.g. tcp://host:8786 (needs hand-fit-env[dask])")
+    parser.add_argument("--out", default="results", help="folder for per-job files, summaries and plots")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots (no matplotlib needed)")
+    parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+
+def describe_optimizers() -> str:
+    """One line per registered optimizer: name, where it comes from, its docstring's first line."""
+    import optimizers
+    from optimizers.base import _REGISTRY, _entry_points
+
+    plugins = _entry_points()
+    lines = []
+    for name in optimizers.available():
+        if name in _REGISTRY:
+            origin = "registered"
+        else:
+            dist = plugins[name].dist
+            origin = f"plugin {dist.name if dist else ''} ({plugins[name].value})"
+        try:
+            optimizer = optimizers.make(name)
+            doc = (type(optimizer).__doc__ or "").strip().splitlines()
+            text = f"{type(optimizer).__name__}: {doc[0] if doc else ''}"
+        except Exception as exc:  # a broken plugin is worth showing, not hiding
+            text = f"cannot be made: {type(exc).__name__}: {exc}"
+        lines.append(f"{name:14s} {text}  [{origin}]")
+    return "\n".join(lines)
+
+
+def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[list[BenchJob], dict[str, int]]:
+    """Every check that can fail before work starts; returns the jobs and the frames each sequence's jobs track."""
+    import numpy as np
+
+    import optimizers
+    from hand_fit_env.model import HandModel
+    from hand_fit_env.sequences import make_sequence
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in optimizers.available()]
+    if not methods or unknown:
+        parser.error(f"--methods: unknown {unknown or 'empty list'}; available: {', '.join(optimizers.available())}")
+    if len(set(methods)) != len(methods):
+        parser.error(f"--methods lists a method twice: {methods}")
+    if args.seeds < 1:
+        parser.error(f"--seeds must be >= 1, got {args.seeds}")
+    budgets = args.evaluations_per_frame
+    if any(b < 1 for b in budgets) or len(set(budgets)) != len(budgets):
+        parser.error(f"--evaluations-per-frame must be distinct integers >= 1, got {budgets}")
+    if args.workers < 1 or (args.dask_local is not None and args.dask_local < 1):
+        parser.error("--workers and --dask-local must be >= 1")
+    if args.frames is not None and args.frames < 1:
+        parser.error(f"--frames must be >= 1, got {args.frames}")
+
+    model = HandModel()
+    sequences = [s.strip() for s in args.sequence.split(",") if s.strip()]
+    if not sequences:
+        parser.error("--sequence: empty")
+    frames: dict[str, int] = {}
+    for name in sequences:
+        try:
+            length = len(make_sequence(name, model))
+        except (ValueError, OSError) as exc:
+            parser.error(f"--sequence {name}: {exc}")
+        if length == 0:
+            parser.error(f"--sequence {name}: the sequence has no frames")
+        if args.frames is not None and args.frames > length:
+            parser.error(f"--frames {args.frames}: sequence {name} has only {length} frames")
+        frames[name] = args.frames or length
+
+    # each method must be able to run at each budget: make it and ask once
+    rng = np.random.default_rng(0)
+    for method in methods:
+        for budget in budgets:
+            try:
+                optimizer = optimizers.make(method)
+                optimizer.set_budget(budget)
+                optimizer.start(model.lower, model.upper, model.rest_pose, model.finger_dofs, rng)
+                optimizer.begin_frame()
+                asked = np.asarray(optimizer.ask())
+            except (ValueError, TypeError) as exc:
+                parser.error(f"method {method} cannot run at {budget} evaluations per frame: {exc}")
+            if asked.ndim != 2 or asked.shape[0] > budget:
+                parser.error(f"method {method} asks for {asked.shape[0]} hypotheses at once, more than the budget "
+                             f"of {budget} evaluations per frame")
+
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        parser.error(f"--out {args.out}: not a writable folder ({exc.strerror or exc})")
+    if not args.no_plots:
+        from hand_fit_env.benchmarks.plots import check_available
+
+        try:
+            check_available()
+        except ImportError as exc:
+            parser.error(str(exc))
+
+    jobs = [BenchJob(m, s, seed, b, args.frames, args.scale, args.tessellation)
+            for s in sequences for b in budgets for seed in range(args.seeds) for m in methods]
+    return jobs, frames
+
+
+class _Progress:
+    """tqdm bars over jobs and frames (plain lines without tqdm; nothing when quiet)."""
+
+    def __init__(self, total_jobs: int, done_jobs: int, frames_to_run: int, quiet: bool) -> None:
+        self.quiet = quiet
+        self._frames_seen: dict[str, int] = {}
+        self._bars = None
+        if quiet:
+            return
+        try:
+            from tqdm import tqdm
+        except ImportError:
+            return
+        self._bars = (tqdm(total=total_jobs, initial=done_jobs, desc="jobs", unit="job", position=0),
+                      tqdm(total=frames_to_run, desc="frames", unit="frame", position=1, smoothing=0.1))
+
+    def frame(self, key: str, done: int, frames: int) -> None:
+        step = done - self._frames_seen.get(key, 0)
+        self._frames_seen[key] = done
+        if self._bars is not None and step > 0:
+            self._bars[1].update(step)
+
+    def job_done(self, job: BenchJob, frames: int, seconds_per_frame: float) -> None:
+        self.frame(job.key, frames, frames)
+        if self._bars is not None:
+            self._bars[0].update(1)
+        elif not self.quiet:
+            print(f"done {job.key}: {seconds_per_frame:.2f} s/frame", file=sys.stderr, flush=True)
+
+    def message(self, text: str) -> None:
+        if self.quiet:
+            return
+        if self._bars is not None:
+            self._bars[0].write(text, file=sys.stderr)
+        else:
+            print(text, file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self._bars is not None:
+            for bar in self._bars:
+                bar.close()
+
+
+def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    if args.list:
+        print(describe_optimizers())
+        return 0
+    jobs, frames = _validate(parser, args)
+    out = Path(args.out)
+    try:
+        done = [job for job in jobs if finished(out, job)]
+    except StaleResultError as exc:
+        parser.error(str(exc))
+    pending = [job for job in jobs if job not in done]
+    say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
+    say(f"{len(jobs)} jobs: {len(done)} already finished in {out}, {len(pending)} to run")
+
+    started = time.perf_counter()
+    progress = _Progress(len(jobs), len(done), sum(frames[job.sequence] for job in pending), args.quiet)
+    failures: list[tuple[BenchJob, BaseException]] = []
+    where = "nothing (all jobs finished before)"
+    try:
+        with open_runner(args.workers, args.scheduler, args.dask_local, frame_progress=progress.frame) as runner:
+            where = runner.description
+            progress.message(f"running on {where}")
+            failures = _run_pending(runner, pending, out, progress)
+    except ExecutorError as exc:
+        progress.close()
+        parser.error(str(exc))
+    except KeyboardInterrupt:
+        progress.close()
+        finished_now = sum(finished(out, job) for job in jobs)
+        print(f"\ninterrupted: {finished_now} of {len(jobs)} jobs are saved in {out}/jobs; "
+              "rerun the same command to finish the rest", file=sys.stderr)
+        return 130
+    progress.close()
+    for job, exc in failures:
+        print(f"error: job {job.key} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+    if failures:
+        print(f"{len(failures)} of {len(jobs)} jobs failed; no summary written. Fix the cause and rerun: finished "
+              "jobs are kept.", file=sys.stderr)
+        return 1
+    return _report(args, jobs, out, where, time.perf_counter() - started, len(pending))
+
+
+def _run_pending(runner, pending: list[BenchJob], out: Path, progress: _Progress):
+    """Keep ``runner.capacity`` jobs in flight; write each as it finishes; returns the failures."""
+    queue = list(pending)
+    in_flight: dict[Future, BenchJob] = {}
+    failures = []
+    while queue or in_flight:
+        while queue and len(in_flight) < runner.capacity:
+            job = queue.pop(0)
+            in_flight[runner.executor.submit(run_job, job, runner.progress)] = job
+        finished_now, _ = wait(list(in_flight), timeout=0.25, return_when=FIRST_COMPLETED)
+        _drain(runner.progress, progress)
+        for future in finished_now:
+            job = in_flight.pop(future)
+            try:
+                output = future.result()
+            except Exception as exc:
+                failures.append((job, exc))
+                progress.message(f"job {job.key} failed: {type(exc).__name__}: {exc}")
+                continue
+            write_output(out, output)
+            walls = output.timing["wall_time_s"]
+            progress.job_done(job, len(walls), sum(walls) / max(len(walls), 1))
+    return failures
+
+
+def _drain(source: Any, progress: _Progress) -> None:
+    """Move frame reports from a worker queue to the progress bars."""
+    if source is None or callable(source):
+        return
+    import queue as queue_module
+
+    while True:
+        try:
+            key, done, frames = source.get_nowait()
+        except queue_module.Empty:
+            return
+        progress.frame(key, done, frames)
+
+
+def _report(args: argparse.Namespace, jobs: list[BenchJob], out: Path, where: str, seconds: float, ran: int) -> int:
+    from hand_fit_env.benchmarks import report
+
+    methods = list(dict.fromkeys(job.method for job in jobs))
+    results = [(job, load_result(out, job)) for job in jobs]
+    rows = report.summary_rows(results, methods)
+    header = {
+        "methods": methods,
+        "sequences": list(dict.fromkeys(job.sequence for job in jobs)),
+        "seeds": args.seeds,
+        "evaluations_per_frame": args.evaluations_per_frame,
+        "frames": args.frames,
+        "image": f"{int(round(640 * args.scale))}x{int(round(480 * args.scale))}",
+        "tessellation": "x".join(map(str, args.tessellation)) if args.tessellation else "default",
+        "timing": {"executor": where, "machine": platform.machine(), "cpus": os.cpu_count(),
+                   "jobs_run_now": ran, "seconds_now": round(seconds, 1)},
+    }
+    written = report.write_summary(out, rows, header)
+    if not args.no_plots:
+        from hand_fit_env.benchmarks.plots import write_plots
+
+        written += write_plots(out, results, rows, methods)
+    if not args.quiet:
+        print(report.markdown(rows))
+        print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="hand-fit bench", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    return run(parser, parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,174 @@
+"""Benchmark jobs: one (method, sequence, budget, seed) tracking run, and its files.
+
+A job is a small frozen dataclass, so it pickles to any executor (local processes,
+Dask workers on other machines). :func:`run_job` builds its own environment and
+renderer, tracks, and returns the result as bytes; the process that owns ``--out``
+writes them (workers need no shared file system). Per-job files:
+
+- ``jobs/<key>.npz``: the result without wall times (:meth:`TrackResult.save` with
+  ``timing=False``), byte-identical for the same job whatever ran it, with the job's
+  settings in its metadata under ``"bench_job"``;
+- ``jobs/<key>.timing.json``: wall time per frame, host, process.
+
+Both are written atomically (temporary file, then rename), the timing first, so a
+job counts as finished exactly when its ``.npz`` exists.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import re
+import tempfile
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+JOBS_FOLDER = "jobs"
+
+
+@dataclass(frozen=True)
+class BenchJob:
+    """One tracking run. ``frames=None`` tracks the whole sequence; ``tessellation=None``
+    keeps the model's own primitive meshes; ``scale`` scales the 640x480 Kinect camera."""
+
+    method: str
+    sequence: str
+    seed: int
+    evaluations_per_frame: int
+    frames: int | None = None
+    scale: float = 0.5
+    tessellation: tuple[int, int] | None = (12, 6)
+
+    @property
+    def key(self) -> str:
+        """File-name stem, unique per (sequence, method, budget, seed)."""
+        sequence = re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(self.sequence).name or self.sequence)
+        return f"{sequence}__{self.method}__e{self.evaluations_per_frame}__seed{self.seed}"
+
+    def config(self) -> dict[str, Any]:
+        """JSON-friendly settings; a finished job is reused only when these are equal."""
+        config = asdict(self)
+        config["tessellation"] = list(self.tessellation) if self.tessellation else None
+        return config
+
+
+@dataclass(frozen=True)
+class JobOutput:
+    """What a worker sends back: the job, its ``.npz`` bytes and its timing record."""
+
+    job: BenchJob
+    result_npz: bytes
+    timing: dict[str, Any]
+
+
+def run_job(job: BenchJob, progress: Any = None) -> JobOutput:
+    """Track ``job`` in this process with a fresh environment; deterministic for its seed.
+
+    Args:
+        progress: ``None``, a callable ``progress(key, frames_done, frames)``, or a queue
+            whose ``put((key, frames_done, frames))`` reports each frame.
+    """
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import gymnasium as gym
+
+    import hand_fit_env  # noqa: F401  (registers HandFit-v0)
+    import optimizers
+    from hand_fit_env.camera import Camera
+
+    report = _progress_reporter(job.key, progress)
+    env = gym.make("HandFit-v0", sequence=job.sequence, camera=Camera().scaled(job.scale),
+                   tessellation=job.tessellation)
+    try:
+        result = optimizers.track(env, optimizers.make(job.method), job.evaluations_per_frame, seed=job.seed,
+                                  max_frames=job.frames, on_frame=report)
+    finally:
+        env.close()
+    with tempfile.TemporaryDirectory() as folder:
+        path = result.save(Path(folder) / "result.npz", timing=False, extra_meta={"bench_job": job.config()})
+        data = path.read_bytes()
+    timing = {
+        "wall_time_s": [float(v) for v in result.wall_time_s],
+        "host": platform.node(),
+        "pid": os.getpid(),
+    }
+    return JobOutput(job, data, timing)
+
+
+def _progress_reporter(key: str, progress: Any) -> Callable[[int, int], None] | None:
+    if progress is None:
+        return None
+    if callable(progress):
+        return lambda done, frames: progress(key, done, frames)
+    return lambda done, frames: progress.put((key, done, frames))
+
+
+def result_path(out: Path, job: BenchJob) -> Path:
+    return out / JOBS_FOLDER / f"{job.key}.npz"
+
+
+def timing_path(out: Path, job: BenchJob) -> Path:
+    return out / JOBS_FOLDER / f"{job.key}.timing.json"
+
+
+def write_output(out: Path, output: JobOutput) -> Path:
+    """Write a finished job's files under ``out/jobs/`` atomically; returns the ``.npz`` path."""
+    folder = out / JOBS_FOLDER
+    folder.mkdir(parents=True, exist_ok=True)
+    _atomic_write(timing_path(out, output.job), json.dumps(output.timing, indent=1).encode())
+    return _atomic_write(result_path(out, output.job), output.result_npz)
+
+
+def _atomic_write(path: Path, data: bytes) -> Path:
+    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    return path
+
+
+class StaleResultError(ValueError):
+    """A file in ``--out`` was made by a job with other settings."""
+
+
+def finished(out: Path, job: BenchJob) -> bool:
+    """True if ``job``'s result file exists with the same settings.
+
+    Raises:
+        StaleResultError: the file exists but was made with other settings, or cannot be read.
+    """
+    from optimizers.results import TrackResult
+
+    path = result_path(out, job)
+    if not path.exists():
+        return False
+    try:
+        meta = TrackResult.load_meta(path)
+    except Exception as exc:  # a truncated or foreign file: say which, never overwrite it silently
+        raise StaleResultError(f"{path} is not a readable result file ({exc}); delete it to rerun that job") from exc
+    then, now = meta.get("bench_job") or {}, job.config()
+    if then != now:
+        changed = ", ".join(f"{k}={then.get(k)!r} there, {now.get(k)!r} now"
+                            for k in sorted(set(then) | set(now)) if then.get(k) != now.get(k))
+        raise StaleResultError(f"{path} was made with other settings ({changed}); "
+                               "use another --out folder or the same settings")
+    return True
+
+
+def load_result(out: Path, job: BenchJob):
+    """The finished job's :class:`TrackResult`, with its wall times where the timing file exists."""
+    import numpy as np
+
+    from optimizers.results import TrackResult
+
+    result = TrackResult.load(result_path(out, job))
+    timing = timing_path(out, job)
+    if timing.exists():
+        result.wall_time_s = np.asarray(json.loads(timing.read_text())["wall_time_s"], dtype=np.float64)
+    return result

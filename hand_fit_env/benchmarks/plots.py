@@ -1,0 +1,140 @@
+"""PNG plots of a benchmark (matplotlib, the optional extra ``hand-fit-env[bench]``).
+
+- ``matching_error-<sequence>-e<budget>.png``: matching error per frame per method
+  (the paper's Fig. 5a): the mean over seeds, the band from the lowest to the highest seed;
+- ``joint_error-<sequence>-e<budget>.png``: joint-angle error per frame (Fig. 5b), where
+  the sequence has ground truth;
+- ``mean_error-<sequence>.png``: bar chart of each method's mean error with the spread
+  across seeds as error bars, grouped by budget;
+- ``budget_sweep-<sequence>.png``: mean error against evaluations per frame, where
+  several budgets were run.
+
+Figures are made with ``matplotlib.figure.Figure`` and the Agg canvas directly, so no
+global pyplot state or display is touched.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hand_fit_env.benchmarks.jobs import BenchJob
+
+
+def check_available() -> None:
+    """Raise ``ImportError`` with the install hint if matplotlib is missing."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise ImportError("plots need matplotlib: pip install 'hand-fit-env[bench]', or pass --no-plots") from None
+
+
+def _figure(width: float = 7.0, height: float = 4.0):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(width, height), dpi=100)
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def _slug(sequence: str) -> str:
+    return BenchJob("m", sequence, 0, 1).key.split("__")[0]
+
+
+def write_plots(out: Path, results: Sequence[tuple[BenchJob, Any]], rows: list[dict[str, Any]],
+                methods: Sequence[str]) -> list[Path]:
+    """Write every plot that the finished jobs support into ``out``; returns the paths."""
+    check_available()
+    written = []
+    for sequence in sorted({job.sequence for job, _ in results}):
+        mine = [(j, r) for j, r in results if j.sequence == sequence]
+        budgets = sorted({j.evaluations_per_frame for j, _ in mine})
+        has_truth = all(r.joint_angle_errors is not None for _, r in mine)
+        for budget in budgets:
+            at_budget = [(j, r) for j, r in mine if j.evaluations_per_frame == budget]
+            written.append(_per_frame(out / f"matching_error-{_slug(sequence)}-e{budget}.png", at_budget, methods,
+                                      "matching_errors", "matching error E", f"{sequence}, {budget} evaluations/frame"))
+            if has_truth:
+                written.append(_per_frame(out / f"joint_error-{_slug(sequence)}-e{budget}.png", at_budget, methods,
+                                          "joint_angle_errors", "joint-angle error (deg)",
+                                          f"{sequence}, {budget} evaluations/frame"))
+        stat = "joint_error_mean" if has_truth else "mean_matching_error"
+        label = "mean joint-angle error (deg)" if has_truth else "mean matching error E"
+        seq_rows = [r for r in rows if r["sequence"] == sequence]
+        written.append(_bars(out / f"mean_error-{_slug(sequence)}.png", seq_rows, methods, budgets, stat, label,
+                             sequence))
+        if len(budgets) > 1:
+            written.append(_sweep(out / f"budget_sweep-{_slug(sequence)}.png", seq_rows, methods, stat, label,
+                                  sequence))
+    return written
+
+
+def _per_frame(path: Path, results, methods, field: str, ylabel: str, title: str) -> Path:
+    figure = _figure()
+    axes = figure.add_subplot()
+    for method in methods:
+        series = [getattr(r, field) for j, r in results if j.method == method]
+        if not series:
+            continue
+        length = min(len(s) for s in series)
+        stack = np.stack([s[:length] for s in series])
+        frames = np.arange(length)
+        line, = axes.plot(frames, stack.mean(axis=0), label=f"{method} ({len(series)} seeds)", linewidth=1.2)
+        if len(series) > 1:
+            axes.fill_between(frames, stack.min(axis=0), stack.max(axis=0), color=line.get_color(), alpha=0.2,
+                              linewidth=0)
+    axes.set_xlabel("frame")
+    axes.set_ylabel(ylabel)
+    axes.set_title(title + " (line: mean over seeds, band: min-max)", fontsize=9)
+    axes.set_ylim(bottom=0)
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path)
+    return path
+
+
+def _bars(path: Path, rows, methods, budgets, stat: str, ylabel: str, sequence: str) -> Path:
+    figure = _figure()
+    axes = figure.add_subplot()
+    width = 0.8 / max(len(budgets), 1)
+    positions = np.arange(len(methods))
+    for k, budget in enumerate(budgets):
+        by_method = {r["method"]: r for r in rows if r["evaluations_per_frame"] == budget}
+        means = [by_method[m][stat] if m in by_method else np.nan for m in methods]
+        spreads = [by_method[m][f"{stat}_spread"] if m in by_method else 0.0 for m in methods]
+        axes.bar(positions + (k - (len(budgets) - 1) / 2) * width, means, width, yerr=spreads, capsize=3,
+                 label=f"{budget} evaluations/frame")
+    axes.set_xticks(positions, list(methods))
+    axes.set_ylabel(ylabel)
+    axes.set_title(f"{sequence}: mean over frames, error bar = spread across seeds", fontsize=9)
+    axes.grid(alpha=0.3, axis="y")
+    axes.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path)
+    return path
+
+
+def _sweep(path: Path, rows, methods, stat: str, ylabel: str, sequence: str) -> Path:
+    figure = _figure()
+    axes = figure.add_subplot()
+    for method in methods:
+        mine = sorted((r for r in rows if r["method"] == method), key=lambda r: r["evaluations_per_frame"])
+        if not mine:
+            continue
+        axes.errorbar([r["evaluations_per_frame"] for r in mine], [r[stat] for r in mine],
+                      yerr=[r[f"{stat}_spread"] for r in mine], marker="o", capsize=3, label=method)
+    axes.set_xscale("log")
+    axes.set_xlabel("evaluations per frame")
+    axes.set_ylabel(ylabel)
+    axes.set_title(f"{sequence}: error against budget (error bar = spread across seeds)", fontsize=9)
+    axes.set_ylim(bottom=0)
+    axes.grid(alpha=0.3, which="both")
+    axes.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path)
+    return path

@@ -1,0 +1,205 @@
+"""hand-fit bench: per-job files, resume, summaries, plots, executors, bad arguments."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import optimizers
+from hand_fit_env.benchmarks.report import TIMING_FIELDS
+from hand_fit_env.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+# 2 methods x 2 budgets x 2 seeds = 8 jobs of 2 frames at 160 x 120
+TINY = ["--methods", "pso,psopf", "--seeds", "2", "--frames", "2", "--scale", "0.25",
+        "--evaluations-per-frame", "60,120"]
+
+
+def bench(out: Path, *extra: str) -> int:
+    return main(["bench", *TINY, "--out", str(out), *extra])
+
+
+def job_files(out: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted((out / "jobs").glob("*.npz"))}
+
+
+def deterministic_rows(out: Path) -> list[dict]:
+    rows = json.loads((out / "summary.json").read_text())["rows"]
+    return [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("serial")
+    assert bench(out, "--quiet") == 0
+    return out
+
+
+def test_every_job_has_a_file_and_the_summary_is_table_1(serial_run):
+    files = job_files(serial_run)
+    assert len(files) == 8
+    assert "paper-synthetic__psopf__e120__seed1.npz" in files
+    assert len(list((serial_run / "jobs").glob("*.timing.json"))) == 8
+
+    rows = json.loads((serial_run / "summary.json").read_text())["rows"]
+    assert [(r["method"], r["evaluations_per_frame"]) for r in rows] == [
+        ("pso", 60), ("psopf", 60), ("pso", 120), ("psopf", 120)]
+    # recompute one row from the per-job results
+    results = [optimizers.TrackResult.load(serial_run / "jobs" / f"paper-synthetic__psopf__e120__seed{k}.npz")
+               for k in (0, 1)]
+    means = [np.mean(r.joint_angle_errors) for r in results]
+    maxes = [np.max(r.joint_angle_errors) for r in results]
+    row = rows[3]
+    assert row["seeds"] == 2 and row["frames"] == 2
+    assert row["joint_error_mean"] == pytest.approx(np.mean(means), abs=1e-12)
+    assert row["joint_error_mean_spread"] == pytest.approx(np.std(means), abs=1e-12)
+    assert row["joint_error_max"] == pytest.approx(np.mean(maxes), abs=1e-12)
+    assert row["mean_matching_error"] == pytest.approx(np.mean([np.mean(r.matching_errors) for r in results]))
+    assert row["evaluations_used_per_frame"] == 120 and row["evaluations_total"] == 2 * 2 * 120
+    assert row["seconds_per_frame"] > 0
+    assert results[0].wall_time_s is None  # timing lives in the .timing.json beside it
+
+    with open(serial_run / "summary.csv") as handle:
+        csv_rows = list(csv.DictReader(handle))
+    assert len(csv_rows) == 4 and float(csv_rows[3]["joint_error_mean"]) == pytest.approx(row["joint_error_mean"])
+    md = (serial_run / "summary.md").read_text()
+    assert md.count("| paper-synthetic |") == 4 and "± " in md
+
+
+def test_plots_are_written(serial_run):
+    names = sorted(p.name for p in serial_run.glob("*.png"))
+    assert names == ["budget_sweep-paper-synthetic.png", "joint_error-paper-synthetic-e120.png",
+                     "joint_error-paper-synthetic-e60.png", "matching_error-paper-synthetic-e120.png",
+                     "matching_error-paper-synthetic-e60.png", "mean_error-paper-synthetic.png"]
+    for name in names:
+        image = cv2.imread(str(serial_run / name))
+        assert image is not None and image.shape[0] > 100 and image.std() > 5  # a real, non-blank picture
+
+
+def test_rerun_skips_finished_jobs_and_redoes_only_missing_ones(serial_run, tmp_path, capsys):
+    out = tmp_path / "resume"
+    (out / "jobs").mkdir(parents=True)
+    for name, data in job_files(serial_run).items():
+        (out / "jobs" / name).write_bytes(data)
+    missing = "paper-synthetic__pso__e60__seed1.npz"
+    (out / "jobs" / missing).unlink()
+    kept = {p.name: p.stat().st_mtime_ns for p in (out / "jobs").glob("*.npz")}
+    capsys.readouterr()
+    assert bench(out, "--no-plots") == 0
+    assert "8 jobs: 7 already finished" in capsys.readouterr().err
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "jobs").glob("*.npz") if p.name != missing} == kept
+    assert job_files(out) == job_files(serial_run)
+    assert deterministic_rows(out) == deterministic_rows(serial_run)
+
+
+def test_results_from_other_settings_are_not_reused(serial_run, tmp_path, capsys):
+    out = tmp_path / "stale"
+    (out / "jobs").mkdir(parents=True)
+    for name, data in job_files(serial_run).items():
+        (out / "jobs" / name).write_bytes(data)
+    with pytest.raises(SystemExit):
+        main(["bench", *TINY[:-2], "--evaluations-per-frame", "60", "--tessellation", "default",
+              "--out", str(out)])
+    err = capsys.readouterr().err
+    assert "other settings" in err and "tessellation" in err
+    (out / "jobs" / "paper-synthetic__pso__e60__seed0.npz").write_bytes(b"truncated")
+    with pytest.raises(SystemExit):
+        bench(out)
+    assert "not a readable result file" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_local_processes_and_dask_give_byte_identical_jobs(serial_run, tmp_path):
+    pytest.importorskip("distributed", reason="the [dask] extra is part of [dev]; CI installs it")
+    for name, extra in (("processes", ["--workers", "2"]), ("dask", ["--dask-local", "2"])):
+        out = tmp_path / name
+        assert bench(out, "--quiet", "--no-plots", *extra) == 0, name
+        assert job_files(out) == job_files(serial_run), name
+        assert deterministic_rows(out) == deterministic_rows(serial_run), name
+
+
+@pytest.mark.slow
+def test_an_interrupted_bench_resumes_where_it_stopped(serial_run, tmp_path):
+    out = tmp_path / "killed"
+    command = [sys.executable, "-m", "hand_fit_env.cli", "bench", *TINY, "--out", str(out), "--no-plots"]
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
+    process = subprocess.Popen(command, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not list((out / "jobs").glob("*.npz")) and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.05)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    done = len(job_files(out))
+    assert process.returncode == 130 and 1 <= done < 8, err
+    assert "rerun the same command" in err
+    assert not list((out / "jobs").glob("*.part"))  # no half-written file left behind
+
+    rerun = subprocess.run(command, env=env, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
+    assert f"8 jobs: {done} already finished" in rerun.stderr
+    assert job_files(out) == job_files(serial_run)
+    assert deterministic_rows(out) == deterministic_rows(serial_run)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--methods", "pso,nope"], "unknown ['nope']"),
+    (["--methods", ""], "unknown empty list"),
+    (["--sequence", "no-such-sequence"], "unknown sequence"),
+    (["--frames", "151"], "has only 150 frames"),
+    (["--frames", "0"], "--frames must be >= 1"),
+    (["--evaluations-per-frame", "0"], "must be distinct integers >= 1"),
+    (["--evaluations-per-frame", "abc"], "comma-separated integers"),
+    (["--methods", "pso", "--evaluations-per-frame", "30"], "less than one iteration"),
+    (["--seeds", "0"], "--seeds must be >= 1"),
+    (["--workers", "0"], "must be >= 1"),
+    (["--scale", "0.33"], "--scale"),
+])
+def test_bad_arguments_fail_before_any_work(args, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "--out", str(out), "--seeds", "1", *args])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (out / "jobs").exists()
+
+
+def test_unwritable_out_and_unreachable_scheduler_fail_fast(tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    with pytest.raises(SystemExit):
+        main(["bench", "--out", str(blocker / "sub"), "--seeds", "1"])
+    assert "not a writable folder" in capsys.readouterr().err
+    pytest.importorskip("distributed", reason="the [dask] extra is part of [dev]; CI installs it")
+    started = time.monotonic()
+    with pytest.raises(SystemExit):
+        main(["bench", "--out", str(tmp_path / "o"), "--seeds", "1", "--scheduler", "tcp://127.0.0.1:9"])
+    assert "cannot reach the Dask scheduler at 'tcp://127.0.0.1:9'" in capsys.readouterr().err
+    assert time.monotonic() - started < 60
+    assert not list((tmp_path / "o").glob("jobs/*"))
+
+
+def test_list_shows_registered_and_plugin_optimizers(tmp_path, monkeypatch, capsys):
+    (tmp_path / "bench_plugin.py").write_text(
+        "from optimizers.pso import GaussianPSO\n"
+        "class TinyPSO(GaussianPSO):\n    '''A tiny swarm from a plugin.'''\n"
+        "def make(**params):\n    return TinyPSO(particles=7, **params)\n"
+    )
+    dist = tmp_path / "bench_plugin-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: bench-plugin\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[hand_fit_env.optimizers]\ntiny-pso = bench_plugin:make\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert main(["bench", "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    by_name = {line.split()[0]: line for line in lines}
+    assert {"pf", "pso", "psopf", "tiny-pso"} <= set(by_name)
+    assert "A tiny swarm from a plugin." in by_name["tiny-pso"] and "plugin bench-plugin" in by_name["tiny-pso"]
+    assert "ParticleFilter" in by_name["pf"]
