@@ -11,14 +11,16 @@ from gymnasium import spaces
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.drawing import side_by_side
-from hand_fit_env.evaluation import FrameEvaluator
+from hand_fit_env.evaluation import FrameEvaluator, check_roi_margin
 from hand_fit_env.model import HandModel
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, likelihood
-from hand_fit_env.render import make_renderer
+from hand_fit_env.render import check_renderer_options, make_renderer
 from hand_fit_env.segmentation import segment_depth_band
 from hand_fit_env.sequences import Sequence, make_sequence
 
 OUT_OF_BOUNDS_POLICIES = ("reject", "clip")
+_EPISODE_STATE = ("_t", "_observed", "_previous", "_frame_evaluations", "_total_evaluations", "_needs_reset",
+                  "_noise_seed", "_closed")
 
 
 class HandFitEnv(gym.Env):
@@ -89,6 +91,15 @@ class HandFitEnv(gym.Env):
         backend: str = "egl",
         tessellation: tuple[int, int] | None = None,
     ) -> None:
+        self._init_kwargs = dict(
+            sequence=sequence, model_path=model_path, camera=camera, render_mode=render_mode,
+            max_depth_mm=max_depth_mm, lambda_d=lambda_d, lambda_s=lambda_s, lambda_m=lambda_m,
+            depth_clamp_mm=depth_clamp_mm, lambda_e=lambda_e, roi_margin_px=roi_margin_px,
+            segment_band_mm=segment_band_mm, out_of_bounds=out_of_bounds, backend=backend, tessellation=tessellation,
+        )
+        self._renderer = None
+        self._evaluator: FrameEvaluator | None = None
+        self._closed = False
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if out_of_bounds not in OUT_OF_BOUNDS_POLICIES:
@@ -113,14 +124,9 @@ class HandFitEnv(gym.Env):
         if seq_camera is not None and camera is not None and camera != seq_camera:
             raise ValueError(f"camera={camera} differs from the sequence's own camera {seq_camera}")
         self.camera = seq_camera or camera or Camera()
-
-        self._renderer = None
-        self._renderer = make_renderer(self.model, self.camera, backend, tessellation)
-        try:
-            self._evaluator = FrameEvaluator(self._renderer, self.weights, roi_margin_px)
-        except Exception:
-            self._renderer.close()
-            raise
+        check_renderer_options(backend, tessellation)
+        check_roi_margin(roi_margin_px)
+        self._backend, self._tessellation, self._roi_margin_px = backend, tessellation, roi_margin_px
 
         lower, upper = self.model.lower, self.model.upper
         self.action_space = spaces.Box(lower, upper, shape=(self.model.dim,), dtype=np.float64)
@@ -136,7 +142,7 @@ class HandFitEnv(gym.Env):
         self._frame_evaluations = 0
         self._total_evaluations = 0
         self._needs_reset = True
-        self._closed = False
+        self._noise_seed: int | None = None
 
     # ---------------------------------------------------------------- properties
     @property
@@ -156,7 +162,7 @@ class HandFitEnv(gym.Env):
     @property
     def full_frame_renders(self) -> int:
         """Hypotheses re-rendered at full frame because they left the region of interest (diagnostics)."""
-        return self._evaluator.fallbacks
+        return 0 if self._evaluator is None else self._evaluator.fallbacks
 
     @property
     def evaluations(self) -> dict[str, int]:
@@ -171,11 +177,16 @@ class HandFitEnv(gym.Env):
 
         ``options["initial_pose"]`` overrides the initial pose; otherwise it is the
         ground truth of frame 0 where known, else the rest pose moved to the observed
-        hand's 3-D centroid. The sequence itself is deterministic: ``seed`` only seeds
-        ``self.np_random`` for users.
+        hand's 3-D centroid.
+
+        ``seed`` seeds ``self.np_random``; a sequence with sensor noise
+        (``"paper-synthetic-noisy"``) draws each episode's noise from it, so the same
+        seed gives the same noisy frames and different seeds different ones. Clean
+        sequences do not depend on the seed.
         """
         self._check_open()
         super().reset(seed=seed)
+        self._noise_seed = int(self.np_random.integers(2**63))
         options = dict(options or {})
         unknown = set(options) - {"initial_pose"}
         if unknown:
@@ -191,7 +202,7 @@ class HandFitEnv(gym.Env):
         else:
             initial = self.pose_at_centroid(self._observed)
         self._previous = initial
-        self._evaluator.set_frame(self._observed, self._previous)
+        self._ready_evaluator().set_frame(self._observed, self._previous)
         self._needs_reset = False
         info = {"frame": 0, "initial_pose": initial.copy(), "evaluations": self.evaluations}
         return self._observation(), info
@@ -199,7 +210,7 @@ class HandFitEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         self._check_running()
         pose = self._check_pose(action, "action")
-        terms = self._evaluator.terms(pose[None, :])
+        terms = self._ready_evaluator().terms(pose[None, :])
         info: dict[str, Any] = {
             "frame": self._t,
             "matching_error": float(terms.E[0]),
@@ -232,11 +243,26 @@ class HandFitEnv(gym.Env):
         return side_by_side(self._observed, self.render_pose(self._previous), label=f"frame {self._t}")
 
     def close(self) -> None:
-        """Free the renderer. Safe to call more than once."""
+        """Free the renderer. Safe to call more than once; any later use raises ``RuntimeError``."""
         if getattr(self, "_renderer", None) is not None:
             self._renderer.close()
-            self._renderer = None
+        self._renderer = None
+        self._evaluator = None
         self._closed = True
+
+    # ------------------------------------------------------------- pickling
+    def __getstate__(self) -> dict[str, Any]:
+        """Constructor arguments and episode state; no GL resources (a new renderer is made on first use)."""
+        episode = {name: getattr(self, name) for name in _EPISODE_STATE}
+        return {"init": self._init_kwargs, "spec": self.spec, "episode": episode,
+                "np_random": (self._np_random, self._np_random_seed)}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state["init"])
+        self.spec = state["spec"]
+        for name, value in state["episode"].items():
+            setattr(self, name, value)
+        self._np_random, self._np_random_seed = state["np_random"]
 
     # ------------------------------------------------------ batched evaluation
     def evaluate_terms(self, poses: np.ndarray) -> ErrorTerms:
@@ -246,7 +272,7 @@ class HandFitEnv(gym.Env):
         """
         self._check_running()
         batch = self._check_poses(poses, "poses")
-        terms = self._evaluator.terms(batch)
+        terms = self._ready_evaluator().terms(batch)
         self._frame_evaluations += batch.shape[0]
         self._total_evaluations += batch.shape[0]
         return terms
@@ -272,7 +298,9 @@ class HandFitEnv(gym.Env):
         Not a search evaluation (not counted); the pose is validated like an action.
         """
         self._check_open()
-        return self._renderer.render(self._check_pose(pose, "pose")[None, :])[0]
+        pose = self._check_pose(pose, "pose")
+        self._ready_evaluator()
+        return self._renderer.render(pose[None, :])[0]
 
     def pose_at_centroid(self, observed_mm: np.ndarray) -> np.ndarray:
         """The rest pose with its translation at the 3-D centroid of the observed hand (mm).
@@ -291,12 +319,35 @@ class HandFitEnv(gym.Env):
     def _observation(self) -> dict[str, np.ndarray]:
         return {"depth": self._observed.copy(), "previous_estimate": self._previous.copy()}
 
+    def _ready_evaluator(self) -> FrameEvaluator:
+        """The evaluator, creating the renderer on first use (so construction, pickling and
+        ``gym.make`` for the spaces alone need no GL context)."""
+        self._check_open()
+        if self._evaluator is None:
+            renderer = make_renderer(self.model, self.camera, self._backend, self._tessellation)
+            try:
+                evaluator = FrameEvaluator(renderer, self.weights, self._roi_margin_px)
+                if self._observed is not None:  # unpickled mid-episode
+                    evaluator.set_frame(self._observed, self._previous)
+            except Exception:
+                renderer.close()
+                raise
+            self._renderer, self._evaluator = renderer, evaluator
+        return self._evaluator
+
     def _load_frame(self, t: int) -> np.ndarray:
-        depth = np.asarray(self.sequence.observed_depth(t, self._evaluator.draw_observation), dtype=np.float32)
+        depth = self.sequence.observed_depth(t, self._ready_evaluator().draw_observation)
+        depth = np.asarray(depth, dtype=np.float32)
         if depth.shape != self.camera.shape:
             raise ValueError(
                 f"frame {t} of sequence {self.sequence.name!r} has shape {depth.shape}, expected {self.camera.shape}"
             )
+        noise = getattr(self.sequence, "noise", None)
+        if noise is not None:
+            if self._noise_seed is None:
+                raise RuntimeError(f"sequence {self.sequence.name!r} is noisy and its noise is seeded by reset(); "
+                                   "call reset(seed=...) first")
+            depth = noise.apply(depth, self.camera, np.random.default_rng([self._noise_seed, t]))
         if self.segment_band_mm is not None:
             depth = segment_depth_band(depth, self.segment_band_mm, self.max_depth_mm)
         else:

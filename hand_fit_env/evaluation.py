@@ -40,6 +40,14 @@ def _leaves_region(rendered: np.ndarray, region: RegionOfInterest, shape: tuple[
     return leaves
 
 
+def check_roi_margin(roi_margin_px: object) -> None:
+    """Raise ``ValueError`` unless ``roi_margin_px`` is an integer >= 1 or ``None``."""
+    if roi_margin_px is not None and (
+        isinstance(roi_margin_px, bool) or not isinstance(roi_margin_px, (int, np.integer)) or roi_margin_px < 1
+    ):
+        raise ValueError(f"roi_margin_px must be an integer >= 1 or None, got {roi_margin_px!r}")
+
+
 class FrameEvaluator:
     """Matching errors of hypothesis batches against the current frame.
 
@@ -62,8 +70,7 @@ class FrameEvaluator:
         if int(chunk_size) != chunk_size or chunk_size < 1:
             raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
         self.chunk_size = int(chunk_size)
-        if roi_margin_px is not None and (int(roi_margin_px) != roi_margin_px or roi_margin_px < 1):
-            raise ValueError(f"roi_margin_px must be an integer >= 1 or None, got {roi_margin_px!r}")
+        check_roi_margin(roi_margin_px)
         self.renderer = renderer
         self.weights = weights or ObjectiveWeights()
         self.roi_margin_px = roi_margin_px

@@ -5,9 +5,16 @@ from __future__ import annotations
 from hand_fit_env.camera import Camera
 from hand_fit_env.model import HandModel
 from hand_fit_env.render.base import DepthRenderer, RendererError
-from hand_fit_env.render.egl import EGL_HELP, EGLDepthRenderer
+from hand_fit_env.render.egl import EGL_HELP, EGLDepthRenderer, check_tessellation
 
 BACKENDS = ("egl",)
+
+
+def check_renderer_options(backend: object, tessellation: object) -> None:
+    """Raise ``ValueError`` for an unknown backend or a bad tessellation, without creating anything."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown renderer backend {backend!r}; available: {', '.join(BACKENDS)}")
+    check_tessellation(tessellation)
 
 
 def make_renderer(
@@ -17,9 +24,9 @@ def make_renderer(
     tessellation: tuple[int, int] | None = None,
 ) -> DepthRenderer:
     """Create a depth renderer for ``model`` seen by ``camera`` with ``backend``."""
-    if backend == "egl":
-        return EGLDepthRenderer(model, camera, tessellation=tessellation)
-    raise ValueError(f"unknown renderer backend {backend!r}; available: {', '.join(BACKENDS)}")
+    check_renderer_options(backend, tessellation)
+    return EGLDepthRenderer(model, camera, tessellation=tessellation)
 
 
-__all__ = ["BACKENDS", "DepthRenderer", "EGLDepthRenderer", "EGL_HELP", "RendererError", "make_renderer"]
+__all__ = ["BACKENDS", "DepthRenderer", "EGLDepthRenderer", "EGL_HELP", "RendererError", "check_renderer_options",
+           "make_renderer"]

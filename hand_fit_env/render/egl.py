@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import os
+import threading
 
 import mujoco
 import numpy as np
@@ -30,10 +31,37 @@ EGL_HELP = (
 )
 
 
+# The process that created the first EGL context. Mesa's EGL cannot start again in a
+# child forked after that (eglInitialize hangs), so such a child gets an error instead.
+_FIRST_CONTEXT_PID: int | None = None
+
+
+def check_tessellation(tessellation: object) -> tuple[int, int] | None:
+    """``(numslices, numstacks)`` as ints, or ``None``; ``ValueError`` unless slices >= 3 and stacks >= 2."""
+    if tessellation is None:
+        return None
+    try:
+        slices, stacks = (int(v) for v in tessellation)
+        ok = (slices, stacks) == tuple(tessellation) and slices >= 3 and stacks >= 2
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"tessellation must be two integers (numslices >= 3, numstacks >= 2), got {tessellation!r}")
+    return slices, stacks
+
+
 def _create_egl_context(width: int, height: int):
+    global _FIRST_CONTEXT_PID
     gl = os.environ.get("MUJOCO_GL", "egl").lower()
     if gl != "egl":
         raise RendererError(f"MUJOCO_GL={gl!r} but the EGL backend was requested. {EGL_HELP}")
+    if _FIRST_CONTEXT_PID is not None and _FIRST_CONTEXT_PID != os.getpid():
+        raise RendererError(
+            "this process was forked from one that had already created an EGL context, and EGL cannot start "
+            "in such a child (it hangs). Start worker processes with the 'spawn' method, e.g. "
+            "gym.make_vec('HandFit-v0', vectorization_mode='async', vector_kwargs={'context': 'spawn'}), "
+            "or create the parent's environments after forking"
+        )
     try:
         from mujoco.egl import GLContext
     except Exception as exc:  # ImportError, or an EGL library failing to load
@@ -43,6 +71,7 @@ def _create_egl_context(width: int, height: int):
         context.make_current()
     except Exception as exc:
         raise RendererError(f"could not create an EGL context ({exc}). {EGL_HELP}") from exc
+    _FIRST_CONTEXT_PID = _FIRST_CONTEXT_PID or os.getpid()
     return context
 
 
@@ -63,6 +92,10 @@ class EGLDepthRenderer:
 
     The renderer works on its own copy of ``model.mj_model`` and owns an EGL
     context; call :meth:`close` (or use ``with``) to free it.
+
+    Threads: an EGL context is current in one thread at a time, so a renderer may
+    only render in the thread that created it; other threads get a
+    :class:`RendererError` (one renderer per thread is fine).
     """
 
     def __init__(
@@ -84,10 +117,9 @@ class EGLDepthRenderer:
                 f"(cameras: {[m.camera(i).name for i in range(m.ncam)]})"
             )
         self.camera.apply_to_model(m, cam_id)
+        tessellation = check_tessellation(tessellation)
         if tessellation is not None:
-            slices, stacks = (int(v) for v in tessellation)
-            if slices < 3 or stacks < 2 or (slices, stacks) != tuple(tessellation):
-                raise ValueError(f"tessellation must be integers (numslices >= 3, numstacks >= 2), got {tessellation}")
+            slices, stacks = tessellation
             m.vis.quality.numslices = slices
             m.vis.quality.numstacks = stacks
         self.tessellation = (int(m.vis.quality.numslices), int(m.vis.quality.numstacks))
@@ -99,6 +131,7 @@ class EGLDepthRenderer:
         self._data = mujoco.MjData(m)
         self._context = None
         self._mjr = None
+        self._owner_thread = threading.get_ident()
         self._context = _create_egl_context(bw, bh)
         try:
             self._mjr = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_100)
@@ -153,6 +186,12 @@ class EGLDepthRenderer:
         """
         if self._mjr is None:
             raise RendererError("this renderer is closed; create a new one")
+        if threading.get_ident() != self._owner_thread:
+            raise RendererError(
+                f"this renderer (and the environment that owns it) was created in thread {self._owner_thread} and "
+                f"cannot be used from thread {threading.get_ident()}: its EGL context belongs to one thread. "
+                "Environments are not thread-safe; create one per thread, or use a vector env"
+            )
         poses = self.hand.validate_poses(poses)
         region = region or self.camera.full_region
         sub = self.camera.crop(region)
@@ -209,11 +248,12 @@ class EGLDepthRenderer:
         return mm
 
     def close(self) -> None:
-        """Free the GL render context and the EGL context. Safe to call twice."""
+        """Free the GL render context and the EGL context. Safe to call twice, and from any thread
+        (from another thread, the GL objects go with the EGL context rather than one by one)."""
         if self._mjr is not None:
-            if self._context is not None:
+            if self._context is not None and threading.get_ident() == self._owner_thread:
                 self._context.make_current()
-            self._mjr.free()
+                self._mjr.free()
             self._mjr = None
         if self._context is not None:
             self._context.free()

@@ -21,7 +21,10 @@ class Sequence(Protocol):
     (0 = no data). Synthetic sequences render their ground truth with ``draw``
     (the environment passes its own renderer's); recorded ones ignore it.
     ``camera`` is the recording's intrinsics, or ``None`` for a sequence drawn
-    with whatever camera the environment has.
+    with whatever camera the environment has. A sequence may also have a ``noise``
+    attribute (a :class:`~hand_fit_env.noise.SensorNoise`): the environment then
+    applies it to every frame with a generator seeded from ``reset(seed=...)`` and
+    the frame index.
     """
 
     name: str
@@ -62,11 +65,17 @@ class DepthSequence:
         if not np.all(np.isfinite(frames)) or np.any(frames < 0):
             raise ValueError("frames must be finite depth values >= 0 mm (0 = no data)")
         if ground_truth is not None:
-            ground_truth = np.asarray(ground_truth, dtype=np.float64)
+            ground_truth = np.asarray(ground_truth)
+            if ground_truth.dtype == bool or not (np.issubdtype(ground_truth.dtype, np.floating)
+                                                  or np.issubdtype(ground_truth.dtype, np.integer)):
+                raise TypeError(f"ground_truth must hold real poses (mm, degrees), got dtype {ground_truth.dtype}")
             if ground_truth.ndim != 2 or ground_truth.shape[0] != frames.shape[0]:
                 raise ValueError(
                     f"ground_truth must be (T, D) with T = {frames.shape[0]} frames, got {ground_truth.shape}"
                 )
+            ground_truth = ground_truth.astype(np.float64)
+            if not np.all(np.isfinite(ground_truth)):
+                raise ValueError("ground_truth contains NaN or infinite values")
         self.frames = frames
         self.camera = camera
         self.ground_truth = ground_truth

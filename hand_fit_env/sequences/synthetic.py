@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hand_fit_env.model import HandModel
+from hand_fit_env.noise import SensorNoise
 from hand_fit_env.render.base import DepthRenderer
 from hand_fit_env.sequences.base import DepthSequence, DrawPose
 
@@ -87,6 +88,8 @@ class SyntheticSequence:
     Args:
         poses: ``(T, D)`` ground truth, mm and degrees.
         name: shown in results.
+        noise: a :class:`~hand_fit_env.noise.SensorNoise` the environment applies to
+            each drawn frame, seeded by ``reset(seed=...)``; ``None`` for clean frames.
 
     Frames are rendered on demand with the environment's ``draw`` (one render per
     frame), so the observed depth comes from the same model, camera and renderer
@@ -95,7 +98,7 @@ class SyntheticSequence:
 
     camera = None
 
-    def __init__(self, poses: np.ndarray, name: str = "synthetic") -> None:
+    def __init__(self, poses: np.ndarray, name: str = "synthetic", noise: SensorNoise | None = None) -> None:
         poses = np.asarray(poses, dtype=np.float64)
         if poses.ndim != 2 or poses.shape[0] == 0:
             raise ValueError(f"poses must be a non-empty (T, D) array, got shape {poses.shape}")
@@ -104,6 +107,9 @@ class SyntheticSequence:
         self.ground_truth = poses
         self.ground_truth.setflags(write=False)
         self.name = name
+        if noise is not None and not isinstance(noise, SensorNoise):
+            raise TypeError(f"noise must be a hand_fit_env.noise.SensorNoise or None, got {type(noise).__name__}")
+        self.noise = noise
 
     @classmethod
     def from_key_poses(
@@ -113,9 +119,12 @@ class SyntheticSequence:
         return cls(interpolate_key_poses(key_poses, frames_per_segment), name=name)
 
     @classmethod
-    def paper(cls, model: HandModel, frames_per_segment: int = PAPER_FRAMES_PER_SEGMENT) -> SyntheticSequence:
-        """``"paper-synthetic"``: 3 segments of 50 frames between :func:`paper_key_poses`."""
-        return cls.from_key_poses(paper_key_poses(model), frames_per_segment, name="paper-synthetic")
+    def paper(cls, model: HandModel, frames_per_segment: int = PAPER_FRAMES_PER_SEGMENT,
+              noise: SensorNoise | None = None) -> SyntheticSequence:
+        """``"paper-synthetic"``: 3 segments of 50 frames between :func:`paper_key_poses`;
+        with ``noise``, ``"paper-synthetic-noisy"``."""
+        poses = interpolate_key_poses(paper_key_poses(model), frames_per_segment)
+        return cls(poses, name="paper-synthetic" if noise is None else "paper-synthetic-noisy", noise=noise)
 
     def __len__(self) -> int:
         return self.ground_truth.shape[0]
@@ -124,5 +133,6 @@ class SyntheticSequence:
         return draw(self.ground_truth[t])
 
     def render(self, renderer: DepthRenderer) -> DepthSequence:
-        """All frames rendered at full frame as an in-memory :class:`DepthSequence` ``(T, H, W)``."""
+        """All frames rendered at full frame as an in-memory :class:`DepthSequence` ``(T, H, W)``
+        (clean: the noise, if any, is the environment's to apply per seed)."""
         return DepthSequence(renderer.render(self.ground_truth), renderer.camera, self.ground_truth, self.name)
