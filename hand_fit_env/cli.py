@@ -46,6 +46,73 @@ def _demo(args: argparse.Namespace) -> int:
         env.close()
 
 
+def _int_list(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated frame numbers, got {text!r}") from None
+
+
+def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    import optimizers
+    from hand_fit_env.model import HandModel
+    from hand_fit_env.runs import default_strip_frames, make_env, write_run
+    from hand_fit_env.sequences import make_sequence
+
+    if args.method not in optimizers.available():
+        parser.error(f"unknown method {args.method!r}; available: {', '.join(optimizers.available())}")
+    if args.evaluations_per_frame < 1 or (args.frames is not None and args.frames < 1):
+        parser.error("--evaluations-per-frame and --frames must be >= 1")
+    try:
+        length = len(make_sequence(args.sequence, HandModel()))
+    except (ValueError, OSError) as exc:
+        parser.error(f"--sequence {args.sequence}: {exc}")
+    frames = min(args.frames or length, length)
+    strip = args.strip_frames if args.strip_frames is not None else default_strip_frames(frames)
+    if not strip or any(not 0 <= t < frames for t in strip):
+        parser.error(f"--strip-frames must be frame numbers in 0..{frames - 1}, got {strip}")
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        parser.error(f"--out {args.out}: {exc}")
+    settings = {"sequence": args.sequence, "scale": args.scale, "tessellation": args.tessellation,
+                "segment_band_mm": args.segment_band_mm, "method": args.method, "seed": args.seed,
+                "evaluations_per_frame": args.evaluations_per_frame, "frames": frames}
+    env = make_env(settings)
+    try:
+        hand = env.unwrapped
+        print(f"{hand.sequence.name}: tracking {frames} of {hand.num_frames} frames at "
+              f"{hand.camera.width}x{hand.camera.height} with {args.method!r}, {args.evaluations_per_frame} "
+              f"evaluations per frame, seed {args.seed}", file=sys.stderr)
+        result = optimizers.track(env, optimizers.make(args.method), args.evaluations_per_frame, seed=args.seed,
+                                  max_frames=frames, progress=not args.quiet)
+        pixels = [int(np.count_nonzero(hand.observed_frame(t))) for t in range(result.num_frames)]
+        written = write_run(out, env, result, settings, strip, video=not args.no_video, observed_pixels=pixels)
+    finally:
+        env.close()
+    summary = result.summary()
+    print(", ".join(f"{k} = {v:.3f}" for k, v in summary.items()))
+    empty = [t for t, n in enumerate(pixels) if n == 0]
+    if empty:
+        print(f"warning: no hand in the depth band in frames {empty} (observed_pixels = 0 in errors.csv)",
+              file=sys.stderr)
+    print(f"wrote {', '.join(p.name for p in written)} in {out}", file=sys.stderr)
+    return 0
+
+
+def _show(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from hand_fit_env.runs import show_run
+
+    try:
+        written = show_run(Path(args.run), Path(args.out) if args.out else None, args.strip_frames,
+                           video=not args.no_video)
+    except (FileNotFoundError, ValueError) as exc:
+        parser.error(str(exc))
+    print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
+    return 0
+
+
 def _check_scale(parser: argparse.ArgumentParser, scale: float) -> None:
     from hand_fit_env.camera import Camera
 
@@ -58,6 +125,7 @@ def _check_scale(parser: argparse.ArgumentParser, scale: float) -> None:
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from hand_fit_env.benchmarks import bench as bench_benchmark
+    from hand_fit_env.benchmarks import parse_tessellation
     from hand_fit_env.benchmarks import speed as speed_benchmark
 
     parser = argparse.ArgumentParser(prog="hand-fit", description="hand-fit-env: hand tracking from depth")
@@ -74,10 +142,39 @@ def main(argv: list[str] | None = None) -> int:
     bench = sub.add_parser("bench", help="compare search methods over seeds and budgets; Table 1, summaries, plots",
                            description=bench_benchmark.__doc__.split("\n\n")[0])
     bench_benchmark.add_arguments(bench)
+    track = sub.add_parser("track", help="track one sequence (a name or a recording) and write estimates, "
+                                         "errors, a video and a picture strip")
+    track.add_argument("--sequence", default="paper-synthetic",
+                       help="paper-synthetic, paper-synthetic-noisy, a PNG folder, a .npy/.npz file, or nyu:FOLDER")
+    track.add_argument("--method", default="psopf", help="optimizer name (see hand-fit bench --list)")
+    track.add_argument("--evaluations-per-frame", type=int, default=1800)
+    track.add_argument("--seed", type=int, default=0)
+    track.add_argument("--frames", type=int, default=None, help="track only the first N frames")
+    track.add_argument("--scale", type=float, default=0.5, help="image scale for synthetic sequences")
+    track.add_argument("--tessellation", type=parse_tessellation, default=(12, 6),
+                       help="primitive meshes SLICESxSTACKS, or 'default'")
+    track.add_argument("--segment-band-mm", type=float, default=None,
+                       help="hand depth band for recorded frames (default: 150 for recordings, none for synthetic)")
+    track.add_argument("--strip-frames", type=_int_list, default=None, help="frames in strip.png (default: 4)")
+    track.add_argument("--no-video", action="store_true", help="skip the video")
+    track.add_argument("--quiet", action="store_true", help="no per-frame progress")
+    track.add_argument("--out", default="run", help="run folder to write")
+    show = sub.add_parser("show", help="draw a saved run (video and strip) again without tracking")
+    show.add_argument("run", help="a folder written by hand-fit track")
+    show.add_argument("--out", default=None, help="folder for the pictures (default: the run folder)")
+    show.add_argument("--strip-frames", type=_int_list, default=None)
+    show.add_argument("--no-video", action="store_true")
     args = parser.parse_args(argv)
-    _check_scale({"demo": demo, "speed": speed, "bench": bench}[args.command], args.scale)
+    if args.command in ("demo", "speed", "bench", "track"):
+        _check_scale({"demo": demo, "speed": speed, "bench": bench, "track": track}[args.command], args.scale)
     if args.command == "bench":
         return bench_benchmark.run(bench, args)
+    if args.command == "track":
+        if args.segment_band_mm is None:
+            args.segment_band_mm = "auto"
+        return _track(track, args)
+    if args.command == "show":
+        return _show(show, args)
     if args.command == "demo":
         import optimizers
 

@@ -36,20 +36,25 @@ def silhouette_overlay(observed_mm: np.ndarray, rendered_mm: np.ndarray) -> np.n
 
 
 def side_by_side(observed_mm: np.ndarray, rendered_mm: np.ndarray, label: str | None = None) -> np.ndarray:
-    """Observed depth | rendered estimate | silhouette overlay, ``(H, 3W, 3)`` uint8 RGB."""
+    """Observed depth | rendered estimate | silhouette overlay, ``(H, 3W, 3)`` uint8 RGB.
+
+    The observed panel carries the estimate's silhouette contour in white; ``label``
+    (e.g. ``"frame 12"``) is written on every panel.
+    """
     observed_mm = np.asarray(observed_mm, dtype=np.float32)
     rendered_mm = np.asarray(rendered_mm, dtype=np.float32)
     both = np.concatenate([observed_mm[observed_mm > 0], rendered_mm[rendered_mm > 0]])
     near = float(both.min()) if both.size else None
     far = float(both.max()) if both.size else None
-    panels = [
-        colorize_depth(observed_mm, near, far),
-        colorize_depth(rendered_mm, near, far),
-        silhouette_overlay(observed_mm, rendered_mm),
-    ]
+    observed_panel = np.ascontiguousarray(colorize_depth(observed_mm, near, far))
+    contours, _ = cv2.findContours((rendered_mm > 0).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    cv2.drawContours(observed_panel, contours, -1, (255, 255, 255), 1)
+    panels = [observed_panel, colorize_depth(rendered_mm, near, far), silhouette_overlay(observed_mm, rendered_mm)]
+    width = observed_mm.shape[1]
     image = np.ascontiguousarray(np.concatenate(panels, axis=1))
     if label:
         scale = max(0.3, observed_mm.shape[0] / 480.0)
-        cv2.putText(image, label, (4, int(18 * scale) + 2), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale,
-                    (255, 255, 255), 1, cv2.LINE_AA)
+        for k in range(3):
+            cv2.putText(image, label, (k * width + 4, int(18 * scale) + 2), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale,
+                        (255, 255, 255), 1, cv2.LINE_AA)
     return image

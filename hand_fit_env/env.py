@@ -19,6 +19,7 @@ from hand_fit_env.segmentation import segment_depth_band
 from hand_fit_env.sequences import Sequence, make_sequence
 
 OUT_OF_BOUNDS_POLICIES = ("reject", "clip")
+DEFAULT_SEGMENT_BAND_MM = 150.0
 _EPISODE_STATE = ("_t", "_observed", "_previous", "_frame_evaluations", "_total_evaluations", "_needs_reset",
                   "_noise_seed", "_closed")
 
@@ -60,9 +61,11 @@ class HandFitEnv(gym.Env):
             (paper defaults, see :class:`~hand_fit_env.objective.ObjectiveWeights`).
         roi_margin_px: region-of-interest margin for rendering hypotheses (``None``:
             always full frame). Errors are the full-frame errors either way.
-        segment_band_mm: if set, observed frames are segmented with
-            :func:`~hand_fit_env.segmentation.segment_depth_band`; ``None`` (default)
-            takes frames as already segmented (synthetic frames are).
+        segment_band_mm: the hand's depth band for
+            :func:`~hand_fit_env.segmentation.segment_depth_band` (nearest connected
+            blob); ``"auto"`` (default) segments recorded sequences (those with their
+            own camera) with 150 mm and takes synthetic frames as they are (already
+            segmented); ``None`` never segments.
         out_of_bounds: ``"reject"`` or ``"clip"``.
         backend: the depth renderer (``"egl"``).
         tessellation: ``(numslices, numstacks)`` of the renderer's primitive meshes;
@@ -86,7 +89,7 @@ class HandFitEnv(gym.Env):
         depth_clamp_mm: float = ObjectiveWeights.depth_clamp_mm,
         lambda_e: float = ObjectiveWeights.lambda_e,
         roi_margin_px: int | None = 16,
-        segment_band_mm: float | None = None,
+        segment_band_mm: float | str | None = "auto",
         out_of_bounds: str = "reject",
         backend: str = "egl",
         tessellation: tuple[int, int] | None = None,
@@ -109,7 +112,9 @@ class HandFitEnv(gym.Env):
         self.render_mode = render_mode
         self.out_of_bounds = out_of_bounds
         self.max_depth_mm = float(max_depth_mm)
-        self.segment_band_mm = segment_band_mm
+        if segment_band_mm is not None and segment_band_mm != "auto" and (
+                isinstance(segment_band_mm, str) or not np.isfinite(segment_band_mm) or segment_band_mm <= 0):
+            raise ValueError(f"segment_band_mm must be 'auto', None or a number > 0 (mm), got {segment_band_mm!r}")
         self.weights = ObjectiveWeights(lambda_d, lambda_s, lambda_m, depth_clamp_mm, lambda_e)
         self.model = HandModel(model_path)
         self.sequence = make_sequence(sequence, self.model) if isinstance(sequence, str) else sequence
@@ -124,6 +129,9 @@ class HandFitEnv(gym.Env):
         if seq_camera is not None and camera is not None and camera != seq_camera:
             raise ValueError(f"camera={camera} differs from the sequence's own camera {seq_camera}")
         self.camera = seq_camera or camera or Camera()
+        if segment_band_mm == "auto":
+            segment_band_mm = DEFAULT_SEGMENT_BAND_MM if seq_camera is not None else None
+        self.segment_band_mm = segment_band_mm
         check_renderer_options(backend, tessellation)
         check_roi_margin(roi_margin_px)
         self._backend, self._tessellation, self._roi_margin_px = backend, tessellation, roi_margin_px
@@ -204,7 +212,8 @@ class HandFitEnv(gym.Env):
         self._previous = initial
         self._ready_evaluator().set_frame(self._observed, self._previous)
         self._needs_reset = False
-        info = {"frame": 0, "initial_pose": initial.copy(), "evaluations": self.evaluations}
+        info = {"frame": 0, "initial_pose": initial.copy(), "evaluations": self.evaluations,
+                "observed_pixels": int(np.count_nonzero(self._observed))}
         return self._observation(), info
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
@@ -218,6 +227,7 @@ class HandFitEnv(gym.Env):
             "Es": float(terms.Es[0]),
             "Em": float(terms.Em[0]),
             "evaluations": self.evaluations,
+            "observed_pixels": int(np.count_nonzero(self._observed)),
         }
         gt = self.sequence.ground_truth
         if gt is not None:

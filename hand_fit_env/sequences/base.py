@@ -45,6 +45,11 @@ class DepthSequence:
         camera: intrinsics matching ``(H, W)``.
         ground_truth: optional ``(T, D)`` poses in mm and degrees.
         name: shown in results.
+        masks: optional ``(T, H, W)`` bool, a user's segmentation: pixels outside the
+            mask are no data (0) in :meth:`observed_depth`.
+
+    ``files`` lists the frame files for sequences read from disk (else ``None``), so
+    errors and results can name them.
     """
 
     def __init__(
@@ -53,6 +58,7 @@ class DepthSequence:
         camera: Camera,
         ground_truth: np.ndarray | None = None,
         name: str = "depth-sequence",
+        masks: np.ndarray | None = None,
     ) -> None:
         frames = np.asarray(frames)
         if frames.ndim != 3 or frames.shape[0] == 0:
@@ -76,10 +82,18 @@ class DepthSequence:
             ground_truth = ground_truth.astype(np.float64)
             if not np.all(np.isfinite(ground_truth)):
                 raise ValueError("ground_truth contains NaN or infinite values")
+        if masks is not None:
+            masks = np.asarray(masks)
+            if masks.shape != frames.shape or not (masks.dtype == bool or np.issubdtype(masks.dtype, np.integer)):
+                raise ValueError(f"masks must be (T, H, W) = {frames.shape} bool, got {masks.dtype} {masks.shape}")
+            masks = masks.astype(bool)
+            frames = np.where(masks, frames, np.float32(0))
         self.frames = frames
+        self.masks = masks
         self.camera = camera
         self.ground_truth = ground_truth
         self.name = name
+        self.files: list[str] | None = None
 
     def __len__(self) -> int:
         return self.frames.shape[0]

@@ -1,0 +1,286 @@
+"""Recorded depth sequences on disk: read and write PNG folders, NumPy stacks and NYU-encoded PNGs.
+
+Formats (all depth in millimetres, 0 = no data):
+
+- **PNG folder**: 16-bit single-channel PNGs, the usual Kinect / RealSense / OpenNI dump,
+  in natural file-name order (``frame2.png`` before ``frame10.png``). Stored values are
+  multiplied by ``depth_scale`` (mm per unit, default 1).
+- **NYU hand pose dataset**: RGB PNGs with depth in mm stored as ``(G << 8) | B``; the
+  camera is the dataset's 640 x 480 Kinect (:data:`NYU_CAMERA`).
+- **NumPy**: a ``.npy`` stack ``(T, H, W)``, or an ``.npz`` with ``depth (T, H, W)`` and
+  optionally ``intrinsics`` (``[fx, fy, cx, cy]``), ``poses (T, D)`` and ``masks (T, H, W)``.
+
+Beside the frames (in the folder, or next to the ``.npy``/``.npz`` file):
+
+- ``intrinsics.json``: ``{"fx", "fy", "cx", "cy", "width", "height"}`` and optional
+  ``"depth_scale"`` (mm per stored unit) and ``"encoding"`` (``"mm16"`` or ``"nyu"``).
+  Without it: the format's camera (NYU), else the Kinect v1 intrinsics scaled to the
+  frame size (640 x 480, 320 x 240, ...; other sizes need the file).
+- ``poses.npy``: optional ground truth ``(T, D)`` in mm and degrees.
+
+Every problem is a :class:`SequenceFileError` (a ``ValueError``) that names the file.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from hand_fit_env.camera import Camera
+from hand_fit_env.sequences.base import DepthSequence
+
+#: the NYU hand pose dataset's depth camera (Tompson et al. 2014), 640 x 480
+NYU_CAMERA = Camera(fx=588.036865, fy=587.075073, cx=320.0, cy=240.0, width=640, height=480)
+ENCODINGS = ("mm16", "nyu")
+
+
+class SequenceFileError(ValueError):
+    """A recorded sequence could not be read; the message names the file and the problem."""
+
+
+def natural_key(path: Path) -> list[Any]:
+    """Sort key: digit runs compare as numbers (``f2`` < ``f10``)."""
+    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", path.name)]
+
+
+def load_sequence(path: str | Path, encoding: str | None = None, camera: Camera | None = None,
+                  name: str | None = None) -> DepthSequence:
+    """Read a PNG folder (``encoding`` ``"mm16"`` or ``"nyu"``) or a ``.npy``/``.npz`` stack.
+
+    ``encoding`` (folders only) defaults to ``intrinsics.json``'s ``"encoding"``, else
+    ``"mm16"``. ``camera`` overrides the intrinsics found on disk (it must match the frames).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise SequenceFileError(f"{path}: no such file or folder")
+    if path.is_dir():
+        return _load_folder(path, encoding, camera, name)
+    if path.suffix in (".npy", ".npz"):
+        if encoding not in (None, "mm16"):
+            raise SequenceFileError(f"{path}: encoding {encoding!r} applies to PNG folders only")
+        return _load_numpy(path, camera, name)
+    raise SequenceFileError(f"{path}: expected a folder of PNG frames or a .npy / .npz file")
+
+
+def _read_intrinsics(folder: Path) -> dict[str, Any] | None:
+    path = folder / "intrinsics.json"
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SequenceFileError(f"{path}: not readable JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise SequenceFileError(f"{path}: expected a JSON object with fx, fy, cx, cy, width, height")
+    return data
+
+
+def _camera_from(intrinsics: dict[str, Any] | None, source: Path, shape: tuple[int, int], default: Camera | None,
+                 override: Camera | None) -> Camera:
+    height, width = shape
+    if override is not None:
+        camera = override
+        origin = "the camera passed in"
+    elif intrinsics is not None:
+        missing = [k for k in ("fx", "fy", "cx", "cy", "width", "height") if k not in intrinsics]
+        if missing:
+            raise SequenceFileError(f"{source}: intrinsics miss {missing}")
+        try:
+            camera = Camera(*(float(intrinsics[k]) for k in ("fx", "fy", "cx", "cy")),
+                            width=int(intrinsics["width"]), height=int(intrinsics["height"]))
+        except (TypeError, ValueError) as exc:
+            raise SequenceFileError(f"{source}: bad intrinsics ({exc})") from None
+        origin = str(source)
+    elif default is not None:
+        camera, origin = default, "the format's camera"
+    else:
+        factor = width / 640.0
+        try:
+            camera = Camera().scaled(factor)
+        except ValueError:
+            raise SequenceFileError(
+                f"{source}: frames are {width} x {height} and no intrinsics.json is given; the default Kinect v1 "
+                "camera only scales to 4:3 sizes. Add intrinsics.json (fx, fy, cx, cy, width, height)"
+            ) from None
+        origin = "the default Kinect v1 camera"
+    if camera.shape != (height, width):
+        raise SequenceFileError(
+            f"{source}: frames are {width} x {height} but {origin} is {camera.width} x {camera.height}; "
+            "give intrinsics.json (fx, fy, cx, cy, width, height) that match the frames"
+        )
+    return camera
+
+
+def _depth_scale(intrinsics: dict[str, Any] | None, source: Path) -> float:
+    scale = 1.0 if intrinsics is None else intrinsics.get("depth_scale", 1.0)
+    try:
+        scale = float(scale)
+    except (TypeError, ValueError):
+        raise SequenceFileError(f"{source}: depth_scale must be a number (mm per stored unit), got {scale!r}") \
+            from None
+    if not np.isfinite(scale) or scale <= 0:
+        raise SequenceFileError(f"{source}: depth_scale must be > 0 (mm per stored unit), got {scale!r}")
+    return scale
+
+
+def _read_png(path: Path, encoding: str) -> np.ndarray:
+    """One frame as float32 mm before ``depth_scale``."""
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise SequenceFileError(f"{path}: not a readable image (truncated or not a PNG)")
+    if encoding == "nyu":
+        if image.ndim != 3 or image.shape[2] < 3 or image.dtype != np.uint8:
+            raise SequenceFileError(
+                f"{path}: NYU depth is an 8-bit RGB PNG with depth = (G << 8) | B; got {image.dtype} with shape "
+                f"{image.shape}"
+            )
+        green, blue = image[..., 1].astype(np.uint16), image[..., 0].astype(np.uint16)  # OpenCV reads BGR
+        return ((green << 8) | blue).astype(np.float32)
+    if image.ndim != 2:
+        raise SequenceFileError(
+            f"{path}: expected a single-channel 16-bit depth PNG, got {image.shape[2]} channels (a colour image; "
+            "NYU-encoded depth needs encoding='nyu')"
+        )
+    if image.dtype != np.uint16:
+        raise SequenceFileError(
+            f"{path}: expected 16-bit depth in mm, got {image.dtype} (an 8-bit image cannot hold depth in mm)"
+        )
+    return image.astype(np.float32)
+
+
+def _load_ground_truth(path: Path, frames: int) -> np.ndarray | None:
+    if not path.exists():
+        return None
+    try:
+        poses = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise SequenceFileError(f"{path}: not a readable .npy file ({exc})") from None
+    if poses.ndim != 2 or poses.shape[0] != frames:
+        raise SequenceFileError(f"{path}: ground truth must be (T, D) with T = {frames} frames, got {poses.shape}")
+    return poses
+
+
+def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name: str | None) -> DepthSequence:
+    intrinsics = _read_intrinsics(folder)
+    encoding = encoding or (intrinsics or {}).get("encoding", "mm16")
+    if encoding not in ENCODINGS:
+        raise SequenceFileError(f"{folder}: unknown encoding {encoding!r}; expected one of {ENCODINGS}")
+    files = sorted((p for p in folder.iterdir() if p.suffix.lower() == ".png"), key=natural_key)
+    if not files:
+        raise SequenceFileError(f"{folder}: no .png frames in this folder")
+    scale = _depth_scale(intrinsics, folder / "intrinsics.json")
+    frames = []
+    for path in files:
+        frame = _read_png(path, encoding)
+        if frames and frame.shape != frames[0].shape:
+            raise SequenceFileError(
+                f"{path}: frame is {frame.shape[1]} x {frame.shape[0]} but {files[0].name} is "
+                f"{frames[0].shape[1]} x {frames[0].shape[0]}; all frames must have one size"
+            )
+        frames.append(frame * np.float32(scale) if scale != 1.0 else frame)
+    stack = np.stack(frames)
+    source = folder / "intrinsics.json" if intrinsics is not None else folder
+    cam = _camera_from(intrinsics, source, stack.shape[1:], NYU_CAMERA if encoding == "nyu" else None, camera)
+    truth = _load_ground_truth(folder / "poses.npy", len(files))
+    sequence = DepthSequence(stack, cam, ground_truth=truth, name=name or folder.name)
+    sequence.files = [str(p) for p in files]
+    return sequence
+
+
+def _load_numpy(path: Path, camera: Camera | None, name: str | None) -> DepthSequence:
+    try:
+        if path.suffix == ".npy":
+            data = {"depth": np.load(path, allow_pickle=False)}
+        else:
+            with np.load(path, allow_pickle=False) as npz:
+                data = {k: npz[k] for k in npz.files}
+    except (OSError, ValueError, EOFError) as exc:
+        raise SequenceFileError(f"{path}: not a readable NumPy file ({exc})") from None
+    if "depth" not in data:
+        raise SequenceFileError(f"{path}: an .npz sequence needs a 'depth' array (T, H, W); found {sorted(data)}")
+    depth = data["depth"]
+    if depth.ndim != 3 or depth.shape[0] == 0:
+        raise SequenceFileError(f"{path}: depth must be a non-empty (T, H, W) stack, got shape {depth.shape}")
+    intrinsics = _read_intrinsics(path.parent)
+    if "intrinsics" in data:
+        values = np.asarray(data["intrinsics"], dtype=np.float64).ravel()
+        if values.shape != (4,):
+            raise SequenceFileError(f"{path}: intrinsics must be [fx, fy, cx, cy], got {values.tolist()}")
+        intrinsics = {"fx": values[0], "fy": values[1], "cx": values[2], "cy": values[3],
+                      "width": depth.shape[2], "height": depth.shape[1],
+                      "depth_scale": (intrinsics or {}).get("depth_scale", 1.0)}
+    cam = _camera_from(intrinsics, path, depth.shape[1:], None, camera)
+    scale = _depth_scale(intrinsics, path)
+    truth = data.get("poses")
+    if truth is None:
+        truth = _load_ground_truth(path.parent / "poses.npy", depth.shape[0])
+    masks = data.get("masks")
+    try:
+        return DepthSequence(depth.astype(np.float32) * np.float32(scale), cam, ground_truth=truth, masks=masks,
+                             name=name or path.stem)
+    except (TypeError, ValueError) as exc:
+        raise SequenceFileError(f"{path}: {exc}") from None
+
+
+# ----------------------------------------------------------------------------- writing
+def _integer_mm(sequence: DepthSequence, limit: int) -> np.ndarray:
+    frames = sequence.frames
+    if not np.array_equal(frames, np.round(frames)) or frames.max(initial=0) > limit:
+        raise ValueError(f"these formats store whole millimetres up to {limit}; round the frames first "
+                         "(np.round) or save as .npz")
+    return frames.astype(np.uint16)
+
+
+def _write_side_files(folder: Path, sequence: DepthSequence, encoding: str) -> None:
+    c = sequence.camera
+    (folder / "intrinsics.json").write_text(json.dumps(
+        {"fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy, "width": c.width, "height": c.height, "depth_scale": 1.0,
+         "encoding": encoding}, indent=1))
+    if sequence.ground_truth is not None:
+        np.save(folder / "poses.npy", sequence.ground_truth)
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    if not cv2.imwrite(str(path), image):
+        raise OSError(f"could not write {path}")
+
+
+def save_png_folder(sequence: DepthSequence, folder: str | Path) -> Path:
+    """Write 16-bit PNGs ``frame_00000.png`` ... (whole mm), ``intrinsics.json`` and ``poses.npy``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for t, frame in enumerate(_integer_mm(sequence, 65535)):
+        _write_png(folder / f"frame_{t:05d}.png", frame)
+    _write_side_files(folder, sequence, "mm16")
+    return folder
+
+
+def save_nyu_folder(sequence: DepthSequence, folder: str | Path) -> Path:
+    """Write NYU-encoded RGB PNGs ``depth_1_0000001.png`` ... (R = 0, G = high byte, B = low byte)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for t, frame in enumerate(_integer_mm(sequence, 65535)):
+        bgr = np.zeros(frame.shape + (3,), np.uint8)
+        bgr[..., 0] = frame & 0xFF
+        bgr[..., 1] = frame >> 8
+        _write_png(folder / f"depth_1_{t + 1:07d}.png", bgr)
+    _write_side_files(folder, sequence, "nyu")
+    return folder
+
+
+def save_npz(sequence: DepthSequence, path: str | Path) -> Path:
+    """Write ``depth``, ``intrinsics`` ``[fx, fy, cx, cy]`` and, where present, ``poses`` and ``masks``."""
+    path = Path(path)
+    c = sequence.camera
+    arrays: dict[str, np.ndarray] = {"depth": sequence.frames, "intrinsics": np.array([c.fx, c.fy, c.cx, c.cy])}
+    if sequence.ground_truth is not None:
+        arrays["poses"] = sequence.ground_truth
+    if sequence.masks is not None:
+        arrays["masks"] = sequence.masks
+    np.savez(path, **arrays)
+    return path
