@@ -15,8 +15,12 @@ def test_demo_writes_a_picture(tmp_path, capsys):
 
 
 def test_speed_command_reports_throughput(capsys):
-    assert main(["speed", "--batch", "16", "--repeats", "2", "--scale", "0.25"]) == 0
-    assert "evaluations/s" in capsys.readouterr().out
+    assert main(["speed", "--batch", "16", "--repeats", "2", "--naive-poses", "4", "--track-frames", "1",
+                 "--evaluations-per-frame", "60", "--memory-evaluations", "32", "--scale", "0.25"]) == 0
+    text = capsys.readouterr().out
+    for line in ("naive mujoco.Renderer loop", "evaluate() (batch 16", "ratio evaluate() / naive", "tracking:",
+                 "peak resident"):
+        assert line in text
 
 
 def test_bad_arguments_exit_with_usage():
