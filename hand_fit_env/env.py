@@ -67,7 +67,8 @@ class HandFitEnv(gym.Env):
             own camera) with 150 mm and takes synthetic frames as they are (already
             segmented); ``None`` never segments.
         out_of_bounds: ``"reject"`` or ``"clip"``.
-        backend: the depth renderer (``"egl"``).
+        backend: the depth renderer: ``"egl"`` (MuJoCo's OpenGL renderer, default) or
+            ``"warp"`` (MuJoCo Warp ray tracing on a GPU, else the CPU; the ``[warp]`` extra).
         tessellation: ``(numslices, numstacks)`` of the renderer's primitive meshes;
             ``None`` keeps the model's (see :class:`~hand_fit_env.render.EGLDepthRenderer`).
             Observed synthetic frames and hypotheses use the same meshes.

@@ -15,10 +15,11 @@ def test_demo_writes_a_picture(tmp_path, capsys):
 
 
 def test_speed_command_reports_throughput(capsys):
-    assert main(["speed", "--batch", "16", "--repeats", "2", "--naive-poses", "4", "--track-frames", "1",
+    assert main(["speed", "--backends", "egl", "--batch", "16", "--repeats", "2", "--naive-poses", "4",
+                 "--track-frames", "1",
                  "--evaluations-per-frame", "60", "--memory-evaluations", "32", "--scale", "0.25"]) == 0
     text = capsys.readouterr().out
-    for line in ("naive mujoco.Renderer loop", "evaluate() (batch 16", "ratio evaluate() / naive", "tracking:",
+    for line in ("naive mujoco.Renderer loop", "evaluate() [egl, batch 16", "x the naive loop", "tracking",
                  "peak resident"):
         assert line in text
 

@@ -2,7 +2,8 @@
 
 Measures, in one process on this machine:
 
-1. ``evaluate()`` against the naive reference (:mod:`hand_fit_env.benchmarks.naive`: one
+1. ``evaluate()`` of each renderer backend (``--backends``; EGL, and MuJoCo Warp where
+   installed) against the naive reference (:mod:`hand_fit_env.benchmarks.naive`: one
    ``mujoco.Renderer``, one pose at a time, MuJoCo's default visual quality, the same
    region of interest), interleaved: each repetition times the naive loop on
    ``--naive-poses`` hypotheses, then ``evaluate()`` on a batch of ``--batch``; the
@@ -39,6 +40,21 @@ def _scattered(hand, batch: int, seed: int) -> np.ndarray:
     return np.clip(truth + rng.normal(size=(batch, hand.model.dim)) * sigma, hand.model.lower, hand.model.upper)
 
 
+def _open_env(backend: str, scale: float, tessellation: tuple[int, int] | None, frame: int, seed: int):
+    import gymnasium as gym
+
+    import hand_fit_env  # noqa: F401  (registers HandFit-v0)
+    from hand_fit_env.camera import Camera
+
+    env = gym.make("HandFit-v0", camera=Camera().scaled(scale), backend=backend,
+                   tessellation=tessellation if backend == "egl" else None)
+    env.reset(seed=seed)
+    hand = env.unwrapped
+    for _ in range(frame):
+        hand.step(hand.sequence.ground_truth[hand.frame_index])
+    return env
+
+
 def measure(
     batch: int = 512,
     repeats: int = 5,
@@ -50,60 +66,63 @@ def measure(
     evaluations_per_frame: int = 1800,
     memory_evaluations: int = 10_000,
     seed: int = 0,
+    backends: tuple[str, ...] = ("egl",),
 ) -> dict[str, object]:
-    """Run the measurements of the module docstring; returns a flat dict (rates per second, MB)."""
-    import gymnasium as gym
-
-    import hand_fit_env  # noqa: F401  (registers HandFit-v0)
+    """Run the measurements of the module docstring for each backend; returns a flat dict
+    (``<backend>_per_s``, ``<backend>_ratio``, ``<backend>_track_frames_per_s``, memory in MB)."""
     import optimizers
     from hand_fit_env.benchmarks.naive import NaiveEvaluator
-    from hand_fit_env.camera import Camera
 
-    out: dict[str, object] = {"batch": batch, "repeats": repeats, "naive_poses": naive_poses}
-    env = gym.make("HandFit-v0", camera=Camera().scaled(scale), tessellation=tessellation)
+    out: dict[str, object] = {"batch": batch, "repeats": repeats, "naive_poses": naive_poses, "backends": backends}
+    envs = {}
     try:
-        env.reset(seed=seed)
-        hand = env.unwrapped
-        for _ in range(frame):
-            hand.step(hand.sequence.ground_truth[hand.frame_index])
-        poses = _scattered(hand, batch, seed)
-        region = hand._evaluator.region or hand.camera.full_region
-        out.update(image=f"{hand.camera.width}x{hand.camera.height}", roi=f"{region.width}x{region.height}",
+        for backend in backends:
+            envs[backend] = _open_env(backend, scale, tessellation, frame, seed)
+        reference = envs[backends[0]].unwrapped
+        poses = _scattered(reference, batch, seed)
+        region = reference._evaluator.region or reference.camera.full_region
+        out.update(image=f"{reference.camera.width}x{reference.camera.height}",
+                   roi=f"{region.width}x{region.height}",
                    tessellation="x".join(map(str, tessellation)) if tessellation else "default (28x16)")
-        hand.evaluate(poses[:8])  # warm-up
-        fallbacks = hand.full_frame_renders
-        fast, naive_rates, ratios = [], [], []
-        with NaiveEvaluator(hand.model, hand.camera, region, hand.weights) as naive:
-            naive.terms(hand._observed, poses[:2], hand.previous_estimate)  # warm-up
-            for _ in range(repeats):
+        for env in envs.values():
+            env.unwrapped.evaluate(poses[:8])  # warm-up (Warp: compiles or loads its kernels)
+        fallbacks = reference.full_frame_renders
+        rates: dict[str, list[float]] = {name: [] for name in ("naive", *backends)}
+        with NaiveEvaluator(reference.model, reference.camera, region, reference.weights) as naive:
+            naive.terms(reference._observed, poses[:2], reference.previous_estimate)  # warm-up
+            for _ in range(repeats):  # interleaved: every rate sees the same machine load
                 start = time.perf_counter()
-                naive.terms(hand._observed, poses[:naive_poses], hand.previous_estimate)
-                naive_rates.append(naive_poses / (time.perf_counter() - start))
-                start = time.perf_counter()
+                naive.terms(reference._observed, poses[:naive_poses], reference.previous_estimate)
+                rates["naive"].append(naive_poses / (time.perf_counter() - start))
+                for backend, env in envs.items():
+                    start = time.perf_counter()
+                    env.unwrapped.evaluate(poses)
+                    rates[backend].append(batch / (time.perf_counter() - start))
+        out["naive_per_s"] = float(np.median(rates["naive"]))
+        out["full_frame_fallbacks_per_call"] = (reference.full_frame_renders - fallbacks) / repeats
+        for backend in backends:
+            out[f"{backend}_per_s"] = float(np.median(rates[backend]))
+            out[f"{backend}_ratio"] = float(np.median(np.array(rates[backend]) / np.array(rates["naive"])))
+            hand = envs[backend].unwrapped
+            before = _rss_mb()
+            for _ in range(-(-memory_evaluations // batch)):
                 hand.evaluate(poses)
-                fast.append(batch / (time.perf_counter() - start))
-                ratios.append(fast[-1] / naive_rates[-1])
-        out.update(naive_per_s=float(np.median(naive_rates)), evaluate_per_s=float(np.median(fast)),
-                   ratio=float(np.median(ratios)),
-                   full_frame_fallbacks_per_call=(hand.full_frame_renders - fallbacks) / repeats)
-
-        before = _rss_mb()
-        for _ in range(-(-memory_evaluations // batch)):
-            hand.evaluate(poses)
-        out.update(rss_before_mb=before, rss_after_mb=_rss_mb(), memory_evaluations=memory_evaluations)
+            out[f"{backend}_rss_before_mb"], out[f"{backend}_rss_after_mb"] = before, _rss_mb()
+        out["memory_evaluations"] = memory_evaluations
     finally:
-        env.close()
+        for env in envs.values():
+            env.close()
 
-    env = gym.make("HandFit-v0", camera=Camera().scaled(scale), tessellation=tessellation)
-    try:
-        start = time.perf_counter()
-        result = optimizers.track(env, optimizers.make("psopf"), evaluations_per_frame, seed=seed,
-                                  max_frames=track_frames)
-        seconds = time.perf_counter() - start
-    finally:
-        env.close()
-    out.update(track_frames=result.num_frames, evaluations_per_frame=evaluations_per_frame,
-               track_frames_per_s=result.num_frames / seconds,
+    for backend in backends:
+        env = _open_env(backend, scale, tessellation, 0, seed)
+        try:
+            start = time.perf_counter()
+            result = optimizers.track(env, optimizers.make("psopf"), evaluations_per_frame, seed=seed,
+                                      max_frames=track_frames)
+            out[f"{backend}_track_frames_per_s"] = result.num_frames / (time.perf_counter() - start)
+        finally:
+            env.close()
+    out.update(track_frames=track_frames, evaluations_per_frame=evaluations_per_frame,
                peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
     return out
 
@@ -120,6 +139,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--evaluations-per-frame", type=int, default=1800)
     parser.add_argument("--memory-evaluations", type=int, default=10_000,
                         help="evaluations between the two resident-memory readings")
+    parser.add_argument("--backends", default=None,
+                        help="comma-separated renderer backends (default: egl, and warp where installed)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -135,21 +156,33 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                      "--memory-evaluations must be >= 1")
     if args.naive_poses > args.batch:
         parser.error("--naive-poses must not exceed --batch")
+    if args.backends is None:
+        import importlib.util
+
+        backends = ("egl", "warp") if importlib.util.find_spec("mujoco_warp") else ("egl",)
+    else:
+        backends = tuple(b for b in args.backends.split(",") if b)
+    from hand_fit_env.render import BACKENDS
+
+    if not backends or any(b not in BACKENDS for b in backends):
+        parser.error(f"--backends must list some of {', '.join(BACKENDS)}, got {args.backends!r}")
     r = measure(batch=args.batch, repeats=args.repeats, scale=args.scale, tessellation=args.tessellation,
                 naive_poses=args.naive_poses, track_frames=args.track_frames,
-                evaluations_per_frame=args.evaluations_per_frame, memory_evaluations=args.memory_evaluations)
+                evaluations_per_frame=args.evaluations_per_frame, memory_evaluations=args.memory_evaluations,
+                backends=backends)
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, MUJOCO_GL={os.environ.get('MUJOCO_GL')}; "
-          f"image {r['image']}, region of interest {r['roi']}")
-    print(f"naive mujoco.Renderer loop (default quality): {r['naive_per_s']:.0f} evaluations/s "
-          f"(median of {r['repeats']}, {r['naive_poses']} poses each)")
-    print(f"evaluate() (batch {r['batch']}, tessellation {r['tessellation']}): {r['evaluate_per_s']:.0f} "
-          f"evaluations/s (median of {r['repeats']}; {r['full_frame_fallbacks_per_call']:.0f} hypotheses per call "
-          "re-rendered at full frame)")
-    print(f"ratio evaluate() / naive: {r['ratio']:.1f}x (median of {r['repeats']} interleaved repetitions)")
-    print(f"tracking: {r['track_frames_per_s']:.2f} frames/s (psopf, {r['evaluations_per_frame']} evaluations per "
-          f"frame, {r['track_frames']} frames)")
-    print(f"memory: {r['rss_before_mb']:.0f} MB resident before {r['memory_evaluations']} evaluations, "
-          f"{r['rss_after_mb']:.0f} MB after; peak resident {r['peak_rss_mb']:.0f} MB")
+          f"image {r['image']}, region of interest {r['roi']}; median of {r['repeats']} interleaved repetitions")
+    print(f"naive mujoco.Renderer loop (default quality, {r['naive_poses']} poses): {r['naive_per_s']:.0f} "
+          "evaluations/s")
+    for b in backends:
+        detail = f"tessellation {r['tessellation']}" if b == "egl" else "exact primitives"
+        print(f"evaluate() [{b}, batch {r['batch']}, {detail}]: {r[f'{b}_per_s']:.0f} evaluations/s, "
+              f"{r[f'{b}_ratio']:.1f}x the naive loop; tracking {r[f'{b}_track_frames_per_s']:.2f} frames/s "
+              f"(psopf, {r['evaluations_per_frame']} evaluations per frame, {r['track_frames']} frames); "
+              f"resident memory {r[f'{b}_rss_before_mb']:.0f} MB -> {r[f'{b}_rss_after_mb']:.0f} MB over "
+              f"{r['memory_evaluations']} evaluations")
+    print(f"(egl: {r['full_frame_fallbacks_per_call']:.0f} hypotheses per call re-rendered at full frame); "
+          f"peak resident memory of this process {r['peak_rss_mb']:.0f} MB")
     return 0
 
 
