@@ -203,3 +203,17 @@ def test_list_shows_registered_and_plugin_optimizers(tmp_path, monkeypatch, caps
     assert {"pf", "pso", "psopf", "tiny-pso"} <= set(by_name)
     assert "A tiny swarm from a plugin." in by_name["tiny-pso"] and "plugin bench-plugin" in by_name["tiny-pso"]
     assert "ParticleFilter" in by_name["pf"]
+
+
+def test_bench_runs_on_a_recorded_sequence(tmp_path, hand, renderer):
+    from hand_fit_env import DepthSequence, SyntheticSequence
+    from hand_fit_env.sequences import save_npz
+
+    frames = SyntheticSequence.paper(hand).render(renderer)  # 160 x 120, with ground truth
+    path = save_npz(DepthSequence(frames.frames[:2], frames.camera, frames.ground_truth[:2]), tmp_path / "rec.npz")
+    out = tmp_path / "out"
+    assert main(["bench", "--methods", "pso", "--seeds", "1", "--evaluations-per-frame", "60", "--sequence",
+                 str(path), "--out", str(out), "--quiet", "--no-plots"]) == 0
+    rows = json.loads((out / "summary.json").read_text())["rows"]
+    assert rows[0]["sequence"] == str(path) and rows[0]["frames"] == 2 and rows[0]["joint_error_mean"] >= 0
+    assert (out / "jobs" / "rec.npz__pso__e60__seed0.npz").exists()

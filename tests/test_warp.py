@@ -21,6 +21,7 @@ def warp_renderer(hand):
 def test_depth_and_silhouettes_agree_with_egl(hand, renderer, warp_renderer, rng):
     poses = np.clip(hand.rest_pose + rng.normal(0, 4, (12, hand.dim)), hand.lower, hand.upper)
     gl, traced = renderer.render(poses), warp_renderer.render(poses)
+    np.testing.assert_array_equal(warp_renderer.render(poses), traced)  # deterministic
     assert traced.shape == gl.shape and traced.dtype == np.float32
     both, either = (gl > 0) & (traced > 0), (gl > 0) | (traced > 0)
     iou = both.sum(axis=(1, 2)) / either.sum(axis=(1, 2))

@@ -72,15 +72,12 @@ def run_job(job: BenchJob, progress: Any = None) -> JobOutput:
             whose ``put((key, frames_done, frames))`` reports each frame.
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
-    import gymnasium as gym
-
-    import hand_fit_env  # noqa: F401  (registers HandFit-v0)
     import optimizers
-    from hand_fit_env.camera import Camera
+    from hand_fit_env.runs import make_env
 
     report = _progress_reporter(job.key, progress)
-    env = gym.make("HandFit-v0", sequence=job.sequence, camera=Camera().scaled(job.scale),
-                   tessellation=job.tessellation)
+    # recorded sequences bring their own camera; synthetic ones use the Kinect camera at job.scale
+    env = make_env({"sequence": job.sequence, "scale": job.scale, "tessellation": job.tessellation})
     try:
         result = optimizers.track(env, optimizers.make(job.method), job.evaluations_per_frame, seed=job.seed,
                                   max_frames=job.frames, on_frame=report)
