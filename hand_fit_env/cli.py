@@ -76,10 +76,18 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         parser.error(f"--out {args.out}: {exc}")
+    if args.backend == "warp":
+        args.tessellation = None  # Warp traces exact primitives
+    if args.eval_workers < 1:
+        parser.error("--eval-workers must be >= 1")
     settings = {"sequence": args.sequence, "scale": args.scale, "tessellation": args.tessellation,
+                "backend": args.backend, "eval_workers": args.eval_workers,
                 "segment_band_mm": args.segment_band_mm, "method": args.method, "seed": args.seed,
                 "evaluations_per_frame": args.evaluations_per_frame, "frames": frames}
-    env = make_env(settings)
+    try:
+        env = make_env(settings)
+    except ValueError as exc:
+        parser.error(str(exc))
     try:
         hand = env.unwrapped
         print(f"{hand.sequence.name}: tracking {frames} of {hand.num_frames} frames at "
@@ -155,6 +163,9 @@ def main(argv: list[str] | None = None) -> int:
                        help="primitive meshes SLICESxSTACKS, or 'default'")
     track.add_argument("--segment-band-mm", type=float, default=None,
                        help="hand depth band for recorded frames (default: 150 for recordings, none for synthetic)")
+    track.add_argument("--backend", default="egl", help="renderer: egl, or warp (the [warp] extra)")
+    track.add_argument("--eval-workers", type=int, default=1,
+                       help="processes that score each batch, each with its own renderer")
     track.add_argument("--strip-frames", type=_int_list, default=None, help="frames in strip.png (default: 4)")
     track.add_argument("--no-video", action="store_true", help="skip the video")
     track.add_argument("--quiet", action="store_true", help="no per-frame progress")

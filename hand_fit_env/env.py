@@ -14,6 +14,7 @@ from hand_fit_env.drawing import side_by_side
 from hand_fit_env.evaluation import FrameEvaluator, check_roi_margin
 from hand_fit_env.model import HandModel
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, likelihood
+from hand_fit_env.parallel import ParallelEvaluator
 from hand_fit_env.render import check_renderer_options, make_renderer
 from hand_fit_env.segmentation import segment_depth_band
 from hand_fit_env.sequences import Sequence, make_sequence
@@ -72,6 +73,10 @@ class HandFitEnv(gym.Env):
         tessellation: ``(numslices, numstacks)`` of the renderer's primitive meshes;
             ``None`` keeps the model's (see :class:`~hand_fit_env.render.EGLDepthRenderer`).
             Observed synthetic frames and hypotheses use the same meshes.
+        workers: processes that score each batch (this one included), each with its
+            own renderer (:class:`~hand_fit_env.parallel.ParallelEvaluator`); the
+            observed frame is sent to them once per frame. Errors match ``workers=1``
+            up to the renderer's tile rounding (depth within 0.01 mm).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -94,12 +99,14 @@ class HandFitEnv(gym.Env):
         out_of_bounds: str = "reject",
         backend: str = "egl",
         tessellation: tuple[int, int] | None = None,
+        workers: int = 1,
     ) -> None:
         self._init_kwargs = dict(
             sequence=sequence, model_path=model_path, camera=camera, render_mode=render_mode,
             max_depth_mm=max_depth_mm, lambda_d=lambda_d, lambda_s=lambda_s, lambda_m=lambda_m,
             depth_clamp_mm=depth_clamp_mm, lambda_e=lambda_e, roi_margin_px=roi_margin_px,
             segment_band_mm=segment_band_mm, out_of_bounds=out_of_bounds, backend=backend, tessellation=tessellation,
+            workers=workers,
         )
         self._renderer = None
         self._evaluator: FrameEvaluator | None = None
@@ -135,7 +142,10 @@ class HandFitEnv(gym.Env):
         self.segment_band_mm = segment_band_mm
         check_renderer_options(backend, tessellation)
         check_roi_margin(roi_margin_px)
+        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self._backend, self._tessellation, self._roi_margin_px = backend, tessellation, roi_margin_px
+        self.workers = int(workers)
 
         lower, upper = self.model.lower, self.model.upper
         self.action_space = spaces.Box(lower, upper, shape=(self.model.dim,), dtype=np.float64)
@@ -255,8 +265,8 @@ class HandFitEnv(gym.Env):
 
     def close(self) -> None:
         """Free the renderer. Safe to call more than once; any later use raises ``RuntimeError``."""
-        if getattr(self, "_renderer", None) is not None:
-            self._renderer.close()
+        if getattr(self, "_evaluator", None) is not None:
+            self._evaluator.close()
         self._renderer = None
         self._evaluator = None
         self._closed = True
@@ -335,15 +345,19 @@ class HandFitEnv(gym.Env):
         ``gym.make`` for the spaces alone need no GL context)."""
         self._check_open()
         if self._evaluator is None:
-            renderer = make_renderer(self.model, self.camera, self._backend, self._tessellation)
+            if self.workers > 1:
+                evaluator = ParallelEvaluator(self.model, self.camera, self._backend, self._tessellation,
+                                              self.weights, self._roi_margin_px, self.workers)
+            else:
+                evaluator = FrameEvaluator(make_renderer(self.model, self.camera, self._backend, self._tessellation),
+                                           self.weights, self._roi_margin_px)
             try:
-                evaluator = FrameEvaluator(renderer, self.weights, self._roi_margin_px)
                 if self._observed is not None:  # unpickled mid-episode
                     evaluator.set_frame(self._observed, self._previous)
             except Exception:
-                renderer.close()
+                evaluator.close()
                 raise
-            self._renderer, self._evaluator = renderer, evaluator
+            self._renderer, self._evaluator = evaluator.renderer, evaluator
         return self._evaluator
 
     def _load_frame(self, t: int) -> np.ndarray:

@@ -118,13 +118,24 @@ class FrameEvaluator:
         self._previous = None if previous_estimate is None else np.asarray(previous_estimate, np.float64)
         self.region = self.region_for(observed_mm)
 
-    def terms(self, poses: np.ndarray) -> ErrorTerms:
-        """All terms for ``poses`` ``(N, D)`` (already validated, mm and degrees)."""
+    @property
+    def previous_estimate(self) -> np.ndarray | None:
+        return self._previous
+
+    def sums(self, poses: np.ndarray) -> PixelSums:
+        """Pixel sums of ``poses`` ``(N, D)`` (already validated) against the frame, in chunks."""
         if self._observed is None:
             raise RuntimeError("set_frame() must be called before scoring hypotheses")
         chunks = [self._pixel_sums(poses[i:i + self.chunk_size]) for i in range(0, len(poses), self.chunk_size)]
-        sums = PixelSums.concatenate(chunks) if chunks else self._pixel_sums(poses)
-        return combine(sums, poses, self._previous, self.weights)
+        return PixelSums.concatenate(chunks) if chunks else self._pixel_sums(poses)
+
+    def terms(self, poses: np.ndarray) -> ErrorTerms:
+        """All terms for ``poses`` ``(N, D)`` (already validated, mm and degrees)."""
+        return combine(self.sums(poses), poses, self._previous, self.weights)
+
+    def close(self) -> None:
+        """Close the renderer (idempotent)."""
+        self.renderer.close()
 
     def _pixel_sums(self, poses: np.ndarray) -> PixelSums:
         clamp = self.weights.depth_clamp_mm

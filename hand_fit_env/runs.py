@@ -43,7 +43,8 @@ def make_env(settings: dict[str, Any]):
     camera = None if sequence.camera is not None else Camera().scaled(settings["scale"])
     tessellation = tuple(settings["tessellation"]) if settings.get("tessellation") else None
     return gym.make("HandFit-v0", sequence=sequence, camera=camera, tessellation=tessellation,
-                    segment_band_mm=settings.get("segment_band_mm", "auto"))
+                    segment_band_mm=settings.get("segment_band_mm", "auto"), backend=settings.get("backend", "egl"),
+                    workers=settings.get("eval_workers", 1))
 
 
 def write_run(out: Path, env: Any, result: Any, settings: dict[str, Any], strip_frames: Sequence[int] | None = None,

@@ -19,8 +19,8 @@ def test_speed_command_reports_throughput(capsys):
                  "--track-frames", "1",
                  "--evaluations-per-frame", "60", "--memory-evaluations", "32", "--scale", "0.25"]) == 0
     text = capsys.readouterr().out
-    for line in ("naive mujoco.Renderer loop", "evaluate() [egl, batch 16", "x the naive loop", "tracking",
-                 "peak resident"):
+    for line in ("naive mujoco.Renderer loop", "evaluate() [egl, 1 process(es), batch 16", "x the naive loop",
+                 "tracking", "peak resident"):
         assert line in text
 
 

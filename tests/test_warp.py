@@ -43,7 +43,7 @@ def test_matching_errors_agree_within_one_percent(rng):
         hand = env.unwrapped
         truth = info["initial_pose"]
         shifted = truth.copy()
-        shifted[0] += 60.0  # partly outside the region of interest
+        shifted[0] += 120.0  # partly outside the region of interest
         poses = np.clip(np.vstack([truth + noise, shifted]), hand.model.lower, hand.model.upper)
         errors[backend] = hand.evaluate(poses)
         assert hand.evaluate(truth[None])[0] == 0.0  # its own synthetic frame, drawn by the same renderer

@@ -120,6 +120,8 @@ def _bars(path: Path, rows, methods, budgets, stat: str, ylabel: str, sequence: 
 
 
 def _sweep(path: Path, rows, methods, stat: str, ylabel: str, sequence: str) -> Path:
+    from matplotlib.ticker import NullLocator
+
     figure = _figure()
     axes = figure.add_subplot()
     for method in methods:
@@ -128,12 +130,15 @@ def _sweep(path: Path, rows, methods, stat: str, ylabel: str, sequence: str) -> 
             continue
         axes.errorbar([r["evaluations_per_frame"] for r in mine], [r[stat] for r in mine],
                       yerr=[r[f"{stat}_spread"] for r in mine], marker="o", capsize=3, label=method)
+    budgets = sorted({r["evaluations_per_frame"] for r in rows})
     axes.set_xscale("log")
+    axes.set_xticks(budgets, [str(b) for b in budgets])
+    axes.xaxis.set_minor_locator(NullLocator())
     axes.set_xlabel("evaluations per frame")
     axes.set_ylabel(ylabel)
     axes.set_title(f"{sequence}: error against budget (error bar = spread across seeds)", fontsize=9)
     axes.set_ylim(bottom=0)
-    axes.grid(alpha=0.3, which="both")
+    axes.grid(alpha=0.3)
     axes.legend(fontsize=8)
     figure.tight_layout()
     figure.savefig(path)

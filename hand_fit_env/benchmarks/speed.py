@@ -40,14 +40,15 @@ def _scattered(hand, batch: int, seed: int) -> np.ndarray:
     return np.clip(truth + rng.normal(size=(batch, hand.model.dim)) * sigma, hand.model.lower, hand.model.upper)
 
 
-def _open_env(backend: str, scale: float, tessellation: tuple[int, int] | None, frame: int, seed: int):
+def _open_env(backend: str, scale: float, tessellation: tuple[int, int] | None, frame: int, seed: int,
+              workers: int = 1):
     import gymnasium as gym
 
     import hand_fit_env  # noqa: F401  (registers HandFit-v0)
     from hand_fit_env.camera import Camera
 
     env = gym.make("HandFit-v0", camera=Camera().scaled(scale), backend=backend,
-                   tessellation=tessellation if backend == "egl" else None)
+                   tessellation=tessellation if backend == "egl" else None, workers=workers)
     env.reset(seed=seed)
     hand = env.unwrapped
     for _ in range(frame):
@@ -67,18 +68,22 @@ def measure(
     memory_evaluations: int = 10_000,
     seed: int = 0,
     backends: tuple[str, ...] = ("egl",),
+    eval_workers: tuple[int, ...] = (1,),
 ) -> dict[str, object]:
-    """Run the measurements of the module docstring for each backend; returns a flat dict
-    (``<backend>_per_s``, ``<backend>_ratio``, ``<backend>_track_frames_per_s``, memory in MB)."""
+    """Run the measurements of the module docstring for each (backend, evaluation workers) setup;
+    returns a flat dict keyed by setup ``"<backend>x<workers>"``: ``<setup>_per_s``, ``<setup>_ratio``,
+    ``<setup>_track_frames_per_s``, ``<setup>_rss_before_mb``/``_after_mb``; ``setups`` lists them."""
     import optimizers
     from hand_fit_env.benchmarks.naive import NaiveEvaluator
 
-    out: dict[str, object] = {"batch": batch, "repeats": repeats, "naive_poses": naive_poses, "backends": backends}
+    setups = [(backend, workers) for backend in backends for workers in eval_workers]
+    names = [f"{backend}x{workers}" for backend, workers in setups]
+    out: dict[str, object] = {"batch": batch, "repeats": repeats, "naive_poses": naive_poses, "setups": names}
     envs = {}
     try:
-        for backend in backends:
-            envs[backend] = _open_env(backend, scale, tessellation, frame, seed)
-        reference = envs[backends[0]].unwrapped
+        for name, (backend, workers) in zip(names, setups, strict=True):
+            envs[name] = _open_env(backend, scale, tessellation, frame, seed, workers)
+        reference = envs[names[0]].unwrapped
         poses = _scattered(reference, batch, seed)
         region = reference._evaluator.region or reference.camera.full_region
         out.update(image=f"{reference.camera.width}x{reference.camera.height}",
@@ -87,39 +92,39 @@ def measure(
         for env in envs.values():
             env.unwrapped.evaluate(poses[:8])  # warm-up (Warp: compiles or loads its kernels)
         fallbacks = reference.full_frame_renders
-        rates: dict[str, list[float]] = {name: [] for name in ("naive", *backends)}
+        rates: dict[str, list[float]] = {name: [] for name in ("naive", *names)}
         with NaiveEvaluator(reference.model, reference.camera, region, reference.weights) as naive:
             naive.terms(reference._observed, poses[:2], reference.previous_estimate)  # warm-up
             for _ in range(repeats):  # interleaved: every rate sees the same machine load
                 start = time.perf_counter()
                 naive.terms(reference._observed, poses[:naive_poses], reference.previous_estimate)
                 rates["naive"].append(naive_poses / (time.perf_counter() - start))
-                for backend, env in envs.items():
+                for name, env in envs.items():
                     start = time.perf_counter()
                     env.unwrapped.evaluate(poses)
-                    rates[backend].append(batch / (time.perf_counter() - start))
+                    rates[name].append(batch / (time.perf_counter() - start))
         out["naive_per_s"] = float(np.median(rates["naive"]))
         out["full_frame_fallbacks_per_call"] = (reference.full_frame_renders - fallbacks) / repeats
-        for backend in backends:
-            out[f"{backend}_per_s"] = float(np.median(rates[backend]))
-            out[f"{backend}_ratio"] = float(np.median(np.array(rates[backend]) / np.array(rates["naive"])))
-            hand = envs[backend].unwrapped
+        for name in names:
+            out[f"{name}_per_s"] = float(np.median(rates[name]))
+            out[f"{name}_ratio"] = float(np.median(np.array(rates[name]) / np.array(rates["naive"])))
+            hand = envs[name].unwrapped
             before = _rss_mb()
             for _ in range(-(-memory_evaluations // batch)):
                 hand.evaluate(poses)
-            out[f"{backend}_rss_before_mb"], out[f"{backend}_rss_after_mb"] = before, _rss_mb()
+            out[f"{name}_rss_before_mb"], out[f"{name}_rss_after_mb"] = before, _rss_mb()
         out["memory_evaluations"] = memory_evaluations
     finally:
         for env in envs.values():
             env.close()
 
-    for backend in backends:
-        env = _open_env(backend, scale, tessellation, 0, seed)
+    for name, (backend, workers) in zip(names, setups, strict=True):
+        env = _open_env(backend, scale, tessellation, 0, seed, workers)
         try:
             start = time.perf_counter()
             result = optimizers.track(env, optimizers.make("psopf"), evaluations_per_frame, seed=seed,
                                       max_frames=track_frames)
-            out[f"{backend}_track_frames_per_s"] = result.num_frames / (time.perf_counter() - start)
+            out[f"{name}_track_frames_per_s"] = result.num_frames / (time.perf_counter() - start)
         finally:
             env.close()
     out.update(track_frames=track_frames, evaluations_per_frame=evaluations_per_frame,
@@ -139,6 +144,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--evaluations-per-frame", type=int, default=1800)
     parser.add_argument("--memory-evaluations", type=int, default=10_000,
                         help="evaluations between the two resident-memory readings")
+    parser.add_argument("--eval-workers", default="1",
+                        help="comma-separated process counts per evaluate() call to measure, e.g. 1,2")
     parser.add_argument("--backends", default=None,
                         help="comma-separated renderer backends (default: egl, and warp where installed)")
 
@@ -166,17 +173,25 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     if not backends or any(b not in BACKENDS for b in backends):
         parser.error(f"--backends must list some of {', '.join(BACKENDS)}, got {args.backends!r}")
+    try:
+        eval_workers = tuple(int(v) for v in args.eval_workers.split(",") if v.strip())
+    except ValueError:
+        parser.error(f"--eval-workers must be comma-separated integers, got {args.eval_workers!r}")
+    if not eval_workers or min(eval_workers) < 1:
+        parser.error(f"--eval-workers must be integers >= 1, got {args.eval_workers!r}")
     r = measure(batch=args.batch, repeats=args.repeats, scale=args.scale, tessellation=args.tessellation,
                 naive_poses=args.naive_poses, track_frames=args.track_frames,
                 evaluations_per_frame=args.evaluations_per_frame, memory_evaluations=args.memory_evaluations,
-                backends=backends)
+                backends=backends, eval_workers=eval_workers)
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, MUJOCO_GL={os.environ.get('MUJOCO_GL')}; "
           f"image {r['image']}, region of interest {r['roi']}; median of {r['repeats']} interleaved repetitions")
     print(f"naive mujoco.Renderer loop (default quality, {r['naive_poses']} poses): {r['naive_per_s']:.0f} "
           "evaluations/s")
-    for b in backends:
-        detail = f"tessellation {r['tessellation']}" if b == "egl" else "exact primitives"
-        print(f"evaluate() [{b}, batch {r['batch']}, {detail}]: {r[f'{b}_per_s']:.0f} evaluations/s, "
+    for b in r["setups"]:
+        backend, workers = b.split("x")
+        detail = f"tessellation {r['tessellation']}" if backend == "egl" else "exact primitives"
+        print(f"evaluate() [{backend}, {workers} process(es), batch {r['batch']}, {detail}]: "
+              f"{r[f'{b}_per_s']:.0f} evaluations/s, "
               f"{r[f'{b}_ratio']:.1f}x the naive loop; tracking {r[f'{b}_track_frames_per_s']:.2f} frames/s "
               f"(psopf, {r['evaluations_per_frame']} evaluations per frame, {r['track_frames']} frames); "
               f"resident memory {r[f'{b}_rss_before_mb']:.0f} MB -> {r[f'{b}_rss_after_mb']:.0f} MB over "

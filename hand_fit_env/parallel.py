@@ -1,0 +1,152 @@
+"""Scoring one batch across several processes, each with its own renderer.
+
+:class:`ParallelEvaluator` has the interface of
+:class:`~hand_fit_env.evaluation.FrameEvaluator`. It keeps one evaluator in this
+process and starts ``workers - 1`` more in ``spawn``-ed processes, each with its own
+renderer (GL context or Warp device data). The observed frame goes to every worker
+once, in :meth:`set_frame`; a batch is split into ``workers`` contiguous parts, each
+worker returns its part's pixel sums (six numbers per hypothesis), and the errors are
+combined here. Poses travel, images do not.
+
+Errors equal the single-process errors up to the renderer's tile rounding (EGL: a
+hypothesis lands in another buffer tile, depth within 0.01 mm; the same pixels), and
+are deterministic for a given number of workers.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from typing import Any
+
+import numpy as np
+
+from hand_fit_env.camera import Camera
+from hand_fit_env.evaluation import FrameEvaluator
+from hand_fit_env.model import HandModel
+from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine
+from hand_fit_env.render import make_renderer
+
+
+def _serve(connection, settings: dict[str, Any]) -> None:
+    """A worker: build an evaluator, then answer ("frame", ...), ("sums", poses), ("close",)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        model = HandModel(settings["model_path"])
+        renderer = make_renderer(model, settings["camera"], settings["backend"], settings["tessellation"])
+        evaluator = FrameEvaluator(renderer, settings["weights"], settings["roi_margin_px"])
+    except Exception as exc:  # report why, then stop
+        connection.send(("error", f"{type(exc).__name__}: {exc}"))
+        return
+    connection.send(("ready", None))
+    try:
+        while True:
+            message = connection.recv()
+            if message[0] == "close":
+                break
+            try:
+                if message[0] == "frame":
+                    evaluator.set_frame(message[1], message[2])
+                    continue
+                before = evaluator.fallbacks
+                connection.send(("sums", (evaluator.sums(message[1]), evaluator.fallbacks - before)))
+            except Exception as exc:
+                connection.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        renderer.close()
+
+
+class ParallelEvaluator:
+    """A :class:`FrameEvaluator` spread over ``workers`` processes (this one included).
+
+    Raises:
+        ValueError: ``workers < 2``, or this process is daemonic (a daemonic process,
+            such as an ``AsyncVectorEnv`` worker, may not start processes).
+        RuntimeError: a worker could not build its renderer (the message says why).
+    """
+
+    def __init__(self, model: HandModel, camera: Camera, backend: str, tessellation: tuple[int, int] | None,
+                 weights: ObjectiveWeights, roi_margin_px: int | None, workers: int) -> None:
+        if int(workers) != workers or workers < 2:
+            raise ValueError(f"ParallelEvaluator needs workers >= 2, got {workers!r}")
+        if multiprocessing.current_process().daemon:
+            raise ValueError("evaluation workers cannot be started from a daemonic process (e.g. an AsyncVectorEnv "
+                             "worker); use workers=1 there")
+        self.weights = weights
+        self.local = FrameEvaluator(make_renderer(model, camera, backend, tessellation), weights, roi_margin_px)
+        self._remote_fallbacks = 0
+        self._workers: list[tuple[Any, Any]] = []
+        settings = {"model_path": model.path, "camera": camera, "backend": backend, "tessellation": tessellation,
+                    "weights": weights, "roi_margin_px": roi_margin_px}
+        context = multiprocessing.get_context("spawn")
+        try:
+            for _ in range(int(workers) - 1):
+                mine, theirs = context.Pipe()
+                process = context.Process(target=_serve, args=(theirs, settings), daemon=True)
+                process.start()
+                theirs.close()
+                self._workers.append((process, mine))
+            for _, connection in self._workers:
+                kind, detail = connection.recv()
+                if kind != "ready":
+                    raise RuntimeError(f"an evaluation worker could not start: {detail}")
+        except BaseException:
+            self.close()
+            raise
+
+    # the FrameEvaluator interface ----------------------------------------------------
+    @property
+    def renderer(self):
+        return self.local.renderer
+
+    @property
+    def region(self):
+        return self.local.region
+
+    @property
+    def fallbacks(self) -> int:
+        return self.local.fallbacks + self._remote_fallbacks
+
+    def draw_observation(self, pose: np.ndarray) -> np.ndarray:
+        return self.local.draw_observation(pose)
+
+    def set_frame(self, observed_mm: np.ndarray, previous_estimate: np.ndarray | None) -> None:
+        self.local.set_frame(observed_mm, previous_estimate)
+        for _, connection in self._workers:
+            connection.send(("frame", self.local._observed, self.local.previous_estimate))
+
+    def sums(self, poses: np.ndarray) -> PixelSums:
+        parts = np.array_split(poses, len(self._workers) + 1)
+        busy = [(connection, part) for (_, connection), part in zip(self._workers, parts[1:], strict=True)
+                if part.shape[0]]
+        for connection, part in busy:
+            connection.send(("sums", part))
+        results = [self.local.sums(parts[0])]
+        for connection, _ in busy:
+            kind, detail = connection.recv()
+            if kind != "sums":
+                raise RuntimeError(f"an evaluation worker failed: {detail}")
+            sums, fallbacks = detail
+            results.append(sums)
+            self._remote_fallbacks += fallbacks
+        return PixelSums.concatenate(results)
+
+    def terms(self, poses: np.ndarray) -> ErrorTerms:
+        return combine(self.sums(poses), poses, self.local.previous_estimate, self.weights)
+
+    def close(self) -> None:
+        """Stop the workers and close every renderer (idempotent)."""
+        for _, connection in self._workers:
+            try:
+                connection.send(("close",))
+            except OSError:
+                pass
+        for process, connection in self._workers:
+            process.join(timeout=10)
+            if process.is_alive():
+                process.terminate()
+                process.join(timeout=5)
+            connection.close()
+        self._workers = []
+        if getattr(self, "local", None) is not None:
+            self.local.close()
