@@ -14,9 +14,12 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import signal
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, wait
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -201,6 +204,30 @@ class _Progress:
                 bar.close()
 
 
+class _Interrupts:
+    """Remembers a Ctrl-C (SIGINT) even where library code turns the KeyboardInterrupt into another
+    error (ctypes does), so a job that failed that way counts as interrupted, not as failed."""
+
+    def __init__(self) -> None:
+        self.seen = False
+
+    @contextmanager
+    def watching(self):
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+
+        def handler(signum, frame):
+            self.seen = True
+            signal.default_int_handler(signum, frame)
+
+        previous = signal.signal(signal.SIGINT, handler)
+        try:
+            yield self
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.list:
         print(describe_optimizers())
@@ -219,11 +246,13 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     progress = _Progress(len(jobs), len(done), sum(frames[job.sequence] for job in pending), args.quiet)
     failures: list[tuple[BenchJob, BaseException]] = []
     where = "nothing (all jobs finished before)"
+    interrupts = _Interrupts()
     try:
-        with open_runner(args.workers, args.scheduler, args.dask_local, frame_progress=progress.frame) as runner:
+        with interrupts.watching(), open_runner(args.workers, args.scheduler, args.dask_local,
+                                                frame_progress=progress.frame) as runner:
             where = runner.description
             progress.message(f"running on {where}")
-            failures = _run_pending(runner, pending, out, progress)
+            failures = _run_pending(runner, pending, out, progress, interrupts)
     except ExecutorError as exc:
         progress.close()
         parser.error(str(exc))
@@ -243,12 +272,14 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return _report(args, jobs, out, where, time.perf_counter() - started, len(pending))
 
 
-def _run_pending(runner, pending: list[BenchJob], out: Path, progress: _Progress):
+def _run_pending(runner, pending: list[BenchJob], out: Path, progress: _Progress, interrupts: _Interrupts):
     """Keep ``runner.capacity`` jobs in flight; write each as it finishes; returns the failures."""
     queue = list(pending)
     in_flight: dict[Future, BenchJob] = {}
     failures = []
     while queue or in_flight:
+        if interrupts.seen:
+            raise KeyboardInterrupt
         while queue and len(in_flight) < runner.capacity:
             job = queue.pop(0)
             in_flight[runner.executor.submit(run_job, job, runner.progress)] = job
@@ -259,6 +290,8 @@ def _run_pending(runner, pending: list[BenchJob], out: Path, progress: _Progress
             try:
                 output = future.result()
             except Exception as exc:
+                if interrupts.seen:
+                    raise KeyboardInterrupt from exc
                 failures.append((job, exc))
                 progress.message(f"job {job.key} failed: {type(exc).__name__}: {exc}")
                 continue
