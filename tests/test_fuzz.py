@@ -7,13 +7,13 @@ result, anything else a ValueError or TypeError. Nothing else may come out.
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import SMALL
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from hand_fit_env import Camera, DepthSequence, matching_error
 from hand_fit_env.objective import likelihood
-from tests.conftest import SMALL
 
 D = 26
 FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -5,10 +5,10 @@ import dataclasses
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import SMALL
 
 from hand_fit_env import Camera
 from hand_fit_env.noise import SensorNoise
-from tests.conftest import SMALL
 
 OFF = SensorNoise(axial_sigma_mm=0, axial_sigma_growth_mm_per_m2=0, disparity_step_px=0, edge_dropout=0,
                   holes_per_frame=0)

@@ -5,8 +5,7 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
-
-from tests.conftest import SMALL
+from conftest import SMALL
 
 pytestmark = pytest.mark.slow
 

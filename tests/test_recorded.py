@@ -6,6 +6,7 @@ import cv2
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import SMALL
 
 import optimizers
 from hand_fit_env import Camera, DepthSequence, SyntheticSequence
@@ -20,7 +21,6 @@ from hand_fit_env.sequences import (
     save_nyu_folder,
     save_png_folder,
 )
-from tests.conftest import SMALL
 
 FRAMES = 4
 

@@ -11,12 +11,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import SMALL
 from gymnasium.wrappers import FlattenObservation, RecordEpisodeStatistics, TimeLimit
 
 import hand_fit_env  # noqa: F401
 import optimizers
 from hand_fit_env.render import RendererError
-from tests.conftest import SMALL
 
 ROOT = Path(__file__).resolve().parents[1]
 KW = {"sequence": "paper-synthetic-noisy", "camera": SMALL, "tessellation": (12, 6)}

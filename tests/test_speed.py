@@ -3,9 +3,9 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import SMALL
 
 from hand_fit_env.benchmarks.naive import NaiveEvaluator
-from tests.conftest import SMALL
 
 
 def mixed_batch(hand, truth, rng):
