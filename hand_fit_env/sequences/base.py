@@ -67,9 +67,10 @@ class DepthSequence:
             raise TypeError(f"frames must hold real depth values in mm, got dtype {frames.dtype}")
         if frames.shape[1:] != camera.shape:
             raise ValueError(f"frames are {frames.shape[1:]} (H, W) but the camera is {camera.shape}")
-        frames = frames.astype(np.float32)
+        with np.errstate(over="ignore"):  # values beyond float32 become inf and are refused just below
+            frames = frames.astype(np.float32)
         if not np.all(np.isfinite(frames)) or np.any(frames < 0):
-            raise ValueError("frames must be finite depth values >= 0 mm (0 = no data)")
+            raise ValueError("frames must be finite depth values >= 0 mm (0 = no data, at most 3.4e38)")
         if ground_truth is not None:
             ground_truth = np.asarray(ground_truth)
             if ground_truth.dtype == bool or not (np.issubdtype(ground_truth.dtype, np.floating)
