@@ -12,6 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from conftest import install_fake_plugin
 
 import optimizers
 from hand_fit_env.benchmarks.report import TIMING_FIELDS
@@ -187,16 +188,11 @@ def test_unwritable_out_and_unreachable_scheduler_fail_fast(tmp_path, capsys):
 
 
 def test_list_shows_registered_and_plugin_optimizers(tmp_path, monkeypatch, capsys):
-    (tmp_path / "bench_plugin.py").write_text(
-        "from optimizers.pso import GaussianPSO\n"
-        "class TinyPSO(GaussianPSO):\n    '''A tiny swarm from a plugin.'''\n"
-        "def make(**params):\n    return TinyPSO(particles=7, **params)\n"
-    )
-    dist = tmp_path / "bench_plugin-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: bench-plugin\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text("[hand_fit_env.optimizers]\ntiny-pso = bench_plugin:make\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
+    install_fake_plugin(tmp_path, monkeypatch, "bench_plugin",
+                        "from optimizers.pso import GaussianPSO\n"
+                        "class TinyPSO(GaussianPSO):\n    '''A tiny swarm from a plugin.'''\n"
+                        "def make(**params):\n    return TinyPSO(particles=7, **params)\n",
+                        "tiny-pso = bench_plugin:make")
     assert main(["bench", "--list"]) == 0
     lines = capsys.readouterr().out.splitlines()
     by_name = {line.split()[0]: line for line in lines}

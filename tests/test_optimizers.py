@@ -11,6 +11,7 @@ from optimizers.psopf import annealing_acceptance, partial_randomisation
 
 sys.path.insert(0, str(Path(__file__).parent))
 from analytic import DIM, FINGERS, AnalyticEnv  # noqa: E402
+from conftest import install_fake_plugin  # noqa: E402
 
 METHODS = ["pf", "pso", "psopf"]
 
@@ -40,15 +41,10 @@ def test_registry_lists_and_makes_the_built_in_methods():
 
 
 def test_entry_point_plugins_are_found(tmp_path, monkeypatch):
-    (tmp_path / "plugin_opt.py").write_text(
-        "from optimizers.pso import GaussianPSO\n"
-        "def make(**params):\n    return GaussianPSO(particles=7, **params)\n"
-    )
-    dist = tmp_path / "plugin_opt-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: plugin-opt\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text("[hand_fit_env.optimizers]\ntiny-pso = plugin_opt:make\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
+    install_fake_plugin(tmp_path, monkeypatch, "plugin_opt",
+                        "from optimizers.pso import GaussianPSO\n"
+                        "def make(**params):\n    return GaussianPSO(particles=7, **params)\n",
+                        "tiny-pso = plugin_opt:make")
     assert "tiny-pso" in optimizers.available()
     opt = optimizers.make("tiny-pso")
     assert isinstance(opt, GaussianPSO) and opt.name == "tiny-pso" and opt.params()["particles"] == 7

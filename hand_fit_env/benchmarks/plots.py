@@ -41,6 +41,16 @@ def _figure(width: float = 7.0, height: float = 4.0):
     return figure
 
 
+def _save(figure, axes, path: Path) -> Path:
+    """Errors start at 0, light grid, legend; write the PNG."""
+    axes.set_ylim(bottom=0)
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path)
+    return path
+
+
 def _slug(sequence: str) -> str:
     return BenchJob("m", sequence, 0, 1).key.split("__")[0]
 
@@ -90,12 +100,7 @@ def _per_frame(path: Path, results, methods, field: str, ylabel: str, title: str
     axes.set_xlabel("frame")
     axes.set_ylabel(ylabel)
     axes.set_title(title + " (line: mean over seeds, band: min-max)", fontsize=9)
-    axes.set_ylim(bottom=0)
-    axes.grid(alpha=0.3)
-    axes.legend(fontsize=8)
-    figure.tight_layout()
-    figure.savefig(path)
-    return path
+    return _save(figure, axes, path)
 
 
 def _bars(path: Path, rows, methods, budgets, stat: str, ylabel: str, sequence: str) -> Path:
@@ -137,9 +142,4 @@ def _sweep(path: Path, rows, methods, stat: str, ylabel: str, sequence: str) -> 
     axes.set_xlabel("evaluations per frame")
     axes.set_ylabel(ylabel)
     axes.set_title(f"{sequence}: error against budget (error bar = spread across seeds)", fontsize=9)
-    axes.set_ylim(bottom=0)
-    axes.grid(alpha=0.3)
-    axes.legend(fontsize=8)
-    figure.tight_layout()
-    figure.savefig(path)
-    return path
+    return _save(figure, axes, path)
