@@ -64,10 +64,10 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.evaluations_per_frame < 1 or (args.frames is not None and args.frames < 1):
         parser.error("--evaluations-per-frame and --frames must be >= 1")
     try:
-        length = len(make_sequence(args.sequence, HandModel()))
+        sequence = make_sequence(args.sequence, HandModel())
     except (ValueError, OSError) as exc:
         parser.error(f"--sequence {args.sequence}: {exc}")
-    frames = min(args.frames or length, length)
+    frames = min(args.frames or len(sequence), len(sequence))
     strip = args.strip_frames if args.strip_frames is not None else default_strip_frames(frames)
     if not strip or any(not 0 <= t < frames for t in strip):
         parser.error(f"--strip-frames must be frame numbers in 0..{frames - 1}, got {strip}")
@@ -85,7 +85,7 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                 "segment_band_mm": args.segment_band_mm, "method": args.method, "seed": args.seed,
                 "evaluations_per_frame": args.evaluations_per_frame, "frames": frames}
     try:
-        env = make_env(settings)
+        env = make_env(settings, sequence)
     except ValueError as exc:
         parser.error(str(exc))
     try:

@@ -30,8 +30,9 @@ from hand_fit_env.drawing import side_by_side
 RUN_FILE = "run.json"
 
 
-def make_env(settings: dict[str, Any]):
-    """The environment a run was made with (``settings`` as in ``run.json``)."""
+def make_env(settings: dict[str, Any], sequence: Any = None):
+    """The environment a run was made with (``settings`` as in ``run.json``); ``sequence``, if given,
+    is ``settings["sequence"]`` already loaded (recordings are then not read again)."""
     import gymnasium as gym
 
     import hand_fit_env  # noqa: F401  (registers HandFit-v0)
@@ -39,7 +40,8 @@ def make_env(settings: dict[str, Any]):
     from hand_fit_env.model import HandModel
     from hand_fit_env.sequences import make_sequence
 
-    sequence = make_sequence(settings["sequence"], HandModel())
+    if sequence is None:
+        sequence = make_sequence(settings["sequence"], HandModel())
     camera = None if sequence.camera is not None else Camera().scaled(settings["scale"])
     tessellation = tuple(settings["tessellation"]) if settings.get("tessellation") else None
     return gym.make("HandFit-v0", sequence=sequence, camera=camera, tessellation=tessellation,
