@@ -56,7 +56,7 @@ def default_device() -> str:
 class _RegionContext:
     """Device data and a render context for ``nworld`` worlds seeing one region of the image."""
 
-    def __init__(self, wp, mjw, mj_model: mujoco.MjModel, cam_id: int, sub: Camera, nworld: int) -> None:
+    def __init__(self, mjw, mj_model: mujoco.MjModel, cam_id: int, sub: Camera, nworld: int) -> None:
         self.nworld = nworld
         self.width, self.height = sub.width, sub.height
         mjm = copy.copy(mj_model)
@@ -113,8 +113,7 @@ class WarpDepthRenderer:
             self._contexts.move_to_end(key)
             return self._contexts[key]
         with self._wp.ScopedDevice(self.device):
-            context = _RegionContext(self._wp, self._mjw, self._mj_model, self._cam_id, self.camera.crop(region),
-                                     nworld)
+            context = _RegionContext(self._mjw, self._mj_model, self._cam_id, self.camera.crop(region), nworld)
         self._contexts[key] = context
         while len(self._contexts) > self.cached_contexts:
             self._contexts.popitem(last=False)
