@@ -18,6 +18,7 @@ def _demo(args: argparse.Namespace) -> int:
     import optimizers
     from hand_fit_env.camera import Camera
     from hand_fit_env.drawing import side_by_side
+    from hand_fit_env.runs import default_strip_frames
 
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -33,9 +34,8 @@ def _demo(args: argparse.Namespace) -> int:
         for t in range(frames):
             print(f"frame {t:3d}: E = {result.matching_errors[t]:.3f}  "
                   f"joint-angle error = {result.joint_angle_errors[t]:.2f} deg")
-        shown = np.linspace(0, frames - 1, min(4, frames)).round().astype(int)
         rows = [side_by_side(hand.observed_frame(t), hand.render_pose(result.estimates[t]), label=f"frame {t}")
-                for t in sorted(set(shown.tolist()))]
+                for t in default_strip_frames(frames)]
         image = np.concatenate(rows, axis=0)
         if not cv2.imwrite(str(out), image[..., ::-1]):
             print(f"error: could not write {out}", file=sys.stderr)
@@ -44,13 +44,6 @@ def _demo(args: argparse.Namespace) -> int:
         return 0
     finally:
         env.close()
-
-
-def _int_list(text: str) -> list[int]:
-    try:
-        return [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated frame numbers, got {text!r}") from None
 
 
 def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
@@ -133,7 +126,7 @@ def _check_scale(parser: argparse.ArgumentParser, scale: float) -> None:
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from hand_fit_env.benchmarks import bench as bench_benchmark
-    from hand_fit_env.benchmarks import parse_tessellation
+    from hand_fit_env.benchmarks import parse_int_list, parse_tessellation
     from hand_fit_env.benchmarks import speed as speed_benchmark
 
     parser = argparse.ArgumentParser(prog="hand-fit", description="hand-fit-env: hand tracking from depth")
@@ -166,14 +159,14 @@ def main(argv: list[str] | None = None) -> int:
     track.add_argument("--backend", default="egl", help="renderer: egl, or warp (the [warp] extra)")
     track.add_argument("--eval-workers", type=int, default=1,
                        help="processes that score each batch, each with its own renderer")
-    track.add_argument("--strip-frames", type=_int_list, default=None, help="frames in strip.png (default: 4)")
+    track.add_argument("--strip-frames", type=parse_int_list, default=None, help="frames in strip.png (default: 4)")
     track.add_argument("--no-video", action="store_true", help="skip the video")
     track.add_argument("--quiet", action="store_true", help="no per-frame progress")
     track.add_argument("--out", default="run", help="run folder to write")
     show = sub.add_parser("show", help="draw a saved run (video and strip) again without tracking")
     show.add_argument("run", help="a folder written by hand-fit track")
     show.add_argument("--out", default=None, help="folder for the pictures (default: the run folder)")
-    show.add_argument("--strip-frames", type=_int_list, default=None)
+    show.add_argument("--strip-frames", type=parse_int_list, default=None)
     show.add_argument("--no-video", action="store_true")
     args = parser.parse_args(argv)
     if args.command in ("demo", "speed", "bench", "track"):

@@ -14,3 +14,15 @@ def parse_tessellation(text: str) -> tuple[int, int] | None:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected SLICESxSTACKS such as 12x6, or 'default'; got {text!r}") from None
     return slices, stacks
+
+
+def parse_int_list(text: str) -> list[int]:
+    """``"300,900,1800"`` -> ``[300, 900, 1800]``; at least one integer."""
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 300,900,1800; got {text!r}") \
+            from None
+    if not values:
+        raise argparse.ArgumentTypeError("expected at least one integer")
+    return values

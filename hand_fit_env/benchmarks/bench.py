@@ -23,20 +23,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from hand_fit_env.benchmarks import parse_tessellation
+from hand_fit_env.benchmarks import parse_int_list, parse_tessellation
 from hand_fit_env.benchmarks.executors import ExecutorError, open_runner
 from hand_fit_env.benchmarks.jobs import BenchJob, StaleResultError, finished, load_result, run_job, write_output
-
-
-def _int_list(text: str) -> list[int]:
-    try:
-        values = [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 300,900,1800; got {text!r}") \
-            from None
-    if not values:
-        raise argparse.ArgumentTypeError("expected at least one integer")
-    return values
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--methods", default="pf,pso,psopf", help="comma-separated optimizer names (see --list)")
     parser.add_argument("--sequence", default="paper-synthetic", help="comma-separated sequence names")
     parser.add_argument("--seeds", type=int, default=3, help="number of seeds per method (0 .. N-1)")
-    parser.add_argument("--evaluations-per-frame", type=_int_list, default=[1800],
+    parser.add_argument("--evaluations-per-frame", type=parse_int_list, default=[1800],
                         help="budget per frame; a comma-separated list runs a budget sweep")
     parser.add_argument("--frames", type=int, default=None, help="track only the first N frames")
     parser.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
