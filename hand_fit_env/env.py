@@ -68,8 +68,10 @@ class HandFitEnv(gym.Env):
             own camera) with 150 mm and takes synthetic frames as they are (already
             segmented); ``None`` never segments.
         out_of_bounds: ``"reject"`` or ``"clip"``.
-        backend: the depth renderer: ``"egl"`` (MuJoCo's OpenGL renderer, default) or
-            ``"warp"`` (MuJoCo Warp ray tracing on a GPU, else the CPU; the ``[warp]`` extra).
+        backend: the depth renderer: ``"egl"`` (MuJoCo's OpenGL renderer, default and the
+            reference), ``"warp"`` (MuJoCo Warp ray tracing on a GPU, else the CPU; the ``[warp]``
+            extra) or ``"raycast"`` (analytic ray casting of the primitives on the CPU with the
+            objective fused in, much the fastest on a CPU; the ``[raycast]`` extra, numba).
         tessellation: ``(numslices, numstacks)`` of the renderer's primitive meshes;
             ``None`` keeps the model's (see :class:`~hand_fit_env.render.EGLDepthRenderer`).
             Observed synthetic frames and hypotheses use the same meshes.
@@ -77,6 +79,9 @@ class HandFitEnv(gym.Env):
             own renderer (:class:`~hand_fit_env.parallel.ParallelEvaluator`); the
             observed frame is sent to them once per frame. Errors match ``workers=1``
             up to the renderer's tile rounding (depth within 0.01 mm).
+        threads: ``"raycast"`` only: threads over the hypotheses of a batch (default ``None``:
+            all cores); results do not depend on it. With ``workers > 1`` each process uses
+            this many threads.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -100,13 +105,14 @@ class HandFitEnv(gym.Env):
         backend: str = "egl",
         tessellation: tuple[int, int] | None = None,
         workers: int = 1,
+        threads: int | None = None,
     ) -> None:
         self._init_kwargs = dict(
             sequence=sequence, model_path=model_path, camera=camera, render_mode=render_mode,
             max_depth_mm=max_depth_mm, lambda_d=lambda_d, lambda_s=lambda_s, lambda_m=lambda_m,
             depth_clamp_mm=depth_clamp_mm, lambda_e=lambda_e, roi_margin_px=roi_margin_px,
             segment_band_mm=segment_band_mm, out_of_bounds=out_of_bounds, backend=backend, tessellation=tessellation,
-            workers=workers,
+            workers=workers, threads=threads,
         )
         self._renderer = None
         self._evaluator: FrameEvaluator | None = None
@@ -140,11 +146,12 @@ class HandFitEnv(gym.Env):
         if segment_band_mm == "auto":
             segment_band_mm = DEFAULT_SEGMENT_BAND_MM if seq_camera is not None else None
         self.segment_band_mm = segment_band_mm
-        check_renderer_options(backend, tessellation)
+        check_renderer_options(backend, tessellation, threads)
         check_roi_margin(roi_margin_px)
         if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
             raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self._backend, self._tessellation, self._roi_margin_px = backend, tessellation, roi_margin_px
+        self._threads = threads
         self.workers = int(workers)
 
         lower, upper = self.model.lower, self.model.upper
@@ -347,10 +354,10 @@ class HandFitEnv(gym.Env):
         if self._evaluator is None:
             if self.workers > 1:
                 evaluator = ParallelEvaluator(self.model, self.camera, self._backend, self._tessellation,
-                                              self.weights, self._roi_margin_px, self.workers)
+                                              self.weights, self._roi_margin_px, self.workers, self._threads)
             else:
-                evaluator = FrameEvaluator(make_renderer(self.model, self.camera, self._backend, self._tessellation),
-                                           self.weights, self._roi_margin_px)
+                renderer = make_renderer(self.model, self.camera, self._backend, self._tessellation, self._threads)
+                evaluator = FrameEvaluator(renderer, self.weights, self._roi_margin_px)
             try:
                 if self._observed is not None:  # unpickled mid-episode
                     evaluator.set_frame(self._observed, self._previous)

@@ -13,6 +13,12 @@ the same region path and the first tile of the buffer, so the ground truth score
 alone (or first in a batch) reproduces its frame bit for bit (``Ed = Es = 0``
 exactly); elsewhere in a batch it scores ``Es = 0`` and ``Ed`` below 0.01 mm (the
 renderer's tile rounding, see :mod:`hand_fit_env.render.egl`).
+
+A renderer with a fused path (:class:`~hand_fit_env.render.FusedDepthRenderer`, the
+ray caster) computes exact full-frame pixel sums itself, casting rays only where the
+model can be; there, no region of interest, no fallbacks and no chunks are needed:
+the whole batch goes to it in one call, and synthetic frames are its full-frame
+renderings (the ground truth scores ``Ed = Es = 0`` exactly anywhere in a batch).
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import numpy as np
 
 from hand_fit_env.camera import RegionOfInterest
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine, pixel_sums
-from hand_fit_env.render.base import DepthRenderer
+from hand_fit_env.render.base import DepthRenderer, FusedDepthRenderer
 
 
 def _leaves_region(rendered: np.ndarray, region: RegionOfInterest, shape: tuple[int, int]) -> np.ndarray:
@@ -55,9 +61,10 @@ class FrameEvaluator:
         renderer: any :class:`~hand_fit_env.render.DepthRenderer`.
         weights: objective constants (the paper's by default).
         roi_margin_px: margin around the observed hand's bounding box; ``None``
-            renders the full image always.
+            renders the full image always. Not used with a fused renderer.
         chunk_size: hypotheses rendered and reduced at a time, which bounds the
-            memory a large batch needs (``chunk_size * H * W`` floats).
+            memory a large batch needs (``chunk_size * H * W`` floats). Not used with
+            a fused renderer (it builds no images).
     """
 
     def __init__(
@@ -74,14 +81,16 @@ class FrameEvaluator:
         self.renderer = renderer
         self.weights = weights or ObjectiveWeights()
         self.roi_margin_px = roi_margin_px
+        self.fused = isinstance(renderer, FusedDepthRenderer)
         self._observed: np.ndarray | None = None
+        self._prepared = None  # the fused renderer's prepared frame
         self._previous: np.ndarray | None = None
         self.region: RegionOfInterest | None = None
         self.fallbacks = 0  # hypotheses re-rendered at full frame, for diagnostics
 
     def region_for(self, observed_mm: np.ndarray) -> RegionOfInterest | None:
         """The region hypotheses are rendered in for ``observed_mm``; ``None`` = full image."""
-        if self.roi_margin_px is None:
+        if self.roi_margin_px is None or self.fused:
             return None
         camera = self.renderer.camera
         region = camera.region_around(np.asarray(observed_mm) > 0, int(self.roi_margin_px))
@@ -117,6 +126,8 @@ class FrameEvaluator:
         self._observed = observed_mm
         self._previous = None if previous_estimate is None else np.asarray(previous_estimate, np.float64)
         self.region = self.region_for(observed_mm)
+        if self.fused:
+            self._prepared = self.renderer.observe(observed_mm, self.weights.depth_clamp_mm)
 
     @property
     def previous_estimate(self) -> np.ndarray | None:
@@ -126,6 +137,8 @@ class FrameEvaluator:
         """Pixel sums of ``poses`` ``(N, D)`` (already validated) against the frame, in chunks."""
         if self._observed is None:
             raise RuntimeError("set_frame() must be called before scoring hypotheses")
+        if self.fused:
+            return self.renderer.pixel_sums(poses, self._prepared)
         chunks = [self._pixel_sums(poses[i:i + self.chunk_size]) for i in range(0, len(poses), self.chunk_size)]
         return PixelSums.concatenate(chunks) if chunks else self._pixel_sums(poses)
 

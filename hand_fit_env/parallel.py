@@ -33,7 +33,8 @@ def _serve(connection, settings: dict[str, Any]) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         model = HandModel(settings["model_path"])
-        renderer = make_renderer(model, settings["camera"], settings["backend"], settings["tessellation"])
+        renderer = make_renderer(model, settings["camera"], settings["backend"], settings["tessellation"],
+                                 settings["threads"])
         evaluator = FrameEvaluator(renderer, settings["weights"], settings["roi_margin_px"])
     except Exception as exc:  # report why, then stop
         connection.send(("error", f"{type(exc).__name__}: {exc}"))
@@ -66,18 +67,20 @@ class ParallelEvaluator:
     """
 
     def __init__(self, model: HandModel, camera: Camera, backend: str, tessellation: tuple[int, int] | None,
-                 weights: ObjectiveWeights, roi_margin_px: int | None, workers: int) -> None:
+                 weights: ObjectiveWeights, roi_margin_px: int | None, workers: int,
+                 threads: int | None = None) -> None:
         if int(workers) != workers or workers < 2:
             raise ValueError(f"ParallelEvaluator needs workers >= 2, got {workers!r}")
         if multiprocessing.current_process().daemon:
             raise ValueError("evaluation workers cannot be started from a daemonic process (e.g. an AsyncVectorEnv "
                              "worker); use workers=1 there")
         self.weights = weights
-        self.local = FrameEvaluator(make_renderer(model, camera, backend, tessellation), weights, roi_margin_px)
+        self.local = FrameEvaluator(make_renderer(model, camera, backend, tessellation, threads), weights,
+                                    roi_margin_px)
         self._remote_fallbacks = 0
         self._workers: list[tuple[Any, Any]] = []
         settings = {"model_path": model.path, "camera": camera, "backend": backend, "tessellation": tessellation,
-                    "weights": weights, "roi_margin_px": roi_margin_px}
+                    "weights": weights, "roi_margin_px": roi_margin_px, "threads": threads}
         context = multiprocessing.get_context("spawn")
         try:
             for _ in range(int(workers) - 1):

@@ -4,19 +4,26 @@ from __future__ import annotations
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.model import HandModel
-from hand_fit_env.render.base import DepthRenderer, RendererError
+from hand_fit_env.render.base import DepthRenderer, FusedDepthRenderer, RendererError
 from hand_fit_env.render.egl import EGL_HELP, EGLDepthRenderer, check_tessellation
+from hand_fit_env.render.raycast import RAYCAST_HELP, check_threads
 
-BACKENDS = ("egl", "warp")
+BACKENDS = ("egl", "warp", "raycast")
 
 
-def check_renderer_options(backend: object, tessellation: object) -> None:
-    """Raise ``ValueError`` for an unknown backend or a bad tessellation, without creating anything."""
+def check_renderer_options(backend: object, tessellation: object, threads: object = None) -> None:
+    """Raise ``ValueError`` for an unknown backend, a bad tessellation or thread count, or an option
+    the backend does not have, without creating anything."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown renderer backend {backend!r}; available: {', '.join(BACKENDS)}")
     check_tessellation(tessellation)
-    if backend == "warp" and tessellation is not None:
-        raise ValueError("tessellation applies to the 'egl' backend; 'warp' traces exact primitives (pass None)")
+    if backend != "egl" and tessellation is not None:
+        raise ValueError(f"tessellation applies to the 'egl' backend; {backend!r} traces exact primitives "
+                         "(pass None)")
+    if threads is not None:
+        if backend != "raycast":
+            raise ValueError(f"threads applies to the 'raycast' backend, not {backend!r} (pass None)")
+        check_threads(threads)
 
 
 def make_renderer(
@@ -24,15 +31,21 @@ def make_renderer(
     camera: Camera | None = None,
     backend: str = "egl",
     tessellation: tuple[int, int] | None = None,
+    threads: int | None = None,
 ) -> DepthRenderer:
-    """Create a depth renderer for ``model`` seen by ``camera`` with ``backend`` (``"egl"`` or ``"warp"``)."""
-    check_renderer_options(backend, tessellation)
+    """Create a depth renderer for ``model`` seen by ``camera`` with ``backend``: ``"egl"`` (MuJoCo's
+    OpenGL renderer), ``"warp"`` (MuJoCo Warp) or ``"raycast"`` (analytic ray casting, numba)."""
+    check_renderer_options(backend, tessellation, threads)
     if backend == "warp":
         from hand_fit_env.render.warp import WarpDepthRenderer
 
         return WarpDepthRenderer(model, camera)
+    if backend == "raycast":
+        from hand_fit_env.render.raycast import RaycastDepthRenderer
+
+        return RaycastDepthRenderer(model, camera, threads=threads)
     return EGLDepthRenderer(model, camera, tessellation=tessellation)
 
 
-__all__ = ["BACKENDS", "DepthRenderer", "EGLDepthRenderer", "EGL_HELP", "RendererError", "check_renderer_options",
-           "make_renderer"]
+__all__ = ["BACKENDS", "DepthRenderer", "EGLDepthRenderer", "EGL_HELP", "FusedDepthRenderer", "RAYCAST_HELP",
+           "RendererError", "check_renderer_options", "make_renderer"]

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from hand_fit_env.camera import Camera, RegionOfInterest
+
+if TYPE_CHECKING:
+    from hand_fit_env.objective import PixelSums
 
 
 class RendererError(RuntimeError):
@@ -37,3 +40,18 @@ class DepthRenderer(Protocol):
     def __enter__(self) -> DepthRenderer: ...
 
     def __exit__(self, *exc: object) -> None: ...
+
+
+@runtime_checkable
+class FusedDepthRenderer(DepthRenderer, Protocol):
+    """A renderer that also reduces the objective's pixel sums itself, without depth images.
+
+    ``observe(observed_mm, depth_clamp_mm)`` prepares an ``(H, W)`` segmented frame (mm)
+    once; ``pixel_sums(poses, prepared)`` returns the full-frame
+    :class:`~hand_fit_env.objective.PixelSums` of ``(N, D)`` poses against it.
+    :class:`~hand_fit_env.evaluation.FrameEvaluator` uses this path where a renderer has it.
+    """
+
+    def observe(self, observed_mm: np.ndarray, depth_clamp_mm: float) -> Any: ...
+
+    def pixel_sums(self, poses: np.ndarray, prepared: Any) -> PixelSums: ...

@@ -1,0 +1,352 @@
+"""Depth by analytic ray casting of MuJoCo's primitives, with the matching error's pixel sums fused in.
+
+:class:`RaycastDepthRenderer` reads the compiled ``MjModel`` (geom types, sizes and
+frames, the body tree, the camera's pose) and casts one ray per pixel centre against
+the exact spheres, capsules, ellipsoids, cylinders and boxes, on the CPU, in numba
+kernels (:mod:`hand_fit_env.render.raycast_kernels`) that run over the hypotheses of
+a batch in parallel. Rays are cast only inside each geom's projected bounding box.
+
+Two paths:
+
+- :meth:`RaycastDepthRenderer.render`: depth images, as every backend (pictures,
+  ``render_pose``, synthetic frames);
+- :meth:`RaycastDepthRenderer.pixel_sums`: the six pixel sums of the objective
+  (:class:`~hand_fit_env.objective.PixelSums`) against an observed frame, reduced
+  in the same pass as the rays, exact full-frame sums; no depth image is stored.
+
+What is drawn follows MuJoCo's default visualisation: geoms of groups 0-2 whose
+alpha (the geom's ``rgba``, or its material's where the geom keeps the default
+colour) is not 0. A drawn mesh, plane, height field or SDF geom is refused; use
+``backend="egl"`` for such models.
+
+Install with ``pip install "hand-fit-env[raycast]"`` (numba). The kernels compile on
+first use (see the README for the times) and are cached on disk by numba
+(``__pycache__`` beside the module, or ``NUMBA_CACHE_DIR``), so later processes load
+them.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import threading
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from hand_fit_env.camera import Camera, RegionOfInterest
+from hand_fit_env.model import HandModel
+from hand_fit_env.objective import PixelSums
+from hand_fit_env.render.base import RendererError
+
+RAYCAST_HELP = 'the "raycast" backend needs numba: pip install "hand-fit-env[raycast]"'
+
+_SUPPORTED = {
+    int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
+    int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
+    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid",
+    int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
+    int(mujoco.mjtGeom.mjGEOM_BOX): "box",
+}
+_DEFAULT_GEOM_RGBA = (0.5, 0.5, 0.5, 1.0)
+_DRAWN_GROUPS = range(3)  # mjvOption's default geomgroup: groups 0, 1, 2 on
+
+# Parallel kernels launched from two Python threads at once are not safe on numba's
+# workqueue threading layer; launches are serialised (single-thread kernels are not).
+_LAUNCH_LOCK = threading.Lock()
+# Where the first parallel launch happened: GNU OpenMP aborts a forked child that launches again.
+_PARALLEL_PID: int | None = None
+
+
+def _kernels():
+    try:
+        from hand_fit_env.render import raycast_kernels
+    except ImportError as exc:
+        raise RendererError(f"{RAYCAST_HELP} ({exc})") from None
+    return raycast_kernels
+
+
+def max_threads() -> int:
+    """Threads available to the kernels (numba's ``NUMBA_NUM_THREADS``: all cores unless set)."""
+    import numba
+
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
+def check_threads(threads: object) -> int | None:
+    """``threads`` as an int, or ``None`` (all cores); ``ValueError`` unless an integer >= 1."""
+    if threads is None:
+        return None
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ValueError(f"threads must be an integer >= 1 or None (all cores), got {threads!r}")
+    return int(threads)
+
+
+def _geom_alpha(m: mujoco.MjModel, g: int) -> float:
+    rgba = m.geom_rgba[g]
+    if m.geom_matid[g] >= 0 and tuple(np.float32(rgba)) == tuple(np.float32(_DEFAULT_GEOM_RGBA)):
+        return float(m.mat_rgba[m.geom_matid[g]][3])
+    return float(rgba[3])
+
+
+@dataclass(frozen=True)
+class RaycastScene:
+    """What the kernels read from a compiled model: the body tree, the drawn geoms and the camera.
+
+    Lengths in metres (the tree, geom positions) except ``geom_size``/``geom_extent`` and
+    ``intrinsics``' depth limits, which are in millimetres.
+    """
+
+    tree: tuple  # body_parent, body_jntadr, body_jntnum, body_pos, body_quat, jnt_type, jnt_qposadr,
+    #              jnt_pos, jnt_axis, qpos0
+    geom_ids: np.ndarray  # (G,) MuJoCo ids of the drawn geoms
+    geom_body: np.ndarray  # (G,) int64
+    geom_pos: np.ndarray  # (G, 3) m, in the body frame
+    geom_quat: np.ndarray  # (G, 4)
+    geom_type: np.ndarray  # (G,) int64, mjtGeom
+    geom_size: np.ndarray  # (G, 3) mm, MuJoCo's size meaning per type
+    geom_extent: np.ndarray  # (G, 3) mm, half-extents of the oriented bounding box
+    cam_pos: np.ndarray  # (3,) m
+    cam_axes: np.ndarray  # (3, 3) rows: the camera's x right, y down, z forward in the world
+    znear_mm: float
+    zfar_mm: float
+
+    @classmethod
+    def from_model(cls, m: mujoco.MjModel, camera_name: str = "depth", source: str = "model") -> RaycastScene:
+        """Read ``m``; ``ValueError`` for a drawn geom of an unsupported type or a moving camera."""
+        cam_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera_name)
+        if cam_id < 0:
+            raise ValueError(f"{source}: no camera named {camera_name!r}; the MJCF needs a depth camera "
+                             f"(cameras: {[m.camera(i).name for i in range(m.ncam)]})")
+        if int(m.body_weldid[m.cam_bodyid[cam_id]]) != 0 or int(m.cam_mode[cam_id]) != int(
+                mujoco.mjtCamLight.mjCAMLIGHT_FIXED):
+            raise ValueError(f"{source}: camera {camera_name!r} moves with the model (it is on a jointed body or "
+                             "tracks one); the raycast backend needs a camera fixed in the world, use "
+                             "backend='egl'")
+        for j in range(m.njnt):
+            if int(m.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+                raise ValueError(f"{source}: joint {m.joint(j).name!r} is not a hinge or slide; the raycast "
+                                 "backend's kinematics handle those only, use backend='egl'")
+        drawn = []
+        for g in range(m.ngeom):
+            if int(m.geom_group[g]) not in _DRAWN_GROUPS or _geom_alpha(m, g) == 0.0:
+                continue  # MuJoCo's default visualisation does not draw it either
+            kind = int(m.geom_type[g])
+            if kind not in _SUPPORTED:
+                name = m.geom(g).name or f"#{g}"
+                type_name = mujoco.mjtGeom(kind).name.removeprefix("mjGEOM_").lower()
+                raise ValueError(
+                    f"{source}: geom {name!r} is a {type_name}; the raycast backend traces spheres, capsules, "
+                    "ellipsoids, cylinders and boxes only. Use backend='egl' (MuJoCo's renderer) for this model, "
+                    "or move the geom to group 3 or higher to leave it undrawn")
+            drawn.append(g)
+        ids = np.asarray(drawn, dtype=np.int64)
+        size_mm = 1000.0 * np.asarray(m.geom_size[ids], dtype=np.float64).reshape(-1, 3)
+        extent = np.empty_like(size_mm)
+        for k, (g, s) in enumerate(zip(ids, size_mm, strict=True)):
+            kind = int(m.geom_type[g])
+            if kind == int(mujoco.mjtGeom.mjGEOM_SPHERE):
+                extent[k] = (s[0], s[0], s[0])
+            elif kind == int(mujoco.mjtGeom.mjGEOM_CAPSULE):
+                extent[k] = (s[0], s[0], s[1] + s[0])
+            elif kind == int(mujoco.mjtGeom.mjGEOM_CYLINDER):
+                extent[k] = (s[0], s[0], s[1])
+            else:  # ellipsoid, box: the three half-sizes
+                extent[k] = s
+        data = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, data)
+        mujoco.mj_camlight(m, data)
+        xmat = data.cam_xmat[cam_id].reshape(3, 3)
+        cam_axes = np.stack([xmat[:, 0], -xmat[:, 1], -xmat[:, 2]])  # MuJoCo looks along -z with y up
+        extent_scale = float(m.stat.extent)
+
+        def ints(a):
+            return np.ascontiguousarray(a, dtype=np.int64)
+
+        def floats(a):
+            return np.ascontiguousarray(a, dtype=np.float64)
+
+        tree = (ints(m.body_parentid), ints(m.body_jntadr), ints(m.body_jntnum), floats(m.body_pos),
+                floats(m.body_quat), ints(m.jnt_type), ints(m.jnt_qposadr), floats(m.jnt_pos), floats(m.jnt_axis),
+                floats(m.qpos0))
+        return cls(
+            tree=tree, geom_ids=ids, geom_body=ints(m.geom_bodyid[ids]), geom_pos=floats(m.geom_pos[ids]),
+            geom_quat=floats(m.geom_quat[ids]), geom_type=ints(m.geom_type[ids]), geom_size=floats(size_mm),
+            geom_extent=floats(extent), cam_pos=floats(data.cam_xpos[cam_id]), cam_axes=floats(cam_axes),
+            # the same near and far planes as the EGL renderer (float32, as OpenGL holds them)
+            znear_mm=1000.0 * float(np.float32(m.vis.map.znear * extent_scale)),
+            zfar_mm=1000.0 * float(np.float32(m.vis.map.zfar * extent_scale)),
+        )
+
+    def geom_args(self) -> tuple:
+        return (self.tree, self.geom_body, self.geom_pos, self.geom_quat, self.geom_type, self.geom_size,
+                self.geom_extent, self.cam_pos, self.cam_axes)
+
+
+@dataclass(frozen=True)
+class ObservedFrame:
+    """An observed frame prepared for :meth:`RaycastDepthRenderer.pixel_sums`.
+
+    ``depth``: ``(H, W)`` float32 mm (0 = no hand); ``pixels``: its hand pixel count;
+    ``row_prefix`` ``(H, W + 1)`` float64: per row, the running sum over columns of
+    ``min(z, T)`` (0 where there is no hand); ``rows_prefix`` ``(H + 1,)``: the running sum
+    of whole rows; ``clamp``: ``T_d`` in mm as float32.
+    """
+
+    depth: np.ndarray
+    pixels: int
+    row_prefix: np.ndarray
+    rows_prefix: np.ndarray
+    clamp: np.float32
+
+
+class RaycastDepthRenderer:
+    """Batched depth renderer and fused objective by analytic ray casting on the CPU (numba).
+
+    Args:
+        model: the hand; its compiled ``MjModel`` gives every geom, the tree and the camera.
+        camera: pinhole intrinsics (default Kinect v1); the MJCF camera ``camera_name`` gives
+            the pose, which must be fixed in the world.
+        camera_name: the MJCF depth camera.
+        threads: threads over the hypotheses of a batch; ``None`` (default) uses all cores
+            (numba's ``NUMBA_NUM_THREADS``). Results do not depend on it.
+
+    Raises:
+        RendererError: numba is not installed (the ``[raycast]`` extra).
+        ValueError: a drawn geom of an unsupported type, a moving camera, other joints than
+            hinges and slides, or a bad ``threads``.
+
+    Depth is the exact primitive's, along the optical axis, for rays through pixel
+    centres; a pixel sees the nearest entry point between the model's near and far planes
+    (``vis.map.znear``/``zfar`` times ``stat.extent``, as the EGL renderer). Forked
+    children of a process that already ran multi-threaded kernels on numba's OpenMP
+    layer must use ``threads=1`` (GNU OpenMP cannot run there); they get a
+    :class:`RendererError` that says so.
+    """
+
+    def __init__(self, model: HandModel, camera: Camera | None = None, *, camera_name: str = "depth",
+                 threads: int | None = None) -> None:
+        self._k = _kernels()
+        self.hand = model
+        self.camera = camera if camera is not None else Camera()
+        limit = max_threads()
+        threads = check_threads(threads)
+        if threads is not None and threads > limit:
+            raise ValueError(f"threads={threads} is more than the {limit} numba may use (NUMBA_NUM_THREADS)")
+        self.threads = threads or limit
+        self.scene = RaycastScene.from_model(copy.copy(model.mj_model), camera_name, str(model.path))
+        c = self.camera
+        self._intrinsics = np.array([c.fx, c.fy, c.cx, c.cy, self.scene.znear_mm, self.scene.zfar_mm])
+        self._full = np.array([0, c.height, 0, c.width], dtype=np.int64)
+        ngeom, nbody = len(self.scene.geom_ids), len(self.scene.tree[0])
+        self._zbufs = np.empty((limit, c.height, c.width), dtype=np.float64)
+        self._bodies = np.empty((limit, nbody, 16), dtype=np.float64)
+        self._geoms = np.empty((limit, max(ngeom, 1), 12), dtype=np.float64)
+        self._boxes = np.empty((limit, max(ngeom, 1), 5), dtype=np.int64)
+        self._closed = False
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RendererError("this renderer is closed; create a new one")
+
+    def _launch(self, parallel, serial, *args) -> None:
+        """Run ``parallel`` on ``self.threads`` threads, or ``serial`` for one thread."""
+        global _PARALLEL_PID
+        if self.threads == 1:
+            serial(*args)
+            return
+        import numba
+
+        if _PARALLEL_PID is not None and _PARALLEL_PID != os.getpid() and numba.threading_layer() == "omp":
+            raise RendererError(
+                "this process was forked from one that had already run multi-threaded raycast kernels on numba's "
+                "GNU OpenMP layer, which cannot run in such a child. Use threads=1 in forked processes, start "
+                "them with the 'spawn' method, or install tbb (numba then uses its fork-safe layer)")
+        with _LAUNCH_LOCK:
+            previous = numba.get_num_threads()
+            numba.set_num_threads(self.threads)
+            try:
+                parallel(*args)
+            finally:
+                numba.set_num_threads(previous)
+        _PARALLEL_PID = _PARALLEL_PID or os.getpid()
+
+    def _qpos(self, poses: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(self.hand.pose_to_qpos(self.hand.validate_poses(poses)), dtype=np.float64)
+
+    def render(self, poses: np.ndarray, region: RegionOfInterest | None = None) -> np.ndarray:
+        """Render ``poses`` ``(N, D)`` (mm, degrees) to ``(N, h, w)`` float32 depth in mm (0 = nothing).
+
+        ``region`` (default: the full image) selects the pixels; they equal the full image's
+        pixels there bit for bit.
+        """
+        self._check_open()
+        qpos = self._qpos(poses)
+        region = region or self.camera.full_region
+        self.camera.crop(region)  # refuses a region outside the image
+        out = np.empty((qpos.shape[0], region.height, region.width), dtype=np.float32)
+        if qpos.shape[0]:
+            box = np.array([region.y0, region.y1, region.x0, region.x1], dtype=np.int64)
+            self._launch(self._k.render_parallel, self._k.render_serial, qpos, *self.scene.geom_args(),
+                         self._intrinsics, box, self._zbufs, self._bodies, self._geoms, self._boxes, out)
+        return out
+
+    def observe(self, observed_mm: np.ndarray, depth_clamp_mm: float) -> ObservedFrame:
+        """Prepare the segmented observed depth ``(H, W)`` mm for :meth:`pixel_sums`."""
+        depth = np.ascontiguousarray(observed_mm, dtype=np.float32)
+        if depth.shape != self.camera.shape:
+            raise ValueError(f"observed depth has shape {depth.shape}, expected {self.camera.shape}")
+        clamp = np.float32(depth_clamp_mm)
+        missed = np.minimum(depth, clamp).astype(np.float64)  # what each pixel adds where nothing is drawn
+        row_prefix = np.zeros((depth.shape[0], depth.shape[1] + 1))
+        np.cumsum(missed, axis=1, out=row_prefix[:, 1:])
+        rows_prefix = np.zeros(depth.shape[0] + 1)
+        np.cumsum(row_prefix[:, -1], out=rows_prefix[1:])
+        return ObservedFrame(depth, int(np.count_nonzero(depth)), row_prefix, rows_prefix, clamp)
+
+    def pixel_sums(self, poses: np.ndarray, frame: ObservedFrame) -> PixelSums:
+        """The objective's pixel sums of ``poses`` ``(N, D)`` against ``frame``, over the full image.
+
+        Equal to :func:`~hand_fit_env.objective.pixel_sums` of :meth:`render`'s images (the
+        same float32 depth per pixel; the residual's float64 sum may differ in the last bits
+        from numpy's summation order).
+        """
+        self._check_open()
+        qpos = self._qpos(poses)
+        raw = np.zeros((qpos.shape[0], 3), dtype=np.float64)
+        if qpos.shape[0]:
+            self._launch(self._k.score_parallel, self._k.score_serial, qpos, *self.scene.geom_args(),
+                         self._intrinsics, self._full, frame.depth, frame.row_prefix, frame.rows_prefix, frame.clamp,
+                         self._zbufs, self._bodies, self._geoms, self._boxes, raw)
+        observed = np.full(qpos.shape[0], float(frame.pixels))
+        rendered, overlap = raw[:, 1], raw[:, 2]
+        return PixelSums(depth_residual=raw[:, 0], union=observed + rendered - overlap, observed=observed,
+                         rendered=rendered, missed=observed - overlap, extra=rendered - overlap)
+
+    def kinematics(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The kernels' forward kinematics of ``poses`` ``(N, D)``: body poses ``(N, nbody, 16)``
+        (xpos in m, xquat, row-major xmat, MuJoCo's body order) and the drawn geoms in the camera
+        frame ``(N, G, 12)`` (centre in mm, row-major rotation geom -> camera)."""
+        qpos = self._qpos(poses)
+        bodies = np.zeros((qpos.shape[0], len(self.scene.tree[0]), 16))
+        geoms = np.zeros((qpos.shape[0], len(self.scene.geom_ids), 12))
+        s = self.scene
+        self._k.kinematics_serial(qpos, s.tree, s.geom_body, s.geom_pos, s.geom_quat, s.cam_pos, s.cam_axes,
+                                  bodies, geoms)
+        return bodies, geoms
+
+    def close(self) -> None:
+        """Free the scratch buffers. Safe to call twice."""
+        self._zbufs = self._bodies = self._geoms = self._boxes = None
+        self._closed = True
+
+    def __enter__(self) -> RaycastDepthRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
