@@ -69,12 +69,14 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         parser.error(f"--out {args.out}: {exc}")
-    if args.backend == "warp":
-        args.tessellation = None  # Warp traces exact primitives
+    if args.backend != "egl":
+        args.tessellation = None  # warp and raycast trace exact primitives
     if args.eval_workers < 1:
         parser.error("--eval-workers must be >= 1")
+    if args.threads is not None and (args.threads < 1 or args.backend != "raycast"):
+        parser.error("--threads must be >= 1 and applies to --backend raycast only")
     settings = {"sequence": args.sequence, "scale": args.scale, "tessellation": args.tessellation,
-                "backend": args.backend, "eval_workers": args.eval_workers,
+                "backend": args.backend, "threads": args.threads, "eval_workers": args.eval_workers,
                 "segment_band_mm": args.segment_band_mm, "method": args.method, "seed": args.seed,
                 "evaluations_per_frame": args.evaluations_per_frame, "frames": frames}
     try:
@@ -128,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     from hand_fit_env.benchmarks import bench as bench_benchmark
     from hand_fit_env.benchmarks import parse_int_list, parse_tessellation
     from hand_fit_env.benchmarks import speed as speed_benchmark
+    from hand_fit_env.render import BACKENDS
 
     parser = argparse.ArgumentParser(prog="hand-fit", description="hand-fit-env: hand tracking from depth")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -156,7 +159,12 @@ def main(argv: list[str] | None = None) -> int:
                        help="primitive meshes SLICESxSTACKS, or 'default'")
     track.add_argument("--segment-band-mm", type=float, default=None,
                        help="hand depth band for recorded frames (default: 150 for recordings, none for synthetic)")
-    track.add_argument("--backend", default="egl", help="renderer: egl, or warp (the [warp] extra)")
+    track.add_argument("--backend", default="egl", choices=BACKENDS,
+                       help="renderer: egl (MuJoCo's OpenGL renderer, the reference), warp (the [warp] extra) or "
+                            "raycast (analytic ray casting, the [raycast] extra; much the fastest on a CPU) "
+                            "(default: egl)")
+    track.add_argument("--threads", type=int, default=None,
+                       help="raycast only: threads per evaluation process (default: all cores)")
     track.add_argument("--eval-workers", type=int, default=1,
                        help="processes that score each batch, each with its own renderer")
     track.add_argument("--strip-frames", type=parse_int_list, default=None, help="frames in strip.png (default: 4)")

@@ -2,8 +2,8 @@
 
 A run folder holds:
 
-- ``run.json``: how to recreate the environment (sequence, camera scale, tessellation,
-  segmentation band) and the run (method, seed, evaluations per frame, frames);
+- ``run.json``: how to recreate the environment (sequence, camera scale, renderer backend,
+  tessellation, raycast threads, segmentation band) and the run (method, seed, evaluations per frame, frames);
 - ``estimates.npz``: the :class:`~optimizers.results.TrackResult` (poses, per-frame errors,
   evaluations, wall times);
 - ``estimates.csv``: one row per frame, ``frame`` then the pose in the model's DOF names (mm, degrees);
@@ -46,7 +46,7 @@ def make_env(settings: dict[str, Any], sequence: Any = None):
     tessellation = tuple(settings["tessellation"]) if settings.get("tessellation") else None
     return gym.make("HandFit-v0", sequence=sequence, camera=camera, tessellation=tessellation,
                     segment_band_mm=settings.get("segment_band_mm", "auto"), backend=settings.get("backend", "egl"),
-                    workers=settings.get("eval_workers", 1))
+                    workers=settings.get("eval_workers", 1), threads=settings.get("threads"))
 
 
 def write_run(out: Path, env: Any, result: Any, settings: dict[str, Any], strip_frames: Sequence[int] | None = None,

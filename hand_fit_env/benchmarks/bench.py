@@ -26,6 +26,7 @@ from typing import Any
 from hand_fit_env.benchmarks import parse_int_list, parse_tessellation
 from hand_fit_env.benchmarks.executors import ExecutorError, open_runner
 from hand_fit_env.benchmarks.jobs import BenchJob, StaleResultError, finished, load_result, run_job, write_output
+from hand_fit_env.render import BACKENDS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,7 +39,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=None, help="track only the first N frames")
     parser.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
     parser.add_argument("--tessellation", type=parse_tessellation, default=(12, 6),
-                        help="primitive meshes SLICESxSTACKS, or 'default' for MuJoCo's 28x16")
+                        help="egl only: primitive meshes SLICESxSTACKS, or 'default' for MuJoCo's 28x16 "
+                             "(default: 12x6)")
+    parser.add_argument("--backend", default="egl", choices=BACKENDS,
+                        help="renderer: egl (MuJoCo's OpenGL renderer, the reference), warp, or raycast (analytic "
+                             "ray casting, the [raycast] extra; much the fastest on a CPU) (default: egl)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="raycast only: threads per job (default: the machine's cores divided by --workers, at "
+                             "least 1)")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=1, help="local processes, each with its own renderer")
     where.add_argument("--dask-local", type=int, default=None, metavar="N",
@@ -96,6 +104,12 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
         parser.error("--workers and --dask-local must be >= 1")
     if args.frames is not None and args.frames < 1:
         parser.error(f"--frames must be >= 1, got {args.frames}")
+    if args.threads is not None and (args.threads < 1 or args.backend != "raycast"):
+        parser.error("--threads must be >= 1 and applies to --backend raycast only")
+    tessellation = args.tessellation if args.backend == "egl" else None  # warp and raycast: exact primitives
+    threads = args.threads
+    if args.backend == "raycast" and threads is None:
+        threads = max(1, (os.cpu_count() or 1) // (args.dask_local or args.workers))
 
     model = HandModel()
     sequences = [s.strip() for s in args.sequence.split(",") if s.strip()]
@@ -145,7 +159,7 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
         except ImportError as exc:
             parser.error(str(exc))
 
-    jobs = [BenchJob(m, s, seed, b, args.frames, args.scale, args.tessellation)
+    jobs = [BenchJob(m, s, seed, b, args.frames, args.scale, tessellation, args.backend, threads)
             for s in sequences for b in budgets for seed in range(args.seeds) for m in methods]
     return jobs, frames
 
@@ -317,7 +331,9 @@ def _report(args: argparse.Namespace, jobs: list[BenchJob], out: Path, where: st
         "evaluations_per_frame": args.evaluations_per_frame,
         "frames": args.frames,
         "image": f"{int(round(640 * args.scale))}x{int(round(480 * args.scale))}",
-        "tessellation": "x".join(map(str, args.tessellation)) if args.tessellation else "default",
+        "backend": jobs[0].backend,
+        "tessellation": "x".join(map(str, jobs[0].tessellation)) if jobs[0].tessellation else "default",
+        "threads_per_job": jobs[0].threads,
         "timing": {"executor": where, "machine": platform.machine(), "cpus": os.cpu_count(),
                    "jobs_run_now": ran, "seconds_now": round(seconds, 1)},
     }

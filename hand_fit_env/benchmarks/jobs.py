@@ -22,7 +22,7 @@ import platform
 import re
 import tempfile
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,10 @@ JOBS_FOLDER = "jobs"
 @dataclass(frozen=True)
 class BenchJob:
     """One tracking run. ``frames=None`` tracks the whole sequence; ``tessellation=None``
-    keeps the model's own primitive meshes; ``scale`` scales the 640x480 Kinect camera."""
+    keeps the model's own primitive meshes (always ``None`` for the ray-tracing backends);
+    ``scale`` scales the 640x480 Kinect camera; ``backend`` is the renderer. ``threads``
+    (raycast only) changes the speed, not the result, so it is not part of the job's
+    identity (:meth:`config`)."""
 
     method: str
     sequence: str
@@ -41,6 +44,8 @@ class BenchJob:
     frames: int | None = None
     scale: float = 0.5
     tessellation: tuple[int, int] | None = (12, 6)
+    backend: str = "egl"
+    threads: int | None = field(default=None, compare=False)
 
     @property
     def key(self) -> str:
@@ -51,6 +56,7 @@ class BenchJob:
     def config(self) -> dict[str, Any]:
         """JSON-friendly settings; a finished job is reused only when these are equal."""
         config = asdict(self)
+        del config["threads"]
         config["tessellation"] = list(self.tessellation) if self.tessellation else None
         return config
 
@@ -77,7 +83,8 @@ def run_job(job: BenchJob, progress: Any = None) -> JobOutput:
 
     report = _progress_reporter(job.key, progress)
     # recorded sequences bring their own camera; synthetic ones use the Kinect camera at job.scale
-    env = make_env({"sequence": job.sequence, "scale": job.scale, "tessellation": job.tessellation})
+    env = make_env({"sequence": job.sequence, "scale": job.scale, "tessellation": job.tessellation,
+                    "backend": job.backend, "threads": job.threads})
     try:
         result = optimizers.track(env, optimizers.make(job.method), job.evaluations_per_frame, seed=job.seed,
                                   max_frames=job.frames, on_frame=report)
@@ -149,7 +156,8 @@ def finished(out: Path, job: BenchJob) -> bool:
         meta = TrackResult.load_meta(path)
     except Exception as exc:  # a truncated or foreign file: say which, never overwrite it silently
         raise StaleResultError(f"{path} is not a readable result file ({exc}); delete it to rerun that job") from exc
-    then, now = meta.get("bench_job") or {}, job.config()
+    then, now = dict(meta.get("bench_job") or {}), job.config()
+    then.setdefault("backend", "egl")  # files written before the backend was a setting were all EGL
     if then != now:
         changed = ", ".join(f"{k}={then.get(k)!r} there, {now.get(k)!r} now"
                             for k in sorted(set(then) | set(now)) if then.get(k) != now.get(k))

@@ -42,7 +42,7 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
         members.sort(key=lambda jr: jr[0].seed)
         summaries = [r.summary() for _, r in members]
         row: dict[str, Any] = {
-            "sequence": sequence, "method": method, "evaluations_per_frame": budget,
+            "sequence": sequence, "method": method, "backend": members[0][0].backend, "evaluations_per_frame": budget,
             "seeds": len(members), "frames": members[0][1].num_frames,
         }
         for stat in _STATS:
@@ -70,16 +70,16 @@ def csv_text(rows: list[dict[str, Any]]) -> str:
 def markdown(rows: list[dict[str, Any]]) -> str:
     """A README-ready table: mean ± spread across seeds; the paper's numbers where they exist."""
     lines = [
-        "| sequence | method | evaluations/frame | seeds | joint error mean (deg) | std (deg) | max (deg) | mean E "
-        "| s/frame | paper mean / std / max |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| sequence | method | backend | evaluations/frame | seeds | joint error mean (deg) | std (deg) | max (deg) "
+        "| mean E | s/frame | paper mean / std / max |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:
         paper = PAPER_TABLE_1.get(r["method"]) if r["evaluations_per_frame"] == 1800 else None
         paper_text = " / ".join(f"{v:.2f}" for v in paper) if paper else "-"
         joint = [_pm(r[s], r[f"{s}_spread"]) for s in _STATS[:3]]
         lines.append(
-            f"| {r['sequence']} | {r['method']} | {r['evaluations_per_frame']} | {r['seeds']} | "
+            f"| {r['sequence']} | {r['method']} | {r['backend']} | {r['evaluations_per_frame']} | {r['seeds']} | "
             f"{' | '.join(joint)} | {_pm(r['mean_matching_error'], r['mean_matching_error_spread'], 3)} | "
             f"{r['seconds_per_frame']:.2f} | {paper_text} |"
         )

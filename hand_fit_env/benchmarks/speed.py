@@ -2,10 +2,11 @@
 
 Measures, in one process on this machine:
 
-1. ``evaluate()`` of each renderer backend (``--backends``; EGL, and MuJoCo Warp where
-   installed) against the naive reference (:mod:`hand_fit_env.benchmarks.naive`: one
-   ``mujoco.Renderer``, one pose at a time, MuJoCo's default visual quality, the same
-   region of interest), interleaved: each repetition times the naive loop on
+1. ``evaluate()`` of each renderer backend (``--backends``; EGL, MuJoCo Warp and the ray
+   caster where installed; the ray caster with each of ``--threads``) against the naive
+   reference (:mod:`hand_fit_env.benchmarks.naive`: one ``mujoco.Renderer``, one pose at a
+   time, MuJoCo's default visual quality, only the region of interest around the observed
+   hand, as EGL renders it), interleaved: each repetition times the naive loop on
    ``--naive-poses`` hypotheses, then ``evaluate()`` on a batch of ``--batch``; the
    hypotheses are scattered (5 mm, 3 degrees) around the ground truth of a
    paper-synthetic frame. Reported: the medians of each rate and of the per-repetition ratio.
@@ -41,14 +42,14 @@ def _scattered(hand, batch: int, seed: int) -> np.ndarray:
 
 
 def _open_env(backend: str, scale: float, tessellation: tuple[int, int] | None, frame: int, seed: int,
-              workers: int = 1):
+              workers: int = 1, threads: int | None = None):
     import gymnasium as gym
 
     import hand_fit_env  # noqa: F401  (registers HandFit-v0)
     from hand_fit_env.camera import Camera
 
     env = gym.make("HandFit-v0", camera=Camera().scaled(scale), backend=backend,
-                   tessellation=tessellation if backend == "egl" else None, workers=workers)
+                   tessellation=tessellation if backend == "egl" else None, workers=workers, threads=threads)
     env.reset(seed=seed)
     hand = env.unwrapped
     for _ in range(frame):
@@ -69,20 +70,24 @@ def measure(
     seed: int = 0,
     backends: tuple[str, ...] = ("egl",),
     eval_workers: tuple[int, ...] = (1,),
+    threads: tuple[int, ...] = (1,),
 ) -> dict[str, object]:
-    """Run the measurements of the module docstring for each (backend, evaluation workers) setup;
-    returns a flat dict keyed by setup ``"<backend>x<workers>"``: ``<setup>_per_s``, ``<setup>_ratio``,
+    """Run the measurements of the module docstring for each (backend, evaluation workers, raycast
+    threads) setup; returns a flat dict keyed by setup ``"<backend>x<workers>"`` (raycast:
+    ``"raycastx<workers>t<threads>"``): ``<setup>_per_s``, ``<setup>_ratio``,
     ``<setup>_track_frames_per_s``, ``<setup>_rss_before_mb``/``_after_mb``; ``setups`` lists them."""
     import optimizers
     from hand_fit_env.benchmarks.naive import NaiveEvaluator
 
-    setups = [(backend, workers) for backend in backends for workers in eval_workers]
-    names = [f"{backend}x{workers}" for backend, workers in setups]
+    setups = [(backend, workers, count if backend == "raycast" else None)
+              for backend in backends for workers in eval_workers
+              for count in (threads if backend == "raycast" else (None,))]
+    names = [f"{backend}x{workers}" + (f"t{count}" if count else "") for backend, workers, count in setups]
     out: dict[str, object] = {"batch": batch, "repeats": repeats, "naive_poses": naive_poses, "setups": names}
     envs = {}
     try:
-        for name, (backend, workers) in zip(names, setups, strict=True):
-            envs[name] = _open_env(backend, scale, tessellation, frame, seed, workers)
+        for name, (backend, workers, count) in zip(names, setups, strict=True):
+            envs[name] = _open_env(backend, scale, tessellation, frame, seed, workers, count)
         reference = envs[names[0]].unwrapped
         poses = _scattered(reference, batch, seed)
         region = reference._evaluator.region or reference.camera.full_region
@@ -90,7 +95,7 @@ def measure(
                    roi=f"{region.width}x{region.height}",
                    tessellation="x".join(map(str, tessellation)) if tessellation else "default (28x16)")
         for env in envs.values():
-            env.unwrapped.evaluate(poses[:8])  # warm-up (Warp: compiles or loads its kernels)
+            env.unwrapped.evaluate(poses[:8])  # warm-up (Warp, raycast: compile or load their kernels)
         fallbacks = reference.full_frame_renders
         rates: dict[str, list[float]] = {name: [] for name in ("naive", *names)}
         with NaiveEvaluator(reference.model, reference.camera, region, reference.weights) as naive:
@@ -118,8 +123,8 @@ def measure(
         for env in envs.values():
             env.close()
 
-    for name, (backend, workers) in zip(names, setups, strict=True):
-        env = _open_env(backend, scale, tessellation, 0, seed, workers)
+    for name, (backend, workers, count) in zip(names, setups, strict=True):
+        env = _open_env(backend, scale, tessellation, 0, seed, workers, count)
         try:
             start = time.perf_counter()
             result = optimizers.track(env, optimizers.make("psopf"), evaluations_per_frame, seed=seed,
@@ -133,21 +138,29 @@ def measure(
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--batch", type=int, default=512, help="hypotheses per evaluate() call")
-    parser.add_argument("--repeats", type=int, default=5, help="interleaved repetitions; medians are reported")
-    parser.add_argument("--naive-poses", type=int, default=64, help="hypotheses the naive loop scores per repetition")
-    parser.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
+    parser.add_argument("--batch", type=int, default=512, help="hypotheses per evaluate() call (default: 512)")
+    parser.add_argument("--repeats", type=int, default=5,
+                        help="interleaved repetitions; medians are reported (default: 5)")
+    parser.add_argument("--naive-poses", type=int, default=64,
+                        help="hypotheses the naive loop scores per repetition (default: 64)")
+    parser.add_argument("--scale", type=float, default=0.5,
+                        help="image scale of the 640x480 Kinect camera (default: 0.5, 320x240)")
     parser.add_argument("--tessellation", type=parse_tessellation, default=(12, 6),
-                        help="evaluate()'s primitive meshes SLICESxSTACKS, or 'default' (28x16); the naive "
-                             "reference always uses the model's own")
-    parser.add_argument("--track-frames", type=int, default=10, help="paper-synthetic frames tracked with psopf")
-    parser.add_argument("--evaluations-per-frame", type=int, default=1800)
+                        help="egl's primitive meshes SLICESxSTACKS, or 'default' (28x16); the naive "
+                             "reference always uses the model's own (default: 12x6)")
+    parser.add_argument("--track-frames", type=int, default=10,
+                        help="paper-synthetic frames tracked with psopf (default: 10)")
+    parser.add_argument("--evaluations-per-frame", type=int, default=1800,
+                        help="tracking budget per frame (default: 1800)")
     parser.add_argument("--memory-evaluations", type=int, default=10_000,
-                        help="evaluations between the two resident-memory readings")
+                        help="evaluations between the two resident-memory readings (default: 10000)")
     parser.add_argument("--eval-workers", default="1",
-                        help="comma-separated process counts per evaluate() call to measure, e.g. 1,2")
+                        help="comma-separated process counts per evaluate() call to measure, e.g. 1,2 (default: 1)")
+    parser.add_argument("--threads", default=None,
+                        help="comma-separated raycast thread counts to measure (default: 1 and all cores)")
     parser.add_argument("--backends", default=None,
-                        help="comma-separated renderer backends (default: egl, and warp where installed)")
+                        help="comma-separated renderer backends (default: egl, and warp and raycast where "
+                             "installed)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -166,7 +179,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.backends is None:
         import importlib.util
 
-        backends = ("egl", "warp") if importlib.util.find_spec("mujoco_warp") else ("egl",)
+        backends = ("egl",) + (("warp",) if importlib.util.find_spec("mujoco_warp") else ()) \
+            + (("raycast",) if importlib.util.find_spec("numba") else ())
     else:
         backends = tuple(b for b in args.backends.split(",") if b)
     from hand_fit_env.render import BACKENDS
@@ -179,17 +193,29 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error(f"--eval-workers must be comma-separated integers, got {args.eval_workers!r}")
     if not eval_workers or min(eval_workers) < 1:
         parser.error(f"--eval-workers must be integers >= 1, got {args.eval_workers!r}")
+    try:
+        threads = (tuple(dict.fromkeys((1, os.cpu_count() or 1))) if args.threads is None
+                   else tuple(int(v) for v in args.threads.split(",") if v.strip()))
+    except ValueError:
+        parser.error(f"--threads must be comma-separated integers, got {args.threads!r}")
+    if not threads or min(threads) < 1:
+        parser.error(f"--threads must be integers >= 1, got {args.threads!r}")
     r = measure(batch=args.batch, repeats=args.repeats, scale=args.scale, tessellation=args.tessellation,
                 naive_poses=args.naive_poses, track_frames=args.track_frames,
                 evaluations_per_frame=args.evaluations_per_frame, memory_evaluations=args.memory_evaluations,
-                backends=backends, eval_workers=eval_workers)
-    print(f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, MUJOCO_GL={os.environ.get('MUJOCO_GL')}; "
-          f"image {r['image']}, region of interest {r['roi']}; median of {r['repeats']} interleaved repetitions")
+                backends=backends, eval_workers=eval_workers, threads=threads)
+    load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
+    print(f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, load average {load}, "
+          f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}; image {r['image']}, region of interest {r['roi']}; "
+          f"median of {r['repeats']} interleaved repetitions")
     print(f"naive mujoco.Renderer loop (default quality, {r['naive_poses']} poses): {r['naive_per_s']:.0f} "
           "evaluations/s")
     for b in r["setups"]:
         backend, workers = b.split("x")
+        workers, _, count = workers.partition("t")
         detail = f"tessellation {r['tessellation']}" if backend == "egl" else "exact primitives"
+        if count:
+            detail += f", {count} thread(s)"
         print(f"evaluate() [{backend}, {workers} process(es), batch {r['batch']}, {detail}]: "
               f"{r[f'{b}_per_s']:.0f} evaluations/s, "
               f"{r[f'{b}_ratio']:.1f}x the naive loop; tracking {r[f'{b}_track_frames_per_s']:.2f} frames/s "
