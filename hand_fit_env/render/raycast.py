@@ -238,9 +238,10 @@ class RaycastDepthRenderer:
         self.scene = RaycastScene.from_model(copy.copy(model.mj_model), camera_name, str(model.path))
         c = self.camera
         self._intrinsics = np.array([c.fx, c.fy, c.cx, c.cy, self.scene.znear_mm, self.scene.zfar_mm])
+        self._columns = ((np.arange(c.width) - c.cx) / c.fx).astype(np.float32)  # xn of each pixel column
         self._full = np.array([0, c.height, 0, c.width], dtype=np.int64)
         ngeom, nbody = len(self.scene.geom_ids), len(self.scene.tree[0])
-        self._zbufs = np.empty((limit, c.height, c.width), dtype=np.float64)
+        self._zbufs = np.empty((limit, c.height, c.width), dtype=np.float32)
         self._bodies = np.empty((limit, nbody, 16), dtype=np.float64)
         self._geoms = np.empty((limit, max(ngeom, 1), 12), dtype=np.float64)
         self._boxes = np.empty((limit, max(ngeom, 1), 5), dtype=np.int64)
@@ -276,6 +277,14 @@ class RaycastDepthRenderer:
                 numba.set_num_threads(previous)
         _PARALLEL_PID = _PARALLEL_PID or os.getpid()
 
+    def _camera_args(self) -> tuple:
+        """The kernels' model and camera arguments, in their order."""
+        return (*self.scene.geom_args(), self._intrinsics, self._columns)
+
+    def _scratch(self) -> tuple:
+        """The kernels' per-thread scratch buffers, in their order."""
+        return self._zbufs, self._bodies, self._geoms, self._boxes
+
     def _qpos(self, poses: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(self.hand.pose_to_qpos(self.hand.validate_poses(poses)), dtype=np.float64)
 
@@ -292,8 +301,8 @@ class RaycastDepthRenderer:
         out = np.empty((qpos.shape[0], region.height, region.width), dtype=np.float32)
         if qpos.shape[0]:
             box = np.array([region.y0, region.y1, region.x0, region.x1], dtype=np.int64)
-            self._launch(self._k.render_parallel, self._k.render_serial, qpos, *self.scene.geom_args(),
-                         self._intrinsics, box, self._zbufs, self._bodies, self._geoms, self._boxes, out)
+            self._launch(self._k.render_parallel, self._k.render_serial, qpos, *self._camera_args(), box,
+                         *self._scratch(), out)
         return out
 
     def observe(self, observed_mm: np.ndarray, depth_clamp_mm: float) -> ObservedFrame:
@@ -320,9 +329,8 @@ class RaycastDepthRenderer:
         qpos = self._qpos(poses)
         raw = np.zeros((qpos.shape[0], 3), dtype=np.float64)
         if qpos.shape[0]:
-            self._launch(self._k.score_parallel, self._k.score_serial, qpos, *self.scene.geom_args(),
-                         self._intrinsics, self._full, frame.depth, frame.row_prefix, frame.rows_prefix, frame.clamp,
-                         self._zbufs, self._bodies, self._geoms, self._boxes, raw)
+            self._launch(self._k.score_parallel, self._k.score_serial, qpos, *self._camera_args(), self._full,
+                         frame.depth, frame.row_prefix, frame.rows_prefix, frame.clamp, *self._scratch(), raw)
         observed = np.full(qpos.shape[0], float(frame.pixels))
         rendered, overlap = raw[:, 1], raw[:, 2]
         return PixelSums(depth_residual=raw[:, 0], union=observed + rendered - overlap, observed=observed,

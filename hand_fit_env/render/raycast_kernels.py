@@ -156,21 +156,28 @@ def _geoms_in_camera(bodies, geom_body, geom_pos, geom_quat, cam_pos, cam_axes, 
 
 
 # --------------------------------------------------------------------------- ray-primitive entry points
-# Branch-free (selects, no early returns), so that the pixel loop of :func:`_cast` compiles to SIMD code;
-# every division has a nonzero divisor and every square root a non-negative argument, so no NaN arises,
-# rays parallel to an axis included. Each returns the depth (mm) where the ray enters the solid, inf on a
-# miss; a negative or small depth means the camera is inside it or it starts before the near plane.
-_TINY = 1e-300
+# float32 and branch-free (selects, no early returns), so that the pixel loop of :func:`_cast` compiles to
+# 8-wide SIMD code. Every division has a nonzero divisor and every square root a non-negative argument, so
+# no NaN arises, rays parallel to an axis included. Discriminants are written as ``|d|^2 r^2 - |o x d|^2``
+# (the squared distance of the ray from the centre or axis), which has no cancellation between numbers of
+# the size of the depth, so float32 keeps silhouettes and depth to about 1e-3 mm. Each returns the depth
+# (mm) where the ray enters the solid, inf on a miss; a negative or small depth means the camera is inside
+# it or that it starts before the near plane.
+_ZERO = np.float32(0.0)
+_INF = np.float32(np.inf)
+_TINY = np.float32(1e-30)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _sphere_entry(ox, oy, oz, dx, dy, dz, r):
     a = dx * dx + dy * dy + dz * dz
     b = ox * dx + oy * dy + oz * dz
-    c = ox * ox + oy * oy + oz * oz - r * r
-    disc = b * b - a * c
-    t = (-b - math.sqrt(max(disc, 0.0))) / a
-    return t if disc >= 0.0 else np.inf
+    wx = oy * dz - oz * dy
+    wy = oz * dx - ox * dz
+    wz = ox * dy - oy * dx
+    disc = a * (r * r) - (wx * wx + wy * wy + wz * wz)
+    t = (-b - np.sqrt(max(disc, _ZERO))) / a
+    return t if disc >= _ZERO else _INF
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -181,27 +188,29 @@ def _capsule_entry(ox, oy, oz, dx, dy, dz, r, h):
     otherwise the ray can only enter through the sphere at that end (``z > h``: the top one). A ray
     parallel to the axis (``a = 0``) gives ``t1 = 0`` and ``z1 = oz``: the end nearer the camera.
     """
+    rr = r * r
     a = dx * dx + dy * dy
     b = ox * dx + oy * dy
-    c = ox * ox + oy * oy - r * r
-    disc = b * b - a * c
-    t1 = (-b - math.sqrt(max(disc, 0.0))) / max(a, _TINY)
+    wz = ox * dy - oy * dx
+    disc = a * rr - wz * wz
+    t1 = (-b - np.sqrt(max(disc, _ZERO))) / max(a, _TINY)
     z1 = oz + t1 * dz
     side = abs(z1) <= h
-    oc = oz - (h if z1 > 0.0 else -h)
-    bb = b + oc * dz
-    cc = c + oc * oc
+    oc = oz - (h if z1 > _ZERO else -h)  # the camera seen from that end's sphere centre
     aa = a + dz * dz
-    disc2 = bb * bb - aa * cc
-    t2 = (-bb - math.sqrt(max(disc2, 0.0))) / aa
+    bb = b + oc * dz
+    wx = oy * dz - oc * dy
+    wy = oc * dx - ox * dz
+    disc2 = aa * rr - (wx * wx + wy * wy + wz * wz)
+    t2 = (-bb - np.sqrt(max(disc2, _ZERO))) / aa
     t = t1 if side else t2
-    return t if (disc >= 0.0) & (side | (disc2 >= 0.0)) else np.inf
+    return t if (disc >= _ZERO) & (side | (disc2 >= _ZERO)) else _INF
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _slab(o, d, half):
     """The ray's ``t`` interval inside ``|o + t d| <= half`` (``d = 0``: +-huge, or far away if outside)."""
-    inverse = 1.0 / (d if d != 0.0 else _TINY)
+    inverse = np.float32(1.0) / (d if d != _ZERO else _TINY)
     t1 = (-half - o) * inverse
     t2 = (half - o) * inverse
     return min(t1, t2), max(t1, t2)
@@ -211,18 +220,19 @@ def _slab(o, d, half):
 def _cylinder_entry(ox, oy, oz, dx, dy, dz, r, h):
     a = dx * dx + dy * dy
     b = ox * dx + oy * dy
-    c = ox * ox + oy * oy - r * r
-    disc = b * b - a * c
-    root = math.sqrt(max(disc, 0.0))
+    wz = ox * dy - oy * dx
+    disc = a * (r * r) - wz * wz
+    root = np.sqrt(max(disc, _ZERO))
     safe = max(a, _TINY)
-    parallel = a == 0.0
-    t_in = -np.inf if parallel else (-b - root) / safe
-    t_out = np.inf if parallel else (-b + root) / safe
+    parallel = a == _ZERO
+    t_in = -_INF if parallel else (-b - root) / safe
+    t_out = _INF if parallel else (-b + root) / safe
     z_in, z_out = _slab(oz, dz, h)
     t_in = max(t_in, z_in)
     t_out = min(t_out, z_out)
-    hit = (disc >= 0.0) & ((c <= 0.0) | ~parallel) & (t_in <= t_out)
-    return t_in if hit else np.inf
+    outside = ox * ox + oy * oy > r * r
+    hit = (disc >= _ZERO) & ~(parallel & outside) & (t_in <= t_out)
+    return t_in if hit else _INF
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -232,13 +242,13 @@ def _box_entry(ox, oy, oz, dx, dy, dz, sx, sy, sz):
     z_in, z_out = _slab(oz, dz, sz)
     t_in = max(max(x_in, y_in), z_in)
     t_out = min(min(x_out, y_out), z_out)
-    return t_in if t_in <= t_out else np.inf
+    return t_in if t_in <= t_out else _INF
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _entry(kind, ox, oy, oz, dx, dy, dz, s0, s1, s2):
-    """Depth (mm) where the ray enters geom ``kind`` of size ``s`` (mm, MuJoCo's meaning); inf on a miss.
-    ``kind`` is a constant at every call site (:func:`_trace`), so the branches fold away."""
+    """Depth (mm, float32) where the ray enters geom ``kind`` of size ``s`` (mm, MuJoCo's meaning); inf on a
+    miss. ``kind`` is a constant at every call site (:func:`_trace`), so the branches fold away."""
     if kind == CAPSULE:
         return _capsule_entry(ox, oy, oz, dx, dy, dz, s0, s1)
     if kind == SPHERE:
@@ -248,7 +258,8 @@ def _entry(kind, ox, oy, oz, dx, dy, dz, s0, s1, s2):
     if kind == CYLINDER:
         return _cylinder_entry(ox, oy, oz, dx, dy, dz, s0, s1)
     # ELLIPSOID: a unit sphere after scaling each axis (t is unchanged by the scaling)
-    return _sphere_entry(ox / s0, oy / s1, oz / s2, dx / s0, dy / s1, dz / s2, 1.0)
+    i0, i1, i2 = np.float32(1.0) / s0, np.float32(1.0) / s1, np.float32(1.0) / s2
+    return _sphere_entry(ox * i0, oy * i1, oz * i2, dx * i0, dy * i1, dz * i2, np.float32(1.0))
 
 
 # --------------------------------------------------------------------------- one hypothesis
@@ -297,20 +308,24 @@ def _row_span(kind, ox, oy, oz, bx, by, bz, ex, ey, ez, s0, s1, s2, fx, cx, x0, 
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _cast(kind, row, size, y0, y1, x0, x1, intrinsics, zbuf, spans):
+def _cast(kind, row, size, y0, y1, x0, x1, intrinsics, columns, zbuf, spans):
     """Cast the rays of pixels ``[y0, y1) x [x0, x1)`` at one geom (``row``: its centre in the camera frame,
-    mm, and rotation geom -> camera) and keep the nearest entry between the near and far planes in ``zbuf``.
-    With ``spans``, each row is narrowed to the pixels that can meet the geom (:func:`_row_span`)."""
-    fx, fy, cx, cy, znear, zfar = intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3], intrinsics[4], \
-        intrinsics[5]
+    mm, and rotation geom -> camera) and keep the nearest entry between the near and far planes in ``zbuf``
+    (float32). ``columns`` ``(W,)`` float32: ``(x - cx) / fx`` of each column. With ``spans``, each row is
+    narrowed to the pixels that can meet the geom (:func:`_row_span`, in float64)."""
+    fx, fy, cx, cy = intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3]
+    znear, zfar = np.float32(intrinsics[4]), np.float32(intrinsics[5])
     s0, s1, s2 = size[0], size[1], size[2]
+    f0, f1, f2 = np.float32(s0), np.float32(s1), np.float32(s2)
     # the camera centre in the geom frame, and the ray direction there: d = ex * xn + ey * yn + ez
     ox = -(row[3] * row[0] + row[6] * row[1] + row[9] * row[2])
     oy = -(row[4] * row[0] + row[7] * row[1] + row[10] * row[2])
     oz = -(row[5] * row[0] + row[8] * row[1] + row[11] * row[2])
+    ox32, oy32, oz32 = np.float32(ox), np.float32(oy), np.float32(oz)
     exx, exy, exz = row[3], row[4], row[5]
     eyx, eyy, eyz = row[6], row[7], row[8]
     ezx, ezy, ezz = row[9], row[10], row[11]
+    ex32, ey32, ez32 = np.float32(exx), np.float32(exy), np.float32(exz)
     for y in range(y0, y1):
         yn = (y - cy) / fy
         bx, by, bz = eyx * yn + ezx, eyy * yn + ezy, eyz * yn + ezz
@@ -319,20 +334,28 @@ def _cast(kind, row, size, y0, y1, x0, x1, intrinsics, zbuf, spans):
             xa, xb = _row_span(kind, ox, oy, oz, bx, by, bz, exx, exy, exz, s0, s1, s2, fx, cx, x0, x1)
         if xa >= xb:
             continue
+        # whole vectors of 8: the loop then never falls back to its scalar remainder. The extra pixels are
+        # tested exactly like the others; outside the geom's box they miss, so they change nothing read.
+        width = ((xb - xa + 7) // 8) * 8
+        xb = min(zbuf.shape[1], xa + width)
+        xa = max(0, xb - width)
+        bx32, by32, bz32 = np.float32(bx), np.float32(by), np.float32(bz)
         segment = zbuf[y, xa:xb]  # indices from 0 and a select per pixel: the loop vectorises
+        xns = columns[xa:xb]
         for i in range(segment.shape[0]):
-            xn = (xa + i - cx) / fx
-            t = _entry(kind, ox, oy, oz, bx + exx * xn, by + exy * xn, bz + exz * xn, s0, s1, s2)
+            xn = xns[i]
+            t = _entry(kind, ox32, oy32, oz32, bx32 + ex32 * xn, by32 + ey32 * xn, bz32 + ez32 * xn, f0, f1, f2)
             seen = (t >= znear) & (t <= zfar) & (t < segment[i])
             segment[i] = t if seen else segment[i]
 
 
 @njit(cache=True, error_model="numpy")
 def _trace(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent,
-           cam_pos, cam_axes, intrinsics, region, zbuf, bodies, geoms, boxes):
+           cam_pos, cam_axes, intrinsics, columns, region, zbuf, bodies, geoms, boxes):
     """Depth of one pose into ``zbuf`` (mm, inf = nothing) over the returned union box ``(y0, y1, x0, x1)``.
 
-    ``intrinsics`` = ``(fx, fy, cx, cy, znear_mm, zfar_mm)``; ``region`` = ``(y0, y1, x0, x1)``;
+    ``intrinsics`` = ``(fx, fy, cx, cy, znear_mm, zfar_mm)``; ``columns`` ``(W,)`` float32 ``(x - cx) / fx``;
+    ``region`` = ``(y0, y1, x0, x1)``; ``zbuf`` float32;
     ``boxes`` ``(G, 5)`` int64 scratch (pixel box, wholly in front); ``geom_extent`` ``(G, 3)``:
     half-extents of each geom's oriented bounding box, mm.
     """
@@ -395,15 +418,15 @@ def _trace(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geo
         spans = boxes[g, 4] == 1 and (boxes[g, 3] - boxes[g, 2]) > 16  # narrow boxes: not worth it
         # each kind gets its own copy of the pixel loop, with no branch on the kind inside
         if kind == CAPSULE:
-            _cast(CAPSULE, row, geom_size[g], y0, y1, x0, x1, intrinsics, zbuf, spans)
+            _cast(CAPSULE, row, geom_size[g], y0, y1, x0, x1, intrinsics, columns, zbuf, spans)
         elif kind == SPHERE:
-            _cast(SPHERE, row, geom_size[g], y0, y1, x0, x1, intrinsics, zbuf, spans)
+            _cast(SPHERE, row, geom_size[g], y0, y1, x0, x1, intrinsics, columns, zbuf, spans)
         elif kind == BOX:
-            _cast(BOX, row, geom_size[g], y0, y1, x0, x1, intrinsics, zbuf, spans)
+            _cast(BOX, row, geom_size[g], y0, y1, x0, x1, intrinsics, columns, zbuf, spans)
         elif kind == CYLINDER:
-            _cast(CYLINDER, row, geom_size[g], y0, y1, x0, x1, intrinsics, zbuf, spans)
+            _cast(CYLINDER, row, geom_size[g], y0, y1, x0, x1, intrinsics, columns, zbuf, spans)
         else:
-            _cast(ELLIPSOID, row, geom_size[g], y0, y1, x0, x1, intrinsics, zbuf, spans)
+            _cast(ELLIPSOID, row, geom_size[g], y0, y1, x0, x1, intrinsics, columns, zbuf, spans)
     return uy0, uy1, ux0, ux1
 
 
@@ -459,10 +482,10 @@ def _sums(zbuf, box, observed, row_prefix, rows_prefix, clamp):
 # --------------------------------------------------------------------------- batches
 @njit(cache=True, error_model="numpy")
 def _score_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-               cam_axes, intrinsics, region, observed, row_prefix, rows_prefix, clamp, zbuf, bodies,
+               cam_axes, intrinsics, columns, region, observed, row_prefix, rows_prefix, clamp, zbuf, bodies,
                geoms, boxes, out):
     box = _trace(qpos[i], tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                 cam_axes, intrinsics, region, zbuf, bodies, geoms, boxes)
+                 cam_axes, intrinsics, columns, region, zbuf, bodies, geoms, boxes)
     residual, rendered, overlap = _sums(zbuf, box, observed, row_prefix, rows_prefix, clamp)
     out[i, 0] = residual
     out[i, 1] = rendered
@@ -471,32 +494,32 @@ def _score_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_si
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def score_parallel(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                   cam_axes, intrinsics, region, observed, row_prefix, rows_prefix, clamp, zbufs,
+                   cam_axes, intrinsics, columns, region, observed, row_prefix, rows_prefix, clamp, zbufs,
                    bodies, geoms, boxes, out):
     """``out[i] = (depth residual, rendered, overlap)`` of every pose ``qpos[i]``, threads over poses."""
     for i in prange(qpos.shape[0]):
         tid = numba.get_thread_id()
         _score_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                   cam_axes, intrinsics, region, observed, row_prefix, rows_prefix, clamp, zbufs[tid],
+                   cam_axes, intrinsics, columns, region, observed, row_prefix, rows_prefix, clamp, zbufs[tid],
                    bodies[tid], geoms[tid], boxes[tid], out)
 
 
 @njit(cache=True, error_model="numpy")
 def score_serial(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                 cam_axes, intrinsics, region, observed, row_prefix, rows_prefix, clamp, zbufs,
+                 cam_axes, intrinsics, columns, region, observed, row_prefix, rows_prefix, clamp, zbufs,
                  bodies, geoms, boxes, out):
     """:func:`score_parallel` in the calling thread (no threading layer: safe in forked children)."""
     for i in range(qpos.shape[0]):
         _score_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                   cam_axes, intrinsics, region, observed, row_prefix, rows_prefix, clamp, zbufs[0],
+                   cam_axes, intrinsics, columns, region, observed, row_prefix, rows_prefix, clamp, zbufs[0],
                    bodies[0], geoms[0], boxes[0], out)
 
 
 @njit(cache=True, error_model="numpy")
 def _render_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                cam_axes, intrinsics, region, zbuf, bodies, geoms, boxes, out):
+                cam_axes, intrinsics, columns, region, zbuf, bodies, geoms, boxes, out):
     uy0, uy1, ux0, ux1 = _trace(qpos[i], tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent,
-                                cam_pos, cam_axes, intrinsics, region, zbuf, bodies, geoms, boxes)
+                                cam_pos, cam_axes, intrinsics, columns, region, zbuf, bodies, geoms, boxes)
     image = out[i]
     image[:, :] = 0.0
     for y in range(uy0, uy1):
@@ -508,21 +531,21 @@ def _render_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_s
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def render_parallel(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                    cam_axes, intrinsics, region, zbufs, bodies, geoms, boxes, out):
+                    cam_axes, intrinsics, columns, region, zbufs, bodies, geoms, boxes, out):
     """Depth images ``out`` ``(N, h, w)`` float32 mm (0 = nothing) of the ``region`` of every pose."""
     for i in prange(qpos.shape[0]):
         tid = numba.get_thread_id()
         _render_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                    cam_axes, intrinsics, region, zbufs[tid], bodies[tid], geoms[tid], boxes[tid], out)
+                    cam_axes, intrinsics, columns, region, zbufs[tid], bodies[tid], geoms[tid], boxes[tid], out)
 
 
 @njit(cache=True, error_model="numpy")
 def render_serial(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                  cam_axes, intrinsics, region, zbufs, bodies, geoms, boxes, out):
+                  cam_axes, intrinsics, columns, region, zbufs, bodies, geoms, boxes, out):
     """:func:`render_parallel` in the calling thread."""
     for i in range(qpos.shape[0]):
         _render_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                    cam_axes, intrinsics, region, zbufs[0], bodies[0], geoms[0], boxes[0], out)
+                    cam_axes, intrinsics, columns, region, zbufs[0], bodies[0], geoms[0], boxes[0], out)
 
 
 @njit(cache=True, error_model="numpy")
