@@ -332,7 +332,8 @@ def _report(args: argparse.Namespace, jobs: list[BenchJob], out: Path, where: st
         "frames": args.frames,
         "image": f"{int(round(640 * args.scale))}x{int(round(480 * args.scale))}",
         "backend": jobs[0].backend,
-        "tessellation": "x".join(map(str, jobs[0].tessellation)) if jobs[0].tessellation else "default",
+        "tessellation": ("x".join(map(str, jobs[0].tessellation)) if jobs[0].tessellation
+                         else "default" if jobs[0].backend == "egl" else "none (exact primitives)"),
         "threads_per_job": jobs[0].threads,
         "timing": {"executor": where, "machine": platform.machine(), "cpus": os.cpu_count(),
                    "jobs_run_now": ran, "seconds_now": round(seconds, 1)},
