@@ -7,7 +7,8 @@ Measures, in one process on this machine:
    reference (:mod:`hand_fit_env.benchmarks.naive`: one ``mujoco.Renderer``, one pose at a
    time, MuJoCo's default visual quality, only the region of interest around the observed
    hand, as EGL renders it), interleaved: each repetition times the naive loop on
-   ``--naive-poses`` hypotheses, then ``evaluate()`` on a batch of ``--batch``; the
+   ``--naive-poses`` hypotheses, then back-to-back ``evaluate()`` calls on a batch of ``--batch``
+   for at least ``--min-seconds``; the
    hypotheses are scattered (5 mm, 3 degrees) around the ground truth of a
    paper-synthetic frame. Reported: the medians of each rate and of the per-repetition ratio.
 2. Tracking frames/s: PSOPF at ``--evaluations-per-frame`` on the first ``--track-frames``
@@ -41,6 +42,19 @@ def _scattered(hand, batch: int, seed: int) -> np.ndarray:
     return np.clip(truth + rng.normal(size=(batch, hand.model.dim)) * sigma, hand.model.lower, hand.model.upper)
 
 
+def _steady_rate(hand, poses: np.ndarray, min_seconds: float) -> float:
+    """Evaluations/s of back-to-back ``evaluate(poses)`` calls for at least ``min_seconds`` (one call at
+    least), as a search method makes them: a single short call after other work would also time the
+    wake-up of the backend's idle threads."""
+    calls, start = 0, time.perf_counter()
+    while True:
+        hand.evaluate(poses)
+        calls += 1
+        elapsed = time.perf_counter() - start
+        if elapsed >= min_seconds:
+            return calls * poses.shape[0] / elapsed
+
+
 def _open_env(backend: str, scale: float, tessellation: tuple[int, int] | None, frame: int, seed: int,
               workers: int = 1, threads: int | None = None):
     import gymnasium as gym
@@ -71,6 +85,7 @@ def measure(
     backends: tuple[str, ...] = ("egl",),
     eval_workers: tuple[int, ...] = (1,),
     threads: tuple[int, ...] = (1,),
+    min_seconds: float = 0.25,
 ) -> dict[str, object]:
     """Run the measurements of the module docstring for each (backend, evaluation workers, raycast
     threads) setup; returns a flat dict keyed by setup ``"<backend>x<workers>"`` (raycast:
@@ -105,9 +120,7 @@ def measure(
                 naive.terms(reference._observed, poses[:naive_poses], reference.previous_estimate)
                 rates["naive"].append(naive_poses / (time.perf_counter() - start))
                 for name, env in envs.items():
-                    start = time.perf_counter()
-                    env.unwrapped.evaluate(poses)
-                    rates[name].append(batch / (time.perf_counter() - start))
+                    rates[name].append(_steady_rate(env.unwrapped, poses, min_seconds))
         out["naive_per_s"] = float(np.median(rates["naive"]))
         out["full_frame_fallbacks_per_call"] = (reference.full_frame_renders - fallbacks) / repeats
         for name in names:
@@ -148,6 +161,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tessellation", type=parse_tessellation, default=(12, 6),
                         help="egl's primitive meshes SLICESxSTACKS, or 'default' (28x16); the naive "
                              "reference always uses the model's own (default: 12x6)")
+    parser.add_argument("--min-seconds", type=float, default=0.25,
+                        help="each repetition calls evaluate() back to back for at least this long (default: 0.25)")
     parser.add_argument("--track-frames", type=int, default=10,
                         help="paper-synthetic frames tracked with psopf (default: 10)")
     parser.add_argument("--evaluations-per-frame", type=int, default=1800,
@@ -174,6 +189,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
            args.memory_evaluations) < 1:
         parser.error("--batch, --repeats, --naive-poses, --track-frames, --evaluations-per-frame and "
                      "--memory-evaluations must be >= 1")
+    if not args.min_seconds >= 0:
+        parser.error("--min-seconds must be >= 0")
     if args.naive_poses > args.batch:
         parser.error("--naive-poses must not exceed --batch")
     if args.backends is None:
@@ -203,7 +220,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     r = measure(batch=args.batch, repeats=args.repeats, scale=args.scale, tessellation=args.tessellation,
                 naive_poses=args.naive_poses, track_frames=args.track_frames,
                 evaluations_per_frame=args.evaluations_per_frame, memory_evaluations=args.memory_evaluations,
-                backends=backends, eval_workers=eval_workers, threads=threads)
+                backends=backends, eval_workers=eval_workers, threads=threads, min_seconds=args.min_seconds)
     load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, load average {load}, "
           f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}; image {r['image']}, region of interest {r['roi']}; "

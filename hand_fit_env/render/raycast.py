@@ -326,6 +326,9 @@ class RaycastDepthRenderer:
         from numpy's summation order).
         """
         self._check_open()
+        if frame.depth.shape != self.camera.shape:
+            raise ValueError(f"the observed frame is {frame.depth.shape}, this renderer's image {self.camera.shape}; "
+                             "prepare it with this renderer's observe()")
         qpos = self._qpos(poses)
         raw = np.zeros((qpos.shape[0], 3), dtype=np.float64)
         if qpos.shape[0]:
@@ -340,6 +343,7 @@ class RaycastDepthRenderer:
         """The kernels' forward kinematics of ``poses`` ``(N, D)``: body poses ``(N, nbody, 16)``
         (xpos in m, xquat, row-major xmat, MuJoCo's body order) and the drawn geoms in the camera
         frame ``(N, G, 12)`` (centre in mm, row-major rotation geom -> camera)."""
+        self._check_open()
         qpos = self._qpos(poses)
         bodies = np.zeros((qpos.shape[0], len(self.scene.tree[0]), 16))
         geoms = np.zeros((qpos.shape[0], len(self.scene.geom_ids), 12))
