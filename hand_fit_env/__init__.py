@@ -5,19 +5,30 @@ Importing this package registers ``HandFit-v0``::
     import gymnasium as gym
     import hand_fit_env  # noqa: F401
     env = gym.make("HandFit-v0")
+
+MuJoCo picks the OpenGL platform of ``mujoco.Renderer`` when ``mujoco`` is first
+imported, from ``MUJOCO_GL``. The environment renders through EGL, so importing this
+package before ``mujoco`` sets ``MUJOCO_GL=egl`` where it is unset; a program that
+imports ``mujoco`` first sets it itself.
 """
 
 from __future__ import annotations
 
-import gymnasium as gym
+import os
+import sys
 
-from hand_fit_env.camera import Camera, RegionOfInterest
-from hand_fit_env.env import HandFitEnv
-from hand_fit_env.evaluation import FrameEvaluator
-from hand_fit_env.model import HandModel, bundled_model_path
-from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, likelihood, matching_error
-from hand_fit_env.render import DepthRenderer, EGLDepthRenderer, RendererError, make_renderer
-from hand_fit_env.sequences import DepthSequence, Sequence, SyntheticSequence, make_sequence
+if "mujoco" not in sys.modules:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym  # noqa: E402
+
+from hand_fit_env.camera import Camera, RegionOfInterest  # noqa: E402
+from hand_fit_env.env import HandFitEnv  # noqa: E402
+from hand_fit_env.evaluation import FrameEvaluator  # noqa: E402
+from hand_fit_env.model import HandModel, bundled_model_path  # noqa: E402
+from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, likelihood, matching_error  # noqa: E402
+from hand_fit_env.render import DepthRenderer, EGLDepthRenderer, RendererError, make_renderer  # noqa: E402
+from hand_fit_env.sequences import DepthSequence, Sequence, SyntheticSequence, make_sequence  # noqa: E402
 
 ENV_ID = "HandFit-v0"
 

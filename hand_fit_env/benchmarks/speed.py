@@ -30,6 +30,8 @@ import numpy as np
 
 from hand_fit_env.benchmarks import parse_tessellation
 
+ROI_MARGIN_PX = 16  # the environment's default roi_margin_px
+
 
 def _rss_mb() -> float:
     return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
@@ -105,13 +107,15 @@ def measure(
             envs[name] = _open_env(backend, scale, tessellation, frame, seed, workers, count)
         reference = envs[names[0]].unwrapped
         poses = _scattered(reference, batch, seed)
-        region = reference._evaluator.region or reference.camera.full_region
+        # the naive loop renders the region of interest EGL would (the fused ray caster needs none)
+        observed = reference.observed_frame(reference.frame_index)
+        region = reference.camera.region_around(observed > 0, ROI_MARGIN_PX) or reference.camera.full_region
         out.update(image=f"{reference.camera.width}x{reference.camera.height}",
                    roi=f"{region.width}x{region.height}",
                    tessellation="x".join(map(str, tessellation)) if tessellation else "default (28x16)")
         for env in envs.values():
             env.unwrapped.evaluate(poses[:8])  # warm-up (Warp, raycast: compile or load their kernels)
-        fallbacks = reference.full_frame_renders
+        fallbacks = {name: env.unwrapped.full_frame_renders for name, env in envs.items()}
         rates: dict[str, list[float]] = {name: [] for name in ("naive", *names)}
         with NaiveEvaluator(reference.model, reference.camera, region, reference.weights) as naive:
             naive.terms(reference._observed, poses[:2], reference.previous_estimate)  # warm-up
@@ -122,7 +126,9 @@ def measure(
                 for name, env in envs.items():
                     rates[name].append(_steady_rate(env.unwrapped, poses, min_seconds))
         out["naive_per_s"] = float(np.median(rates["naive"]))
-        out["full_frame_fallbacks_per_call"] = (reference.full_frame_renders - fallbacks) / repeats
+        out["full_frame_fallbacks_per_call"] = {
+            name: (env.unwrapped.full_frame_renders - fallbacks[name]) / repeats
+            for name, env in envs.items() if name.startswith("egl")}
         for name in names:
             out[f"{name}_per_s"] = float(np.median(rates[name]))
             out[f"{name}_ratio"] = float(np.median(np.array(rates[name]) / np.array(rates["naive"])))
@@ -239,8 +245,9 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
               f"(psopf, {r['evaluations_per_frame']} evaluations per frame, {r['track_frames']} frames); "
               f"resident memory {r[f'{b}_rss_before_mb']:.0f} MB -> {r[f'{b}_rss_after_mb']:.0f} MB over "
               f"{r['memory_evaluations']} evaluations")
-    print(f"(egl: {r['full_frame_fallbacks_per_call']:.0f} hypotheses per call re-rendered at full frame); "
-          f"peak resident memory of this process {r['peak_rss_mb']:.0f} MB")
+    for name, count in r["full_frame_fallbacks_per_call"].items():
+        print(f"({name}: {count:.0f} hypotheses per repetition re-rendered at full frame)")
+    print(f"peak resident memory of this process {r['peak_rss_mb']:.0f} MB")
     return 0
 
 

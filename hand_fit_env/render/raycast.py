@@ -234,18 +234,24 @@ class RaycastDepthRenderer:
         threads = check_threads(threads)
         if threads is not None and threads > limit:
             raise ValueError(f"threads={threads} is more than the {limit} numba may use (NUMBA_NUM_THREADS)")
-        self.threads = threads or limit
+        self._threads = threads or limit
         self.scene = RaycastScene.from_model(copy.copy(model.mj_model), camera_name, str(model.path))
         c = self.camera
         self._intrinsics = np.array([c.fx, c.fy, c.cx, c.cy, self.scene.znear_mm, self.scene.zfar_mm])
         self._columns = ((np.arange(c.width) - c.cx) / c.fx).astype(np.float32)  # xn of each pixel column
         self._full = np.array([0, c.height, 0, c.width], dtype=np.int64)
         ngeom, nbody = len(self.scene.geom_ids), len(self.scene.tree[0])
-        self._zbufs = np.empty((limit, c.height, c.width), dtype=np.float32)
-        self._bodies = np.empty((limit, nbody, 16), dtype=np.float64)
-        self._geoms = np.empty((limit, max(ngeom, 1), 12), dtype=np.float64)
-        self._boxes = np.empty((limit, max(ngeom, 1), 5), dtype=np.int64)
+        # one scratch row per thread (numba's thread ids run from 0 to the thread count - 1)
+        self._zbufs = np.empty((self._threads, c.height, c.width), dtype=np.float32)
+        self._bodies = np.empty((self._threads, nbody, 16), dtype=np.float64)
+        self._geoms = np.empty((self._threads, max(ngeom, 1), 12), dtype=np.float64)
+        self._boxes = np.empty((self._threads, max(ngeom, 1), 5), dtype=np.int64)
         self._closed = False
+
+    @property
+    def threads(self) -> int:
+        """Threads over the hypotheses of a batch (fixed at construction)."""
+        return self._threads
 
     @property
     def closed(self) -> bool:
@@ -258,7 +264,7 @@ class RaycastDepthRenderer:
     def _launch(self, parallel, serial, *args) -> None:
         """Run ``parallel`` on ``self.threads`` threads, or ``serial`` for one thread."""
         global _PARALLEL_PID
-        if self.threads == 1:
+        if self._threads == 1:
             serial(*args)
             return
         import numba
@@ -270,7 +276,7 @@ class RaycastDepthRenderer:
                 "them with the 'spawn' method, or install tbb (numba then uses its fork-safe layer)")
         with _LAUNCH_LOCK:
             previous = numba.get_num_threads()
-            numba.set_num_threads(self.threads)
+            numba.set_num_threads(self._threads)
             try:
                 parallel(*args)
             finally:
