@@ -41,10 +41,8 @@ from numba import njit, prange
 SPHERE, CAPSULE, ELLIPSOID, CYLINDER, BOX = 2, 3, 4, 5, 6
 SLIDE, HINGE = 2, 3
 
-# scratch row layout per body: xpos (3), xquat (4), xmat (9)
-_BODY_FIELDS = 16
-# scratch row layout per geom: position in the camera frame, mm (3), rotation geom -> camera (9)
-_GEOM_FIELDS = 12
+# Scratch rows: per body 16 floats, xpos (m, 3), xquat (4), row-major xmat (9); per drawn geom 12 floats,
+# its centre in the camera frame (mm, 3) and its row-major rotation geom -> camera (9).
 
 
 # --------------------------------------------------------------------------- small vector algebra
