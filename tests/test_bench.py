@@ -213,3 +213,37 @@ def test_bench_runs_on_a_recorded_sequence(tmp_path, hand, renderer):
     rows = json.loads((out / "summary.json").read_text())["rows"]
     assert rows[0]["sequence"] == str(path) and rows[0]["frames"] == 2 and rows[0]["joint_error_mean"] >= 0
     assert (out / "jobs" / "rec.npz__pso__e60__seed0.npz").exists()
+
+
+def test_raycast_jobs_record_their_backend_and_refuse_other_settings(tmp_path):
+    pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
+    out = tmp_path / "raycast"
+    small = ["bench", "--methods", "pso", "--seeds", "1", "--frames", "2", "--scale", "0.25",
+             "--evaluations-per-frame", "60", "--no-plots", "--quiet", "--out", str(out)]
+    assert main([*small, "--backend", "raycast", "--threads", "1"]) == 0
+    meta = optimizers.TrackResult.load_meta(out / "jobs" / "paper-synthetic__pso__e60__seed0.npz")
+    assert meta["bench_job"]["backend"] == "raycast" and meta["bench_job"]["tessellation"] is None
+    assert "threads" not in meta["bench_job"]  # speed only: results do not depend on it
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["bench"]["backend"] == "raycast" and [r["backend"] for r in summary["rows"]] == ["raycast"]
+    assert "| raycast |" in (out / "summary.md").read_text()
+    assert main([*small, "--backend", "raycast", "--threads", "2"]) == 0  # threads: the same job, reused
+    with pytest.raises(SystemExit):  # an EGL bench into the same folder: the files were made otherwise
+        main([*small, "--backend", "egl"])
+    with pytest.raises(SystemExit):
+        main([*small, "--backend", "egl", "--threads", "2"])  # threads are raycast's
+
+
+def test_job_files_from_before_the_backend_setting_count_as_egl(tmp_path):
+    from hand_fit_env.benchmarks.jobs import BenchJob, finished, result_path, run_job, write_output
+
+    job = BenchJob("pso", "paper-synthetic", 0, 60, frames=1, scale=0.25)
+    write_output(tmp_path, run_job(job))
+    path = result_path(tmp_path, job)
+    result = optimizers.TrackResult.load(path)
+    old = {k: v for k, v in job.config().items() if k != "backend"}
+    result.save(path, timing=False, extra_meta={"bench_job": old})
+    assert finished(tmp_path, job)
+    with pytest.raises(ValueError, match="backend"):
+        finished(tmp_path, BenchJob("pso", "paper-synthetic", 0, 60, frames=1, scale=0.25, tessellation=None,
+                                    backend="raycast"))
