@@ -181,3 +181,44 @@ class HandModel:
         """
         diff = np.asarray(estimate)[..., self.finger_dofs] - np.asarray(truth)[..., self.finger_dofs]
         return np.mean(np.abs(diff), axis=-1)
+
+    def dof_groups(self) -> dict[str, np.ndarray]:
+        """Joint groups for per-group error reports, by DOF name: an ordered ``dict`` name -> indices.
+
+        The groups, in this order (each holds the DOF whose names match; ``<f>`` is one of
+        ``index``, ``middle``, ``ring``, ``little``):
+
+        - ``"dip"``: ``<f>_dip_flex`` (degrees);
+        - ``"pip"``: ``<f>_pip_flex`` (degrees);
+        - ``"mcp_flex"``: ``<f>_mcp_flex`` (degrees);
+        - ``"mcp_abd"``: ``<f>_mcp_abd`` (degrees);
+        - ``"thumb"``: every ``thumb_*`` DOF (degrees);
+        - ``"global_translation"``: ``global_tx``, ``global_ty``, ``global_tz`` (mm);
+        - ``"global_rotation"``: ``global_rx``, ``global_ry``, ``global_rz`` (degrees).
+
+        The groups are built from :attr:`dof_names` alone, so they are disjoint; for the bundled
+        hand they cover all 26 DOF (4 + 4 + 4 + 4 + 4 + 3 + 3). A model with other joint names
+        simply has fewer groups: a group none of whose names exist is left out, and DOF whose
+        names match no group belong to none. Each value is a read-only ``int64`` array of pose
+        indices in pose order.
+        """
+        import re
+
+        fingers = "(index|middle|ring|little)"
+        patterns = {
+            "dip": rf"{fingers}_dip_flex",
+            "pip": rf"{fingers}_pip_flex",
+            "mcp_flex": rf"{fingers}_mcp_flex",
+            "mcp_abd": rf"{fingers}_mcp_abd",
+            "thumb": r"thumb_.+",
+            "global_translation": r"global_t[xyz]",
+            "global_rotation": r"global_r[xyz]",
+        }
+        groups: dict[str, np.ndarray] = {}
+        for name, pattern in patterns.items():
+            indices = np.array([i for i, dof in enumerate(self.dof_names) if re.fullmatch(pattern, dof)],
+                               dtype=np.int64)
+            if indices.size:
+                indices.setflags(write=False)
+                groups[name] = indices
+        return groups

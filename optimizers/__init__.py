@@ -3,7 +3,9 @@
 Built in: ``"pf"`` (SIR particle filter), ``"pso"`` (Gaussian PSO tracker),
 ``"psopf"`` (the paper's improved PSOPF), and its ablations ``"psopf-sa"``
 (annealing only), ``"psopf-pr"`` (partial randomisation only) and
-``"psopf-plain"`` (neither: plain PSOPF). Third-party optimizers subclass
+``"psopf-plain"`` (neither: plain PSOPF); and ours, beyond the paper,
+``"psopf-refine"`` (:class:`RefinedPSOPF`: an elite particle and a local refinement of
+the best pose with part of the budget). Third-party optimizers subclass
 :class:`Optimizer` and are registered with :func:`register` or declared under the
 ``hand_fit_env.optimizers`` entry-point group.
 """
@@ -24,6 +26,7 @@ from optimizers.base import (
 from optimizers.pf import ParticleFilter
 from optimizers.pso import GaussianPSO
 from optimizers.psopf import ImprovedPSOPF
+from optimizers.refined import RefinedPSOPF
 from optimizers.results import TrackResult
 
 _BUILT_IN = (
@@ -34,6 +37,8 @@ _BUILT_IN = (
     ("psopf-sa", partial(ImprovedPSOPF, randomisation=False)),
     ("psopf-pr", partial(ImprovedPSOPF, annealing=False)),
     ("psopf-plain", partial(ImprovedPSOPF, annealing=False, randomisation=False)),
+    # ours, beyond the paper
+    ("psopf-refine", RefinedPSOPF),
 )
 for _name, _factory in _BUILT_IN:
     if _name not in available():
@@ -46,6 +51,7 @@ __all__ = [
     "Optimizer",
     "OptimizerError",
     "ParticleFilter",
+    "RefinedPSOPF",
     "TrackResult",
     "available",
     "make",

@@ -1,4 +1,4 @@
-"""Standard SIR particle filter (DESIGN.md section 4)."""
+"""Standard SIR particle filter, the paper's baseline (Li & Zhou 2014, sections 4.1 and 5; eq. 2)."""
 
 from __future__ import annotations
 
@@ -27,8 +27,9 @@ class ParticleFilter(Optimizer):
     Args:
         particles: number of particles (paper: 1800). ``None``: the per-frame budget
             given by :func:`~optimizers.track` (1800 if none is given).
-        sigma: transition std devs ``(D,)`` or a scalar (ours: 5 mm / 5 deg / 5 deg,
-            see :mod:`optimizers.common`); predictions are clipped into the bounds.
+        sigma: transition std devs ``(D,)`` or a scalar (ours: 1 mm for translations, 1 deg for
+            global rotations, 2 deg for finger joints, see :mod:`optimizers.common`); predictions
+            are clipped into the bounds.
         lambda_e: likelihood sharpness of eq. (2) (ours: 10, as the environment's).
     """
 

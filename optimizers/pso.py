@@ -20,7 +20,7 @@ def gaussian_swarm_step(x: np.ndarray, personal_best: np.ndarray, global_best: n
 
 
 class GaussianPSO(Optimizer):
-    """Single-hypothesis Gaussian PSO tracker (DESIGN.md section 4, eq. 3-4).
+    """Single-hypothesis Gaussian PSO tracker (Li & Zhou 2014, section 4.2, eq. 3-4).
 
     Each frame the swarm is seeded around the previous estimate with ``N(0, Sigma)``,
     the seeds are evaluated (iteration 1), then ``iterations - 1`` swarm steps follow.

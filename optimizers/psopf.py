@@ -1,5 +1,10 @@
 """The paper's improved PSOPF: Gaussian PSO inside a particle filter, with simulated-annealing
-personal bests (eq. 6) and partial randomisation of finger joints (eq. 7)."""
+personal bests (eq. 6) and partial randomisation of finger joints (eq. 7).
+
+Li Dong-nian, Zhou Yi-qi, "Three dimensional hand tracking by improved particle swarm optimized
+particle filter", Optics and Precision Engineering 22(10), 2870, 2014 (doi 10.3788/OPE.20142210.2870),
+section 4.3.
+"""
 
 from __future__ import annotations
 
@@ -43,7 +48,7 @@ def partial_randomisation(x: np.ndarray, finger_dofs: np.ndarray, lower: np.ndar
 
 
 class ImprovedPSOPF(GaussianPSO):
-    """Improved PSOPF (DESIGN.md section 4; Li & Zhou 2014, section 4).
+    """Improved PSOPF (Li & Zhou 2014, section 4.3: eq. 5, eq. 3-4, eq. 6, eq. 7, eq. 2, steps 1-5).
 
     Per frame: particles start at the previous frame's resampled personal bests plus
     ``N(0, Sigma)`` (eq. 5); ``iterations`` rounds of Gaussian PSO (eq. 3-4) on the new
@@ -56,7 +61,8 @@ class ImprovedPSOPF(GaussianPSO):
 
     Paper values: ``particles=60``, ``iterations=30``, ``alpha=0.8``,
     ``randomisation_probability=0.01``, randomisation from the 3rd iteration, finger
-    DOF only. Our choices: ``sigma`` (5 mm / 5 deg / 5 deg), ``lambda_e=10``,
+    DOF only (section 4.3 and 5). Our choices: ``sigma`` (1 mm for translations, 1 deg for
+    global rotations, 2 deg for finger joints; see :mod:`optimizers.common`), ``lambda_e=10``,
     ``initial_temperature=1`` (with the normalisation of :func:`annealing_acceptance`).
 
     Args:

@@ -72,7 +72,8 @@ def test_every_job_has_a_file_and_the_summary_is_table_1(serial_run):
         csv_rows = list(csv.DictReader(handle))
     assert len(csv_rows) == 4 and float(csv_rows[3]["joint_error_mean"]) == pytest.approx(row["joint_error_mean"])
     md = (serial_run / "summary.md").read_text()
-    assert md.count("| paper-synthetic |") == 4 and "± " in md
+    table_1 = md.split("\n\n")[0]  # the per-group table follows after a blank line
+    assert table_1.count("| paper-synthetic |") == 4 and "± " in table_1
 
 
 def test_plots_are_written(serial_run):

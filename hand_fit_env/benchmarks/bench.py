@@ -320,13 +320,18 @@ def _drain(source: Any, progress: _Progress) -> None:
 
 def _report(args: argparse.Namespace, jobs: list[BenchJob], out: Path, where: str, seconds: float, ran: int) -> int:
     from hand_fit_env.benchmarks import report
+    from hand_fit_env.model import HandModel
+    from hand_fit_env.sequences import make_sequence
 
     methods = list(dict.fromkeys(job.method for job in jobs))
+    sequences = list(dict.fromkeys(job.sequence for job in jobs))
     results = [(job, load_result(out, job)) for job in jobs]
-    rows = report.summary_rows(results, methods)
+    model = HandModel()  # the jobs' environments use the bundled hand (runs.make_env)
+    truths = {name: make_sequence(name, model).ground_truth for name in sequences}  # per-group errors
+    rows = report.summary_rows(results, methods, ground_truth=truths, model=model)
     header = {
         "methods": methods,
-        "sequences": list(dict.fromkeys(job.sequence for job in jobs)),
+        "sequences": sequences,
         "seeds": args.seeds,
         "evaluations_per_frame": args.evaluations_per_frame,
         "frames": args.frames,

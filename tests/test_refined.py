@@ -1,0 +1,77 @@
+"""psopf-refine (ours): budget, determinism, the elite particle, and what the refinement adds (analytic objective)."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import optimizers
+from optimizers import RefinedPSOPF, track
+
+sys.path.insert(0, str(Path(__file__).parent))
+from analytic import DIM, AnalyticEnv  # noqa: E402
+
+
+def run(budget=600, seed=0, frames=4, **params):
+    env = AnalyticEnv(frames=frames)
+    result = track(env, optimizers.make("psopf-refine", **params), evaluations_per_frame=budget, seed=seed)
+    return env, result
+
+
+@pytest.mark.parametrize("budget", [60, 61, 300, 317, 600, 1800])
+def test_every_frame_spends_exactly_the_budget(budget):
+    env, result = run(budget=budget, frames=3)
+    assert np.all(result.evaluations == budget), result.evaluations  # whatever the split, nothing is left over
+    assert sum(len(p) for p in env.evaluated) == 3 * budget
+
+
+def test_the_same_seed_gives_the_same_run_and_another_seed_another():
+    (env_a, a), (env_b, b), (env_c, _) = run(seed=4), run(seed=4), run(seed=5)
+    np.testing.assert_array_equal(a.estimates, b.estimates)
+    np.testing.assert_array_equal(np.concatenate(env_a.evaluated), np.concatenate(env_b.evaluated))
+    assert not np.array_equal(np.concatenate(env_a.evaluated), np.concatenate(env_c.evaluated))
+
+
+def test_the_swarm_share_sizes_the_swarm_and_the_rest_refines():
+    env, _ = run(budget=600, frames=1, swarm_share=0.5)
+    sizes = [len(p) for p in env.evaluated]
+    assert sizes[:5] == [60] * 5  # 300 evaluations of swarm: 5 iterations of 60
+    assert sizes[5] == 2 * DIM and sizes[6] == 2  # then probes of every DOF and the two combined moves
+    assert sum(sizes) == 600
+
+
+def test_the_elite_particle_starts_at_the_previous_estimate():
+    env = AnalyticEnv(frames=3)
+    optimizer = optimizers.make("psopf-refine")
+    estimates = []
+    original = optimizer.estimate
+
+    def remember():
+        estimates.append(original())
+        return estimates[-1]
+
+    optimizer.estimate = remember
+    track(env, optimizer, evaluations_per_frame=300, seed=2)
+    firsts = [k for k, p in enumerate(env.evaluated) if k == 0 or len(env.evaluated[k - 1]) != 60 and len(p) == 60]
+    # the first ask of frames 2 and 3: their row 0 is the estimate committed for the frame before
+    starts = [env.evaluated[k] for k in firsts]
+    np.testing.assert_array_equal(starts[1][0], estimates[0])
+    np.testing.assert_array_equal(starts[2][0], estimates[1])
+    without = AnalyticEnv(frames=3)
+    track(without, optimizers.make("psopf-refine", elitism=False), evaluations_per_frame=300, seed=2)
+    assert not np.array_equal(without.evaluated[5][0], estimates[0])
+
+
+def test_the_refinement_finds_lower_errors_than_the_swarm_alone_at_the_same_budget():
+    errors = {}
+    for name, params in (("swarm only", {"swarm_share": 1.0}), ("refined", {})):
+        _, result = run(budget=600, frames=6, **params)
+        errors[name] = result.matching_errors.mean()
+    assert errors["refined"] < 0.5 * errors["swarm only"], errors
+
+
+def test_bad_parameters_are_refused():
+    for params in ({"swarm_share": 0.0}, {"swarm_share": 1.5}, {"initial_step": 0.0}, {"iterations": 10}):
+        with pytest.raises(ValueError):
+            RefinedPSOPF(**params)
