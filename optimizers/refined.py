@@ -1,12 +1,15 @@
-"""Ours, beyond the paper: the improved PSOPF with an elite particle, then a local refinement of its best pose.
+"""Ours, beyond the paper: the improved PSOPF with two elite particles, then a local refinement of its best pose.
 
 The paper's swarm (Li & Zhou 2014, section 4) finds the basin of the right pose, but
 within 1800 evaluations it leaves the distal finger joints, to which the matching
 error barely responds, several degrees off, and the global pose compensates for them.
 :class:`RefinedPSOPF` spends the first part of each frame's budget on the paper's
-improved PSOPF, unchanged except that one particle starts exactly at the previous
-frame's estimate (elitism, so the swarm never starts worse than where it was), and the
-rest on a derivative-free local search around the best pose found:
+improved PSOPF, and the
+rest on a derivative-free local search around the best pose found. Two particles
+of each frame's swarm start at poses the tracker already has: the previous frame's
+estimate (elitism, so the swarm never starts worse than where it was) and its
+constant-velocity extrapolation ``2 x_{t-1} - x_{t-2}`` (clipped into the bounds); the
+other particles start as in eq. (5). The local search:
 
 - one round probes every DOF at ``c +- s_j`` (``2 D`` hypotheses in one batch);
 - per DOF, a parabola through ``E(c - s_j), E(c), E(c + s_j)`` gives a step (its
@@ -30,28 +33,32 @@ from optimizers.psopf import ImprovedPSOPF
 
 
 class RefinedPSOPF(ImprovedPSOPF):
-    """Improved PSOPF with an elite particle, then per-DOF parabolic pattern search (ours, not the paper's).
+    """Improved PSOPF with two elite particles, then per-DOF parabolic pattern search (ours, not the paper's).
 
     Args:
         swarm_share: fraction of the per-frame budget for the swarm (whole iterations of
             ``particles``); the rest goes to the refinement. Default 2/3.
         elitism: start one particle of each frame at the previous estimate.
+        velocity_elite: start another at the previous estimate moved on by the last frame's
+            change (constant velocity).
         initial_step: refinement steps start at ``initial_step * Sigma`` per DOF (0.25: of the
             values tried on paper-synthetic, 0.25, 0.5, 1 and 2, the one with the lowest mean ``E``).
         **psopf: the paper's parameters, as for :class:`~optimizers.psopf.ImprovedPSOPF`.
     """
 
     def __init__(self, swarm_share: float = 2.0 / 3.0, elitism: bool = True, initial_step: float = 0.25,
-                 **psopf: Any) -> None:
+                 velocity_elite: bool = True, **psopf: Any) -> None:
         if psopf.get("iterations") is not None:
             raise ValueError("RefinedPSOPF sizes the swarm from the budget and swarm_share; do not pass iterations")
         super().__init__(**psopf)
         self.swarm_share = check_number("swarm_share", swarm_share, 0.0, 1.0, low_open=True)
         self.elitism = bool(elitism)
+        self.velocity_elite = bool(velocity_elite)
         self.initial_step = check_number("initial_step", initial_step, 0.0, np.inf, low_open=True)
 
     def params(self) -> dict[str, Any]:
         return super().params() | {"swarm_share": self.swarm_share, "elitism": self.elitism,
+                                   "velocity_elite": self.velocity_elite,
                                    "initial_step": self.initial_step, "budget": self._frame_budget()}
 
     def _frame_budget(self) -> int:
@@ -67,6 +74,8 @@ class RefinedPSOPF(ImprovedPSOPF):
     def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
         super().start(lower, upper, initial_pose, finger_dofs, rng)
         self._max_step = 4.0 * self._sigma
+        self._before = self._g.copy()  # the estimate two frames back
+        self._last = self._g.copy()
 
     def begin_frame(self) -> None:
         super().begin_frame()
@@ -76,8 +85,11 @@ class RefinedPSOPF(ImprovedPSOPF):
 
     def _initial_positions(self) -> np.ndarray:
         x = super()._initial_positions()
+        self._before, self._last = self._last, self._g.copy()
         if self.elitism:
             x[0] = self._g  # still the previous frame's estimate (or the initial pose)
+        if self.velocity_elite:
+            x[1] = np.clip(2.0 * self._last - self._before, self._lower, self._upper)
         return x
 
     # the refinement phase after the swarm's iterations --------------------------------------------

@@ -1,4 +1,4 @@
-"""psopf-refine (ours): budget, determinism, the elite particle, and what the refinement adds (analytic objective)."""
+"""psopf-refine (ours): budget, determinism, the elite particles, and what the refinement adds (analytic objective)."""
 
 import sys
 from pathlib import Path
@@ -41,7 +41,7 @@ def test_the_swarm_share_sizes_the_swarm_and_the_rest_refines():
     assert sum(sizes) == 600
 
 
-def test_the_elite_particle_starts_at_the_previous_estimate():
+def test_the_elite_particles_start_at_the_previous_estimate_and_its_extrapolation():
     env = AnalyticEnv(frames=3)
     optimizer = optimizers.make("psopf-refine")
     estimates = []
@@ -58,9 +58,14 @@ def test_the_elite_particle_starts_at_the_previous_estimate():
     starts = [env.evaluated[k] for k in firsts]
     np.testing.assert_array_equal(starts[1][0], estimates[0])
     np.testing.assert_array_equal(starts[2][0], estimates[1])
+    # and row 1 at the constant-velocity extrapolation (frame 1: no motion yet, the initial pose itself)
+    np.testing.assert_array_equal(starts[1][1], np.clip(2 * estimates[0] - env.targets[0], -50, 50))
+    np.testing.assert_array_equal(starts[2][1], np.clip(2 * estimates[1] - estimates[0], -50, 50))
     without = AnalyticEnv(frames=3)
-    track(without, optimizers.make("psopf-refine", elitism=False), evaluations_per_frame=300, seed=2)
+    track(without, optimizers.make("psopf-refine", elitism=False, velocity_elite=False), evaluations_per_frame=300,
+          seed=2)
     assert not np.array_equal(without.evaluated[5][0], estimates[0])
+    assert not np.array_equal(without.evaluated[5][1], starts[1][1])
 
 
 def test_the_refinement_finds_lower_errors_than_the_swarm_alone_at_the_same_budget():
