@@ -8,6 +8,7 @@ degrees. MuJoCo works in metres and radians. :meth:`HandModel.pose_to_qpos` and
 from __future__ import annotations
 
 import os
+import re
 from importlib import resources
 from pathlib import Path
 
@@ -202,8 +203,6 @@ class HandModel:
         names match no group belong to none. Each value is a read-only ``int64`` array of pose
         indices in pose order.
         """
-        import re
-
         fingers = "(index|middle|ring|little)"
         patterns = {
             "dip": rf"{fingers}_dip_flex",
