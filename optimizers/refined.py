@@ -4,12 +4,11 @@ The paper's swarm (Li & Zhou 2014, section 4) finds the basin of the right pose,
 within 1800 evaluations it leaves the distal finger joints, to which the matching
 error barely responds, several degrees off, and the global pose compensates for them.
 :class:`RefinedPSOPF` spends the first part of each frame's budget on the paper's
-improved PSOPF, and the
-rest on a derivative-free local search around the best pose found. Two particles
-of each frame's swarm start at poses the tracker already has: the previous frame's
-estimate (elitism, so the swarm never starts worse than where it was) and its
-constant-velocity extrapolation ``2 x_{t-1} - x_{t-2}`` (clipped into the bounds); the
-other particles start as in eq. (5). The local search:
+improved PSOPF and the rest on a derivative-free local search around the best pose
+found. Two particles of each frame's swarm start at poses the tracker already has:
+the previous frame's estimate (elitism, so the swarm never starts worse than where it
+was) and its constant-velocity extrapolation ``2 x_{t-1} - x_{t-2}`` (clipped into the
+bounds); the other particles start as in eq. (5). The local search:
 
 - one round probes every DOF at ``c +- s_j`` (``2 D`` hypotheses in one batch);
 - per DOF, a parabola through ``E(c - s_j), E(c), E(c + s_j)`` gives a step (its
@@ -86,10 +85,12 @@ class RefinedPSOPF(ImprovedPSOPF):
     def _initial_positions(self) -> np.ndarray:
         x = super()._initial_positions()
         self._before, self._last = self._last, self._g.copy()
+        row = 0
         if self.elitism:
-            x[0] = self._g  # still the previous frame's estimate (or the initial pose)
-        if self.velocity_elite:
-            x[1] = np.clip(2.0 * self._last - self._before, self._lower, self._upper)
+            x[row] = self._g  # still the previous frame's estimate (or the initial pose)
+            row += 1
+        if self.velocity_elite and row < x.shape[0]:
+            x[row] = np.clip(2.0 * self._last - self._before, self._lower, self._upper)
         return x
 
     # the refinement phase after the swarm's iterations --------------------------------------------

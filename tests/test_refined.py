@@ -80,3 +80,10 @@ def test_bad_parameters_are_refused():
     for params in ({"swarm_share": 0.0}, {"swarm_share": 1.5}, {"initial_step": 0.0}, {"iterations": 10}):
         with pytest.raises(ValueError):
             RefinedPSOPF(**params)
+
+
+@pytest.mark.parametrize("particles", [1, 2])
+def test_small_swarms_hold_what_elites_fit(particles):
+    env = AnalyticEnv(frames=3)
+    result = track(env, optimizers.make("psopf-refine", particles=particles), evaluations_per_frame=120, seed=0)
+    assert np.all(result.evaluations == 120)
