@@ -175,7 +175,7 @@ class HandModel:
         return np.any((poses < self.lower) | (poses > self.upper), axis=1)
 
     def finger_angle_error_deg(self, estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
-        """Joint-angle error of DESIGN.md section 4.
+        """Joint-angle error of the paper's Table 1 and Fig. 5b (Li & Zhou 2014, section 5).
 
         Mean absolute difference in degrees over the finger DOF. ``estimate`` and
         ``truth`` are ``(..., D)``; returns ``(...)``.
