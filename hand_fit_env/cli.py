@@ -48,6 +48,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     import optimizers
+    from hand_fit_env.benchmarks import check_threads_option
     from hand_fit_env.model import HandModel
     from hand_fit_env.runs import default_strip_frames, make_env, write_run
     from hand_fit_env.sequences import make_sequence
@@ -73,8 +74,7 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         args.tessellation = None  # warp and raycast trace exact primitives
     if args.eval_workers < 1:
         parser.error("--eval-workers must be >= 1")
-    if args.threads is not None and (args.threads < 1 or args.backend != "raycast"):
-        parser.error("--threads must be >= 1 and applies to --backend raycast only")
+    check_threads_option(parser, args.threads, args.backend)
     settings = {"sequence": args.sequence, "scale": args.scale, "tessellation": args.tessellation,
                 "backend": args.backend, "threads": args.threads, "eval_workers": args.eval_workers,
                 "segment_band_mm": args.segment_band_mm, "method": args.method, "seed": args.seed,

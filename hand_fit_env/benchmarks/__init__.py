@@ -26,3 +26,9 @@ def parse_int_list(text: str) -> list[int]:
     if not values:
         raise argparse.ArgumentTypeError("expected at least one integer")
     return values
+
+
+def check_threads_option(parser: argparse.ArgumentParser, threads: int | None, backend: str) -> None:
+    """``parser.error`` unless ``--threads`` is unset, or >= 1 with ``--backend raycast``."""
+    if threads is not None and (threads < 1 or backend != "raycast"):
+        parser.error("--threads must be >= 1 and applies to --backend raycast only")

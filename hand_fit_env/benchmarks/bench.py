@@ -23,7 +23,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from hand_fit_env.benchmarks import parse_int_list, parse_tessellation
+from hand_fit_env.benchmarks import check_threads_option, parse_int_list, parse_tessellation
 from hand_fit_env.benchmarks.executors import ExecutorError, open_runner
 from hand_fit_env.benchmarks.jobs import BenchJob, StaleResultError, finished, load_result, run_job, write_output
 from hand_fit_env.render import BACKENDS
@@ -104,8 +104,7 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
         parser.error("--workers and --dask-local must be >= 1")
     if args.frames is not None and args.frames < 1:
         parser.error(f"--frames must be >= 1, got {args.frames}")
-    if args.threads is not None and (args.threads < 1 or args.backend != "raycast"):
-        parser.error("--threads must be >= 1 and applies to --backend raycast only")
+    check_threads_option(parser, args.threads, args.backend)
     tessellation = args.tessellation if args.backend == "egl" else None  # warp and raycast: exact primitives
     threads = args.threads
     if args.backend == "raycast" and threads is None:
