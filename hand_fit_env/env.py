@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.drawing import side_by_side
-from hand_fit_env.evaluation import FrameEvaluator, check_roi_margin
+from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX, FrameEvaluator, check_roi_margin
 from hand_fit_env.model import HandModel
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, likelihood
 from hand_fit_env.parallel import ParallelEvaluator
@@ -99,7 +99,7 @@ class HandFitEnv(gym.Env):
         lambda_m: float = ObjectiveWeights.lambda_m,
         depth_clamp_mm: float = ObjectiveWeights.depth_clamp_mm,
         lambda_e: float = ObjectiveWeights.lambda_e,
-        roi_margin_px: int | None = 16,
+        roi_margin_px: int | None = DEFAULT_ROI_MARGIN_PX,
         segment_band_mm: float | str | None = "auto",
         out_of_bounds: str = "reject",
         backend: str = "egl",

@@ -29,6 +29,8 @@ from hand_fit_env.camera import RegionOfInterest
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine, pixel_sums
 from hand_fit_env.render.base import DepthRenderer, FusedDepthRenderer
 
+DEFAULT_ROI_MARGIN_PX = 16  # pixels around the observed hand's bounding box
+
 
 def _leaves_region(rendered: np.ndarray, region: RegionOfInterest, shape: tuple[int, int]) -> np.ndarray:
     """``(N,)`` bool: silhouette empty, or touching a region edge that is inside the image."""
@@ -71,7 +73,7 @@ class FrameEvaluator:
         self,
         renderer: DepthRenderer,
         weights: ObjectiveWeights | None = None,
-        roi_margin_px: int | None = 16,
+        roi_margin_px: int | None = DEFAULT_ROI_MARGIN_PX,
         chunk_size: int = 256,
     ) -> None:
         if int(chunk_size) != chunk_size or chunk_size < 1:

@@ -28,9 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hand_fit_env.benchmarks import parse_tessellation
-
-ROI_MARGIN_PX = 16  # the environment's default roi_margin_px
+from hand_fit_env.benchmarks import parse_int_list, parse_tessellation
+from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
 
 
 def _rss_mb() -> float:
@@ -109,7 +108,7 @@ def measure(
         poses = _scattered(reference, batch, seed)
         # the naive loop renders the region of interest EGL would (the fused ray caster needs none)
         observed = reference.observed_frame(reference.frame_index)
-        region = reference.camera.region_around(observed > 0, ROI_MARGIN_PX) or reference.camera.full_region
+        region = reference.camera.region_around(observed > 0, DEFAULT_ROI_MARGIN_PX) or reference.camera.full_region
         out.update(image=f"{reference.camera.width}x{reference.camera.height}",
                    roi=f"{region.width}x{region.height}",
                    tessellation="x".join(map(str, tessellation)) if tessellation else "default (28x16)")
@@ -126,7 +125,7 @@ def measure(
                 for name, env in envs.items():
                     rates[name].append(_steady_rate(env.unwrapped, poses, min_seconds))
         out["naive_per_s"] = float(np.median(rates["naive"]))
-        out["full_frame_fallbacks_per_call"] = {
+        out["full_frame_fallbacks_per_repetition"] = {
             name: (env.unwrapped.full_frame_renders - fallbacks[name]) / repeats
             for name, env in envs.items() if name.startswith("egl")}
         for name in names:
@@ -175,9 +174,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="tracking budget per frame (default: 1800)")
     parser.add_argument("--memory-evaluations", type=int, default=10_000,
                         help="evaluations between the two resident-memory readings (default: 10000)")
-    parser.add_argument("--eval-workers", default="1",
+    parser.add_argument("--eval-workers", type=parse_int_list, default=[1],
                         help="comma-separated process counts per evaluate() call to measure, e.g. 1,2 (default: 1)")
-    parser.add_argument("--threads", default=None,
+    parser.add_argument("--threads", type=parse_int_list, default=None,
                         help="comma-separated raycast thread counts to measure (default: 1 and all cores)")
     parser.add_argument("--backends", default=None,
                         help="comma-separated renderer backends (default: egl, and warp and raycast where "
@@ -210,19 +209,11 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     if not backends or any(b not in BACKENDS for b in backends):
         parser.error(f"--backends must list some of {', '.join(BACKENDS)}, got {args.backends!r}")
-    try:
-        eval_workers = tuple(int(v) for v in args.eval_workers.split(",") if v.strip())
-    except ValueError:
-        parser.error(f"--eval-workers must be comma-separated integers, got {args.eval_workers!r}")
-    if not eval_workers or min(eval_workers) < 1:
-        parser.error(f"--eval-workers must be integers >= 1, got {args.eval_workers!r}")
-    try:
-        threads = (tuple(dict.fromkeys((1, os.cpu_count() or 1))) if args.threads is None
-                   else tuple(int(v) for v in args.threads.split(",") if v.strip()))
-    except ValueError:
-        parser.error(f"--threads must be comma-separated integers, got {args.threads!r}")
-    if not threads or min(threads) < 1:
-        parser.error(f"--threads must be integers >= 1, got {args.threads!r}")
+    eval_workers = tuple(args.eval_workers)
+    threads = tuple(dict.fromkeys((1, os.cpu_count() or 1))) if args.threads is None else tuple(args.threads)
+    for option, values in (("--eval-workers", eval_workers), ("--threads", threads)):
+        if min(values) < 1:
+            parser.error(f"{option} must be integers >= 1, got {','.join(map(str, values))}")
     r = measure(batch=args.batch, repeats=args.repeats, scale=args.scale, tessellation=args.tessellation,
                 naive_poses=args.naive_poses, track_frames=args.track_frames,
                 evaluations_per_frame=args.evaluations_per_frame, memory_evaluations=args.memory_evaluations,
@@ -245,7 +236,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
               f"(psopf, {r['evaluations_per_frame']} evaluations per frame, {r['track_frames']} frames); "
               f"resident memory {r[f'{b}_rss_before_mb']:.0f} MB -> {r[f'{b}_rss_after_mb']:.0f} MB over "
               f"{r['memory_evaluations']} evaluations")
-    for name, count in r["full_frame_fallbacks_per_call"].items():
+    for name, count in r["full_frame_fallbacks_per_repetition"].items():
         print(f"({name}: {count:.0f} hypotheses per repetition re-rendered at full frame)")
     print(f"peak resident memory of this process {r['peak_rss_mb']:.0f} MB")
     return 0
