@@ -5,7 +5,9 @@ Built in: ``"pf"`` (SIR particle filter), ``"pso"`` (Gaussian PSO tracker),
 (annealing only), ``"psopf-pr"`` (partial randomisation only) and
 ``"psopf-plain"`` (neither: plain PSOPF); and ours, beyond the paper,
 ``"psopf-refine"`` (:class:`RefinedPSOPF`: an elite particle and a local refinement of
-the best pose with part of the budget). Third-party optimizers subclass
+the best pose with part of the budget). General-purpose baselines from libraries (the
+``[baselines]`` extra): ``"cma"`` (pycma's CMA-ES, :class:`CMAES`) and ``"ng:<name>"``
+(any nevergrad optimizer, :class:`NevergradOptimizer`). Third-party optimizers subclass
 :class:`Optimizer` and are registered with :func:`register` or declared under the
 ``hand_fit_env.optimizers`` entry-point group.
 """
@@ -19,10 +21,15 @@ from optimizers.base import (
     Optimizer,
     OptimizerError,
     available,
+    families,
+    is_known,
     make,
     register,
+    register_family,
     track,
 )
+from optimizers.cma_es import CMAES
+from optimizers.nevergrad_family import NevergradOptimizer
 from optimizers.pf import ParticleFilter
 from optimizers.pso import GaussianPSO
 from optimizers.psopf import ImprovedPSOPF
@@ -39,22 +46,32 @@ _BUILT_IN = (
     ("psopf-plain", partial(ImprovedPSOPF, annealing=False, randomisation=False)),
     # ours, beyond the paper
     ("psopf-refine", RefinedPSOPF),
+    # general-purpose baselines (the [baselines] extra)
+    ("cma", CMAES),
 )
 for _name, _factory in _BUILT_IN:
     if _name not in available():
         register(_name, _factory)
+if "ng" not in families():
+    register_family("ng", NevergradOptimizer, "any nevergrad optimizer by its registry name, e.g. ng:NGOpt, "
+                    "ng:TwoPointsDE (the [baselines] extra)")
 
 __all__ = [
+    "CMAES",
     "ENTRY_POINT_GROUP",
     "GaussianPSO",
     "ImprovedPSOPF",
+    "NevergradOptimizer",
     "Optimizer",
     "OptimizerError",
     "ParticleFilter",
     "RefinedPSOPF",
     "TrackResult",
     "available",
+    "families",
+    "is_known",
     "make",
     "register",
+    "register_family",
     "track",
 ]

@@ -87,6 +87,8 @@ class Optimizer(ABC):
 
 OptimizerFactory = Callable[..., Optimizer]
 _REGISTRY: dict[str, OptimizerFactory] = {}
+#: prefix -> (factory(member, **params), one-line description); makes every name "<prefix>:<member>"
+_FAMILIES: dict[str, tuple[Callable[..., Optimizer], str]] = {}
 
 
 def register(name: str, factory: OptimizerFactory, *, overwrite: bool = False) -> None:
@@ -100,22 +102,57 @@ def register(name: str, factory: OptimizerFactory, *, overwrite: bool = False) -
     _REGISTRY[name] = factory
 
 
+def register_family(prefix: str, factory: Callable[..., Optimizer], description: str, *,
+                    overwrite: bool = False) -> None:
+    """Register ``factory(member, **params) -> Optimizer`` for every name ``"<prefix>:<member>"``.
+
+    A family wraps a library's own registry (``"ng:<name>"`` is any nevergrad optimizer);
+    the factory decides which members exist and raises ``ValueError`` for others.
+    """
+    if not isinstance(prefix, str) or not prefix or ":" in prefix:
+        raise ValueError(f"family prefix must be a non-empty string without ':', got {prefix!r}")
+    if not callable(factory):
+        raise TypeError(f"factory for family {prefix!r} must be callable, got {factory!r}")
+    if prefix in _FAMILIES and not overwrite:
+        raise ValueError(f"an optimizer family {prefix!r} is already registered; pass overwrite=True to replace it")
+    _FAMILIES[prefix] = (factory, description)
+
+
+def families() -> dict[str, str]:
+    """Registered families: prefix -> description (names are ``"<prefix>:<member>"``)."""
+    return {prefix: description for prefix, (_, description) in sorted(_FAMILIES.items())}
+
+
+def is_known(name: str) -> bool:
+    """True if :func:`make` knows ``name``: registered, a plugin, or ``"<prefix>:<member>"`` of a
+    family (whether the member exists is the family's to say when it is made)."""
+    prefix, colon, member = name.partition(":")
+    return name in _REGISTRY or name in _entry_points() or bool(colon and member and prefix in _FAMILIES)
+
+
 def _entry_points() -> dict[str, metadata.EntryPoint]:
     return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
 
 
 def available() -> list[str]:
-    """Registered names and entry-point plugin names, sorted."""
+    """Registered names and entry-point plugin names, sorted (families: see :func:`families`)."""
     return sorted(set(_REGISTRY) | set(_entry_points()))
 
 
 def make(name: str, **params: Any) -> Optimizer:
     """A new optimizer ``name`` built with ``params``."""
     factory = _REGISTRY.get(name)
+    prefix, colon, member = name.partition(":") if isinstance(name, str) else ("", "", "")
+    if factory is None and colon and prefix in _FAMILIES:
+        if not member:
+            raise ValueError(f"optimizer {name!r} names no member of the {prefix!r} family; use {prefix}:<name>")
+        family_factory = _FAMILIES[prefix][0]
+        factory = lambda **kwargs: family_factory(member, **kwargs)  # noqa: E731
     if factory is None:
         ep = _entry_points().get(name)
         if ep is None:
-            raise ValueError(f"unknown optimizer {name!r}; available: {', '.join(available())}")
+            names = available() + [f"{p}:<name>" for p in families()]
+            raise ValueError(f"unknown optimizer {name!r}; available: {', '.join(names)}")
         factory = ep.load()
     optimizer = factory(**params)
     if not isinstance(optimizer, Optimizer):

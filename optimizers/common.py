@@ -87,3 +87,68 @@ def check_number(name: str, value: float, low: float, high: float, *, low_open: 
         lo, hi = ("(" if low_open else "["), (")" if high_open else "]")
         raise ValueError(f"{name} must lie in {lo}{low}, {high}{hi}, got {value!r}")
     return value
+
+
+def import_extra(module: str, optimizer: str, extra: str = "baselines"):
+    """``importlib.import_module(module)``, or an ImportError naming the extra that installs it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise ImportError(f"optimizer {optimizer!r} needs the {module!r} package: "
+                          f"pip install 'hand-fit-env[{extra}]'") from exc
+
+
+def check_positive_sigma(sigma: np.ndarray, optimizer: str) -> np.ndarray:
+    """``sigma`` unchanged if every entry is > 0 (library searches scale by it), else a ValueError."""
+    if np.any(sigma <= 0):
+        raise ValueError(f"{optimizer} needs sigma > 0 for every DOF (it scales the search), got {sigma.tolist()}")
+    return sigma
+
+
+class BestOfFrame:
+    """The best pose scored in the current frame (lowest ``E``), for methods whose estimate is that."""
+
+    def __init__(self, fallback: np.ndarray) -> None:
+        self.pose = np.asarray(fallback, dtype=np.float64).copy()
+        self.error = np.inf
+
+    def update(self, poses: np.ndarray, errors: np.ndarray) -> None:
+        best = int(np.argmin(errors))
+        if errors[best] < self.error:
+            self.pose, self.error = np.asarray(poses[best], dtype=np.float64).copy(), float(errors[best])
+
+
+def check_told(errors: object, asked: int) -> np.ndarray:
+    """``errors`` as float64 ``(asked,)``, or a ValueError naming the shape that was expected."""
+    arr = np.asarray(errors, dtype=np.float64)
+    if arr.shape != (asked,):
+        raise ValueError(f"tell() expects ({asked},) errors for the last ask, got shape {arr.shape}")
+    return arr
+
+
+class SerialBLAS:
+    """A context that runs NumPy's BLAS/LAPACK on one thread (threadpoolctl, in the ``[baselines]``
+    extra; without it, a no-op).
+
+    Library searches decompose small ``D x D`` matrices each generation. A multithreaded BLAS
+    then contends with the renderer's worker threads for the same cores: on 2 cores pycma took
+    1.25 s per frame of 1800 evaluations with the ray caster's two threads, 0.36 s with BLAS on
+    one thread, the same result.
+    """
+
+    def __init__(self) -> None:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:
+            self._controller = None
+        else:
+            self._controller = ThreadpoolController()
+
+    def __call__(self):
+        import contextlib
+
+        if self._controller is None:
+            return contextlib.nullcontext()
+        return self._controller.limit(limits=1, user_api="blas")

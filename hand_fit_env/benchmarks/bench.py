@@ -27,12 +27,17 @@ from hand_fit_env.benchmarks import check_threads_option, parse_int_list, parse_
 from hand_fit_env.benchmarks.executors import ExecutorError, open_runner
 from hand_fit_env.benchmarks.jobs import BenchJob, StaleResultError, finished, load_result, run_job, write_output
 from hand_fit_env.render import BACKENDS
+from hand_fit_env.sequences.suite import SUITE
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--list", action="store_true", help="list the registered optimizers (with plugins) and exit")
+    parser.add_argument("--list", nargs="?", const="all", choices=("all", "ng"), default=None,
+                        help="list the registered optimizers (with plugins) and exit; '--list ng' lists every "
+                             "nevergrad optimizer usable as ng:NAME")
     parser.add_argument("--methods", default="pf,pso,psopf", help="comma-separated optimizer names (see --list)")
-    parser.add_argument("--sequence", default="paper-synthetic", help="comma-separated sequence names")
+    parser.add_argument("--sequence", default="paper-synthetic",
+                        help="comma-separated sequence names or recordings; 'suite' stands for the benchmark suite "
+                             f"({', '.join(SUITE)})")
     parser.add_argument("--seeds", type=int, default=3, help="number of seeds per method (0 .. N-1)")
     parser.add_argument("--evaluations-per-frame", type=parse_int_list, default=[1800],
                         help="budget per frame; a comma-separated list runs a budget sweep")
@@ -58,11 +63,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
-def describe_optimizers() -> str:
-    """One line per registered optimizer: name, where it comes from, its docstring's first line."""
+def describe_optimizers(which: str = "all") -> str:
+    """One line per registered optimizer: name, where it comes from, its docstring's first line;
+    then one per family (``ng:<name>``). ``which="ng"``: every nevergrad name, one per line."""
     import optimizers
     from optimizers.base import _REGISTRY, _entry_points
 
+    if which == "ng":
+        from optimizers.nevergrad_family import nevergrad_names
+
+        return "\n".join(f"ng:{name}" for name in nevergrad_names())
     plugins = _entry_points()
     lines = []
     for name in optimizers.available():
@@ -78,6 +88,8 @@ def describe_optimizers() -> str:
         except Exception as exc:  # a broken plugin is worth showing, not hiding
             text = f"cannot be made: {type(exc).__name__}: {exc}"
         lines.append(f"{name:14s} {text}  [{origin}]")
+    for prefix, description in optimizers.families().items():
+        lines.append(f"{prefix + ':<name>':14s} {description}  [family; list: hand-fit bench --list {prefix}]")
     return "\n".join(lines)
 
 
@@ -90,9 +102,10 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
     from hand_fit_env.sequences import make_sequence
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    unknown = [m for m in methods if m not in optimizers.available()]
+    unknown = [m for m in methods if not optimizers.is_known(m)]
     if not methods or unknown:
-        parser.error(f"--methods: unknown {unknown or 'empty list'}; available: {', '.join(optimizers.available())}")
+        names = optimizers.available() + [f"{prefix}:<name>" for prefix in optimizers.families()]
+        parser.error(f"--methods: unknown {unknown or 'empty list'}; available: {', '.join(names)}")
     if len(set(methods)) != len(methods):
         parser.error(f"--methods lists a method twice: {methods}")
     if args.seeds < 1:
@@ -112,6 +125,7 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
 
     model = HandModel()
     sequences = [s.strip() for s in args.sequence.split(",") if s.strip()]
+    sequences = list(dict.fromkeys(name for s in sequences for name in (SUITE if s == "suite" else (s,))))
     if not sequences:
         parser.error("--sequence: empty")
     frames: dict[str, int] = {}
@@ -136,6 +150,8 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
                 optimizer.start(model.lower, model.upper, model.rest_pose, model.finger_dofs, rng)
                 optimizer.begin_frame()
                 asked = np.asarray(optimizer.ask())
+            except ImportError as exc:
+                parser.error(f"method {method}: {exc}")
             except (ValueError, TypeError) as exc:
                 parser.error(f"method {method} cannot run at {budget} evaluations per frame: {exc}")
             if asked.ndim != 2 or asked.shape[0] > budget:
@@ -232,7 +248,10 @@ class _Interrupts:
 
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.list:
-        print(describe_optimizers())
+        try:
+            print(describe_optimizers(args.list))
+        except ImportError as exc:
+            parser.error(str(exc))
         return 0
     jobs, frames = _validate(parser, args)
     out = Path(args.out)

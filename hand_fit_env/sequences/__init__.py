@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from hand_fit_env.model import HandModel
-from hand_fit_env.noise import SensorNoise
 from hand_fit_env.sequences.base import DepthSequence, Sequence
 from hand_fit_env.sequences.recorded import (
     NYU_CAMERA,
@@ -15,6 +14,7 @@ from hand_fit_env.sequences.recorded import (
     save_nyu_folder,
     save_png_folder,
 )
+from hand_fit_env.sequences.suite import SUITE, SUITE_ENTRIES, largest_steps, suite_sequence
 from hand_fit_env.sequences.synthetic import (
     PAPER_FRAMES_PER_SEGMENT,
     SyntheticSequence,
@@ -22,21 +22,22 @@ from hand_fit_env.sequences.synthetic import (
     paper_key_poses,
 )
 
-NAMED_SEQUENCES = ("paper-synthetic", "paper-synthetic-noisy")
+#: the named synthetic sequences (the benchmark suite, :mod:`hand_fit_env.sequences.suite`)
+NAMED_SEQUENCES = SUITE
 
 
 def make_sequence(name: str, model: HandModel) -> Sequence:
     """A named sequence for ``model`` (see :data:`NAMED_SEQUENCES`), or a recording on disk.
 
-    ``"paper-synthetic-noisy"`` is ``"paper-synthetic"`` with the default
-    :class:`~hand_fit_env.noise.SensorNoise` (Kinect v1), seeded by the env's ``reset(seed=...)``.
+    The named ones are the benchmark suite: ``"paper-synthetic"``, ``"fast-motion"``,
+    ``"wrist-turn"`` and ``"crossing-fingers"``, each also with ``-noisy`` appended (the default
+    :class:`~hand_fit_env.noise.SensorNoise`, Kinect v1, seeded by the env's ``reset(seed=...)``).
     Any other string is a path for :func:`~hand_fit_env.sequences.recorded.load_sequence`
     (a PNG folder or a ``.npy``/``.npz`` file); ``"nyu:<folder>"`` reads NYU-encoded PNGs.
     """
-    if name == "paper-synthetic":
-        return SyntheticSequence.paper(model)
-    if name == "paper-synthetic-noisy":
-        return SyntheticSequence.paper(model, noise=SensorNoise())
+    named = suite_sequence(name, model)
+    if named is not None:
+        return named
     encoding, _, path = name.partition(":") if name.startswith(("nyu:", "mm16:")) else (None, "", name)
     if encoding is None and not Path(path).exists():
         raise ValueError(f"unknown sequence {name!r}: not one of {', '.join(NAMED_SEQUENCES)} and no such file or "
@@ -46,6 +47,10 @@ def make_sequence(name: str, model: HandModel) -> Sequence:
 
 __all__ = [
     "NAMED_SEQUENCES",
+    "SUITE",
+    "SUITE_ENTRIES",
+    "largest_steps",
+    "suite_sequence",
     "NYU_CAMERA",
     "SequenceFileError",
     "load_sequence",

@@ -1,0 +1,129 @@
+"""The benchmark suite: the paper's synthetic sequence and three harder ones, each also noisy.
+
+The paper's sequence (Li & Zhou 2014, section 5) moves slowly, keeps the palm towards
+the camera and never puts one finger in front of another. The suite adds one sequence
+for each of those:
+
+==================  ======  ===============================================================
+name                frames  what it tests; its largest frame-to-frame change
+==================  ======  ===============================================================
+paper-synthetic     150     the paper's protocol; 1.63 deg, 0.6 mm
+fast-motion         51      the same key poses in a third of the frames; 5.0 deg, 1.9 mm
+wrist-turn          60      the palm turned 100 deg about the forearm, fingers occluding
+                            one another edge-on; 3.4 deg, 1.0 mm
+crossing-fingers    50      a fist closing with the thumb crossing in front of the fingers,
+                            tilted so that curled fingers hide one another; 2.1 deg, 0.4 mm
+==================  ======  ===============================================================
+
+The largest change is the largest ``|pose[t+1] - pose[t]|`` over the angle DOF (degrees)
+and over the translation DOF (millimetres). Each name with ``-noisy`` appended is the
+same ground truth with the default :class:`~hand_fit_env.noise.SensorNoise` (Kinect v1),
+seeded by the environment's ``reset(seed=...)``. All sequences are deterministic and
+within the bundled hand's joint limits; they are written for the bundled hand's DOF names.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from hand_fit_env.model import HandModel
+from hand_fit_env.noise import SensorNoise
+from hand_fit_env.sequences.synthetic import PAPER_FRAMES_PER_SEGMENT, SyntheticSequence, paper_key_poses
+
+NOISY_SUFFIX = "-noisy"
+
+
+def _posed(model: HandModel, **values: float) -> np.ndarray:
+    pose = model.rest_pose.copy()
+    for name, value in values.items():
+        pose[model.index(name)] = value
+    return pose
+
+
+def _fingers(mcp: float, pip: float, dip: float) -> dict[str, float]:
+    """The same flexion (degrees) of the four fingers' MCP, PIP and DIP joints."""
+    return {f"{finger}_{joint}_flex": angle for finger in ("index", "middle", "ring", "little")
+            for joint, angle in (("mcp", mcp), ("pip", pip), ("dip", dip))}
+
+
+def wrist_turn_key_poses(model: HandModel) -> np.ndarray:
+    """``(3, D)``: a lightly curled open hand; turned 100 deg about the forearm (``global_ry``)
+    and moved sideways, so that the palm is seen edge-on and the fingers hide one another;
+    turned back to 40 deg and tilted 30 deg (``global_rx``) with the fingers half closed."""
+    start = _posed(model, **_fingers(10.0, 15.0, 5.0), thumb_tm_abd=15.0)
+    turned = _posed(model, global_tx=20.0, global_ry=100.0, global_rz=-10.0, **_fingers(25.0, 35.0, 15.0),
+                    thumb_tm_abd=30.0, thumb_mcp_flex=15.0)
+    tilted = _posed(model, global_tx=-10.0, global_ty=15.0, global_rx=-30.0, global_ry=40.0,
+                    **_fingers(45.0, 60.0, 30.0), thumb_tm_flex=25.0, thumb_tm_abd=40.0, thumb_ip_flex=20.0)
+    return np.stack([start, turned, tilted])
+
+
+def crossing_fingers_key_poses(model: HandModel) -> np.ndarray:
+    """``(3, D)``: an open hand; fingers half closed while the thumb sweeps across the palm;
+    a fist with the thumb in front of the index and middle fingers, the hand tilted 35 deg
+    (``global_rx``) and turned 20 deg (``global_ry``) so that the curled fingers overlap in depth."""
+    open_hand = _posed(model)
+    closing = _posed(model, global_rx=-15.0, **_fingers(40.0, 50.0, 25.0), index_mcp_abd=-8.0,
+                     middle_mcp_abd=-8.0, ring_mcp_abd=5.0, thumb_tm_flex=30.0, thumb_tm_abd=45.0,
+                     thumb_mcp_flex=20.0)
+    fist = _posed(model, global_ty=10.0, global_rx=-35.0, global_ry=20.0, **_fingers(80.0, 95.0, 60.0),
+                  index_mcp_abd=-14.0, middle_mcp_abd=-14.0, ring_mcp_abd=5.0, little_mcp_abd=5.0,
+                  thumb_tm_flex=50.0, thumb_tm_abd=70.0, thumb_mcp_flex=40.0, thumb_ip_flex=30.0)
+    return np.stack([open_hand, closing, fist])
+
+
+@dataclass(frozen=True)
+class SuiteEntry:
+    """One clean sequence of the suite: its key poses, frames per segment, and what it tests."""
+
+    name: str
+    key_poses: Callable[[HandModel], np.ndarray]
+    frames_per_segment: int
+    description: str
+    #: documented largest frame-to-frame change over the angle DOF (deg) and the translation DOF (mm)
+    largest_step_deg: float
+    largest_step_mm: float
+
+    def sequence(self, model: HandModel, noise: SensorNoise | None = None) -> SyntheticSequence:
+        poses = SyntheticSequence.from_key_poses(self.key_poses(model), self.frames_per_segment).ground_truth
+        name = self.name if noise is None else self.name + NOISY_SUFFIX
+        return SyntheticSequence(poses.copy(), name=name, noise=noise)
+
+
+SUITE_ENTRIES = (
+    SuiteEntry("paper-synthetic", paper_key_poses, PAPER_FRAMES_PER_SEGMENT,
+               "the paper's protocol (section 5)", 1.63, 0.6),
+    SuiteEntry("fast-motion", paper_key_poses, 17, "the paper's key poses in a third of the frames", 5.0, 1.9),
+    SuiteEntry("wrist-turn", wrist_turn_key_poses, 30,
+               "the palm turned 100 deg about the forearm, fingers occluding one another edge-on", 3.4, 1.0),
+    SuiteEntry("crossing-fingers", crossing_fingers_key_poses, 25,
+               "a fist closing with the thumb crossing in front of the tilted, curled fingers", 2.1, 0.4),
+)
+
+#: every named synthetic sequence: each suite entry, then its noisy variant
+SUITE = tuple(name for entry in SUITE_ENTRIES for name in (entry.name, entry.name + NOISY_SUFFIX))
+
+
+def suite_sequence(name: str, model: HandModel) -> SyntheticSequence | None:
+    """The suite's sequence ``name`` for ``model``, or ``None`` if ``name`` is not in :data:`SUITE`."""
+    noisy = name.endswith(NOISY_SUFFIX)
+    base = name[: -len(NOISY_SUFFIX)] if noisy else name
+    for entry in SUITE_ENTRIES:
+        if entry.name == base:
+            return entry.sequence(model, SensorNoise() if noisy else None)
+    return None
+
+
+def largest_steps(poses: np.ndarray, model: HandModel) -> tuple[float, float]:
+    """The largest ``|pose[t+1] - pose[t]|`` of ``(T, D)`` poses over the angle DOF (deg) and over
+    the translation DOF (mm); 0 for a single frame."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.shape[0] < 2:
+        return 0.0, 0.0
+    steps = np.abs(np.diff(poses, axis=0)).max(axis=0)
+    translations = np.asarray(model.translation_dofs)
+    angles = np.setdiff1d(np.arange(poses.shape[1]), translations)
+    return float(steps[angles].max(initial=0.0)), float(steps[translations].max(initial=0.0))

@@ -1,0 +1,116 @@
+"""pycma's CMA-ES as a tracker (the ``[baselines]`` extra): ``"cma"``."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from optimizers.base import Optimizer
+from optimizers.common import (
+    BestOfFrame,
+    SerialBLAS,
+    check_number,
+    check_positive_int,
+    check_positive_sigma,
+    check_sigma_argument,
+    check_told,
+    import_extra,
+    resolve_sigma,
+)
+
+
+class CMAES(Optimizer):
+    """pycma's CMA-ES (Hansen), a new ``CMAEvolutionStrategy`` each frame at the previous estimate.
+
+    Each frame starts a fresh evolution strategy whose mean is the previous frame's
+    estimate and whose initial standard deviation of DOF ``j`` is ``sigma_scale * Sigma_j``
+    (pycma's ``CMA_stds``; Sigma as for the swarms, :mod:`optimizers.common`). pycma keeps
+    the samples inside the bounds itself (its default ``BoundTransform``); nothing is
+    clipped after ``ask``. A frame's budget ``B`` runs ``B // popsize`` full generations;
+    the ``B % popsize`` evaluations left over are a last, smaller batch sampled from the
+    final distribution, scored but not told to pycma. pycma's stopping rules are not
+    consulted: the frame always spends its budget. The estimate is the pose with the
+    lowest ``E`` scored in the frame. pycma runs with BLAS on one thread
+    (:class:`~optimizers.common.SerialBLAS`). Random numbers come from the tracker's generator
+    (pycma's ``randn`` option), so a seed gives the same run and NumPy's global state is
+    never touched.
+
+    Args:
+        popsize: samples per generation; ``None``: pycma's default ``4 + floor(3 ln D)``
+            (13 for the bundled hand), or the budget if that is smaller.
+        sigma: Sigma ``(D,)`` or a scalar, every entry > 0 (default: the swarms').
+        sigma_scale: pycma's ``sigma0`` (the initial step, in units of Sigma).
+        options: more pycma options (e.g. ``{"CMA_elitist": True, "CMA_diagonal": True}``); those
+            this adapter sets (:data:`RESERVED_OPTIONS`) are refused.
+    """
+
+    #: pycma options the adapter owns: the start, bounds, population and random numbers
+    RESERVED_OPTIONS = ("CMA_stds", "bounds", "popsize", "randn", "seed")
+
+    def __init__(self, popsize: int | None = None, sigma: Any = None, sigma_scale: float = 1.0,
+                 options: dict[str, Any] | None = None) -> None:
+        self._cma = import_extra("cma", "cma")
+        options = dict(options or {})
+        taken = sorted(set(options) & set(self.RESERVED_OPTIONS))
+        if taken:
+            raise ValueError(f"cma sets the pycma options {', '.join(taken)} itself; use popsize=, sigma= and "
+                             "sigma_scale= instead")
+        self.options = options
+        self.popsize = check_positive_int("popsize", popsize, minimum=2)
+        check_sigma_argument(sigma)
+        self.sigma = sigma
+        self.sigma_scale = check_number("sigma_scale", sigma_scale, 0.0, np.inf, low_open=True)
+        self._budget = 1800
+
+    def params(self) -> dict[str, Any]:
+        return {"popsize": self.popsize, "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(),
+                "sigma_scale": self.sigma_scale, "options": self.options, "pycma": self._cma.__version__}
+
+    def set_budget(self, evaluations_per_frame: int) -> None:
+        if evaluations_per_frame < 2:
+            raise ValueError(f"cma needs at least 2 evaluations per frame (one generation of 2), "
+                             f"got {evaluations_per_frame}")
+        self._budget = int(evaluations_per_frame)
+
+    def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
+        self._lower, self._upper, self._rng = np.asarray(lower), np.asarray(upper), rng
+        dim = self._lower.shape[0]
+        self._sigma = check_positive_sigma(resolve_sigma(self.sigma, dim, np.asarray(finger_dofs)), "cma")
+        default = 4 + int(math.floor(3.0 * math.log(dim)))
+        self._popsize = min(self.popsize or default, self._budget)
+        self._estimate = BestOfFrame(initial_pose)
+        self._serial = SerialBLAS()
+
+    def begin_frame(self) -> None:
+        options = {
+            "CMA_stds": self._sigma, "bounds": [self._lower, self._upper], "popsize": self._popsize,
+            "randn": lambda count, dim: self._rng.standard_normal((count, dim)),
+            "seed": float("nan"),  # never reseed NumPy's global generator
+            "verbose": -9, "verb_log": 0, "verb_disp": 0,
+        } | self.options
+        with self._serial():
+            self._es = self._cma.CMAEvolutionStrategy(self._estimate.pose, self.sigma_scale, options)
+        self._estimate = BestOfFrame(self._estimate.pose)
+        self._left = self._budget
+
+    def ask(self) -> np.ndarray:
+        count = self._popsize if self._left >= self._popsize else self._left
+        with self._serial():
+            self._asked = np.asarray(self._es.ask(number=count), dtype=np.float64)
+        return self._asked.copy()
+
+    def tell(self, errors: np.ndarray) -> None:
+        errors = check_told(errors, self._asked.shape[0])
+        if self._asked.shape[0] == self._popsize:
+            with self._serial():
+                self._es.tell(list(self._asked), errors.tolist())
+        self._estimate.update(self._asked, errors)
+        self._left -= self._asked.shape[0]
+
+    def frame_done(self) -> bool:
+        return self._left <= 0
+
+    def estimate(self) -> np.ndarray:
+        return self._estimate.pose.copy()
