@@ -105,7 +105,8 @@ def test_the_markdown_keeps_table_1_and_adds_the_group_table(tiny_run):
     md = (tiny_run / "summary.md").read_text()
     table_1, _, rest = md.partition("\n\n")
     lines = table_1.splitlines()
-    assert lines[0].startswith("| sequence | method | backend | evaluations/frame | seeds | joint error mean (deg) |")
+    assert lines[0].startswith("| sequence | method | backend | evaluations/frame | seeds | "
+                               "joint error mean (deg) [95 % CI] |")
     assert len(lines) == 4 and lines[2].startswith("| paper-synthetic | pso | raycast | 60 | 2 | ")
     group_lines = [line for line in rest.splitlines() if line.startswith("|")]
     assert group_lines[0] == ("| sequence | method | backend | evaluations/frame | seeds | DIP (deg) | PIP (deg) "

@@ -58,6 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="start a Dask LocalCluster of N workers (needs hand-fit-env[dask])")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run on a Dask cluster, e.g. tcp://host:8786 (needs hand-fit-env[dask])")
+    parser.add_argument("--reference", default=None,
+                        help="method every other is compared with, seed by seed, in the summary (default: psopf "
+                             "when it is among --methods, else no comparison)")
     parser.add_argument("--out", default="results", help="folder for per-job files, summaries and plots")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots (no matplotlib needed)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
@@ -108,6 +111,8 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
         parser.error(f"--methods: unknown {unknown or 'empty list'}; available: {', '.join(names)}")
     if len(set(methods)) != len(methods):
         parser.error(f"--methods lists a method twice: {methods}")
+    if args.reference is not None and args.reference not in methods:
+        parser.error(f"--reference {args.reference}: not among --methods {','.join(methods)}")
     if args.seeds < 1:
         parser.error(f"--seeds must be >= 1, got {args.seeds}")
     budgets = args.evaluations_per_frame
@@ -346,7 +351,8 @@ def _report(args: argparse.Namespace, jobs: list[BenchJob], out: Path, where: st
     results = [(job, load_result(out, job)) for job in jobs]
     model = HandModel()  # the jobs' environments use the bundled hand (runs.make_env)
     truths = {name: make_sequence(name, model).ground_truth for name in sequences}  # per-group errors
-    rows = report.summary_rows(results, methods, ground_truth=truths, model=model)
+    reference = args.reference or (report.DEFAULT_REFERENCE if report.DEFAULT_REFERENCE in methods else None)
+    rows = report.summary_rows(results, methods, ground_truth=truths, model=model, reference=reference)
     header = {
         "methods": methods,
         "sequences": sequences,
@@ -355,6 +361,7 @@ def _report(args: argparse.Namespace, jobs: list[BenchJob], out: Path, where: st
         "frames": args.frames,
         "image": f"{int(round(640 * args.scale))}x{int(round(480 * args.scale))}",
         "backend": jobs[0].backend,
+        "reference": reference,
         "tessellation": ("x".join(map(str, jobs[0].tessellation)) if jobs[0].tessellation
                          else "default" if jobs[0].backend == "egl" else "none (exact primitives)"),
         "threads_per_job": jobs[0].threads,

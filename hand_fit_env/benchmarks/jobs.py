@@ -49,9 +49,12 @@ class BenchJob:
 
     @property
     def key(self) -> str:
-        """File-name stem, unique per (sequence, method, budget, seed)."""
+        """File-name stem per (sequence, method, budget, seed), portable: characters other than
+        letters, digits, ``_ . -`` become ``_`` (``ng:NGOpt`` -> ``ng_NGOpt``). Two names that differ
+        only there share a file, and :func:`finished` then refuses the other's settings."""
         sequence = re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(self.sequence).name or self.sequence)
-        return f"{sequence}__{self.method}__e{self.evaluations_per_frame}__seed{self.seed}"
+        method = re.sub(r"[^A-Za-z0-9_.-]+", "_", self.method)
+        return f"{sequence}__{method}__e{self.evaluations_per_frame}__seed{self.seed}"
 
     def config(self) -> dict[str, Any]:
         """JSON-friendly settings; a finished job is reused only when these are equal."""

@@ -4,7 +4,24 @@ Per job (one seed) the per-frame joint-angle error is reduced as the paper does:
 mean, standard deviation and maximum over the sequence. Per (sequence, method,
 budget) row, each statistic is then averaged over seeds, and its spread is the
 standard deviation across seeds (population, ``ddof=0``). Rows are sorted by
-sequence, budget, then the order the methods were asked for.
+sequence (in the order of the results), budget, then the order the methods were asked for.
+
+Confidence and comparisons (:mod:`~hand_fit_env.benchmarks.stats`): each row's *score*
+is the per-seed mean joint-angle error (degrees), or the mean matching error ``E`` for a
+sequence without ground truth (``score_metric`` says which). ``score_ci95`` is the
+half-width of the 95 % Student-t confidence interval of its mean across seeds (NaN for
+one seed); ``joint_error_mean_ci95`` and ``mean_matching_error_ci95`` the same for those
+two statistics. Every method is compared with a reference method (``--reference``,
+default ``psopf``) on the seeds both ran for the same sequence and budget: the paired
+differences ``score(method) - score(reference)`` give ``vs_reference_mean`` (negative:
+better than the reference), its 95 % t interval ``vs_reference_ci95``, the exact
+two-sided Wilcoxon signed-rank p-value ``vs_reference_p``, and ``vs_reference_better``
+(seeds on which the method scored lower) of ``vs_reference_seeds``. They are NaN for the
+reference itself and where it did not run.
+
+The leaderboard (:func:`leaderboard`) ranks the methods per (sequence, budget) by mean
+score, lowest first, ties sharing their average rank, and orders them by their mean rank
+over the sequences they ran.
 
 Per-joint-group errors show where a method fails. For each job whose sequence has
 ground truth, and each group of :meth:`HandModel.dof_groups
@@ -33,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from hand_fit_env.benchmarks.jobs import BenchJob
+from hand_fit_env.benchmarks.stats import average_ranks, t_halfwidth, wilcoxon_signed_rank
 
 #: the paper's Table 1 (degrees): mean, std, max of the joint-angle error at 1800 evaluations per frame
 PAPER_TABLE_1 = {"pf": (13.83, 10.77, 38.49), "pso": (5.30, 4.02, 13.98), "psopf": (2.29, 1.66, 5.93)}
@@ -75,12 +93,17 @@ def job_group_errors(result: Any, truth: np.ndarray | None, columns: Mapping[str
     return {column: float(np.mean(np.mean(difference[:, indices], axis=1))) for column, indices in columns.items()}
 
 
+#: the reference method of the paired comparisons unless ``--reference`` names another
+DEFAULT_REFERENCE = "psopf"
+
+
 def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str],
                  ground_truth: Mapping[str, np.ndarray | None] | None = None,
-                 model: Any = None) -> list[dict[str, Any]]:
+                 model: Any = None, reference: str | None = DEFAULT_REFERENCE) -> list[dict[str, Any]]:
     """One row per (sequence, method, budget) from ``(job, TrackResult)`` pairs.
 
     Args:
+        reference: the method every other is compared with, seed by seed (``None``: no comparison).
         ground_truth: sequence name (as in ``job.sequence``) -> ``(T, D)`` ground-truth poses in
             mm and degrees, or ``None``; a sequence not in it has none. Without ground truth the
             group columns are NaN.
@@ -97,9 +120,10 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
     for job, result in results:
         groups.setdefault((job.sequence, job.evaluations_per_frame, job.method), []).append((job, result))
     order = {m: i for i, m in enumerate(methods)}
+    sequence_order = {s: i for i, s in enumerate(dict.fromkeys(job.sequence for job, _ in results))}
     rows = []
-    for (sequence, budget, method), members in sorted(groups.items(),
-                                                      key=lambda kv: (kv[0][0], kv[0][1], order.get(kv[0][2], 0))):
+    for (sequence, budget, method), members in sorted(
+            groups.items(), key=lambda kv: (sequence_order[kv[0][0]], kv[0][1], order.get(kv[0][2], 0))):
         members.sort(key=lambda jr: jr[0].seed)
         summaries = [r.summary() for _, r in members]
         row: dict[str, Any] = {
@@ -110,6 +134,16 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
             values = np.array([s.get(stat, np.nan) for s in summaries], dtype=np.float64)
             row[stat] = float(np.mean(values))
             row[f"{stat}_spread"] = float(np.std(values))
+            if stat in ("joint_error_mean", "mean_matching_error"):
+                row[f"{stat}_ci95"] = t_halfwidth(values)
+        joint = np.array([s.get("joint_error_mean", np.nan) for s in summaries], dtype=np.float64)
+        metric = "joint_error_mean" if not np.any(np.isnan(joint)) else "mean_matching_error"
+        scores = joint if metric == "joint_error_mean" else np.array(
+            [s.get("mean_matching_error", np.nan) for s in summaries], dtype=np.float64)
+        row["score_metric"] = metric
+        row["score"] = float(np.mean(scores))
+        row["score_ci95"] = t_halfwidth(scores)
+        row["_per_seed"] = dict(zip([job.seed for job, _ in members], scores.tolist(), strict=True))
         used = np.concatenate([r.evaluations for _, r in members])
         row["evaluations_used_per_frame"] = float(np.mean(used))
         row["evaluations_total"] = int(np.sum(used))
@@ -125,7 +159,93 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
             row[column] = float(np.mean(values))
             row[f"{column}_spread"] = float(np.std(values))
         rows.append(row)
+    _compare_with_reference(rows, reference)
+    for row in rows:
+        del row["_per_seed"]
     return rows
+
+
+def _compare_with_reference(rows: list[dict[str, Any]], reference: str | None) -> None:
+    """Add the ``vs_reference_*`` columns: paired differences with ``reference`` on shared seeds."""
+    by_key = {(r["sequence"], r["evaluations_per_frame"], r["method"]): r for r in rows}
+    for row in rows:
+        row["reference"] = reference
+        ref = by_key.get((row["sequence"], row["evaluations_per_frame"], reference))
+        seeds = sorted(set(row["_per_seed"]) & set(ref["_per_seed"])) if ref is not None else []
+        if ref is None or row is ref or not seeds or ref["score_metric"] != row["score_metric"]:
+            row.update(vs_reference_seeds=len(seeds) if row is not ref else 0, vs_reference_mean=float("nan"),
+                       vs_reference_ci95=float("nan"), vs_reference_p=float("nan"), vs_reference_better=0)
+            continue
+        differences = np.array([row["_per_seed"][s] - ref["_per_seed"][s] for s in seeds])
+        _, p_value, _ = wilcoxon_signed_rank(differences)
+        row.update(vs_reference_seeds=len(seeds), vs_reference_mean=float(np.mean(differences)),
+                   vs_reference_ci95=t_halfwidth(differences), vs_reference_p=p_value,
+                   vs_reference_better=int(np.sum(differences < 0)))
+
+
+def leaderboard(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Methods ranked per (sequence, budget) by mean score, and ordered by mean rank over sequences.
+
+    Returns one dict per (budget, method), sorted by budget then mean rank (then method
+    name): ``evaluations_per_frame``, ``method``, ``mean_rank``, ``sequences`` (how many it
+    ran), ``mean_score`` (its mean score over them), and per sequence ``rank:<sequence>`` and
+    ``score:<sequence>`` (NaN where it did not run).
+    """
+    budgets = sorted({r["evaluations_per_frame"] for r in rows})
+    sequences = list(dict.fromkeys(r["sequence"] for r in rows))
+    board = []
+    for budget in budgets:
+        at_budget = [r for r in rows if r["evaluations_per_frame"] == budget]
+        methods = list(dict.fromkeys(r["method"] for r in at_budget))
+        ranks: dict[str, dict[str, float]] = {m: {} for m in methods}
+        scores: dict[str, dict[str, float]] = {m: {} for m in methods}
+        for sequence in sequences:
+            members = [r for r in at_budget if r["sequence"] == sequence and not np.isnan(r["score"])]
+            for r, rank in zip(members, average_ranks(np.array([r["score"] for r in members])), strict=True):
+                ranks[r["method"]][sequence] = float(rank)
+                scores[r["method"]][sequence] = r["score"]
+        entries = []
+        for method in methods:
+            ran = list(ranks[method].values())
+            entry: dict[str, Any] = {
+                "evaluations_per_frame": budget, "method": method,
+                "mean_rank": float(np.mean(ran)) if ran else float("nan"), "sequences": len(ran),
+                "mean_score": float(np.mean(list(scores[method].values()))) if ran else float("nan"),
+            }
+            for sequence in sequences:
+                entry[f"rank:{sequence}"] = ranks[method].get(sequence, float("nan"))
+                entry[f"score:{sequence}"] = scores[method].get(sequence, float("nan"))
+            entries.append(entry)
+        entries.sort(key=lambda e: (np.inf if np.isnan(e["mean_rank"]) else e["mean_rank"], e["method"]))
+        board.extend(entries)
+    return board
+
+
+def leaderboard_markdown(rows: list[dict[str, Any]]) -> str:
+    """The leaderboard as a Markdown table per budget: rank (score) per sequence, then the mean rank."""
+    board = leaderboard(rows)
+    if not board:
+        return ""
+    sequences = list(dict.fromkeys(r["sequence"] for r in rows))
+    metrics = {r["score_metric"] for r in rows}
+    unit = ("mean joint-angle error (deg)" if metrics == {"joint_error_mean"} else "mean matching error E"
+            if metrics == {"mean_matching_error"} else "mean joint-angle error (deg), or mean E without ground truth")
+    parts = []
+    for budget in dict.fromkeys(e["evaluations_per_frame"] for e in board):
+        lines = [
+            f"Leaderboard at {budget} evaluations/frame: rank per sequence (score: {unit}, mean over seeds); "
+            "methods ordered by mean rank.",
+            "",
+            "| # | method | mean rank | " + " | ".join(sequences) + " |",
+            "| --- " * (3 + len(sequences)) + "|",
+        ]
+        entries = [e for e in board if e["evaluations_per_frame"] == budget]
+        for place, e in enumerate(entries, start=1):
+            cells = ["-" if np.isnan(e[f"rank:{s}"]) else f"{e[f'rank:{s}']:g} ({e[f'score:{s}']:.2f})"
+                     for s in sequences]
+            lines.append(f"| {place} | {e['method']} | {e['mean_rank']:.2f} | " + " | ".join(cells) + " |")
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts)
 
 
 def csv_text(rows: list[dict[str, Any]]) -> str:
@@ -138,23 +258,46 @@ def csv_text(rows: list[dict[str, Any]]) -> str:
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
-    """A README-ready table: mean ± spread across seeds; the paper's numbers where they exist."""
+    """A README-ready table: the mean with its 95 % confidence interval, std and max as mean ± spread
+    across seeds, the paired comparison with the reference, and the paper's numbers where they exist;
+    then the per-group table and the leaderboard."""
+    reference = next((r["reference"] for r in rows if r.get("reference")), None)
     lines = [
-        "| sequence | method | backend | evaluations/frame | seeds | joint error mean (deg) | std (deg) | max (deg) "
-        "| mean E | s/frame | paper mean / std / max |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| sequence | method | backend | evaluations/frame | seeds | joint error mean (deg) [95 % CI] | std (deg) "
+        f"| max (deg) | mean E | vs {reference or 'reference'} [95 % CI] | Wilcoxon p | better on | s/frame "
+        "| paper mean / std / max |",
+        "| --- " * 14 + "|",
     ]
     for r in rows:
         paper = PAPER_TABLE_1.get(r["method"]) if r["evaluations_per_frame"] == 1800 else None
         paper_text = " / ".join(f"{v:.2f}" for v in paper) if paper else "-"
-        joint = [_pm(r[s], r[f"{s}_spread"]) for s in _STATS[:3]]
+        seeds = r["seeds"]
+        mean = _ci(r["joint_error_mean"], r["joint_error_mean_ci95"])
+        spread = [_pm(r[s], r[f"{s}_spread"], seeds=seeds) for s in _STATS[1:3]]
+        if np.isnan(r["vs_reference_mean"]):
+            versus, p_value, better = "-", "-", "-"
+        else:
+            digits = 2 if r["score_metric"] == "joint_error_mean" else 3
+            versus = _ci(r["vs_reference_mean"], r["vs_reference_ci95"], digits, signed=True)
+            p_value = f"{r['vs_reference_p']:.3g}"
+            better = f"{r['vs_reference_better']}/{r['vs_reference_seeds']}"
+        energy = _pm(r["mean_matching_error"], r["mean_matching_error_spread"], 3, seeds)
         lines.append(
-            f"| {r['sequence']} | {r['method']} | {r['backend']} | {r['evaluations_per_frame']} | {r['seeds']} | "
-            f"{' | '.join(joint)} | {_pm(r['mean_matching_error'], r['mean_matching_error_spread'], 3)} | "
+            f"| {r['sequence']} | {r['method']} | {r['backend']} | {r['evaluations_per_frame']} | {seeds} | "
+            f"{mean} | {' | '.join(spread)} | {energy} | {versus} | {p_value} | {better} | "
             f"{r['seconds_per_frame']:.2f} | {paper_text} |"
         )
+    notes = [f"Confidence intervals: Student t across seeds. vs {reference}: paired difference of the per-seed "
+             "mean joint error (mean E without ground truth), negative is better; p: exact two-sided Wilcoxon "
+             "signed-rank test on the same seeds."] if reference else []
+    parts = ["\n".join(lines + [""] + notes) if notes else "\n".join(lines)]
     groups = group_markdown(rows)
-    return "\n".join(lines) + ("\n\n" + groups if groups else "")
+    if groups:
+        parts.append(groups)
+    board = leaderboard_markdown(rows)
+    if board and len({r["sequence"] for r in rows}) > 1:
+        parts.append(board)
+    return "\n\n".join(parts)
 
 
 def group_markdown(rows: list[dict[str, Any]]) -> str:
@@ -174,22 +317,41 @@ def group_markdown(rows: list[dict[str, Any]]) -> str:
         "| --- " * (5 + len(columns)) + "|",
     ]
     for r in rows:
-        cells = [_pm(r[c], r[f"{c}_spread"]) for c in columns]
+        cells = [_pm(r[c], r[f"{c}_spread"], seeds=r["seeds"]) for c in columns]
         lines.append(f"| {r['sequence']} | {r['method']} | {r['backend']} | {r['evaluations_per_frame']} | "
                      f"{r['seeds']} | {' | '.join(cells)} |")
     return "\n".join(lines)
 
 
-def _pm(mean: float, spread: float, digits: int = 2) -> str:
-    return "-" if np.isnan(mean) else f"{mean:.{digits}f} ± {spread:.{digits}f}"
+def _pm(mean: float, spread: float, digits: int = 2, seeds: int | None = None) -> str:
+    """``mean ± spread``; ``mean ± n/a`` for one seed (no spread), ``-`` for NaN."""
+    if np.isnan(mean):
+        return "-"
+    return f"{mean:.{digits}f} ± " + ("n/a" if seeds == 1 else f"{spread:.{digits}f}")
+
+
+def _ci(mean: float, halfwidth: float, digits: int = 2, signed: bool = False) -> str:
+    """``mean [low, high]``; ``mean [n/a]`` without an interval (one seed), ``-`` for NaN."""
+    if np.isnan(mean):
+        return "-"
+    sign = "+" if signed else ""
+    if np.isnan(halfwidth):
+        return f"{mean:{sign}.{digits}f} [n/a]"
+    return f"{mean:{sign}.{digits}f} [{mean - halfwidth:{sign}.{digits}f}, {mean + halfwidth:{sign}.{digits}f}]"
 
 
 def write_summary(out: Path, rows: list[dict[str, Any]], header: dict[str, Any]) -> list[Path]:
-    """Write ``summary.csv``, ``summary.json`` (``{"bench": header, "rows": rows}``, NaN as ``null``)
-    and ``summary.md``."""
-    paths = [out / "summary.csv", out / "summary.json", out / "summary.md"]
+    """Write ``summary.csv``, ``summary.json`` (``{"bench": header, "rows": rows, "leaderboard": ...}``,
+    NaN as ``null``), ``summary.md`` and ``leaderboard.csv``."""
+    paths = [out / "summary.csv", out / "summary.json", out / "summary.md", out / "leaderboard.csv"]
+    board = leaderboard(rows)
     paths[0].write_text(csv_text(rows))
-    safe_rows = [{k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in r.items()} for r in rows]
-    paths[1].write_text(json.dumps({"bench": header, "rows": safe_rows}, indent=1, allow_nan=False) + "\n")
+
+    def safe(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        return [{k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in r.items()} for r in records]
+
+    document = {"bench": header, "rows": safe(rows), "leaderboard": safe(board)}
+    paths[1].write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
     paths[2].write_text(markdown(rows) + "\n")
+    paths[3].write_text(csv_text(board))
     return paths
