@@ -87,8 +87,10 @@ class Camera:
         Pixel edges scale: ``cx' = (cx + 0.5) * factor - 0.5``. Width and height
         must come out as integers.
         """
+        if isinstance(factor, bool) or not np.isfinite(factor) or factor <= 0:
+            raise ValueError(f"scale factor must be a finite number > 0, got {factor!r}")
         w, h = self.width * factor, self.height * factor
-        if abs(w - round(w)) > 1e-9 or abs(h - round(h)) > 1e-9 or factor <= 0:
+        if abs(w - round(w)) > 1e-9 or abs(h - round(h)) > 1e-9:
             raise ValueError(
                 f"scale factor {factor} gives a non-integer image size {w} x {h}; "
                 "choose a factor that divides the resolution"

@@ -1,4 +1,4 @@
-"""The ``hand-fit`` command."""
+"""The ``hand-fit`` command: ``demo``, ``track``, ``show``, ``bench`` and ``speed``."""
 
 from __future__ import annotations
 
@@ -10,22 +10,25 @@ from pathlib import Path
 import numpy as np
 
 
-def _demo(args: argparse.Namespace) -> int:
+def _demo(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     import cv2
     import gymnasium as gym
 
     import hand_fit_env  # noqa: F401
     import optimizers
     from hand_fit_env.camera import Camera
-    from hand_fit_env.drawing import side_by_side
+    from hand_fit_env.drawing import draw_rows
     from hand_fit_env.runs import default_strip_frames
 
+    _check_method(parser, args.method)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     env = gym.make("HandFit-v0", camera=Camera().scaled(args.scale), tessellation=(12, 6))
     try:
         hand = env.unwrapped
-        frames = min(args.frames, hand.num_frames)
+        if args.frames > hand.num_frames:
+            parser.error(f"--frames {args.frames}: paper-synthetic has only {hand.num_frames} frames")
+        frames = args.frames
         print(f"paper-synthetic: tracking frames 0-{frames - 1} of {hand.num_frames} at "
               f"{hand.camera.width}x{hand.camera.height} with {args.method!r}, "
               f"{args.evaluations_per_frame} evaluations per frame, from frame 0's ground truth")
@@ -34,9 +37,8 @@ def _demo(args: argparse.Namespace) -> int:
         for t in range(frames):
             print(f"frame {t:3d}: E = {result.matching_errors[t]:.3f}  "
                   f"joint-angle error = {result.joint_angle_errors[t]:.2f} deg")
-        rows = [side_by_side(hand.observed_frame(t), hand.render_pose(result.estimates[t]), label=f"frame {t}")
-                for t in default_strip_frames(frames)]
-        image = np.concatenate(rows, axis=0)
+        image = draw_rows([(hand.observed_frame(t), hand.render_pose(result.estimates[t]), f"frame {t}")
+                           for t in default_strip_frames(frames)])
         if not cv2.imwrite(str(out), image[..., ::-1]):
             print(f"error: could not write {out}", file=sys.stderr)
             return 1
@@ -46,25 +48,55 @@ def _demo(args: argparse.Namespace) -> int:
         env.close()
 
 
-def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+def _check_method(parser: argparse.ArgumentParser, method: str) -> None:
     import optimizers
-    from hand_fit_env.benchmarks import check_threads_option
+
+    if not optimizers.is_known(method):
+        names = optimizers.available() + [f"{prefix}:<name>" for prefix in optimizers.families()]
+        parser.error(f"unknown method {method!r}; available: {', '.join(names)}")
+
+
+def _make_optimizer(parser: argparse.ArgumentParser, method: str, params: dict):
+    import optimizers
+
+    try:
+        return optimizers.make(method, **params)
+    except ImportError as exc:
+        parser.error(f"--method {method}: {exc}")
+    except (TypeError, ValueError) as exc:
+        parser.error(f"--method {method} with --method-param {params}: {exc}")
+
+
+def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    import optimizers  # noqa: F401  (registers the built-in methods)
+    from hand_fit_env.benchmarks import check_threads_option, method_params
     from hand_fit_env.model import HandModel
-    from hand_fit_env.runs import default_strip_frames, make_env, write_run
+    from hand_fit_env.runs import apply_mask, default_strip_frames, make_env, write_run
     from hand_fit_env.sequences import make_sequence
 
-    if args.method not in optimizers.available():
-        parser.error(f"unknown method {args.method!r}; available: {', '.join(optimizers.available())}")
-    if args.evaluations_per_frame < 1 or (args.frames is not None and args.frames < 1):
-        parser.error("--evaluations-per-frame and --frames must be >= 1")
+    _check_method(parser, args.method)
     try:
-        sequence = make_sequence(args.sequence, HandModel())
+        params = method_params(args.method_param)
+    except ValueError as exc:
+        parser.error(str(exc))
+    optimizer = _make_optimizer(parser, args.method, params)
+    try:
+        sequence = make_sequence(args.sequence, HandModel(), depth_scale=args.depth_scale)
     except (ValueError, OSError) as exc:
         parser.error(f"--sequence {args.sequence}: {exc}")
-    frames = min(args.frames or len(sequence), len(sequence))
+    if args.mask is not None:
+        try:
+            sequence = apply_mask(sequence, args.mask)
+        except (ValueError, OSError) as exc:
+            parser.error(f"--mask {args.mask}: {exc}")
+    if args.frames is not None and args.frames > len(sequence):
+        parser.error(f"--frames {args.frames}: sequence {sequence.name} has only {len(sequence)} frames")
+    frames = args.frames or len(sequence)
     strip = args.strip_frames if args.strip_frames is not None else default_strip_frames(frames)
     if not strip or any(not 0 <= t < frames for t in strip):
         parser.error(f"--strip-frames must be frame numbers in 0..{frames - 1}, got {strip}")
+    if not args.max_depth_mm > 0:
+        parser.error(f"--max-depth-mm must be > 0, got {args.max_depth_mm}")
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -72,13 +104,19 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error(f"--out {args.out}: {exc}")
     if args.backend != "egl":
         args.tessellation = None  # warp and raycast trace exact primitives
-    if args.eval_workers < 1:
-        parser.error("--eval-workers must be >= 1")
     check_threads_option(parser, args.threads, args.backend)
-    settings = {"sequence": args.sequence, "scale": args.scale, "tessellation": args.tessellation,
-                "backend": args.backend, "threads": args.threads, "eval_workers": args.eval_workers,
-                "segment_band_mm": args.segment_band_mm, "method": args.method, "seed": args.seed,
-                "evaluations_per_frame": args.evaluations_per_frame, "frames": frames}
+    recording = Path(args.sequence)
+    settings = {
+        # a recording by absolute path, so that hand-fit show works from any folder
+        "sequence": str(recording.resolve()) if recording.exists() else args.sequence,
+        "scale": None if sequence.camera is not None else args.scale,  # recordings bring their own camera
+        "tessellation": args.tessellation, "backend": args.backend, "threads": args.threads,
+        "eval_workers": args.eval_workers, "segment_band_mm": args.segment_band_mm,
+        "max_depth_mm": args.max_depth_mm, "depth_scale": args.depth_scale,
+        "mask": str(Path(args.mask).resolve()) if args.mask else None,
+        "method": args.method, "method_params": params, "seed": args.seed,
+        "evaluations_per_frame": args.evaluations_per_frame, "frames": frames,
+    }
     try:
         env = make_env(settings, sequence)
     except ValueError as exc:
@@ -88,8 +126,8 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         print(f"{hand.sequence.name}: tracking {frames} of {hand.num_frames} frames at "
               f"{hand.camera.width}x{hand.camera.height} with {args.method!r}, {args.evaluations_per_frame} "
               f"evaluations per frame, seed {args.seed}", file=sys.stderr)
-        result = optimizers.track(env, optimizers.make(args.method), args.evaluations_per_frame, seed=args.seed,
-                                  max_frames=frames, progress=not args.quiet)
+        result = optimizers.track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames,
+                                  progress=not args.quiet)
         pixels = [int(np.count_nonzero(hand.observed_frame(t))) for t in range(result.num_frames)]
         written = write_run(out, env, result, settings, strip, video=not args.no_video, observed_pixels=pixels)
     finally:
@@ -98,8 +136,7 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     print(", ".join(f"{k} = {v:.3f}" for k, v in summary.items()))
     empty = [t for t, n in enumerate(pixels) if n == 0]
     if empty:
-        print(f"warning: no hand in the depth band in frames {empty} (observed_pixels = 0 in errors.csv)",
-              file=sys.stderr)
+        print(f"warning: no hand seen in frames {empty} (observed_pixels = 0 in errors.csv)", file=sys.stderr)
     print(f"wrote {', '.join(p.name for p in written)} in {out}", file=sys.stderr)
     return 0
 
@@ -116,6 +153,18 @@ def _show(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from hand_fit_env.benchmarks import bench
+
+    return bench.run(parser, args)
+
+
+def _speed(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from hand_fit_env.benchmarks import speed
+
+    return speed.run(parser, args)
+
+
 def _check_scale(parser: argparse.ArgumentParser, scale: float) -> None:
     from hand_fit_env.camera import Camera
 
@@ -125,79 +174,115 @@ def _check_scale(parser: argparse.ArgumentParser, scale: float) -> None:
         parser.error(f"--scale {scale}: {exc}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
+def _plain(text: str) -> str:
+    """A docstring line for the terminal: no reStructuredText literals."""
+    return text.replace("``", "")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``hand-fit`` parser; each subcommand's ``func(parser, args)`` is in its defaults."""
+    from hand_fit_env.benchmarks import (
+        HelpFormatter,
+        non_negative_int,
+        parse_int_list,
+        parse_method_param,
+        parse_tessellation,
+        positive_int,
+    )
     from hand_fit_env.benchmarks import bench as bench_benchmark
-    from hand_fit_env.benchmarks import parse_int_list, parse_tessellation
     from hand_fit_env.benchmarks import speed as speed_benchmark
     from hand_fit_env.render import BACKENDS
 
-    parser = argparse.ArgumentParser(prog="hand-fit", description="hand-fit-env: hand tracking from depth")
+    parser = argparse.ArgumentParser(prog="hand-fit", description="hand-fit-env: hand tracking from depth",
+                                     formatter_class=HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="track the start of the paper sequence and write a PNG of the result")
+
+    def command(name: str, func, **kwargs) -> argparse.ArgumentParser:
+        child = sub.add_parser(name, formatter_class=HelpFormatter, **kwargs)
+        child.set_defaults(func=func, command_parser=child)
+        return child
+
+    demo = command("demo", _demo, help="track the start of the paper sequence and write a PNG of the result",
+                   description="Track the first frames of paper-synthetic (egl, 12x6 meshes) and picture four.")
     demo.add_argument("--out", default="hand-fit-demo.png", help="PNG to write")
-    demo.add_argument("--frames", type=int, default=10, help="frames to track (4 of them are pictured)")
-    demo.add_argument("--method", default="psopf", help="optimizer name (see optimizers.available())")
-    demo.add_argument("--evaluations-per-frame", type=int, default=1800)
+    demo.add_argument("--frames", type=positive_int, default=10,
+                      help="frames to track, at most the sequence's 150 (4 of them are pictured)")
+    demo.add_argument("--method", default="psopf", help="optimizer name (see hand-fit bench --list)")
+    demo.add_argument("--evaluations-per-frame", type=positive_int, default=1800,
+                      help="matching-error evaluations per frame (the search budget)")
     demo.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
 
-    speed = sub.add_parser("speed", help="measure evaluate() throughput")
+    speed = command("speed", _speed, help="measure evaluate() throughput",
+                    description=_plain(speed_benchmark.__doc__.split("\n\n")[0]))
     speed_benchmark.add_arguments(speed)
-    bench = sub.add_parser("bench", help="compare search methods over seeds and budgets; Table 1, summaries, plots",
-                           description=bench_benchmark.__doc__.split("\n\n")[0])
+    bench = command("bench", _bench, help="compare search methods over seeds and budgets; Table 1, summaries, plots",
+                    description=_plain(bench_benchmark.__doc__.split("\n\n")[0]))
     bench_benchmark.add_arguments(bench)
-    track = sub.add_parser("track", help="track one sequence (a name or a recording) and write estimates, "
-                                         "errors, a video and a picture strip")
+
+    track = command("track", _track, help="track one sequence (a name or a recording) and write estimates, "
+                                          "errors, a video and a picture strip")
     track.add_argument("--sequence", default="paper-synthetic",
-                       help="paper-synthetic, paper-synthetic-noisy, a PNG folder, a .npy/.npz file, or nyu:FOLDER")
+                       help="a suite name (paper-synthetic, fast-motion, wrist-turn, crossing-fingers, each also "
+                            "with -noisy), a PNG folder, a .npy/.npz file, or nyu:FOLDER")
     track.add_argument("--method", default="psopf", help="optimizer name (see hand-fit bench --list)")
-    track.add_argument("--evaluations-per-frame", type=int, default=1800)
-    track.add_argument("--seed", type=int, default=0)
-    track.add_argument("--frames", type=int, default=None, help="track only the first N frames")
-    track.add_argument("--scale", type=float, default=0.5, help="image scale for synthetic sequences")
+    track.add_argument("--method-param", type=parse_method_param, action="append", default=None,
+                       metavar="NAME=VALUE",
+                       help="keyword argument for the method, e.g. particles=30 (JSON values); repeatable "
+                            "(default: none, the method's defaults)")
+    track.add_argument("--evaluations-per-frame", type=positive_int, default=1800,
+                       help="matching-error evaluations per frame (the search budget)")
+    track.add_argument("--seed", type=non_negative_int, default=0, help="seed of the method and of sensor noise")
+    track.add_argument("--frames", type=positive_int, default=None,
+                       help="track only the first N frames (default: all)")
+    track.add_argument("--scale", type=float, default=0.5,
+                       help="image scale of the 640x480 Kinect camera for synthetic sequences (recordings keep "
+                            "their own camera)")
     track.add_argument("--tessellation", type=parse_tessellation, default=(12, 6),
-                       help="primitive meshes SLICESxSTACKS, or 'default'")
+                       help="egl only: primitive meshes SLICESxSTACKS, or 'default' for MuJoCo's 28x16 "
+                            "(default: 12x6)")
+    track.add_argument("--depth-scale", type=float, default=None,
+                       help="recordings only: millimetres per stored depth unit, e.g. 1000 for depth in metres "
+                            "(default: the recording's intrinsics.json value, else 1)")
+    track.add_argument("--max-depth-mm", type=float, default=2000.0,
+                       help="observed pixels farther than this are no data")
     track.add_argument("--segment-band-mm", type=float, default=None,
-                       help="hand depth band for recorded frames (default: 150 for recordings, none for synthetic)")
+                       help="the hand's depth band behind its nearest pixel, for segmenting recordings "
+                            "(default: 150 for recordings; synthetic frames are not segmented)")
+    track.add_argument("--mask", default=None, metavar="FILE",
+                       help="recordings only: where the hand may be, an (H, W) or (T, H, W) .npy or an 8-bit PNG "
+                            "(non-zero = allowed) (default: no mask)")
     track.add_argument("--backend", default="egl", choices=BACKENDS,
                        help="renderer: egl (MuJoCo's OpenGL renderer, the reference), warp (the [warp] extra) or "
-                            "raycast (analytic ray casting, the [raycast] extra; much the fastest on a CPU) "
-                            "(default: egl)")
-    track.add_argument("--threads", type=int, default=None,
+                            "raycast (analytic ray casting, the [raycast] extra; much the fastest on a CPU)")
+    track.add_argument("--threads", type=positive_int, default=None,
                        help="raycast only: threads per evaluation process (default: all cores)")
-    track.add_argument("--eval-workers", type=int, default=1,
+    track.add_argument("--eval-workers", type=positive_int, default=1,
                        help="processes that score each batch, each with its own renderer")
-    track.add_argument("--strip-frames", type=parse_int_list, default=None, help="frames in strip.png (default: 4)")
+    track.add_argument("--strip-frames", type=parse_int_list, default=None,
+                       help="frames pictured in strip.png (default: 4 spread over the run)")
     track.add_argument("--no-video", action="store_true", help="skip the video")
     track.add_argument("--quiet", action="store_true", help="no per-frame progress")
     track.add_argument("--out", default="run", help="run folder to write")
-    show = sub.add_parser("show", help="draw a saved run (video and strip) again without tracking")
+
+    show = command("show", _show, help="draw a saved run (video and strip) again without tracking")
     show.add_argument("run", help="a folder written by hand-fit track")
     show.add_argument("--out", default=None, help="folder for the pictures (default: the run folder)")
-    show.add_argument("--strip-frames", type=parse_int_list, default=None)
-    show.add_argument("--no-video", action="store_true")
-    args = parser.parse_args(argv)
-    if args.command in ("demo", "speed", "bench", "track"):
-        _check_scale({"demo": demo, "speed": speed, "bench": bench, "track": track}[args.command], args.scale)
-    if args.command == "bench":
-        return bench_benchmark.run(bench, args)
-    if args.command == "track":
-        if args.segment_band_mm is None:
-            args.segment_band_mm = "auto"
-        return _track(track, args)
-    if args.command == "show":
-        return _show(show, args)
-    if args.command == "demo":
-        import optimizers
+    show.add_argument("--strip-frames", type=parse_int_list, default=None,
+                      help="frames pictured in strip.png (default: 4 spread over the run)")
+    show.add_argument("--no-video", action="store_true", help="skip the video")
+    return parser
 
-        if args.frames < 1 or args.evaluations_per_frame < 1:
-            parser.error("--frames and --evaluations-per-frame must be >= 1")
-        if args.method not in optimizers.available():
-            parser.error(f"unknown method {args.method!r}; available: {', '.join(optimizers.available())}")
-        return _demo(args)
-    if args.command == "speed":
-        return speed_benchmark.run(speed, args)
-    return 2
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    command_parser = args.command_parser
+    if hasattr(args, "scale"):
+        _check_scale(command_parser, args.scale)
+    if getattr(args, "segment_band_mm", "unset") is None:
+        args.segment_band_mm = "auto"
+    return args.func(command_parser, args)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from hand_fit_env.camera import Camera
-from hand_fit_env.drawing import side_by_side
+from hand_fit_env.drawing import draw_frame
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX, FrameEvaluator, check_roi_margin
 from hand_fit_env.model import HandModel
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, likelihood
@@ -64,9 +64,10 @@ class HandFitEnv(gym.Env):
             always full frame). Errors are the full-frame errors either way.
         segment_band_mm: the hand's depth band for
             :func:`~hand_fit_env.segmentation.segment_depth_band` (nearest connected
-            blob); ``"auto"`` (default) segments recorded sequences (those with their
-            own camera) with 150 mm and takes synthetic frames as they are (already
-            segmented); ``None`` never segments.
+            blob that is hand-like: not larger than a hand at its depth, not along most of the
+            image border; a frame without one is a frame with no hand); ``"auto"`` (default)
+            segments recorded sequences (those with their own camera) with 150 mm and takes
+            synthetic frames as they are (already segmented); ``None`` never segments.
         out_of_bounds: ``"reject"`` or ``"clip"``.
         backend: the depth renderer: ``"egl"`` (MuJoCo's OpenGL renderer, default and the
             reference), ``"warp"`` (MuJoCo Warp ray tracing on a GPU, else the CPU; the ``[warp]``
@@ -263,12 +264,22 @@ class HandFitEnv(gym.Env):
         return self._observation(), reward, terminated, False, info
 
     def render(self) -> np.ndarray | None:
-        """``rgb_array``: observed depth | current estimate | silhouette overlay, ``(H, 3W, 3)``."""
+        """``rgb_array``: :func:`~hand_fit_env.drawing.draw_frame` of the current frame, uint8 RGB.
+
+        A header (column titles, depth colour bar in mm, overlay legend: red observed only, green
+        estimate only, yellow both; the crop) above observed depth with the estimate's contour |
+        current estimate | silhouette overlay. The depth range and the crop come from this frame alone
+        (the crop widened to the camera's aspect ratio), so colours may differ between calls but the
+        image size does not: ``(HEADER_HEIGHT + h, 3 w + 2 GAP_PX, 3)`` with ``h = max(240, H)`` and
+        ``w = round(h W / H)`` for a ``W x H`` camera (for videos of a run, use a fixed
+        :class:`~hand_fit_env.drawing.View` with :func:`~hand_fit_env.drawing.draw_rows`).
+        """
+
         if self.render_mode is None:
             gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
             return None
         self._check_running(allow_finished=True)
-        return side_by_side(self._observed, self.render_pose(self._previous), label=f"frame {self._t}")
+        return draw_frame(self._observed, self.render_pose(self._previous), label=f"frame {self._t}")
 
     def close(self) -> None:
         """Free the renderer. Safe to call more than once; any later use raises ``RuntimeError``."""
@@ -381,7 +392,8 @@ class HandFitEnv(gym.Env):
                                    "call reset(seed=...) first")
             depth = noise.apply(depth, self.camera, np.random.default_rng([self._noise_seed, t]))
         if self.segment_band_mm is not None:
-            depth = segment_depth_band(depth, self.segment_band_mm, self.max_depth_mm)
+            depth = segment_depth_band(depth, self.segment_band_mm, self.max_depth_mm,
+                                       focal_px=(self.camera.fx, self.camera.fy))
         else:
             depth = np.where((depth > 0) & (depth <= self.max_depth_mm), depth, 0.0).astype(np.float32)
         return depth

@@ -2,8 +2,10 @@
 
 A run folder holds:
 
-- ``run.json``: how to recreate the environment (sequence, camera scale, renderer backend,
-  tessellation, raycast threads, segmentation band) and the run (method, seed, evaluations per frame, frames);
+- ``run.json``: how to recreate the environment (sequence, by absolute path for a recording;
+  camera scale, ``null`` for a recording's own camera; renderer backend, tessellation, raycast
+  threads, segmentation band, maximum depth, depth scale, mask file) and the run (method and its
+  parameters, seed, evaluations per frame, frames);
 - ``estimates.npz``: the :class:`~optimizers.results.TrackResult` (poses, per-frame errors,
   evaluations, wall times);
 - ``estimates.csv``: one row per frame, ``frame`` then the pose in the model's DOF names (mm, degrees);
@@ -25,7 +27,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from hand_fit_env.drawing import side_by_side
+from hand_fit_env.drawing import View, draw_rows, make_view
 
 RUN_FILE = "run.json"
 
@@ -41,12 +43,50 @@ def make_env(settings: dict[str, Any], sequence: Any = None):
     from hand_fit_env.sequences import make_sequence
 
     if sequence is None:
-        sequence = make_sequence(settings["sequence"], HandModel())
+        sequence = make_sequence(settings["sequence"], HandModel(), depth_scale=settings.get("depth_scale"))
+        if settings.get("mask"):
+            sequence = apply_mask(sequence, settings["mask"])
     camera = None if sequence.camera is not None else Camera().scaled(settings["scale"])
     tessellation = tuple(settings["tessellation"]) if settings.get("tessellation") else None
     return gym.make("HandFit-v0", sequence=sequence, camera=camera, tessellation=tessellation,
                     segment_band_mm=settings.get("segment_band_mm", "auto"), backend=settings.get("backend", "egl"),
-                    workers=settings.get("eval_workers", 1), threads=settings.get("threads"))
+                    workers=settings.get("eval_workers", 1), threads=settings.get("threads"),
+                    max_depth_mm=settings.get("max_depth_mm", 2000.0))
+
+
+def apply_mask(sequence: Any, path: str | Path):
+    """``sequence`` (a recording) restricted to a mask file for every frame: a ``.npy`` of ``(H, W)``
+    or ``(T, H, W)`` bool or 0/1 values, or an 8-bit image (non-zero = where the hand may be).
+    A mask the recording already has is combined with it (both must allow a pixel).
+
+    Raises:
+        ValueError: ``sequence`` is synthetic, or the file is missing, unreadable or of another shape.
+    """
+    from hand_fit_env.sequences import DepthSequence
+
+    if not isinstance(sequence, DepthSequence):
+        raise ValueError("a mask applies to recordings (a PNG folder or a .npy/.npz file), not synthetic sequences")
+    file = Path(path)
+    if not file.is_file():
+        raise ValueError(f"no such mask file: {file}")
+    mask = np.load(file, allow_pickle=False) if file.suffix == ".npy" else cv2.imread(str(file), cv2.IMREAD_UNCHANGED)
+    if mask is None:
+        raise ValueError(f"{file} is not a readable .npy or image file")
+    mask = np.asarray(mask)
+    frames = sequence.frames
+    if mask.ndim == 3 and mask.shape != frames.shape and mask.shape[2] in (3, 4):
+        mask = mask[..., 0]  # a colour image: its first channel
+    if mask.shape == frames.shape[1:]:
+        mask = np.broadcast_to(mask, frames.shape)
+    if mask.shape != frames.shape:
+        raise ValueError(f"mask of shape {mask.shape}; expected the frames' (H, W) = {frames.shape[1:]} or "
+                         f"(T, H, W) = {frames.shape}")
+    if not (mask.dtype == bool or np.issubdtype(mask.dtype, np.integer)):
+        raise ValueError(f"mask of dtype {mask.dtype}; expected bool or integers (non-zero = hand may be here)")
+    allowed = mask.astype(bool)
+    if sequence.masks is not None:
+        allowed = allowed & sequence.masks
+    return DepthSequence(frames, sequence.camera, sequence.ground_truth, sequence.name, masks=allowed)
 
 
 def write_run(out: Path, env: Any, result: Any, settings: dict[str, Any], strip_frames: Sequence[int] | None = None,
@@ -78,23 +118,65 @@ def default_strip_frames(frames: int, count: int = 4) -> list[int]:
     return sorted(set(np.linspace(0, frames - 1, min(count, frames)).round().astype(int).tolist()))
 
 
+VIEW_SAMPLE_FRAMES = 32
+"""How many frames, evenly spread over a run, :func:`run_view` reads besides the strip frames."""
+
+
+def run_view(env: Any, estimates: np.ndarray, strip_frames: Sequence[int],
+             sample: int = VIEW_SAMPLE_FRAMES) -> tuple[View, dict[int, tuple[np.ndarray, np.ndarray]]]:
+    """The one :class:`~hand_fit_env.drawing.View` (depth range and crop) of a run's strip and video.
+
+    Made from the observed and rendered depth of the strip frames and of ``sample`` frames evenly spread
+    over the run (not every frame, to keep it cheap: a video frame whose hand leaves the sampled frames'
+    box plus margin is cut at the crop's edge). Returns the view and the strip frames' ``(observed,
+    rendered)`` depth ``(H, W)`` mm, drawn already.
+    """
+
+    hand = env.unwrapped
+    frames = len(estimates)
+    sampled = sorted(set(strip_frames) | set(np.linspace(0, frames - 1, min(sample, frames)).round().astype(int)))
+    strip: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def depths():
+        for t in sampled:
+            pair = hand.observed_frame(t), hand.render_pose(estimates[t])
+            if t in strip_frames:
+                strip[t] = pair
+            yield from pair
+
+    return make_view(depths()), strip
+
+
+def _even(picture: np.ndarray) -> np.ndarray:
+    """``picture`` padded (black) to an even height and width, as video encoders want."""
+    height, width = picture.shape[:2]
+    return np.pad(picture, ((0, height % 2), (0, width % 2), (0, 0)))
+
+
 def write_pictures(out: Path, env: Any, estimates: np.ndarray, strip_frames: Sequence[int] | None = None,
                    video: bool = True, fps: float = 30.0) -> list[Path]:
-    """``strip.png`` of ``strip_frames`` (default: 4 spread over the run) and, with ``video``, the video."""
+    """``strip.png`` of ``strip_frames`` (default: 4 spread over the run) and, with ``video``, the video.
+
+    Both are :func:`~hand_fit_env.drawing.draw_rows` pictures (header with column titles, depth colour
+    bar, overlay legend and the crop) sharing one view from :func:`run_view`: one depth range and one
+    crop for every strip row and every video frame.
+    """
+
     hand = env.unwrapped
     frames = len(estimates)
     strip_frames = default_strip_frames(frames) if strip_frames is None else list(strip_frames)
     bad = [t for t in strip_frames if not 0 <= t < frames]
     if bad:
         raise ValueError(f"strip frames {bad} are not in 0..{frames - 1}")
+    view, drawn = run_view(env, estimates, strip_frames)
 
     def picture(t: int) -> np.ndarray:
-        return side_by_side(hand.observed_frame(t), hand.render_pose(estimates[t]), label=f"frame {t}")
+        return _even(draw_rows([(hand.observed_frame(t), hand.render_pose(estimates[t]), f"frame {t}")], view))
 
     written = []
     if video:
         written.append(_write_video(out, (picture(t) for t in range(frames)), fps))
-    strip = np.concatenate([picture(t) for t in strip_frames], axis=0)
+    strip = draw_rows([(*drawn[t], f"frame {t}") for t in strip_frames], view)
     if not cv2.imwrite(str(out / "strip.png"), strip[..., ::-1]):
         raise OSError(f"could not write {out / 'strip.png'}")
     written.append(out / "strip.png")

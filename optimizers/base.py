@@ -207,6 +207,10 @@ def track(
 ) -> TrackResult:
     """Track a whole sequence of ``env`` (a ``HandFit-v0`` env) with ``optimizer``.
 
+    The loop ends after the last frame, after ``max_frames``, or when ``env.step`` reports
+    ``terminated`` or ``truncated`` (so a ``TimeLimit``, e.g. ``gym.make("HandFit-v0",
+    max_episode_steps=8)``, ends it as it ends any Gymnasium episode).
+
     Each frame gets exactly ``evaluations_per_frame`` matching-error evaluations at
     most: the loop stops asking when the budget is spent or ``frame_done()`` says so,
     and an ``ask()`` larger than what is left raises :class:`OptimizerError` (batches
@@ -223,6 +227,11 @@ def track(
         raise ValueError(f"evaluations_per_frame must be an integer >= 1, got {evaluations_per_frame!r}")
     if max_frames is not None and (int(max_frames) != max_frames or max_frames < 1):
         raise ValueError(f"max_frames must be an integer >= 1 or None, got {max_frames!r}")
+    if not isinstance(optimizer, Optimizer):
+        hint = f" (e.g. optimizers.make({optimizer!r}))" if isinstance(optimizer, str) else ""
+        raise TypeError(f"optimizer must be an optimizers.Optimizer{hint}, got {type(optimizer).__name__}")
+    if seed is not None and (isinstance(seed, bool) or int(seed) != seed or seed < 0):
+        raise ValueError(f"seed must be an integer >= 0 or None, got {seed!r}")
     budget = int(evaluations_per_frame)
     hand = env.unwrapped
     lower = np.asarray(hand.action_space.low, dtype=np.float64)
@@ -242,18 +251,19 @@ def track(
             optimizer.tell(hand.evaluate(poses))
             spent += poses.shape[0]
         pose = _check_estimate(optimizer.estimate(), optimizer, lower, upper)
-        _, _, terminated, _, step_info = env.step(pose)
+        _, _, terminated, truncated, step_info = env.step(pose)
         wall.append(time.perf_counter() - started)
         estimates.append(pose)
         errors.append(step_info["matching_error"])
         joint_errors.append(step_info.get("joint_angle_error_deg", np.nan))
         used.append(spent)
-        if progress and (t % 10 == 0 or t == frames - 1):
-            print(f"[{optimizer.name}] frame {t + 1}/{frames}: E = {errors[-1]:.4f}, "
-                  f"joint error {joint_errors[-1]:.2f} deg, {wall[-1]:.2f} s", file=sys.stderr)
+        if progress and (t % 10 == 0 or t == frames - 1 or terminated or truncated):
+            joint = "" if np.isnan(joint_errors[-1]) else f", joint error {joint_errors[-1]:.2f} deg"
+            print(f"[{optimizer.name}] frame {t + 1}/{frames}: E = {errors[-1]:.4f}{joint}, {wall[-1]:.2f} s",
+                  file=sys.stderr)
         if on_frame is not None:
             on_frame(t + 1, frames)
-        if terminated:
+        if terminated or truncated:
             break
     joint = np.asarray(joint_errors, dtype=np.float64)
     return TrackResult(

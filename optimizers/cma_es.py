@@ -53,7 +53,8 @@ class CMAES(Optimizer):
                  options: dict[str, Any] | None = None) -> None:
         self._cma = import_extra("cma", "cma")
         options = dict(options or {})
-        taken = sorted(set(options) & set(self.RESERVED_OPTIONS))
+        reserved = {name.lower() for name in self.RESERVED_OPTIONS}  # pycma's option names ignore case
+        taken = sorted(name for name in options if str(name).lower() in reserved)
         if taken:
             raise ValueError(f"cma sets the pycma options {', '.join(taken)} itself; use popsize=, sigma= and "
                              "sigma_scale= instead")

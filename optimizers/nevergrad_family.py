@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 from typing import Any
 
@@ -23,6 +24,16 @@ from optimizers.common import (
 LIST_COMMAND = "hand-fit bench --list ng"
 
 
+@contextlib.contextmanager
+def _global_rng_kept():
+    """NumPy's global generator as it was before: nevergrad seeds sub-parameters' random states from it."""
+    state = np.random.get_state()  # noqa: NPY002  (the legacy global generator is what is kept)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+
+
 def nevergrad_names() -> list[str]:
     """The names in nevergrad's optimizer registry, sorted (needs the ``[baselines]`` extra)."""
     ng = import_extra("nevergrad", "ng:<name>")
@@ -40,7 +51,8 @@ class NevergradOptimizer(Optimizer):
     no optimizer samples the whole joint range). Each ``ask`` returns ``batch`` candidates
     (fewer where the budget has fewer left), each is told its ``E``; the estimate is the
     pose with the lowest ``E`` scored in the frame. nevergrad's random state is seeded from
-    the tracker's generator each frame, so a seed gives the same run. nevergrad runs with
+    the tracker's generator each frame, so a seed gives the same run; NumPy's global
+    generator, which nevergrad draws from to seed sub-parameters, is restored afterwards. nevergrad runs with
     BLAS on one thread (:class:`~optimizers.common.SerialBLAS`).
 
     Args:
@@ -81,26 +93,31 @@ class NevergradOptimizer(Optimizer):
 
     def begin_frame(self) -> None:
         ng = self._ng
+        with _global_rng_kept():
+            self._search = self._new_search(ng)
+        self._estimate = BestOfFrame(self._estimate.pose)
+        self._left = self._budget
+
+    def _new_search(self, ng):
         space = ng.p.Array(init=self._estimate.pose)
         space.set_bounds(self._lower, self._upper, method="bouncing", full_range_sampling=False)
         space.set_mutation(sigma=self._sigma)
         space.random_state = np.random.RandomState(int(self._rng.integers(2**32)))
         workers = min(self.batch, self._budget)
         with self._serial():
-            self._search = ng.optimizers.registry[self.optimizer](parametrization=space, budget=self._budget,
-                                                                 num_workers=workers)
-        self._estimate = BestOfFrame(self._estimate.pose)
-        self._left = self._budget
+            search = ng.optimizers.registry[self.optimizer](parametrization=space, budget=self._budget,
+                                                           num_workers=workers)
+        return search
 
     def ask(self) -> np.ndarray:
-        with self._serial():
+        with self._serial(), _global_rng_kept():
             self._candidates = [self._search.ask() for _ in range(min(self.batch, self._left))]
         self._asked = np.array([c.value for c in self._candidates], dtype=np.float64)
         return self._asked.copy()
 
     def tell(self, errors: np.ndarray) -> None:
         errors = check_told(errors, self._asked.shape[0])
-        with self._serial():
+        with self._serial(), _global_rng_kept():
             for candidate, error in zip(self._candidates, errors, strict=True):
                 self._search.tell(candidate, float(error))
         self._estimate.update(self._asked, errors)

@@ -161,7 +161,6 @@ def test_cma_batches_follow_the_budget(hand, budget, popsize, expected):
     optimizer = CMAES(popsize=popsize)
     sizes, asked = drive(optimizer, hand, budget, 2)
     assert sizes == [expected, expected]
-    assert optimizer._es.countiter == sum(1 for s in expected if s == expected[0] and (popsize or 13) >= s) or True
     full = budget // min(popsize or CMA_DEFAULT_POPSIZE, budget)
     assert optimizer._es.countiter == full
     assert np.all(asked >= hand.lower) and np.all(asked <= hand.upper)
@@ -193,10 +192,18 @@ def test_same_seed_same_run_other_seed_other_run(env, name):
     assert not np.array_equal(first.estimates, other.estimates)
 
 
+@pytest.fixture
+def global_numpy_state():
+    """Tests that seed NumPy's global generator leave it as they found it."""
+    state = np.random.get_state()  # noqa: NPY002  (the legacy global generator is the subject)
+    yield
+    np.random.set_state(state)  # noqa: NPY002
+
+
 @pytest.mark.parametrize("name", ALL_METHODS)
-def test_the_run_does_not_depend_on_numpys_global_generator(hand, name):
+def test_the_run_does_not_depend_on_numpys_global_generator(hand, name, global_numpy_state):
     def run(global_seed):
-        np.random.seed(global_seed)
+        np.random.seed(global_seed)  # noqa: NPY002
         _, asked = drive(optimizers.make(name), hand, 90, 2, seed=7)
         return asked
 
@@ -204,12 +211,12 @@ def test_the_run_does_not_depend_on_numpys_global_generator(hand, name):
 
 
 @needs_cma
-def test_cma_leaves_numpys_global_generator_alone(env, hand):
-    np.random.seed(2024)
-    before = np.random.get_state()
+def test_cma_leaves_numpys_global_generator_alone(env, hand, global_numpy_state):
+    np.random.seed(2024)  # noqa: NPY002
+    before = np.random.get_state()  # noqa: NPY002
     optimizers.track(env, optimizers.make("cma"), 60, seed=0, max_frames=2)
     drive(CMAES(popsize=7), hand, 50, 2)
-    after = np.random.get_state()
+    after = np.random.get_state()  # noqa: NPY002
     assert before[0] == after[0] and before[2:] == after[2:]
     np.testing.assert_array_equal(before[1], after[1])
 
@@ -254,8 +261,8 @@ def test_track_rejects_an_out_of_bounds_ask(env):
 
     class Escapes(GaussianPSO):
         def ask(self):
-            poses = super().ask()
-            poses[0, 0] = self._upper[0] + 1.0 if hasattr(self, "_upper") else 1e9
+            poses = np.array(super().ask())
+            poses[0, 0] = 1e9
             return poses
 
     with pytest.raises(OptimizerError, match="outside"):
@@ -499,7 +506,8 @@ def test_a_registered_family_makes_its_members(restore_registries):
 
 
 def test_the_registry_fixture_cleans_up():
-    assert set(optimizers.families()) == {"ng"}
+    assert "toy" not in optimizers.families() and "bad" not in optimizers.families()
+    assert "ng" in optimizers.families()
     assert "toy:special" not in optimizers.available()
 
 

@@ -169,11 +169,14 @@ def test_missing_model_file(tmp_path):
 
 
 def test_render_rgb_array(env):
+    from hand_fit_env import drawing
+
     env.reset(seed=0)
     image = env.render()
-    assert image.shape == (120, 3 * 160, 3) and image.dtype == np.uint8
+    # header above three panels zoomed to 240 px tall (hand_fit_env.drawing.draw_frame)
+    assert image.shape == (drawing.HEADER_HEIGHT + 240, 3 * 320 + 2 * drawing.GAP_PX, 3) and image.dtype == np.uint8
     # estimate == truth at frame 0: the overlay has yellow (both) and no red-only hand pixels
-    overlay = image[:, 320:]
+    overlay = image[drawing.HEADER_HEIGHT:, 2 * (320 + drawing.GAP_PX):]
     assert ((overlay[..., 0] > 0) & (overlay[..., 1] > 0)).sum() > 100
     assert ((overlay[..., 0] > 0) & (overlay[..., 1] == 0)).sum() == 0
 

@@ -187,6 +187,8 @@ def test_masks_on_a_depth_sequence_cut_the_frames():
 
 @pytest.mark.slow
 def test_track_writes_a_run_and_show_redraws_it(saved, tmp_path, capsys):
+    from hand_fit_env import drawing
+
     run = tmp_path / "run"
     assert main(["track", "--sequence", str(saved["png"]), "--method", "pso", "--evaluations-per-frame", "60",
                  "--frames", "3", "--strip-frames", "0,2", "--quiet", "--out", str(run)]) == 0
@@ -200,7 +202,7 @@ def test_track_writes_a_run_and_show_redraws_it(saved, tmp_path, capsys):
     errors = (run / "errors.csv").read_text().splitlines()
     assert errors[0].startswith("frame,matching_error,joint_angle_error_deg") and len(errors) == 4
     strip = cv2.imread(str(run / "strip.png"))
-    assert strip.shape == (2 * 120, 3 * 160, 3)
+    assert strip.shape[0] >= drawing.HEADER_HEIGHT + 2 * 240 and strip.shape[1] > 3 * 160  # header, zoomed crop
     video = next(p for p in run.iterdir() if p.name.startswith("tracking."))
     capture = cv2.VideoCapture(str(video))
     assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 3

@@ -23,7 +23,15 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from hand_fit_env.benchmarks import check_threads_option, parse_int_list, parse_tessellation
+from hand_fit_env.benchmarks import (
+    HelpFormatter,
+    check_threads_option,
+    method_params,
+    parse_int_list,
+    parse_method_param,
+    parse_tessellation,
+    positive_int,
+)
 from hand_fit_env.benchmarks.executors import ExecutorError, open_runner
 from hand_fit_env.benchmarks.jobs import BenchJob, StaleResultError, finished, load_result, run_job, write_output
 from hand_fit_env.render import BACKENDS
@@ -35,26 +43,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="list the registered optimizers (with plugins) and exit; '--list ng' lists every "
                              "nevergrad optimizer usable as ng:NAME")
     parser.add_argument("--methods", default="pf,pso,psopf", help="comma-separated optimizer names (see --list)")
+    parser.add_argument("--method-param", type=parse_method_param, action="append", default=None,
+                        metavar="NAME=VALUE",
+                        help="keyword argument for every method, e.g. particles=30 (JSON values); repeatable "
+                             "(default: none, the methods' defaults)")
     parser.add_argument("--sequence", default="paper-synthetic",
                         help="comma-separated sequence names or recordings; 'suite' stands for the benchmark suite "
                              f"({', '.join(SUITE)})")
-    parser.add_argument("--seeds", type=int, default=3, help="number of seeds per method (0 .. N-1)")
+    parser.add_argument("--seeds", type=positive_int, default=3, help="number of seeds per method (0 .. N-1)")
     parser.add_argument("--evaluations-per-frame", type=parse_int_list, default=[1800],
-                        help="budget per frame; a comma-separated list runs a budget sweep")
-    parser.add_argument("--frames", type=int, default=None, help="track only the first N frames")
+                        help="budget per frame; a comma-separated list runs a budget sweep (default: 1800)")
+    parser.add_argument("--frames", type=positive_int, default=None,
+                        help="track only the first N frames (default: every frame of each sequence)")
     parser.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
     parser.add_argument("--tessellation", type=parse_tessellation, default=(12, 6),
                         help="egl only: primitive meshes SLICESxSTACKS, or 'default' for MuJoCo's 28x16 "
                              "(default: 12x6)")
     parser.add_argument("--backend", default="egl", choices=BACKENDS,
                         help="renderer: egl (MuJoCo's OpenGL renderer, the reference), warp, or raycast (analytic "
-                             "ray casting, the [raycast] extra; much the fastest on a CPU) (default: egl)")
-    parser.add_argument("--threads", type=int, default=None,
+                             "ray casting, the [raycast] extra; much the fastest on a CPU)")
+    parser.add_argument("--threads", type=positive_int, default=None,
                         help="raycast only: threads per job (default: the machine's cores divided by --workers, at "
                              "least 1)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=1, help="local processes, each with its own renderer")
-    where.add_argument("--dask-local", type=int, default=None, metavar="N",
+    where.add_argument("--workers", type=positive_int, default=1,
+                       help="jobs run at once in local processes, each with its own renderer")
+    where.add_argument("--dask-local", type=positive_int, default=None, metavar="N",
                        help="start a Dask LocalCluster of N workers (needs hand-fit-env[dask])")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run on a Dask cluster, e.g. tcp://host:8786 (needs hand-fit-env[dask])")
@@ -64,6 +78,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="results", help="folder for per-job files, summaries and plots")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots (no matplotlib needed)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    parser.epilog = ("The defaults run 9 jobs (pf, pso, psopf x 3 seeds) of 150 frames at 1800 evaluations per "
+                     "frame, 2.4 million evaluations: about 40 minutes with egl on 2 cores, about a minute "
+                     "with --backend raycast. The plan is printed before work starts, and an estimate of the time "
+                     "left after the first job.")
 
 
 def describe_optimizers(which: str = "all") -> str:
@@ -146,17 +164,25 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
         frames[name] = args.frames or length
 
     # each method must be able to run at each budget: make it and ask once
+    try:
+        params = method_params(args.method_param)
+    except ValueError as exc:
+        parser.error(str(exc))
     rng = np.random.default_rng(0)
     for method in methods:
+        try:
+            optimizers.make(method, **params)
+        except ImportError as exc:
+            parser.error(f"method {method}: {exc}")
+        except (ValueError, TypeError) as exc:
+            parser.error(f"method {method}{' with --method-param ' + str(params) if params else ''}: {exc}")
         for budget in budgets:
             try:
-                optimizer = optimizers.make(method)
+                optimizer = optimizers.make(method, **params)
                 optimizer.set_budget(budget)
                 optimizer.start(model.lower, model.upper, model.rest_pose, model.finger_dofs, rng)
                 optimizer.begin_frame()
                 asked = np.asarray(optimizer.ask())
-            except ImportError as exc:
-                parser.error(f"method {method}: {exc}")
             except (ValueError, TypeError) as exc:
                 parser.error(f"method {method} cannot run at {budget} evaluations per frame: {exc}")
             if asked.ndim != 2 or asked.shape[0] > budget:
@@ -179,19 +205,20 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
         except ImportError as exc:
             parser.error(str(exc))
 
-    jobs = [BenchJob(m, s, seed, b, args.frames, args.scale, tessellation, args.backend, threads)
+    jobs = [BenchJob(m, s, seed, b, args.frames, args.scale, tessellation, args.backend, threads, params)
             for s in sequences for b in budgets for seed in range(args.seeds) for m in methods]
     return jobs, frames
 
 
 class _Progress:
-    """tqdm bars over jobs and frames (plain lines without tqdm; nothing when quiet)."""
+    """tqdm bars over jobs and frames where stderr is a terminal; otherwise a line per finished job
+    (no escape codes in logs); nothing when quiet."""
 
     def __init__(self, total_jobs: int, done_jobs: int, frames_to_run: int, quiet: bool) -> None:
         self.quiet = quiet
         self._frames_seen: dict[str, int] = {}
         self._bars = None
-        if quiet:
+        if quiet or not sys.stderr.isatty():
             return
         try:
             from tqdm import tqdm
@@ -266,10 +293,13 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error(str(exc))
     pending = [job for job in jobs if job not in done]
     say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
-    say(f"{len(jobs)} jobs: {len(done)} already finished in {out}, {len(pending)} to run")
+    frames_to_run = sum(frames[job.sequence] for job in pending)
+    evaluations = sum(frames[job.sequence] * job.evaluations_per_frame for job in pending)
+    say(f"{len(jobs)} jobs: {len(done)} already finished in {out}, {len(pending)} to run "
+        f"({frames_to_run:,} frames, {evaluations:,} evaluations)")
 
     started = time.perf_counter()
-    progress = _Progress(len(jobs), len(done), sum(frames[job.sequence] for job in pending), args.quiet)
+    progress = _Progress(len(jobs), len(done), frames_to_run, args.quiet)
     failures: list[tuple[BenchJob, BaseException]] = []
     where = "nothing (all jobs finished before)"
     interrupts = _Interrupts()
@@ -278,7 +308,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                                                 frame_progress=progress.frame) as runner:
             where = runner.description
             progress.message(f"running on {where}")
-            failures = _run_pending(runner, pending, out, progress, interrupts)
+            failures = _run_pending(runner, pending, out, progress, interrupts, frames)
     except ExecutorError as exc:
         progress.close()
         parser.error(str(exc))
@@ -298,11 +328,15 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return _report(args, jobs, out, where, time.perf_counter() - started, len(pending))
 
 
-def _run_pending(runner, pending: list[BenchJob], out: Path, progress: _Progress, interrupts: _Interrupts):
-    """Keep ``runner.capacity`` jobs in flight; write each as it finishes; returns the failures."""
+def _run_pending(runner, pending: list[BenchJob], out: Path, progress: _Progress, interrupts: _Interrupts,
+                 frames: dict[str, int]):
+    """Keep ``runner.capacity`` jobs in flight; write each as it finishes; returns the failures.
+    After the first job, prints an estimate of the time left (its seconds per frame times the
+    frames left, over the jobs run at once)."""
     queue = list(pending)
     in_flight: dict[Future, BenchJob] = {}
     failures = []
+    estimated = False
     while queue or in_flight:
         if interrupts.seen:
             raise KeyboardInterrupt
@@ -324,7 +358,24 @@ def _run_pending(runner, pending: list[BenchJob], out: Path, progress: _Progress
             write_output(out, output)
             walls = output.timing["wall_time_s"]
             progress.job_done(job, len(walls), sum(walls) / max(len(walls), 1))
+            left = queue + list(in_flight.values())
+            if not estimated and left:
+                estimated = True
+                per_frame = sum(walls) / max(len(walls), 1)
+                seconds = per_frame * sum(frames[j.sequence] for j in left) / runner.capacity
+                progress.message(f"first job: {sum(walls):.0f} s ({per_frame:.2f} s/frame); about "
+                                 f"{_duration(seconds)} left for {len(left)} jobs, {runner.capacity} at a time "
+                                 "(jobs of other methods or budgets may run faster or slower)")
     return failures
+
+
+def _duration(seconds: float) -> str:
+    """``42 s``, ``12 min``, ``3.4 h``."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
 
 
 def _drain(source: Any, progress: _Progress) -> None:
@@ -380,7 +431,8 @@ def _report(args: argparse.Namespace, jobs: list[BenchJob], out: Path, where: st
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hand-fit bench", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="hand-fit bench", description=__doc__.splitlines()[0].replace("``", ""),
+                                     formatter_class=HelpFormatter)
     add_arguments(parser)
     return run(parser, parser.parse_args(argv))
 

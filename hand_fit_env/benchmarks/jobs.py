@@ -35,7 +35,8 @@ class BenchJob:
     keeps the model's own primitive meshes (always ``None`` for the ray-tracing backends);
     ``scale`` scales the 640x480 Kinect camera; ``backend`` is the renderer. ``threads``
     (raycast only) changes the speed, not the result, so it is not part of the job's
-    identity (:meth:`config`)."""
+    identity (:meth:`config`). ``params`` are the optimizer's keyword arguments
+    (``optimizers.make(method, **params)``, JSON values; ``hand-fit bench --method-param``)."""
 
     method: str
     sequence: str
@@ -46,6 +47,7 @@ class BenchJob:
     tessellation: tuple[int, int] | None = (12, 6)
     backend: str = "egl"
     threads: int | None = field(default=None, compare=False)
+    params: dict[str, Any] = field(default_factory=dict, hash=False)
 
     @property
     def key(self) -> str:
@@ -60,6 +62,8 @@ class BenchJob:
         """JSON-friendly settings; a finished job is reused only when these are equal."""
         config = asdict(self)
         del config["threads"]
+        if not self.params:
+            del config["params"]  # as in files written before jobs had parameters
         config["tessellation"] = list(self.tessellation) if self.tessellation else None
         return config
 
@@ -89,8 +93,8 @@ def run_job(job: BenchJob, progress: Any = None) -> JobOutput:
     env = make_env({"sequence": job.sequence, "scale": job.scale, "tessellation": job.tessellation,
                     "backend": job.backend, "threads": job.threads})
     try:
-        result = optimizers.track(env, optimizers.make(job.method), job.evaluations_per_frame, seed=job.seed,
-                                  max_frames=job.frames, on_frame=report)
+        result = optimizers.track(env, optimizers.make(job.method, **job.params), job.evaluations_per_frame,
+                                  seed=job.seed, max_frames=job.frames, on_frame=report)
     finally:
         env.close()
     with tempfile.TemporaryDirectory() as folder:
@@ -129,8 +133,11 @@ def write_output(out: Path, output: JobOutput) -> Path:
 
 
 def _atomic_write(path: Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file and a rename, with the mode a plain
+    ``open()`` would give (``0o666`` less the umask; ``mkstemp`` alone makes ``0o600``)."""
     fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
     try:
+        os.chmod(temporary, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
         os.replace(temporary, path)
@@ -138,6 +145,12 @@ def _atomic_write(path: Path, data: bytes) -> Path:
         Path(temporary).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 class StaleResultError(ValueError):

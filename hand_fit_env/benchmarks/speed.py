@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hand_fit_env.benchmarks import parse_int_list, parse_tessellation
+from hand_fit_env.benchmarks import HelpFormatter, parse_int_list, parse_tessellation
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
 
 
@@ -184,7 +184,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hand-fit speed", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="hand-fit speed", description=__doc__.splitlines()[0].replace("``", ""),
+                                     formatter_class=HelpFormatter)
     add_arguments(parser)
     return run(parser, parser.parse_args(argv))
 

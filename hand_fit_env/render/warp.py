@@ -20,6 +20,9 @@ Install with ``pip install "hand-fit-env[warp]"`` (``mujoco-warp``, ``warp-lang`
 from __future__ import annotations
 
 import copy
+import os
+import sys
+import tempfile
 from collections import OrderedDict
 
 import mujoco
@@ -46,10 +49,33 @@ def _import_warp():
     return wp, mjw
 
 
+#: what Warp's native library prints on a machine without an NVIDIA driver, where the CPU device is expected
+_NO_DRIVER_LINE = "Could not find or load the NVIDIA CUDA driver"
+
+
+def _init_warp(wp) -> None:
+    """``wp.init()`` without the native "no CUDA driver" line on a machine without an NVIDIA driver
+    (the CPU device is then the expected one); anything else Warp writes to stderr is kept."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as captured:
+        os.dup2(captured.fileno(), 2)
+        try:
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        captured.seek(0)
+        text = captured.read().decode(errors="replace")
+    kept = "".join(line for line in text.splitlines(keepends=True) if _NO_DRIVER_LINE not in line)
+    if kept:
+        sys.stderr.write(kept)
+
+
 def default_device() -> str:
     """``"cuda"`` where Warp sees an NVIDIA GPU, else ``"cpu"``."""
     wp, _ = _import_warp()
-    wp.init()
+    _init_warp(wp)
     return "cuda" if wp.is_cuda_available() else "cpu"
 
 

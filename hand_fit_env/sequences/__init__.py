@@ -26,7 +26,7 @@ from hand_fit_env.sequences.synthetic import (
 NAMED_SEQUENCES = SUITE
 
 
-def make_sequence(name: str, model: HandModel) -> Sequence:
+def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = None) -> Sequence:
     """A named sequence for ``model`` (see :data:`NAMED_SEQUENCES`), or a recording on disk.
 
     The named ones are the benchmark suite: ``"paper-synthetic"``, ``"fast-motion"``,
@@ -34,15 +34,19 @@ def make_sequence(name: str, model: HandModel) -> Sequence:
     :class:`~hand_fit_env.noise.SensorNoise`, Kinect v1, seeded by the env's ``reset(seed=...)``).
     Any other string is a path for :func:`~hand_fit_env.sequences.recorded.load_sequence`
     (a PNG folder or a ``.npy``/``.npz`` file); ``"nyu:<folder>"`` reads NYU-encoded PNGs.
+    ``depth_scale`` (recordings only): millimetres per stored depth unit, e.g. 1000 for metres
+    (default: the recording's ``intrinsics.json`` value, else 1).
     """
     named = suite_sequence(name, model)
     if named is not None:
+        if depth_scale is not None:
+            raise ValueError(f"depth_scale applies to recordings, not to the synthetic sequence {name!r}")
         return named
     encoding, _, path = name.partition(":") if name.startswith(("nyu:", "mm16:")) else (None, "", name)
     if encoding is None and not Path(path).exists():
         raise ValueError(f"unknown sequence {name!r}: not one of {', '.join(NAMED_SEQUENCES)} and no such file or "
                          "folder")
-    return load_sequence(path, encoding=encoding)
+    return load_sequence(path, encoding=encoding, depth_scale=depth_scale)
 
 
 __all__ = [

@@ -1,10 +1,20 @@
 """Recorded depth sequences on disk: read and write PNG folders, NumPy stacks and NYU-encoded PNGs.
 
-Formats (all depth in millimetres, 0 = no data):
+Depth units: the environment works in **millimetres** (0 = no data). Stored values are
+multiplied by ``depth_scale``, the millimetres per stored unit: 1 (default) for mm, the
+usual 16-bit Kinect / RealSense / OpenNI dump; 1000 for metres; 0.1 for 1/10 mm; 0.125
+for 1/8 mm. It comes from :func:`load_sequence`'s ``depth_scale`` argument, else from
+``intrinsics.json``'s ``"depth_scale"``, else 1. Floating-point depth (``.npy`` /
+``.npz``) that, after scaling, has most valid (> 0) values below :data:`MIN_PLAUSIBLE_MM`
+(10 mm, closer than any depth camera measures) is refused as metres-like with a message
+naming the fix (``depth_scale=1000``): read as millimetres it would put the whole scene
+within 1 cm of the camera. Integer formats (PNG) cannot hold metres usefully and are not
+checked.
+
+Formats:
 
 - **PNG folder**: 16-bit single-channel PNGs, the usual Kinect / RealSense / OpenNI dump,
-  in natural file-name order (``frame2.png`` before ``frame10.png``). Stored values are
-  multiplied by ``depth_scale`` (mm per unit, default 1).
+  in natural file-name order (``frame2.png`` before ``frame10.png``).
 - **NYU hand pose dataset**: RGB PNGs with depth in mm stored as ``(G << 8) | B``; the
   camera is the dataset's 640 x 480 Kinect (:data:`NYU_CAMERA`).
 - **NumPy**: a ``.npy`` stack ``(T, H, W)``, or an ``.npz`` with ``depth (T, H, W)`` and
@@ -18,7 +28,8 @@ Beside the frames (in the folder, or next to the ``.npy``/``.npz`` file):
   frame size (640 x 480, 320 x 240, ...; other sizes need the file).
 - ``poses.npy``: optional ground truth ``(T, D)`` in mm and degrees.
 
-Every problem is a :class:`SequenceFileError` (a ``ValueError``) that names the file.
+Every problem with the files is a :class:`SequenceFileError` (a ``ValueError``) that names the
+file; a bad ``depth_scale`` argument is a plain ``ValueError``.
 """
 
 from __future__ import annotations
@@ -37,6 +48,8 @@ from hand_fit_env.sequences.base import DepthSequence
 #: the NYU hand pose dataset's depth camera (Tompson et al. 2014), 640 x 480
 NYU_CAMERA = Camera(fx=588.036865, fy=587.075073, cx=320.0, cy=240.0, width=640, height=480)
 ENCODINGS = ("mm16", "nyu")
+#: float depth (after ``depth_scale``) with most valid values below this many mm is refused as metres-like
+MIN_PLAUSIBLE_MM = 10.0
 
 
 class SequenceFileError(ValueError):
@@ -49,21 +62,30 @@ def natural_key(path: Path) -> list[Any]:
 
 
 def load_sequence(path: str | Path, encoding: str | None = None, camera: Camera | None = None,
-                  name: str | None = None) -> DepthSequence:
+                  name: str | None = None, *, depth_scale: float | None = None) -> DepthSequence:
     """Read a PNG folder (``encoding`` ``"mm16"`` or ``"nyu"``) or a ``.npy``/``.npz`` stack.
 
     ``encoding`` (folders only) defaults to ``intrinsics.json``'s ``"encoding"``, else
     ``"mm16"``. ``camera`` overrides the intrinsics found on disk (it must match the frames).
+
+    Depth is returned in millimetres: stored values times ``depth_scale``, the millimetres per
+    stored unit (> 0; 1000 for metres, 0.1 for 1/10 mm). ``None`` (default) takes
+    ``intrinsics.json``'s ``"depth_scale"``, else 1; a number here overrides the file. Float
+    depth that is still metres-like after scaling (most valid values below
+    :data:`MIN_PLAUSIBLE_MM`) is refused with a :class:`SequenceFileError` that suggests
+    ``depth_scale=1000``. A bad ``depth_scale`` argument is a ``ValueError``.
     """
+    if depth_scale is not None:
+        depth_scale = _check_depth_scale(depth_scale, "load_sequence", ValueError)
     path = Path(path)
     if not path.exists():
         raise SequenceFileError(f"{path}: no such file or folder")
     if path.is_dir():
-        return _load_folder(path, encoding, camera, name)
+        return _load_folder(path, encoding, camera, name, depth_scale)
     if path.suffix in (".npy", ".npz"):
         if encoding not in (None, "mm16"):
             raise SequenceFileError(f"{path}: encoding {encoding!r} applies to PNG folders only")
-        return _load_numpy(path, camera, name)
+        return _load_numpy(path, camera, name, depth_scale)
     raise SequenceFileError(f"{path}: expected a folder of PNG frames or a .npy / .npz file")
 
 
@@ -116,16 +138,42 @@ def _camera_from(intrinsics: dict[str, Any] | None, source: Path, shape: tuple[i
     return camera
 
 
-def _depth_scale(intrinsics: dict[str, Any] | None, source: Path) -> float:
-    scale = 1.0 if intrinsics is None else intrinsics.get("depth_scale", 1.0)
+def _check_depth_scale(scale: Any, where: str, error: type[ValueError]) -> float:
     try:
-        scale = float(scale)
+        value = float(scale)
     except (TypeError, ValueError):
-        raise SequenceFileError(f"{source}: depth_scale must be a number (mm per stored unit), got {scale!r}") \
-            from None
-    if not np.isfinite(scale) or scale <= 0:
-        raise SequenceFileError(f"{source}: depth_scale must be > 0 (mm per stored unit), got {scale!r}")
-    return scale
+        raise error(f"{where}: depth_scale must be a number (mm per stored unit), got {scale!r}") from None
+    if not np.isfinite(value) or value <= 0:
+        raise error(f"{where}: depth_scale must be > 0 (mm per stored unit: 1000 for metres), got {scale!r}")
+    return value
+
+
+def _depth_scale(intrinsics: dict[str, Any] | None, source: Path, override: float | None = None) -> float:
+    if override is not None:
+        return override
+    scale = 1.0 if intrinsics is None else intrinsics.get("depth_scale", 1.0)
+    return _check_depth_scale(scale, str(source), SequenceFileError)
+
+
+def _check_millimetres(depth: np.ndarray, source: Path, scale: float) -> None:
+    """Refuse float depth (already in mm after ``scale``) whose valid values are mostly below MIN_PLAUSIBLE_MM."""
+    below = total = 0
+    low, high = np.inf, 0.0
+    for frame in depth:  # frame by frame: no stack-sized temporaries
+        valid = frame[np.isfinite(frame) & (frame > 0)]
+        if valid.size:
+            below += int(np.count_nonzero(valid < MIN_PLAUSIBLE_MM))
+            total += valid.size
+            low, high = min(low, float(valid.min())), max(high, float(valid.max()))
+    if total == 0 or below * 2 <= total:
+        return
+    raw = f" (stored values times depth_scale {scale:g})" if scale != 1.0 else ""
+    raise SequenceFileError(
+        f"{source}: depth looks like metres, not millimetres: {below / total:.0%} of the valid values are below "
+        f"{MIN_PLAUSIBLE_MM:g} mm{raw}, range {low:.3g}..{high:.3g}, which no depth camera measures. Depth must "
+        "be in mm: pass depth_scale=1000 (mm per stored unit; hand-fit track --depth-scale 1000) or put "
+        '"depth_scale": 1000 in intrinsics.json, or convert the data to mm'
+    )
 
 
 def _read_png(path: Path, encoding: str) -> np.ndarray:
@@ -165,7 +213,8 @@ def _load_ground_truth(path: Path, frames: int) -> np.ndarray | None:
     return poses
 
 
-def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name: str | None) -> DepthSequence:
+def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name: str | None,
+                 depth_scale: float | None = None) -> DepthSequence:
     intrinsics = _read_intrinsics(folder)
     encoding = encoding or (intrinsics or {}).get("encoding", "mm16")
     if encoding not in ENCODINGS:
@@ -173,7 +222,7 @@ def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name
     files = sorted((p for p in folder.iterdir() if p.suffix.lower() == ".png"), key=natural_key)
     if not files:
         raise SequenceFileError(f"{folder}: no .png frames in this folder")
-    scale = _depth_scale(intrinsics, folder / "intrinsics.json")
+    scale = _depth_scale(intrinsics, folder / "intrinsics.json", depth_scale)
     frames = []
     for path in files:
         frame = _read_png(path, encoding)
@@ -192,7 +241,8 @@ def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name
     return sequence
 
 
-def _load_numpy(path: Path, camera: Camera | None, name: str | None) -> DepthSequence:
+def _load_numpy(path: Path, camera: Camera | None, name: str | None,
+                depth_scale: float | None = None) -> DepthSequence:
     try:
         if path.suffix == ".npy":
             data = {"depth": np.load(path, allow_pickle=False)}
@@ -215,14 +265,20 @@ def _load_numpy(path: Path, camera: Camera | None, name: str | None) -> DepthSeq
                       "width": depth.shape[2], "height": depth.shape[1],
                       "depth_scale": (intrinsics or {}).get("depth_scale", 1.0)}
     cam = _camera_from(intrinsics, path, depth.shape[1:], None, camera)
-    scale = _depth_scale(intrinsics, path)
+    scale = _depth_scale(intrinsics, path, depth_scale)
+    if not (np.issubdtype(depth.dtype, np.floating) or np.issubdtype(depth.dtype, np.integer)) \
+            or depth.dtype == bool:
+        raise SequenceFileError(f"{path}: depth must hold real values in mm, got dtype {depth.dtype}")
+    with np.errstate(over="ignore"):  # values beyond float32 become inf and are refused by DepthSequence
+        frames = depth.astype(np.float32) * np.float32(scale)
+    if np.issubdtype(depth.dtype, np.floating):
+        _check_millimetres(frames, path, scale)
     truth = data.get("poses")
     if truth is None:
         truth = _load_ground_truth(path.parent / "poses.npy", depth.shape[0])
     masks = data.get("masks")
     try:
-        return DepthSequence(depth.astype(np.float32) * np.float32(scale), cam, ground_truth=truth, masks=masks,
-                             name=name or path.stem)
+        return DepthSequence(frames, cam, ground_truth=truth, masks=masks, name=name or path.stem)
     except (TypeError, ValueError) as exc:
         raise SequenceFileError(f"{path}: {exc}") from None
 
