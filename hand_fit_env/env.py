@@ -55,7 +55,9 @@ class HandFitEnv(gym.Env):
         model_path: an MJCF hand (default: the bundled ``assets/hand.xml``).
         camera: intrinsics for synthetic sequences (default Kinect v1, 640 x 480);
             a recorded sequence brings its own, and a different one here is an error.
-        render_mode: ``None`` or ``"rgb_array"``.
+        render_mode: ``None`` or ``"rgb_array"``. ``gym.make(..., render_mode="human")`` is
+            Gymnasium's own ``HumanRendering`` wrapper around ``"rgb_array"``: it needs pygame
+            (``pip install "gymnasium[classic-control]"``) and a display.
         max_depth_mm: observation upper bound; observed pixels farther than this
             are treated as no data (set to 0).
         lambda_d, lambda_s, lambda_m, depth_clamp_mm, lambda_e: objective constants
@@ -122,6 +124,9 @@ class HandFitEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if out_of_bounds not in OUT_OF_BOUNDS_POLICIES:
             raise ValueError(f"out_of_bounds must be one of {OUT_OF_BOUNDS_POLICIES}, got {out_of_bounds!r}")
+        if camera is not None and not isinstance(camera, Camera):
+            raise TypeError(f"camera must be a hand_fit_env.Camera (e.g. Camera() for the Kinect v1 at 640x480, "
+                            f"Camera().scaled(0.5) for 320x240) or None, got {camera!r}")
         if not np.isfinite(max_depth_mm) or max_depth_mm <= 0:
             raise ValueError(f"max_depth_mm must be a finite number > 0, got {max_depth_mm!r}")
         self.render_mode = render_mode
@@ -430,6 +435,7 @@ class HandFitEnv(gym.Env):
         return batch
 
     def _check_pose(self, pose: object, name: str) -> np.ndarray:
-        if np.ndim(pose) != 1:
-            raise ValueError(f"{name} must be one pose of shape ({self.model.dim},), got shape {np.shape(pose)}")
+        if np.ndim(pose) != 1 or np.shape(pose)[0] != self.model.dim:
+            raise ValueError(f"{name} must be one pose of shape ({self.model.dim},) in mm and degrees, got shape "
+                             f"{np.shape(pose)}")
         return self._check_poses(pose, name)[0].copy()

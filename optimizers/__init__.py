@@ -21,12 +21,15 @@ from optimizers.base import (
     Optimizer,
     OptimizerError,
     available,
+    describe,
     families,
     is_known,
     make,
+    origin,
     register,
     register_family,
     track,
+    unregister,
 )
 from optimizers.cma_es import CMAES
 from optimizers.nevergrad_family import NevergradOptimizer
@@ -37,21 +40,25 @@ from optimizers.refined import RefinedPSOPF
 from optimizers.results import TrackResult
 
 _BUILT_IN = (
-    ("pf", ParticleFilter),
-    ("pso", GaussianPSO),
-    ("psopf", ImprovedPSOPF),
+    ("pf", ParticleFilter, "the paper's baseline, a SIR particle filter (sections 4.1 and 5, eq. 2)"),
+    ("pso", GaussianPSO, "the paper's Gaussian PSO tracker (section 4.2, eq. 3-4)"),
+    ("psopf", ImprovedPSOPF, "the paper's improved PSOPF: annealing and partial randomisation (section 4.3)"),
     # ablations of the paper's two improvements
-    ("psopf-sa", partial(ImprovedPSOPF, randomisation=False)),
-    ("psopf-pr", partial(ImprovedPSOPF, annealing=False)),
-    ("psopf-plain", partial(ImprovedPSOPF, annealing=False, randomisation=False)),
+    ("psopf-sa", partial(ImprovedPSOPF, randomisation=False),
+     "ablation: improved PSOPF with simulated annealing (eq. 6) only, no partial randomisation"),
+    ("psopf-pr", partial(ImprovedPSOPF, annealing=False),
+     "ablation: improved PSOPF with partial randomisation (eq. 7) only, no annealing"),
+    ("psopf-plain", partial(ImprovedPSOPF, annealing=False, randomisation=False),
+     "ablation: plain PSOPF, neither annealing nor partial randomisation (section 4.3)"),
     # ours, beyond the paper
-    ("psopf-refine", RefinedPSOPF),
+    ("psopf-refine", RefinedPSOPF,
+     "ours: improved PSOPF with two elite particles, then per-DOF parabolic pattern search"),
     # general-purpose baselines (the [baselines] extra)
-    ("cma", CMAES),
+    ("cma", CMAES, "pycma's CMA-ES, restarted each frame at the previous estimate (the [baselines] extra)"),
 )
-for _name, _factory in _BUILT_IN:
+for _name, _factory, _description in _BUILT_IN:
     if _name not in available():
-        register(_name, _factory)
+        register(_name, _factory, description=_description)
 if "ng" not in families():
     register_family("ng", NevergradOptimizer, "any nevergrad optimizer by its registry name, e.g. ng:NGOpt, "
                     "ng:TwoPointsDE (the [baselines] extra)")
@@ -68,10 +75,13 @@ __all__ = [
     "RefinedPSOPF",
     "TrackResult",
     "available",
+    "describe",
     "families",
     "is_known",
     "make",
+    "origin",
     "register",
     "register_family",
     "track",
+    "unregister",
 ]

@@ -91,8 +91,17 @@ _REGISTRY: dict[str, OptimizerFactory] = {}
 _FAMILIES: dict[str, tuple[Callable[..., Optimizer], str]] = {}
 
 
-def register(name: str, factory: OptimizerFactory, *, overwrite: bool = False) -> None:
-    """Register ``factory(**params) -> Optimizer`` under ``name``."""
+_DESCRIPTIONS: dict[str, str] = {}
+
+
+def register(name: str, factory: OptimizerFactory, *, overwrite: bool = False, description: str | None = None) -> None:
+    """Register ``factory(**params) -> Optimizer`` under ``name`` in this process.
+
+    The registry lives in this process only: another process (a ``hand-fit`` command, a
+    bench worker) sees an optimizer that a package declares under the entry-point group
+    :data:`ENTRY_POINT_GROUP` instead. ``description``: one line for :func:`describe`
+    (default: the first line of the factory's docstring).
+    """
     if not isinstance(name, str) or not name:
         raise ValueError(f"optimizer name must be a non-empty string, got {name!r}")
     if not callable(factory):
@@ -100,6 +109,58 @@ def register(name: str, factory: OptimizerFactory, *, overwrite: bool = False) -
     if name in _REGISTRY and not overwrite:
         raise ValueError(f"an optimizer named {name!r} is already registered; pass overwrite=True to replace it")
     _REGISTRY[name] = factory
+    _DESCRIPTIONS.pop(name, None)
+    if description is not None:
+        _DESCRIPTIONS[name] = str(description)
+
+
+def unregister(name: str) -> None:
+    """Remove ``name`` from this process's registry (``KeyError`` if it is not registered here)."""
+    if name not in _REGISTRY:
+        raise KeyError(f"no optimizer named {name!r} is registered in this process")
+    del _REGISTRY[name]
+    _DESCRIPTIONS.pop(name, None)
+
+
+def origin(name: str) -> str:
+    """Where ``name`` comes from: ``"registered"``, ``"plugin <distribution> (<module:object>)"``, or
+    ``"family <prefix>"``; ``ValueError`` for an unknown name."""
+    if name in _REGISTRY:
+        return "registered"
+    plugins = _entry_points()
+    if name in plugins:
+        dist = plugins[name].dist
+        return f"plugin {dist.name if dist else '?'} ({plugins[name].value})"
+    prefix, colon, member = name.partition(":")
+    if colon and member and prefix in _FAMILIES:
+        return f"family {prefix}"
+    raise ValueError(f"unknown optimizer {name!r}")
+
+
+def describe(name: str) -> str:
+    """One line on ``name``: its registered description, else the first docstring line of its factory's
+    class (a plain factory function is called once without parameters to see what it makes); a
+    family member gets the family's description."""
+    if name in _DESCRIPTIONS:
+        return _DESCRIPTIONS[name]
+    prefix, colon, member = name.partition(":")
+    if name not in _REGISTRY and colon and prefix in _FAMILIES and name not in _entry_points():
+        return _FAMILIES[prefix][1]
+    if name in _REGISTRY:
+        factory = _REGISTRY[name]
+    elif name in _entry_points():
+        factory = _entry_points()[name].load()
+    else:
+        raise ValueError(f"unknown optimizer {name!r}")
+    target = getattr(factory, "func", factory)  # functools.partial
+    if not isinstance(target, type):
+        try:
+            target = type(factory())
+        except Exception:  # noqa: BLE001  (the function's own docstring is the fallback)
+            pass
+    doc = (getattr(target, "__doc__", None) or "").strip().splitlines()
+    label = getattr(target, "__name__", type(target).__name__)
+    return f"{label}: {doc[0].strip() if doc else ''}".replace("``", "")
 
 
 def register_family(prefix: str, factory: Callable[..., Optimizer], description: str, *,

@@ -528,9 +528,17 @@ def test_bench_list_shows_cma_and_the_family(capsys):
     assert bench.main(["--list"]) == 0
     lines = capsys.readouterr().out.splitlines()
     cma_line = [line for line in lines if line.split()[0] == "cma"]
-    assert len(cma_line) == 1 and "CMAES" in cma_line[0] and "cannot be made" not in cma_line[0]
+    assert len(cma_line) == 1 and "CMA-ES" in cma_line[0] and "cannot be made" not in cma_line[0]
+    assert "unavailable" not in cma_line[0]
     family = [line for line in lines if line.startswith("ng:<name>")]
     assert len(family) == 1 and "hand-fit bench --list ng" in family[0]
+
+
+def test_bench_list_says_which_extra_is_missing(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "cma", None)
+    assert bench.main(["--list"]) == 0
+    cma_line = next(line for line in capsys.readouterr().out.splitlines() if line.split()[0] == "cma")
+    assert "unavailable" in cma_line and "hand-fit-env[baselines]" in cma_line
 
 
 def test_bench_list_ng_without_nevergrad_is_a_usage_error(monkeypatch, capsys):

@@ -203,7 +203,8 @@ def test_list_shows_registered_and_plugin_optimizers(tmp_path, monkeypatch, caps
     by_name = {line.split()[0]: line for line in lines}
     assert {"pf", "pso", "psopf", "tiny-pso"} <= set(by_name)
     assert "A tiny swarm from a plugin." in by_name["tiny-pso"] and "plugin bench-plugin" in by_name["tiny-pso"]
-    assert "ParticleFilter" in by_name["pf"]
+    assert "particle filter" in by_name["pf"] and "[registered]" in by_name["pf"]
+    assert "ablation" in by_name["psopf-sa"] and by_name["psopf-sa"] != by_name["psopf-pr"].replace("-pr", "-sa")
 
 
 def test_bench_runs_on_a_recorded_sequence(tmp_path, hand, renderer):

@@ -85,30 +85,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def describe_optimizers(which: str = "all") -> str:
-    """One line per registered optimizer: name, where it comes from, its docstring's first line;
-    then one per family (``ng:<name>``). ``which="ng"``: every nevergrad name, one per line."""
+    """One line per optimizer: name, one-line description, where it comes from; then one per family
+    (``ng:<name>``). ``which="ng"``: every nevergrad name, one per line."""
     import optimizers
-    from optimizers.base import _REGISTRY, _entry_points
 
     if which == "ng":
         from optimizers.nevergrad_family import nevergrad_names
 
         return "\n".join(f"ng:{name}" for name in nevergrad_names())
-    plugins = _entry_points()
     lines = []
     for name in optimizers.available():
-        if name in _REGISTRY:
-            origin = "registered"
-        else:
-            dist = plugins[name].dist
-            origin = f"plugin {dist.name if dist else ''} ({plugins[name].value})"
         try:
-            optimizer = optimizers.make(name)
-            doc = (type(optimizer).__doc__ or "").strip().splitlines()
-            text = f"{type(optimizer).__name__}: {doc[0] if doc else ''}"
+            text = optimizers.describe(name)
+            optimizers.make(name)
+        except ImportError as exc:  # a missing extra
+            text += f" [unavailable: {exc}]"
         except Exception as exc:  # a broken plugin is worth showing, not hiding
             text = f"cannot be made: {type(exc).__name__}: {exc}"
-        lines.append(f"{name:14s} {text}  [{origin}]")
+        lines.append(f"{name:14s} {text}  [{optimizers.origin(name)}]")
     for prefix, description in optimizers.families().items():
         lines.append(f"{prefix + ':<name>':14s} {description}  [family; list: hand-fit bench --list {prefix}]")
     return "\n".join(lines)

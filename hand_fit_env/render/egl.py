@@ -59,8 +59,9 @@ def _create_egl_context(width: int, height: int):
         raise RendererError(
             "this process was forked from one that had already created an EGL context, and EGL cannot start "
             "in such a child (it hangs). Start worker processes with the 'spawn' method, e.g. "
-            "gym.make_vec('HandFit-v0', vectorization_mode='async', vector_kwargs={'context': 'spawn'}), "
-            "or create the parent's environments after forking"
+            "gym.make_vec('HandFit-v0', vectorization_mode='async', vector_kwargs={'context': 'spawn'}) "
+            "in a script whose top-level code is under `if __name__ == \"__main__\":` (spawned workers import "
+            "the main module again), or create the parent's environments after forking"
         )
     try:
         from mujoco.egl import GLContext

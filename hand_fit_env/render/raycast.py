@@ -273,7 +273,9 @@ class RaycastDepthRenderer:
             raise RendererError(
                 "this process was forked from one that had already run multi-threaded raycast kernels on numba's "
                 "GNU OpenMP layer, which cannot run in such a child. Use threads=1 in forked processes, start "
-                "them with the 'spawn' method, or install tbb (numba then uses its fork-safe layer)")
+                "them with the 'spawn' method (in a script whose top-level code is under "
+                "`if __name__ == \"__main__\":`, since spawned workers import the main module again), or install "
+                "tbb (numba then uses its fork-safe layer)")
         with _LAUNCH_LOCK:
             previous = numba.get_num_threads()
             numba.set_num_threads(self._threads)
