@@ -71,7 +71,7 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     import optimizers  # noqa: F401  (registers the built-in methods)
     from hand_fit_env.benchmarks import check_threads_option, method_params
     from hand_fit_env.model import HandModel
-    from hand_fit_env.runs import apply_mask, default_strip_frames, make_env, write_run
+    from hand_fit_env.runs import absolute_sequence_name, apply_mask, default_strip_frames, make_env, write_run
     from hand_fit_env.sequences import make_sequence
 
     _check_method(parser, args.method)
@@ -105,10 +105,8 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.backend != "egl":
         args.tessellation = None  # warp and raycast trace exact primitives
     check_threads_option(parser, args.threads, args.backend)
-    recording = Path(args.sequence)
     settings = {
-        # a recording by absolute path, so that hand-fit show works from any folder
-        "sequence": str(recording.resolve()) if recording.exists() else args.sequence,
+        "sequence": absolute_sequence_name(args.sequence),  # so that hand-fit show works from any folder
         "scale": None if sequence.camera is not None else args.scale,  # recordings bring their own camera
         "tessellation": args.tessellation, "backend": args.backend, "threads": args.threads,
         "eval_workers": args.eval_workers, "segment_band_mm": args.segment_band_mm,

@@ -3,14 +3,18 @@
 A tracker is a per-sequence object. The environment, not the optimizer, decides how
 a batch of hypotheses is scored (one render call, several processes, a GPU)::
 
-    optimizer.set_budget(evaluations_per_frame)   # optional hook, before start()
-    optimizer.start(lower, upper, initial_pose, finger_dofs, rng)
+    optimizer.start(space, initial_pose, budget, rng)   # once per sequence
     for each frame:
         optimizer.begin_frame()
         while budget left and not optimizer.frame_done():
-            poses = optimizer.ask()                # (k, D)
+            poses = optimizer.ask()                # (k, D), 1 <= k <= evaluations left
             optimizer.tell(env.evaluate(poses))    # (k,) matching errors, same order
         env.step(optimizer.estimate())             # (D,)
+
+Five methods are required (``start``, ``begin_frame``, ``ask``, ``tell``, ``estimate``);
+``frame_done`` (default: never, the budget ends the frame) and ``params`` are optional.
+:func:`track` checks what a method returns (shapes, finite values, bounds, batch sizes)
+and hands ``tell`` a ``(k,)`` float64 array for the last ``ask``, so a method need not.
 
 The registry maps names to factories (a small module-level table, like Gymnasium's
 environment registry); :func:`make` also finds optimizers that installed packages
@@ -22,7 +26,8 @@ from __future__ import annotations
 import sys
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from importlib import metadata
 from typing import Any
 
@@ -31,6 +36,56 @@ import numpy as np
 from optimizers.results import TrackResult
 
 ENTRY_POINT_GROUP = "hand_fit_env.optimizers"
+
+
+@dataclass(frozen=True, eq=False)
+class SearchSpace:
+    """The box a tracker searches, in pose units (mm, degrees).
+
+    Attributes:
+        lower, upper: ``(D,)`` float64 bounds, read-only.
+        dof_names: the ``D`` pose dimensions' names.
+        finger_dofs: ``(F,)`` int indices of the finger DOF (the rest are the global pose).
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    dof_names: tuple[str, ...]
+    finger_dofs: np.ndarray
+
+    def __post_init__(self) -> None:
+        lower = np.array(self.lower, dtype=np.float64)
+        upper = np.array(self.upper, dtype=np.float64)
+        if lower.ndim != 1 or lower.shape != upper.shape or not np.all(lower <= upper):
+            raise ValueError(f"lower and upper must be (D,) bounds with lower <= upper, got {lower} and {upper}")
+        names = tuple(str(n) for n in self.dof_names)
+        if len(names) != lower.shape[0]:
+            raise ValueError(f"{len(names)} DOF names for {lower.shape[0]} bounds")
+        fingers = np.array(self.finger_dofs, dtype=np.int64)
+        if fingers.ndim != 1 or np.any((fingers < 0) | (fingers >= lower.shape[0])):
+            raise ValueError(f"finger_dofs must be indices in 0..{lower.shape[0] - 1}, got {self.finger_dofs!r}")
+        for array in (lower, upper, fingers):
+            array.setflags(write=False)
+        object.__setattr__(self, "lower", lower)
+        object.__setattr__(self, "upper", upper)
+        object.__setattr__(self, "dof_names", names)
+        object.__setattr__(self, "finger_dofs", fingers)
+
+    @property
+    def dim(self) -> int:
+        """``D``, the number of pose dimensions."""
+        return int(self.lower.shape[0])
+
+    @classmethod
+    def of(cls, model: Any) -> SearchSpace:
+        """The space of a :class:`~hand_fit_env.model.HandModel` (its bounds, DOF names, finger DOF)."""
+        return cls(model.lower, model.upper, tuple(model.dof_names), model.finger_dofs)
+
+    @classmethod
+    def box(cls, lower: Sequence[float], upper: Sequence[float], finger_dofs: Sequence[int] = ()) -> SearchSpace:
+        """A space with DOF named ``x0, x1, ...`` (tests, toy problems)."""
+        return cls(np.asarray(lower), np.asarray(upper), tuple(f"x{i}" for i in range(len(lower))),
+                   np.asarray(finger_dofs, dtype=np.int64))
 
 
 class Optimizer(ABC):
@@ -42,23 +97,11 @@ class Optimizer(ABC):
     #: name shown in results; the registry name when made with :func:`make`
     name: str = "optimizer"
 
-    def set_budget(self, evaluations_per_frame: int) -> None:  # noqa: B027  (optional hook)
-        """Called by :func:`track` before :meth:`start` with the per-frame budget.
-
-        Methods whose size follows the budget (particles, iterations) adapt here;
-        the default does nothing.
-        """
-
     @abstractmethod
-    def start(
-        self,
-        lower: np.ndarray,
-        upper: np.ndarray,
-        initial_pose: np.ndarray,
-        finger_dofs: np.ndarray,
-        rng: np.random.Generator,
-    ) -> None:
-        """Once per sequence: bounds ``(D,)``, the initial pose ``(D,)``, finger DOF indices, randomness."""
+    def start(self, space: SearchSpace, initial_pose: np.ndarray, budget: int, rng: np.random.Generator) -> None:
+        """Once per sequence: the search space, the initial pose ``(D,)``, the evaluations each frame
+        may spend (``budget >= 1``; methods whose size follows the budget adapt here), randomness.
+        Raise ``ValueError`` if the method cannot run at this budget."""
 
     @abstractmethod
     def begin_frame(self) -> None:
@@ -72,9 +115,10 @@ class Optimizer(ABC):
     def tell(self, errors: np.ndarray) -> None:
         """``(k,)`` matching errors of the last :meth:`ask`, in the same order."""
 
-    @abstractmethod
     def frame_done(self) -> bool:
-        """True when this frame's search is over (its own budget or stopping rule)."""
+        """True when this frame's search is over before the budget is (a stopping rule of the method's
+        own); the default, False, lets the budget end every frame."""
+        return False
 
     @abstractmethod
     def estimate(self) -> np.ndarray:
@@ -242,7 +286,7 @@ def _check_asked(poses: object, optimizer: Optimizer, lower: np.ndarray, upper: 
     if arr.shape[0] > left:
         raise OptimizerError(
             f"{who}: ask() returned {arr.shape[0]} hypotheses but only {left} evaluations are left in this frame's "
-            "budget; size batches to the budget (see Optimizer.set_budget)"
+            "budget; nothing was scored. Ask for at most what is left (start() receives the budget)"
         )
     return arr
 
@@ -257,6 +301,33 @@ def _check_estimate(pose: object, optimizer: Optimizer, lower: np.ndarray, upper
     return arr
 
 
+def _scorer(env: Any) -> Callable[[np.ndarray], np.ndarray]:
+    """``score(poses (k, D)) -> (k,)`` errors of what ``env.step`` would commit for each pose: every
+    Gymnasium ``ActionWrapper`` around the environment transforms each pose (outermost first), as it
+    transforms the action of ``step``, then the unwrapped environment evaluates them."""
+    import gymnasium as gym
+
+    transforms = []
+    layer = env
+    while isinstance(layer, gym.Wrapper):
+        if isinstance(layer, gym.ActionWrapper):
+            transforms.append(layer.action)
+        layer = layer.env
+    evaluate = env.unwrapped.evaluate
+    if not transforms:
+        return evaluate
+
+    def score(poses: np.ndarray) -> np.ndarray:
+        committed = []
+        for pose in poses:
+            for transform in transforms:
+                pose = transform(pose)
+            committed.append(np.asarray(pose, dtype=np.float64))
+        return evaluate(np.stack(committed))
+
+    return score
+
+
 def track(
     env: Any,
     optimizer: Optimizer,
@@ -266,18 +337,25 @@ def track(
     max_frames: int | None = None,
     on_frame: Callable[[int, int], None] | None = None,
 ) -> TrackResult:
-    """Track a whole sequence of ``env`` (a ``HandFit-v0`` env) with ``optimizer``.
+    """Track a whole sequence of ``env`` (a ``HandFit-v0`` env, wrapped or not) with ``optimizer``.
 
     The loop ends after the last frame, after ``max_frames``, or when ``env.step`` reports
     ``terminated`` or ``truncated`` (so a ``TimeLimit``, e.g. ``gym.make("HandFit-v0",
     max_episode_steps=8)``, ends it as it ends any Gymnasium episode).
 
     Each frame gets exactly ``evaluations_per_frame`` matching-error evaluations at
-    most: the loop stops asking when the budget is spent or ``frame_done()`` says so,
-    and an ``ask()`` larger than what is left raises :class:`OptimizerError` (batches
-    are never silently truncated). The environment is reset with ``seed`` and the
-    optimizer gets ``np.random.default_rng(seed)``; the run is deterministic for a
-    seed.
+    most: the loop stops asking when the budget is spent or ``frame_done()`` says so. An
+    ``ask()`` may return fewer hypotheses than are left; one that returns more raises
+    :class:`OptimizerError` and nothing of it is scored (batches are never silently
+    truncated). The environment is reset with ``seed`` and the optimizer gets
+    ``np.random.default_rng(seed)``; the run is deterministic for a seed.
+
+    Hypotheses are scored as ``env.step`` would commit them: the search space is
+    ``env.action_space`` (the outermost one), and every ``gymnasium.ActionWrapper`` around
+    the environment transforms each hypothesis before the unwrapped environment scores it,
+    as it transforms the committed pose; the estimate is committed through ``env.step``,
+    so every wrapper (``TimeLimit`` included) sees it. ``TrackResult.estimates`` are the
+    optimizer's poses, before any action wrapper.
 
     Args:
         max_frames: stop after this many frames (default: the whole sequence).
@@ -294,14 +372,14 @@ def track(
     if seed is not None and (isinstance(seed, bool) or int(seed) != seed or seed < 0):
         raise ValueError(f"seed must be an integer >= 0 or None, got {seed!r}")
     budget = int(evaluations_per_frame)
-    hand = env.unwrapped
-    lower = np.asarray(hand.action_space.low, dtype=np.float64)
-    upper = np.asarray(hand.action_space.high, dtype=np.float64)
+    base = env.unwrapped
+    space = SearchSpace(env.action_space.low, env.action_space.high, tuple(base.model.dof_names),
+                        base.model.finger_dofs)
+    lower, upper = space.lower, space.upper
+    score = _scorer(env)
     _, info = env.reset(seed=seed)
-    frames = hand.num_frames if max_frames is None else min(int(max_frames), hand.num_frames)
-    optimizer.set_budget(budget)
-    optimizer.start(lower, upper, np.asarray(info["initial_pose"], np.float64), hand.model.finger_dofs,
-                    np.random.default_rng(seed))
+    frames = base.num_frames if max_frames is None else min(int(max_frames), base.num_frames)
+    optimizer.start(space, np.asarray(info["initial_pose"], np.float64), budget, np.random.default_rng(seed))
     estimates, errors, joint_errors, used, wall = [], [], [], [], []
     for t in range(frames):
         started = time.perf_counter()
@@ -309,7 +387,7 @@ def track(
         spent = 0
         while spent < budget and not optimizer.frame_done():
             poses = _check_asked(optimizer.ask(), optimizer, lower, upper, budget - spent)
-            optimizer.tell(hand.evaluate(poses))
+            optimizer.tell(np.asarray(score(poses), dtype=np.float64).reshape(poses.shape[0]))
             spent += poses.shape[0]
         pose = _check_estimate(optimizer.estimate(), optimizer, lower, upper)
         _, _, terminated, truncated, step_info = env.step(pose)
@@ -329,10 +407,10 @@ def track(
     joint = np.asarray(joint_errors, dtype=np.float64)
     return TrackResult(
         method=optimizer.name,
-        sequence=hand.sequence.name,
+        sequence=base.sequence.name,
         seed=seed,
         evaluations_per_frame=budget,
-        dof_names=list(hand.model.dof_names),
+        dof_names=list(space.dof_names),
         estimates=np.asarray(estimates),
         matching_errors=np.asarray(errors, dtype=np.float64),
         joint_angle_errors=None if np.all(np.isnan(joint)) else joint,

@@ -63,22 +63,19 @@ class CMAES(Optimizer):
         check_sigma_argument(sigma)
         self.sigma = sigma
         self.sigma_scale = check_number("sigma_scale", sigma_scale, 0.0, np.inf, low_open=True)
-        self._budget = 1800
+        self._budget: int | None = None
 
     def params(self) -> dict[str, Any]:
         return {"popsize": self.popsize, "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(),
                 "sigma_scale": self.sigma_scale, "options": self.options, "pycma": self._cma.__version__}
 
-    def set_budget(self, evaluations_per_frame: int) -> None:
-        if evaluations_per_frame < 2:
-            raise ValueError(f"cma needs at least 2 evaluations per frame (one generation of 2), "
-                             f"got {evaluations_per_frame}")
-        self._budget = int(evaluations_per_frame)
-
-    def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
-        self._lower, self._upper, self._rng = np.asarray(lower), np.asarray(upper), rng
-        dim = self._lower.shape[0]
-        self._sigma = check_positive_sigma(resolve_sigma(self.sigma, dim, np.asarray(finger_dofs)), "cma")
+    def start(self, space, initial_pose, budget, rng) -> None:
+        if budget < 2:
+            raise ValueError(f"cma needs at least 2 evaluations per frame (one generation of 2), got {budget}")
+        self._budget = int(budget)
+        self._lower, self._upper, self._rng = space.lower, space.upper, rng
+        dim = space.dim
+        self._sigma = check_positive_sigma(resolve_sigma(self.sigma, dim, space.finger_dofs), "cma")
         default = 4 + int(math.floor(3.0 * math.log(dim)))
         self._popsize = min(self.popsize or default, self._budget)
         self._estimate = BestOfFrame(initial_pose)

@@ -74,19 +74,17 @@ class NevergradOptimizer(Optimizer):
         self.batch = check_positive_int("batch", batch)
         check_sigma_argument(sigma)
         self.sigma = sigma
-        self._budget = 1800
+        self._budget: int | None = None
 
     def params(self) -> dict[str, Any]:
         return {"optimizer": self.optimizer, "batch": self.batch,
                 "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(),
                 "nevergrad": self._ng.__version__}
 
-    def set_budget(self, evaluations_per_frame: int) -> None:
-        self._budget = int(evaluations_per_frame)
-
-    def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
-        self._lower, self._upper, self._rng = np.asarray(lower), np.asarray(upper), rng
-        sigma = resolve_sigma(self.sigma, self._lower.shape[0], np.asarray(finger_dofs))
+    def start(self, space, initial_pose, budget, rng) -> None:
+        self._budget = int(budget)
+        self._lower, self._upper, self._rng = space.lower, space.upper, rng
+        sigma = resolve_sigma(self.sigma, space.dim, space.finger_dofs)
         self._sigma = check_positive_sigma(sigma, f"ng:{self.optimizer}")
         self._estimate = BestOfFrame(initial_pose)
         self._serial = SerialBLAS()

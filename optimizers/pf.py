@@ -45,13 +45,11 @@ class ParticleFilter(Optimizer):
         return {"particles": self._n or self.particles,
                 "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(), "lambda_e": self.lambda_e}
 
-    def set_budget(self, evaluations_per_frame: int) -> None:
-        self._budget = int(evaluations_per_frame)
-
-    def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
-        self._lower, self._upper, self._rng = np.asarray(lower), np.asarray(upper), rng
-        self._n = self.particles or self._budget or 1800
-        self._sigma = resolve_sigma(self.sigma, self._lower.shape[0], np.asarray(finger_dofs))
+    def start(self, space, initial_pose, budget, rng) -> None:
+        self._lower, self._upper, self._rng = space.lower, space.upper, rng
+        self._budget = int(budget)
+        self._n = self.particles or self._budget
+        self._sigma = resolve_sigma(self.sigma, space.dim, space.finger_dofs)
         self._x = np.repeat(np.asarray(initial_pose, np.float64)[None], self._n, axis=0)
         self._estimate = np.asarray(initial_pose, np.float64).copy()
         self._told = True

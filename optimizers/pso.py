@@ -44,9 +44,6 @@ class GaussianPSO(Optimizer):
         return {"particles": self.particles, "iterations": self._resolved_iterations(),
                 "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist()}
 
-    def set_budget(self, evaluations_per_frame: int) -> None:
-        self._budget = int(evaluations_per_frame)
-
     def _resolved_iterations(self) -> int:
         """``iterations`` if given, else as many whole iterations as the budget holds (30 without one)."""
         if self.iterations is not None:
@@ -60,10 +57,11 @@ class GaussianPSO(Optimizer):
             )
         return self._budget // self.particles
 
-    def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
-        self._lower, self._upper, self._rng = np.asarray(lower), np.asarray(upper), rng
+    def start(self, space, initial_pose, budget, rng) -> None:
+        self._lower, self._upper, self._rng = space.lower, space.upper, rng
+        self._budget = int(budget)
         self._iterations = self._resolved_iterations()
-        self._sigma = resolve_sigma(self.sigma, self._lower.shape[0], np.asarray(finger_dofs))
+        self._sigma = resolve_sigma(self.sigma, space.dim, space.finger_dofs)
         self._g = np.asarray(initial_pose, np.float64).copy()
 
     def begin_frame(self) -> None:

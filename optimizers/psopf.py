@@ -107,9 +107,9 @@ class ImprovedPSOPF(GaussianPSO):
             "annealing": self.annealing, "randomisation": self.randomisation,
         }
 
-    def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
-        super().start(lower, upper, initial_pose, finger_dofs, rng)
-        self._fingers = np.asarray(finger_dofs, dtype=int)
+    def start(self, space, initial_pose, budget, rng) -> None:
+        super().start(space, initial_pose, budget, rng)
+        self._fingers = np.asarray(space.finger_dofs, dtype=int)
         self._seeds = np.repeat(np.asarray(initial_pose, np.float64)[None], self.particles, axis=0)
 
     def begin_frame(self) -> None:

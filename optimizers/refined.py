@@ -70,8 +70,8 @@ class RefinedPSOPF(ImprovedPSOPF):
                              f"{self.particles} particles; use fewer particles or a larger budget")
         return max(1, int(budget * self.swarm_share) // self.particles)
 
-    def start(self, lower, upper, initial_pose, finger_dofs, rng) -> None:
-        super().start(lower, upper, initial_pose, finger_dofs, rng)
+    def start(self, space, initial_pose, budget, rng) -> None:
+        super().start(space, initial_pose, budget, rng)
         self._max_step = 4.0 * self._sigma
         self._before = self._g.copy()  # the estimate two frames back
         self._last = self._g.copy()

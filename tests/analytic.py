@@ -54,3 +54,10 @@ class AnalyticEnv:
         terminated = self._t >= self.num_frames
         self._t = min(self._t, self.num_frames - 1)
         return {}, -e, terminated, False, info
+
+
+def space_of(env: AnalyticEnv):
+    """The :class:`optimizers.SearchSpace` ``track`` gives an optimizer on ``env``."""
+    from optimizers import SearchSpace
+
+    return SearchSpace(env.action_space.low, env.action_space.high, env.model.dof_names, env.model.finger_dofs)

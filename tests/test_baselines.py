@@ -26,7 +26,7 @@ import hand_fit_env  # noqa: E402, F401  (registers HandFit-v0)
 import optimizers  # noqa: E402
 import optimizers.base as base  # noqa: E402
 from hand_fit_env.benchmarks import bench  # noqa: E402
-from optimizers import CMAES, GaussianPSO, NevergradOptimizer, OptimizerError  # noqa: E402
+from optimizers import CMAES, GaussianPSO, NevergradOptimizer, OptimizerError, SearchSpace  # noqa: E402
 from optimizers.common import BestOfFrame, SerialBLAS, check_positive_sigma, check_told, import_extra  # noqa: E402
 
 HAVE_CMA = importlib.util.find_spec("cma") is not None
@@ -85,8 +85,8 @@ def drive(optimizer, model, budget: int, frames: int, *, lower=None, upper=None,
     upper = np.asarray(model.upper if upper is None else upper, dtype=np.float64)
     initial = np.asarray(model.rest_pose if initial is None else initial, dtype=np.float64)
     target = np.clip(initial + 3.0, lower, upper)
-    optimizer.set_budget(budget)
-    optimizer.start(lower, upper, initial, model.finger_dofs, np.random.default_rng(seed))
+    space = SearchSpace(lower, upper, tuple(model.dof_names), model.finger_dofs)
+    optimizer.start(space, initial, budget, np.random.default_rng(seed))
     sizes, asked = [], []
     for _ in range(frames):
         optimizer.begin_frame()
@@ -177,7 +177,7 @@ def test_nevergrad_batches_follow_the_budget(hand, budget, batch, expected):
 def test_cma_refuses_a_budget_below_one_generation(hand):
     optimizer = CMAES()
     with pytest.raises(ValueError, match="at least 2"):
-        optimizer.set_budget(1)
+        optimizer.start(SearchSpace.of(hand), hand.rest_pose, 1, np.random.default_rng(0))
 
 
 # ----------------------------------------------------------------------------------- 2. determinism
@@ -244,8 +244,8 @@ def test_asked_poses_stay_in_a_narrow_box(hand, name):
     lower = np.maximum(rest - 4.0, hand.lower)
     upper = np.minimum(rest + 4.0, hand.upper)
     optimizer = optimizers.make(name)
-    optimizer.set_budget(120)
-    optimizer.start(lower, upper, rest, hand.finger_dofs, np.random.default_rng(0))
+    optimizer.start(SearchSpace(lower, upper, tuple(hand.dof_names), hand.finger_dofs), rest, 120,
+                    np.random.default_rng(0))
     rng = np.random.default_rng(1)
     for _ in range(2):
         optimizer.begin_frame()
@@ -297,7 +297,7 @@ def test_cma_accepts_other_pycma_options(hand):
 def test_cma_refuses_a_zero_sigma(env, hand, sigma):
     optimizer = CMAES(sigma=sigma)  # >= 0 passes the early check; cma needs > 0 for every DOF
     with pytest.raises(ValueError, match="sigma > 0"):
-        optimizer.start(hand.lower, hand.upper, hand.rest_pose, hand.finger_dofs, np.random.default_rng(0))
+        optimizer.start(SearchSpace.of(hand), hand.rest_pose, 1800, np.random.default_rng(0))
     with pytest.raises(ValueError, match="sigma > 0"):
         optimizers.track(env, CMAES(sigma=sigma), 60, seed=0, max_frames=1)
 
@@ -313,15 +313,13 @@ def test_cma_refuses_bad_arguments_when_made(kwargs):
 @needs_cma
 def test_cma_sigma_of_the_wrong_length_is_refused_at_start(hand):
     with pytest.raises(ValueError, match=r"\(26,\)"):
-        CMAES(sigma=np.ones(5)).start(hand.lower, hand.upper, hand.rest_pose, hand.finger_dofs,
-                                      np.random.default_rng(0))
+        CMAES(sigma=np.ones(5)).start(SearchSpace.of(hand), hand.rest_pose, 1800, np.random.default_rng(0))
 
 
 @needs_cma
 def test_cma_tell_checks_the_number_of_errors(hand):
     optimizer = CMAES()
-    optimizer.set_budget(60)
-    optimizer.start(hand.lower, hand.upper, hand.rest_pose, hand.finger_dofs, np.random.default_rng(0))
+    optimizer.start(SearchSpace.of(hand), hand.rest_pose, 60, np.random.default_rng(0))
     optimizer.begin_frame()
     asked = optimizer.ask()
     with pytest.raises(ValueError, match=r"\(13,\)"):
@@ -389,7 +387,7 @@ def test_nevergrad_refuses_bad_arguments(kwargs):
 def test_nevergrad_refuses_a_zero_sigma(hand):
     optimizer = NevergradOptimizer("NGOpt", sigma=np.r_[np.ones(25), 0.0])
     with pytest.raises(ValueError, match="ng:NGOpt needs sigma > 0"):
-        optimizer.start(hand.lower, hand.upper, hand.rest_pose, hand.finger_dofs, np.random.default_rng(0))
+        optimizer.start(SearchSpace.of(hand), hand.rest_pose, 1800, np.random.default_rng(0))
 
 
 # ------------------------------------------------------------------------------- 6. a missing extra

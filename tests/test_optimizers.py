@@ -10,7 +10,7 @@ from optimizers.common import normalised_weights, systematic_resample
 from optimizers.psopf import annealing_acceptance, partial_randomisation
 
 sys.path.insert(0, str(Path(__file__).parent))
-from analytic import DIM, FINGERS, AnalyticEnv  # noqa: E402
+from analytic import DIM, FINGERS, AnalyticEnv, space_of  # noqa: E402
 from conftest import install_fake_plugin  # noqa: E402
 
 METHODS = ["pf", "pso", "psopf"]
@@ -94,8 +94,7 @@ def test_simulated_annealing_acceptance_is_eq_6():
 def test_temperature_follows_the_cooling_schedule():
     env = AnalyticEnv(frames=1)
     opt = ImprovedPSOPF(particles=10, iterations=6, initial_temperature=2.0, alpha=0.8)
-    opt.start(env.action_space.low, env.action_space.high, env.targets[0], env.model.finger_dofs,
-              np.random.default_rng(0))
+    opt.start(space_of(env), env.targets[0], 1800, np.random.default_rng(0))
     opt.begin_frame()
     temps = []
     while not opt.frame_done():
@@ -109,8 +108,7 @@ def test_annealing_accepts_worse_personal_bests_sometimes_greedy_never():
         env = AnalyticEnv(frames=1)
         opt = ImprovedPSOPF(particles=40, iterations=8, annealing=annealing, randomisation=False,
                             initial_temperature=5.0)
-        opt.start(env.action_space.low, env.action_space.high, env.targets[0], env.model.finger_dofs,
-                  np.random.default_rng(3))
+        opt.start(space_of(env), env.targets[0], 1800, np.random.default_rng(3))
         opt.begin_frame()
         count = 0
         while not opt.frame_done():
@@ -188,8 +186,7 @@ def test_methods_track_the_analytic_target(name):
 def test_estimate_is_the_best_hypothesis_of_the_frame():
     for opt in (GaussianPSO(particles=10, iterations=4), ImprovedPSOPF(particles=10, iterations=4)):
         env = AnalyticEnv(frames=1)
-        opt.start(env.action_space.low, env.action_space.high, env.targets[0], env.model.finger_dofs,
-                  np.random.default_rng(0))
+        opt.start(space_of(env), env.targets[0], 1800, np.random.default_rng(0))
         opt.begin_frame()
         seen = []
         while not opt.frame_done():
@@ -206,8 +203,8 @@ class Broken(Optimizer):
     def __init__(self, mode):
         self.mode = mode
 
-    def start(self, lower, upper, initial_pose, finger_dofs, rng):
-        self.x0, self.dim = initial_pose, len(lower)
+    def start(self, space, initial_pose, budget, rng):
+        self.x0, self.dim = initial_pose, space.dim
 
     def begin_frame(self):
         self.done = False
@@ -250,9 +247,7 @@ def test_protocol_violations_name_the_optimizer(mode, message):
 def test_tell_with_the_wrong_length_raises(name):
     env = AnalyticEnv(frames=1)
     opt = optimizers.make(name)
-    opt.set_budget(120)
-    opt.start(env.action_space.low, env.action_space.high, env.targets[0], env.model.finger_dofs,
-              np.random.default_rng(0))
+    opt.start(space_of(env), env.targets[0], 120, np.random.default_rng(0))
     opt.begin_frame()
     x = opt.ask()
     with pytest.raises(ValueError, match="tell"):

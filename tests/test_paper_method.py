@@ -27,7 +27,7 @@ import optimizers.psopf as psopf
 from optimizers import ImprovedPSOPF
 
 sys.path.insert(0, str(Path(__file__).parent))
-from analytic import DIM, FINGERS, AnalyticEnv  # noqa: E402
+from analytic import DIM, FINGERS, AnalyticEnv, space_of  # noqa: E402
 
 GLOBAL = np.setdiff1d(np.arange(DIM), FINGERS)
 # optimizers.common's default Sigma for this layout: 2 global DOF (both translations, 1 mm), fingers 2 deg
@@ -42,7 +42,7 @@ def drive(opt, frames, seed=0, env=None, errors=None, after_frame=None):
     """
     env = env or AnalyticEnv(frames=frames)
     rng = np.random.default_rng(seed)
-    opt.start(env.action_space.low, env.action_space.high, env.targets[0], env.model.finger_dofs, rng)
+    opt.start(space_of(env), env.targets[0], 1800, rng)
     log = []
     for t in range(frames):
         frame = {"rng_before_begin": copy.deepcopy(rng)}
@@ -99,8 +99,9 @@ def test_paper_parameters_are_the_defaults():
     assert params["alpha"] == 0.8 and params["randomisation_probability"] == 0.01
     assert params["randomisation_from_iteration"] == 3
     assert params["annealing"] and params["randomisation"]
-    opt.set_budget(1800)  # the paper's 1800 evaluations per frame: 30 iterations of 60
-    assert opt.params()["iterations"] == 30
+    env = AnalyticEnv(frames=1)
+    opt.start(space_of(env), env.targets[0], 1800, np.random.default_rng(0))  # the paper's 1800 per frame
+    assert opt.params()["iterations"] == 30  # 30 iterations of 60
 
 
 def test_eq5_each_particle_starts_at_its_own_resampled_personal_best_plus_noise():

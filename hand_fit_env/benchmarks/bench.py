@@ -173,8 +173,7 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
         for budget in budgets:
             try:
                 optimizer = optimizers.make(method, **params)
-                optimizer.set_budget(budget)
-                optimizer.start(model.lower, model.upper, model.rest_pose, model.finger_dofs, rng)
+                optimizer.start(optimizers.SearchSpace.of(model), model.rest_pose, budget, rng)
                 optimizer.begin_frame()
                 asked = np.asarray(optimizer.ask())
             except (ValueError, TypeError) as exc:
