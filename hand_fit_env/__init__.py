@@ -28,7 +28,7 @@ from hand_fit_env.evaluation import FrameEvaluator  # noqa: E402
 from hand_fit_env.model import HandModel, bundled_model_path  # noqa: E402
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, likelihood, matching_error  # noqa: E402
 from hand_fit_env.render import DepthRenderer, EGLDepthRenderer, RendererError, make_renderer  # noqa: E402
-from hand_fit_env.sequences import DepthSequence, Sequence, SyntheticSequence, make_sequence  # noqa: E402
+from hand_fit_env.sequences import DepthSequence, FrameSequence, SyntheticSequence, make_sequence  # noqa: E402
 
 ENV_ID = "HandFit-v0"
 
@@ -50,7 +50,7 @@ __all__ = [
     "ObjectiveWeights",
     "RegionOfInterest",
     "RendererError",
-    "Sequence",
+    "FrameSequence",
     "SyntheticSequence",
     "bundled_model_path",
     "likelihood",

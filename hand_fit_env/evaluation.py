@@ -16,20 +16,57 @@ renderer's tile rounding, see :mod:`hand_fit_env.render.egl`).
 
 A renderer with a fused path (:class:`~hand_fit_env.render.FusedDepthRenderer`, the
 ray caster) computes exact full-frame pixel sums itself, casting rays only where the
-model can be; there, no region of interest, no fallbacks and no chunks are needed:
+model can be; there, no region of interest, no full-frame re-renders and no chunks are needed:
 the whole batch goes to it in one call, and synthetic frames are its full-frame
 renderings (the ground truth scores ``Ed = Es = 0`` exactly anywhere in a batch).
 """
 
 from __future__ import annotations
 
+from typing import Protocol, runtime_checkable
+
 import numpy as np
 
-from hand_fit_env.camera import RegionOfInterest
+from hand_fit_env.camera import Camera, RegionOfInterest
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine, pixel_sums
 from hand_fit_env.render.base import DepthRenderer, FusedDepthRenderer
 
 DEFAULT_ROI_MARGIN_PX = 16  # pixels around the observed hand's bounding box
+
+
+@runtime_checkable
+class Evaluator(Protocol):
+    """What the environment scores hypotheses with: :class:`FrameEvaluator` in this process, or
+    :class:`~hand_fit_env.parallel.ParallelEvaluator` across processes (:func:`make_evaluator`)."""
+
+    renderer: DepthRenderer
+    #: hypotheses re-rendered at full frame because they left the region of interest (diagnostics)
+    full_frame_renders: int
+
+    def draw_observation(self, pose: np.ndarray) -> np.ndarray:
+        """A synthetic observed frame ``(H, W)`` mm of one pose ``(D,)``."""
+
+    def set_frame(self, observed_mm: np.ndarray, previous_estimate: np.ndarray | None) -> None:
+        """The frame ``(H, W)`` mm and previous estimate ``(D,)`` hypotheses are scored against."""
+
+    def terms(self, poses: np.ndarray) -> ErrorTerms:
+        """All error terms of validated ``poses`` ``(N, D)``."""
+
+    def close(self) -> None:
+        """Free the renderer(s) and processes (idempotent)."""
+
+
+def make_evaluator(model, camera: Camera, backend: str, tessellation: tuple[int, int] | None,
+                   weights: ObjectiveWeights, roi_margin_px: int | None, workers: int = 1,
+                   threads: int | None = None) -> Evaluator:
+    """The evaluator for ``model`` seen by ``camera``: a :class:`FrameEvaluator` on one renderer, or
+    with ``workers > 1`` a :class:`~hand_fit_env.parallel.ParallelEvaluator` over that many processes."""
+    from hand_fit_env.parallel import ParallelEvaluator
+    from hand_fit_env.render import make_renderer
+
+    if workers > 1:
+        return ParallelEvaluator(model, camera, backend, tessellation, weights, roi_margin_px, workers, threads)
+    return FrameEvaluator(make_renderer(model, camera, backend, tessellation, threads), weights, roi_margin_px)
 
 
 def _leaves_region(rendered: np.ndarray, region: RegionOfInterest, shape: tuple[int, int]) -> np.ndarray:
@@ -88,7 +125,7 @@ class FrameEvaluator:
         self._prepared = None  # the fused renderer's prepared frame
         self._previous: np.ndarray | None = None
         self.region: RegionOfInterest | None = None
-        self.fallbacks = 0  # hypotheses re-rendered at full frame, for diagnostics
+        self.full_frame_renders = 0  # hypotheses re-rendered at full frame, for diagnostics
 
     def region_for(self, observed_mm: np.ndarray) -> RegionOfInterest | None:
         """The region hypotheses are rendered in for ``observed_mm``; ``None`` = full image."""
@@ -135,6 +172,12 @@ class FrameEvaluator:
     def previous_estimate(self) -> np.ndarray | None:
         return self._previous
 
+    @property
+    def observed(self) -> np.ndarray | None:
+        """The observed frame ``(H, W)`` float32 mm hypotheses are scored against (``None`` before
+        :meth:`set_frame`)."""
+        return self._observed
+
     def sums(self, poses: np.ndarray) -> PixelSums:
         """Pixel sums of ``poses`` ``(N, D)`` (already validated) against the frame, in chunks."""
         if self._observed is None:
@@ -161,7 +204,7 @@ class FrameEvaluator:
         sums = pixel_sums(self._observed[region.slices], rendered, clamp)
         redo = np.flatnonzero(_leaves_region(rendered, region, self._observed.shape))
         if redo.size:
-            self.fallbacks += int(redo.size)
+            self.full_frame_renders += int(redo.size)
             full = pixel_sums(self._observed, self.renderer.render(poses[redo]), clamp)
             sums = sums.replaced(redo, full)
         return sums

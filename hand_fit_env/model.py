@@ -11,11 +11,14 @@ import os
 import re
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 
 BUNDLED_MODEL_NAME = "hand.xml"
+#: what to do with a pose outside ``[lower, upper]`` (:meth:`HandModel.check_poses`)
+OUT_OF_BOUNDS_POLICIES = ("reject", "clip")
 
 
 def bundled_model_path() -> Path:
@@ -173,6 +176,44 @@ class HandModel:
         """``(N,)`` bool: which poses leave ``[lower, upper]`` in any DOF."""
         poses = np.atleast_2d(poses)
         return np.any((poses < self.lower) | (poses > self.upper), axis=1)
+
+    def check_poses(self, poses: object, *, name: str = "poses", out_of_bounds: str = "reject") -> np.ndarray:
+        """:meth:`validate_poses`, then the bounds policy: ``"reject"`` raises ``ValueError`` naming the
+        first DOF outside ``[lower, upper]``, ``"clip"`` clips into them. Returns ``(N, D)`` float64."""
+        if out_of_bounds not in OUT_OF_BOUNDS_POLICIES:
+            raise ValueError(f"out_of_bounds must be one of {OUT_OF_BOUNDS_POLICIES}, got {out_of_bounds!r}")
+        batch = self.validate_poses(poses, name=name)
+        outside = self.out_of_bounds(batch)
+        if not outside.any():
+            return batch
+        if out_of_bounds == "clip":
+            return np.clip(batch, self.lower, self.upper)
+        row = batch[int(np.argmax(outside))]
+        bad = np.flatnonzero((row < self.lower) | (row > self.upper))
+        detail = ", ".join(f"{self.dof_names[i]}={row[i]:g} not in [{self.lower[i]:g}, {self.upper[i]:g}]"
+                           for i in bad[:4])
+        raise ValueError(f"{name}: {int(outside.sum())} pose(s) outside the joint limits ({detail}); "
+                         "keep poses within action_space or create the env with out_of_bounds='clip'")
+
+    def check_pose(self, pose: object, *, name: str = "pose", out_of_bounds: str = "reject") -> np.ndarray:
+        """One pose ``(D,)`` through :meth:`check_poses`; a new float64 array."""
+        if np.ndim(pose) != 1 or np.shape(pose)[0] != self.dim:
+            raise ValueError(f"{name} must be one pose of shape ({self.dim},) in mm and degrees, got shape "
+                             f"{np.shape(pose)}")
+        return self.check_poses(pose, name=name, out_of_bounds=out_of_bounds)[0].copy()
+
+    def pose_at_centroid(self, observed_mm: np.ndarray, camera: Any) -> np.ndarray:
+        """The rest pose with its translation at the 3-D centroid of the observed hand (mm).
+
+        The centroid is the mean of the hand pixels of ``observed_mm`` ``(H, W)`` back-projected by
+        ``camera``; the result is clipped into the bounds. With no hand pixels, the rest pose itself.
+        """
+        pose = self.rest_pose.copy()
+        v, u = np.nonzero(observed_mm > 0)
+        if u.size:
+            centroid = camera.backproject(u, v, observed_mm[v, u]).mean(axis=0)
+            pose[self.translation_dofs[:3]] = centroid[: len(self.translation_dofs[:3])]
+        return np.clip(pose, self.lower, self.upper)
 
     def finger_angle_error_deg(self, estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
         """Joint-angle error of the paper's Table 1 and Fig. 5b (Li & Zhou 2014, section 5).

@@ -49,8 +49,8 @@ def _serve(connection, settings: dict[str, Any]) -> None:
                 if message[0] == "frame":
                     evaluator.set_frame(message[1], message[2])
                     continue
-                before = evaluator.fallbacks
-                connection.send(("sums", (evaluator.sums(message[1]), evaluator.fallbacks - before)))
+                before = evaluator.full_frame_renders
+                connection.send(("sums", (evaluator.sums(message[1]), evaluator.full_frame_renders - before)))
             except Exception as exc:
                 connection.send(("error", f"{type(exc).__name__}: {exc}"))
     finally:
@@ -77,7 +77,7 @@ class ParallelEvaluator:
         self.weights = weights
         self.local = FrameEvaluator(make_renderer(model, camera, backend, tessellation, threads), weights,
                                     roi_margin_px)
-        self._remote_fallbacks = 0
+        self._remote_full_frame_renders = 0
         self._workers: list[tuple[Any, Any]] = []
         settings = {"model_path": model.path, "camera": camera, "backend": backend, "tessellation": tessellation,
                     "weights": weights, "roi_margin_px": roi_margin_px, "threads": threads}
@@ -107,8 +107,9 @@ class ParallelEvaluator:
         return self.local.region
 
     @property
-    def fallbacks(self) -> int:
-        return self.local.fallbacks + self._remote_fallbacks
+    def full_frame_renders(self) -> int:
+        """Hypotheses re-rendered at full frame in this process and the workers (diagnostics)."""
+        return self.local.full_frame_renders + self._remote_full_frame_renders
 
     def draw_observation(self, pose: np.ndarray) -> np.ndarray:
         return self.local.draw_observation(pose)
@@ -116,7 +117,7 @@ class ParallelEvaluator:
     def set_frame(self, observed_mm: np.ndarray, previous_estimate: np.ndarray | None) -> None:
         self.local.set_frame(observed_mm, previous_estimate)
         for _, connection in self._workers:
-            connection.send(("frame", self.local._observed, self.local.previous_estimate))
+            connection.send(("frame", self.local.observed, self.local.previous_estimate))
 
     def sums(self, poses: np.ndarray) -> PixelSums:
         parts = np.array_split(poses, len(self._workers) + 1)
@@ -129,9 +130,9 @@ class ParallelEvaluator:
             kind, detail = connection.recv()
             if kind != "sums":
                 raise RuntimeError(f"an evaluation worker failed: {detail}")
-            sums, fallbacks = detail
+            sums, renders = detail
             results.append(sums)
-            self._remote_fallbacks += fallbacks
+            self._remote_full_frame_renders += renders
         return PixelSums.concatenate(results)
 
     def terms(self, poses: np.ndarray) -> ErrorTerms:

@@ -33,7 +33,7 @@ def test_region_errors_equal_full_frame_errors(hand, renderer, frame_pose, rng):
     assert roi.region is not None and roi.region.width < renderer.camera.width
     batch = mixed_batch(hand, frame_pose, rng)
     a, b = full.terms(batch), roi.terms(batch)
-    assert roi.fallbacks >= 6  # the shifted and far ones were re-rendered at full frame
+    assert roi.full_frame_renders >= 6  # the shifted and far ones were re-rendered at full frame
     np.testing.assert_array_equal(a.Es, b.Es)  # silhouettes are identical
     np.testing.assert_allclose(a.Ed, b.Ed, atol=0.01)  # depth differs by rasteriser rounding only
     np.testing.assert_allclose(a.E, b.E, atol=0.01)

@@ -160,7 +160,8 @@ def test_pickled_env_continues_the_episode_identically():
     env.step(actions[0])
     hand.evaluate(actions[1][None])
     clone = pickle.loads(pickle.dumps(env))
-    assert clone.unwrapped._renderer is None  # no GL resources travel
+    # what travels: constructor arguments (EzPickle), the spec, the episode state, the generator; no GL resources
+    assert set(hand.__getstate__()) == {"_ezpickle_args", "_ezpickle_kwargs", "spec", "episode", "np_random"}
     assert clone.unwrapped.evaluations == hand.evaluations == {"frame": 1, "total": 1}
     for action in actions[1:]:
         a, b = env.step(action), clone.step(action)

@@ -114,7 +114,7 @@ def measure(
                    tessellation="x".join(map(str, tessellation)) if tessellation else "default (28x16)")
         for env in envs.values():
             env.unwrapped.evaluate(poses[:8])  # warm-up (Warp, raycast: compile or load their kernels)
-        fallbacks = {name: env.unwrapped.full_frame_renders for name, env in envs.items()}
+        renders_before = {name: env.unwrapped.full_frame_renders for name, env in envs.items()}
         rates: dict[str, list[float]] = {name: [] for name in ("naive", *names)}
         with NaiveEvaluator(reference.model, reference.camera, region, reference.weights) as naive:
             naive.terms(reference._observed, poses[:2], reference.previous_estimate)  # warm-up
@@ -125,8 +125,8 @@ def measure(
                 for name, env in envs.items():
                     rates[name].append(_steady_rate(env.unwrapped, poses, min_seconds))
         out["naive_per_s"] = float(np.median(rates["naive"]))
-        out["full_frame_fallbacks_per_repetition"] = {
-            name: (env.unwrapped.full_frame_renders - fallbacks[name]) / repeats
+        out["full_frame_renders_per_repetition"] = {
+            name: (env.unwrapped.full_frame_renders - renders_before[name]) / repeats
             for name, env in envs.items() if name.startswith("egl")}
         for name in names:
             out[f"{name}_per_s"] = float(np.median(rates[name]))
@@ -237,7 +237,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
               f"(psopf, {r['evaluations_per_frame']} evaluations per frame, {r['track_frames']} frames); "
               f"resident memory {r[f'{b}_rss_before_mb']:.0f} MB -> {r[f'{b}_rss_after_mb']:.0f} MB over "
               f"{r['memory_evaluations']} evaluations")
-    for name, count in r["full_frame_fallbacks_per_repetition"].items():
+    for name, count in r["full_frame_renders_per_repetition"].items():
         print(f"({name}: {count:.0f} hypotheses per repetition re-rendered at full frame)")
     print(f"peak resident memory of this process {r['peak_rss_mb']:.0f} MB")
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from hand_fit_env.model import HandModel
-from hand_fit_env.sequences.base import DepthSequence, Sequence
+from hand_fit_env.sequences.base import DepthSequence, FrameSequence
 from hand_fit_env.sequences.recorded import (
     NYU_CAMERA,
     SequenceFileError,
@@ -26,7 +26,7 @@ from hand_fit_env.sequences.synthetic import (
 NAMED_SEQUENCES = SUITE
 
 
-def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = None) -> Sequence:
+def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = None) -> FrameSequence:
     """A named sequence for ``model`` (see :data:`NAMED_SEQUENCES`), or a recording on disk.
 
     The named ones are the benchmark suite: ``"paper-synthetic"``, ``"fast-motion"``,
@@ -63,7 +63,7 @@ __all__ = [
     "save_png_folder",
     "PAPER_FRAMES_PER_SEGMENT",
     "DepthSequence",
-    "Sequence",
+    "FrameSequence",
     "SyntheticSequence",
     "interpolate_key_poses",
     "make_sequence",

@@ -14,7 +14,7 @@ DrawPose = Callable[[np.ndarray], np.ndarray]
 
 
 @runtime_checkable
-class Sequence(Protocol):
+class FrameSequence(Protocol):
     """A sequence of depth frames.
 
     ``observed_depth(t, draw)`` returns frame ``t`` as ``(H, W)`` float32 mm
