@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from pathlib import Path
@@ -11,41 +12,14 @@ import numpy as np
 
 
 def _demo(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    import cv2
-    import gymnasium as gym
-
-    import hand_fit_env  # noqa: F401
-    import optimizers
-    from hand_fit_env.camera import Camera
-    from hand_fit_env.drawing import draw_rows
-    from hand_fit_env.runs import default_strip_frames
-
-    _check_method(parser, args.method)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    env = gym.make("HandFit-v0", camera=Camera().scaled(args.scale), tessellation=(12, 6))
-    try:
-        hand = env.unwrapped
-        if args.frames > hand.num_frames:
-            parser.error(f"--frames {args.frames}: paper-synthetic has only {hand.num_frames} frames")
-        frames = args.frames
-        print(f"paper-synthetic: tracking frames 0-{frames - 1} of {hand.num_frames} at "
-              f"{hand.camera.width}x{hand.camera.height} with {args.method!r}, "
-              f"{args.evaluations_per_frame} evaluations per frame, from frame 0's ground truth")
-        result = optimizers.track(env, optimizers.make(args.method), args.evaluations_per_frame, seed=0,
-                                  max_frames=frames)
-        for t in range(frames):
-            print(f"frame {t:3d}: E = {result.matching_errors[t]:.3f}  "
-                  f"joint-angle error = {result.joint_angle_errors[t]:.2f} deg")
-        image = draw_rows([(hand.observed_frame(t), hand.render_pose(result.estimates[t]), f"frame {t}")
-                           for t in default_strip_frames(frames)])
-        if not cv2.imwrite(str(out), image[..., ::-1]):
-            print(f"error: could not write {out}", file=sys.stderr)
-            return 1
-        print(f"wrote {out} ({image.shape[1]}x{image.shape[0]}): observed depth | estimate | overlay")
-        return 0
-    finally:
-        env.close()
+    """``hand-fit track`` with the demo's presets: the first frames of paper-synthetic, no video."""
+    preset = args.track_parser.parse_args([])
+    for name in ("out", "frames", "method", "evaluations_per_frame", "scale", "backend"):
+        setattr(preset, name, getattr(args, name))
+    preset.no_video, preset.segment_band_mm = True, "auto"
+    if args.frames > 150:
+        parser.error(f"--frames {args.frames}: paper-synthetic has only 150 frames")
+    return _track(parser, preset)
 
 
 def _check_method(parser: argparse.ArgumentParser, method: str) -> None:
@@ -71,8 +45,8 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     import optimizers  # noqa: F401  (registers the built-in methods)
     from hand_fit_env.benchmarks import check_threads_option, method_params
     from hand_fit_env.model import HandModel
-    from hand_fit_env.runs import absolute_sequence_name, apply_mask, default_strip_frames, make_env, write_run
-    from hand_fit_env.sequences import make_sequence
+    from hand_fit_env.runs import MaskError, absolute_sequence_name, default_strip_frames, write_run
+    from hand_fit_env.settings import EnvSettings
 
     _check_method(parser, args.method)
     try:
@@ -80,45 +54,41 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     optimizer = _make_optimizer(parser, args.method, params)
+    if not args.max_depth_mm > 0:
+        parser.error(f"--max-depth-mm must be > 0, got {args.max_depth_mm}")
+    check_threads_option(parser, args.threads, args.backend)
+    settings = EnvSettings(
+        sequence=absolute_sequence_name(args.sequence),  # so that hand-fit show works from any folder
+        scale=args.scale, backend=args.backend,
+        tessellation=args.tessellation if args.backend == "egl" else None,  # warp, raycast: exact primitives
+        threads=args.threads, eval_workers=args.eval_workers, segment_band_mm=args.segment_band_mm,
+        max_depth_mm=args.max_depth_mm, depth_scale=args.depth_scale,
+        mask=str(Path(args.mask).resolve()) if args.mask else None)
     try:
-        sequence = make_sequence(args.sequence, HandModel(), depth_scale=args.depth_scale)
+        sequence = settings.load_sequence(HandModel())
+    except MaskError as exc:
+        parser.error(f"--mask {args.mask}: {exc}")
     except (ValueError, OSError) as exc:
         parser.error(f"--sequence {args.sequence}: {exc}")
-    if args.mask is not None:
-        try:
-            sequence = apply_mask(sequence, args.mask)
-        except (ValueError, OSError) as exc:
-            parser.error(f"--mask {args.mask}: {exc}")
+    if sequence.camera is not None:
+        settings = dataclasses.replace(settings, scale=None)  # a recording brings its own camera
     if args.frames is not None and args.frames > len(sequence):
         parser.error(f"--frames {args.frames}: sequence {sequence.name} has only {len(sequence)} frames")
     frames = args.frames or len(sequence)
     strip = args.strip_frames if args.strip_frames is not None else default_strip_frames(frames)
     if not strip or any(not 0 <= t < frames for t in strip):
         parser.error(f"--strip-frames must be frame numbers in 0..{frames - 1}, got {strip}")
-    if not args.max_depth_mm > 0:
-        parser.error(f"--max-depth-mm must be > 0, got {args.max_depth_mm}")
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         parser.error(f"--out {args.out}: {exc}")
-    if args.backend != "egl":
-        args.tessellation = None  # warp and raycast trace exact primitives
-    check_threads_option(parser, args.threads, args.backend)
-    settings = {
-        "sequence": absolute_sequence_name(args.sequence),  # so that hand-fit show works from any folder
-        "scale": None if sequence.camera is not None else args.scale,  # recordings bring their own camera
-        "tessellation": args.tessellation, "backend": args.backend, "threads": args.threads,
-        "eval_workers": args.eval_workers, "segment_band_mm": args.segment_band_mm,
-        "max_depth_mm": args.max_depth_mm, "depth_scale": args.depth_scale,
-        "mask": str(Path(args.mask).resolve()) if args.mask else None,
-        "method": args.method, "method_params": params, "seed": args.seed,
-        "evaluations_per_frame": args.evaluations_per_frame, "frames": frames,
-    }
     try:
-        env = make_env(settings, sequence)
+        env = settings.make_env(sequence)
     except ValueError as exc:
         parser.error(str(exc))
+    run = {"method": args.method, "method_params": params, "seed": args.seed,
+           "evaluations_per_frame": args.evaluations_per_frame, "frames": frames}
     try:
         hand = env.unwrapped
         print(f"{hand.sequence.name}: tracking {frames} of {hand.num_frames} frames at "
@@ -127,7 +97,8 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         result = optimizers.track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames,
                                   progress=not args.quiet)
         pixels = [int(np.count_nonzero(hand.observed_frame(t))) for t in range(result.num_frames)]
-        written = write_run(out, env, result, settings, strip, video=not args.no_video, observed_pixels=pixels)
+        written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,
+                            observed_pixels=pixels)
     finally:
         env.close()
     summary = result.summary()
@@ -200,15 +171,18 @@ def build_parser() -> argparse.ArgumentParser:
         child.set_defaults(func=func, command_parser=child)
         return child
 
-    demo = command("demo", _demo, help="track the start of the paper sequence and write a PNG of the result",
-                   description="Track the first frames of paper-synthetic (egl, 12x6 meshes) and picture four.")
-    demo.add_argument("--out", default="hand-fit-demo.png", help="PNG to write")
+    demo = command("demo", _demo, help="track the start of the paper sequence: a preset of track",
+                   description="hand-fit track with presets: the first frames of paper-synthetic, no video; "
+                               "writes a run folder with strip.png (hand-fit show draws it again).")
+    demo.add_argument("--out", default="hand-fit-demo", help="run folder to write (strip.png, errors.csv, ...)")
     demo.add_argument("--frames", type=positive_int, default=10,
                       help="frames to track, at most the sequence's 150 (4 of them are pictured)")
     demo.add_argument("--method", default="psopf", help="optimizer name (see hand-fit bench --list)")
     demo.add_argument("--evaluations-per-frame", type=positive_int, default=1800,
                       help="matching-error evaluations per frame (the search budget)")
     demo.add_argument("--scale", type=float, default=0.5, help="image scale of the 640x480 Kinect camera")
+    demo.add_argument("--backend", default="egl", choices=BACKENDS,
+                      help="renderer: egl (the reference) or raycast (much faster on a CPU)")
 
     speed = command("speed", _speed, help="measure evaluate() throughput",
                     description=_plain(speed_benchmark.__doc__.split("\n\n")[0]))
@@ -262,6 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("--quiet", action="store_true", help="no per-frame progress")
     track.add_argument("--out", default="run", help="run folder to write")
 
+    demo.set_defaults(track_parser=track)
     show = command("show", _show, help="draw a saved run (video and strip) again without tracking")
     show.add_argument("run", help="a folder written by hand-fit track")
     show.add_argument("--out", default=None, help="folder for the pictures (default: the run folder)")
@@ -280,7 +255,12 @@ def main(argv: list[str] | None = None) -> int:
         _check_scale(command_parser, args.scale)
     if getattr(args, "segment_band_mm", "unset") is None:
         args.segment_band_mm = "auto"
-    return args.func(command_parser, args)
+    try:
+        return args.func(command_parser, args)
+    except BrokenPipeError:  # the reader went away (e.g. `hand-fit bench --list ng | head`): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

@@ -28,30 +28,13 @@ import cv2
 import numpy as np
 
 from hand_fit_env.drawing import View, draw_rows, make_view
+from hand_fit_env.settings import EnvSettings
 
 RUN_FILE = "run.json"
 
 
-def make_env(settings: dict[str, Any], sequence: Any = None):
-    """The environment a run was made with (``settings`` as in ``run.json``); ``sequence``, if given,
-    is ``settings["sequence"]`` already loaded (recordings are then not read again)."""
-    import gymnasium as gym
-
-    import hand_fit_env  # noqa: F401  (registers HandFit-v0)
-    from hand_fit_env.camera import Camera
-    from hand_fit_env.model import HandModel
-    from hand_fit_env.sequences import make_sequence
-
-    if sequence is None:
-        sequence = make_sequence(settings["sequence"], HandModel(), depth_scale=settings.get("depth_scale"))
-        if settings.get("mask"):
-            sequence = apply_mask(sequence, settings["mask"])
-    camera = None if sequence.camera is not None else Camera().scaled(settings["scale"])
-    tessellation = tuple(settings["tessellation"]) if settings.get("tessellation") else None
-    return gym.make("HandFit-v0", sequence=sequence, camera=camera, tessellation=tessellation,
-                    segment_band_mm=settings.get("segment_band_mm", "auto"), backend=settings.get("backend", "egl"),
-                    workers=settings.get("eval_workers", 1), threads=settings.get("threads"),
-                    max_depth_mm=settings.get("max_depth_mm", 2000.0))
+class MaskError(ValueError):
+    """A mask file that cannot be applied to a recording."""
 
 
 def absolute_sequence_name(name: str) -> str:
@@ -71,18 +54,18 @@ def apply_mask(sequence: Any, path: str | Path):
     A mask the recording already has is combined with it (both must allow a pixel).
 
     Raises:
-        ValueError: ``sequence`` is synthetic, or the file is missing, unreadable or of another shape.
+        MaskError: ``sequence`` is synthetic, or the file is missing, unreadable or of another shape.
     """
     from hand_fit_env.sequences import DepthSequence
 
     if not isinstance(sequence, DepthSequence):
-        raise ValueError("a mask applies to recordings (a PNG folder or a .npy/.npz file), not synthetic sequences")
+        raise MaskError("a mask applies to recordings (a PNG folder or a .npy/.npz file), not synthetic sequences")
     file = Path(path)
     if not file.is_file():
-        raise ValueError(f"no such mask file: {file}")
+        raise MaskError(f"no such mask file: {file}")
     mask = np.load(file, allow_pickle=False) if file.suffix == ".npy" else cv2.imread(str(file), cv2.IMREAD_UNCHANGED)
     if mask is None:
-        raise ValueError(f"{file} is not a readable .npy or image file")
+        raise MaskError(f"{file} is not a readable .npy or image file")
     mask = np.asarray(mask)
     frames = sequence.frames
     if mask.ndim == 3 and mask.shape != frames.shape and mask.shape[2] in (3, 4):
@@ -90,10 +73,10 @@ def apply_mask(sequence: Any, path: str | Path):
     if mask.shape == frames.shape[1:]:
         mask = np.broadcast_to(mask, frames.shape)
     if mask.shape != frames.shape:
-        raise ValueError(f"mask of shape {mask.shape}; expected the frames' (H, W) = {frames.shape[1:]} or "
+        raise MaskError(f"mask of shape {mask.shape}; expected the frames' (H, W) = {frames.shape[1:]} or "
                          f"(T, H, W) = {frames.shape}")
     if not (mask.dtype == bool or np.issubdtype(mask.dtype, np.integer)):
-        raise ValueError(f"mask of dtype {mask.dtype}; expected bool or integers (non-zero = hand may be here)")
+        raise MaskError(f"mask of dtype {mask.dtype}; expected bool or integers (non-zero = hand may be here)")
     allowed = mask.astype(bool)
     if sequence.masks is not None:
         allowed = allowed & sequence.masks
@@ -224,7 +207,7 @@ def show_run(run: Path, out: Path | None = None, strip_frames: Sequence[int] | N
         raise FileNotFoundError(f"{run} is not a run folder: no {RUN_FILE} (made by hand-fit track)")
     settings = json.loads(settings_path.read_text())
     result = TrackResult.load(run / "estimates.npz")
-    env = make_env(settings)
+    env = EnvSettings.from_json(settings).make_env()
     try:
         env.reset(seed=settings.get("seed"))  # noisy sequences draw their frames from the seed
         target = out or run

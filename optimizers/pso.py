@@ -26,6 +26,10 @@ class GaussianPSO(Optimizer):
     the seeds are evaluated (iteration 1), then ``iterations - 1`` swarm steps follow.
     ``g`` is the best position ever found in the frame and is the estimate.
 
+    Extension points for swarm variants (public, overridden by the PSOPF variants):
+    :meth:`initial_positions` (a new frame's swarm ``(n, D)``), :meth:`move` (one swarm step),
+    :meth:`update_personal_bests` and :meth:`update_global_best` (after each ``tell``).
+
     Args:
         particles: swarm size (paper: 60).
         iterations: evaluations rounds per frame including the seeding (paper: 30);
@@ -65,7 +69,7 @@ class GaussianPSO(Optimizer):
         self._g = np.asarray(initial_pose, np.float64).copy()
 
     def begin_frame(self) -> None:
-        self._x = self._initial_positions()
+        self._x = self.initial_positions()
         self._p = None
         self._p_err = None
         self._g_err = np.inf
@@ -73,7 +77,7 @@ class GaussianPSO(Optimizer):
 
     def ask(self) -> np.ndarray:
         if self._k > 0:
-            self._x = self._move(self._x)
+            self._x = self.move(self._x)
         return self._x.copy()
 
     def tell(self, errors: np.ndarray) -> None:
@@ -83,8 +87,8 @@ class GaussianPSO(Optimizer):
         if self._p is None:
             self._p, self._p_err = self._x.copy(), errors.copy()
         else:
-            self._update_personal_bests(errors)
-        self._update_global_best(errors)
+            self.update_personal_bests(errors)
+        self.update_global_best(errors)
         self._k += 1
 
     def frame_done(self) -> bool:
@@ -93,21 +97,24 @@ class GaussianPSO(Optimizer):
     def estimate(self) -> np.ndarray:
         return self._g.copy()
 
-    # steps a swarm variant may change
-    def _initial_positions(self) -> np.ndarray:
+    # the extension points: the steps a swarm variant (ImprovedPSOPF, RefinedPSOPF) may override
+    def initial_positions(self) -> np.ndarray:
         """The swarm of a new frame: the previous estimate plus ``N(0, Sigma)``."""
         seeds = np.repeat(self._g[None], self.particles, axis=0)
         return perturb(seeds, self._sigma, self._lower, self._upper, self._rng)
 
-    def _move(self, x: np.ndarray) -> np.ndarray:
+    def move(self, x: np.ndarray) -> np.ndarray:
+        """One swarm step of the positions ``x`` ``(n, D)`` (eq. 3-4)."""
         return gaussian_swarm_step(x, self._p, self._g, self._lower, self._upper, self._rng)
 
-    def _update_personal_bests(self, errors: np.ndarray) -> None:
+    def update_personal_bests(self, errors: np.ndarray) -> None:
+        """Keep each particle's better position: ``errors`` ``(n,)`` of the current positions."""
         better = errors < self._p_err
         self._p[better] = self._x[better]
         self._p_err[better] = errors[better]
 
-    def _update_global_best(self, errors: np.ndarray) -> None:
+    def update_global_best(self, errors: np.ndarray) -> None:
+        """``g``: the best personal best ever seen in the frame (the estimate)."""
         best = int(np.argmin(self._p_err))
         if self._p_err[best] < self._g_err:
             self._g, self._g_err = self._p[best].copy(), float(self._p_err[best])

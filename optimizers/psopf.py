@@ -123,12 +123,12 @@ class ImprovedPSOPF(GaussianPSO):
         if self._k >= self._iterations:
             self._finish_frame()
 
-    def _initial_positions(self) -> np.ndarray:
+    def initial_positions(self) -> np.ndarray:
         """Eq. (5): the previous frame's resampled personal bests plus ``N(0, Sigma)``."""
         return perturb(self._seeds, self._sigma, self._lower, self._upper, self._rng)
 
-    def _move(self, x: np.ndarray) -> np.ndarray:
-        x = super()._move(x)
+    def move(self, x: np.ndarray) -> np.ndarray:
+        x = super().move(x)
         if self.randomisation and self._k + 1 >= self.randomisation_from_iteration:
             x, mask = partial_randomisation(x, self._fingers, self._lower, self._upper,
                                             self.randomisation_probability, self._rng)
@@ -136,9 +136,9 @@ class ImprovedPSOPF(GaussianPSO):
             self._eligible += mask.size
         return x
 
-    def _update_personal_bests(self, errors: np.ndarray) -> None:
+    def update_personal_bests(self, errors: np.ndarray) -> None:
         if not self.annealing:
-            super()._update_personal_bests(errors)
+            super().update_personal_bests(errors)
             return
         self._temperature *= self.alpha
         reference = min(self._g_err, float(errors.min()))
@@ -147,7 +147,7 @@ class ImprovedPSOPF(GaussianPSO):
         self._p[take] = self._x[take]
         self._p_err[take] = errors[take]
 
-    def _update_global_best(self, errors: np.ndarray) -> None:
+    def update_global_best(self, errors: np.ndarray) -> None:
         # with annealing a personal best can get worse, so g comes from the positions just scored
         best = int(np.argmin(errors))
         if errors[best] < self._g_err:

@@ -82,8 +82,8 @@ class RefinedPSOPF(ImprovedPSOPF):
         self._refining = False
         self._probing = True
 
-    def _initial_positions(self) -> np.ndarray:
-        x = super()._initial_positions()
+    def initial_positions(self) -> np.ndarray:
+        x = super().initial_positions()
         self._before, self._last = self._last, self._g.copy()
         row = 0
         if self.elitism:

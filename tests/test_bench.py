@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import install_fake_plugin
+from helpers import install_fake_plugin
 
 import optimizers
 from hand_fit_env.benchmarks.report import TIMING_FIELDS
@@ -121,7 +121,7 @@ def test_results_from_other_settings_are_not_reused(serial_run, tmp_path, capsys
 @pytest.mark.slow
 def test_local_processes_and_dask_give_byte_identical_jobs(serial_run, tmp_path):
     pytest.importorskip("distributed", reason="the [dask] extra is part of [dev]; CI installs it")
-    for name, extra in (("processes", ["--workers", "2"]), ("dask", ["--dask-local", "2"])):
+    for name, extra in (("processes", ["--jobs", "2"]), ("dask", ["--dask-local", "2"])):
         out = tmp_path / name
         assert bench(out, "--quiet", "--no-plots", *extra) == 0, name
         assert job_files(out) == job_files(serial_run), name
@@ -161,7 +161,7 @@ def test_an_interrupted_bench_resumes_where_it_stopped(serial_run, tmp_path):
     (["--evaluations-per-frame", "abc"], "comma-separated integers"),
     (["--methods", "pso", "--evaluations-per-frame", "30"], "less than one iteration"),
     (["--seeds", "0"], "argument --seeds: expected an integer >= 1, got 0"),
-    (["--workers", "0"], "argument --workers: expected an integer >= 1, got 0"),
+    (["--jobs", "0"], "argument --jobs: expected an integer >= 1, got 0"),
     (["--method-param", "particles"], "expected NAME=VALUE"),
     (["--methods", "pso", "--method-param", "particles=0"], "particles must be an integer >= 1"),
     (["--methods", "pso", "--method-param", "swarm=3"], "unexpected keyword argument 'swarm'"),

@@ -1,17 +1,27 @@
+import json
+
 import cv2
+import numpy as np
 import pytest
 
+from hand_fit_env import drawing
 from hand_fit_env.cli import main
 
 
-def test_demo_writes_a_picture(tmp_path, capsys):
-    out = tmp_path / "pics" / "demo.png"
+def test_demo_is_a_preset_of_track(tmp_path, capsys):
+    out = tmp_path / "demo"
     args = ["demo", "--out", str(out), "--frames", "2", "--scale", "0.25", "--evaluations-per-frame", "120"]
     assert main(args) == 0
-    image = cv2.imread(str(out))
-    assert image.shape == (2 * 120, 3 * 160, 3)
-    text = capsys.readouterr().out
-    assert "frame   1: E = " in text and "joint-angle error" in text and "wrote" in text
+    captured = capsys.readouterr()
+    assert "joint_error_mean = " in captured.out and "paper-synthetic: tracking 2 of 150 frames" in captured.err
+    settings = json.loads((out / "run.json").read_text())
+    assert settings["sequence"] == "paper-synthetic" and settings["frames"] == 2 and settings["backend"] == "egl"
+    assert settings["tessellation"] == [12, 6] and settings["method"] == "psopf"
+    assert not any(p.name.startswith("tracking.") for p in out.iterdir())  # no video
+    strip = cv2.imread(str(out / "strip.png"))
+    assert strip.shape[0] > drawing.HEADER_HEIGHT + 2 * 120  # a header above two zoomed rows
+    assert main(["show", str(out), "--no-video", "--out", str(tmp_path / "again")]) == 0
+    np.testing.assert_array_equal(cv2.imread(str(tmp_path / "again" / "strip.png")), strip)
 
 
 def test_speed_command_reports_throughput(capsys):
@@ -24,15 +34,17 @@ def test_speed_command_reports_throughput(capsys):
         assert line in text
 
 
-def test_bad_arguments_exit_with_usage():
-    with pytest.raises(SystemExit):
-        main(["demo", "--frames", "0"])
-    with pytest.raises(SystemExit):
-        main(["fly"])
-    with pytest.raises(SystemExit):
-        main(["demo", "--method", "gradient-descent"])
-    with pytest.raises(SystemExit):
-        main(["speed", "--scale", "0.33"])
+@pytest.mark.parametrize(("args", "message"), [
+    (["demo", "--frames", "0"], "argument --frames: expected an integer >= 1, got 0"),
+    (["fly"], "invalid choice: 'fly'"),
+    (["demo", "--method", "gradient-descent"], "unknown method 'gradient-descent'"),
+    (["speed", "--scale", "0.33"], "--scale 0.33"),
+])
+def test_bad_arguments_exit_with_usage(args, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
 
 
 def test_speed_measures_raycast_at_each_thread_count(capsys):

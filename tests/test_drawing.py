@@ -167,7 +167,7 @@ def test_side_by_side_is_unchanged():
 
 def test_env_render_draws_the_header_layout():
     pytest.importorskip("numba", reason="the [raycast] extra (numba) is part of [dev]")
-    from conftest import SMALL
+    from helpers import SMALL
 
     import hand_fit_env  # noqa: F401  (registers HandFit-v0)
 

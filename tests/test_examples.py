@@ -1,16 +1,13 @@
 import importlib.util
-import sys
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import AnalyticEnv  # noqa: E402
 
 import hand_fit_env
 import optimizers
-
-sys.path.insert(0, str(Path(__file__).parent))
-from analytic import AnalyticEnv  # noqa: E402
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "random_search.py"
 

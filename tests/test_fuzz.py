@@ -7,7 +7,7 @@ result, anything else a ValueError or TypeError. Nothing else may come out.
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import SMALL
+from helpers import SMALL
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp

@@ -5,7 +5,7 @@ import dataclasses
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import SMALL
+from helpers import SMALL
 
 from hand_fit_env import Camera
 from hand_fit_env.noise import SensorNoise

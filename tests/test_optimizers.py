@@ -1,17 +1,18 @@
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import (  # noqa: E402
+    DIM,
+    FINGERS,
+    AnalyticEnv,
+    install_fake_plugin,  # noqa: E402
+    space_of,
+)
 
 import optimizers
 from optimizers import GaussianPSO, ImprovedPSOPF, Optimizer, OptimizerError, ParticleFilter, TrackResult, track
 from optimizers.common import normalised_weights, systematic_resample
 from optimizers.psopf import annealing_acceptance, partial_randomisation
-
-sys.path.insert(0, str(Path(__file__).parent))
-from analytic import DIM, FINGERS, AnalyticEnv, space_of  # noqa: E402
-from conftest import install_fake_plugin  # noqa: E402
 
 METHODS = ["pf", "pso", "psopf"]
 
@@ -37,7 +38,10 @@ def test_registry_lists_and_makes_the_built_in_methods():
         try:
             optimizers.make("not-an-optimizer")
         finally:
-            optimizers.base._REGISTRY.pop("not-an-optimizer")
+            optimizers.unregister("not-an-optimizer")
+    assert "not-an-optimizer" not in optimizers.available()
+    with pytest.raises(KeyError, match="no optimizer named 'not-an-optimizer'"):
+        optimizers.unregister("not-an-optimizer")
 
 
 def test_entry_point_plugins_are_found(tmp_path, monkeypatch):

@@ -17,17 +17,13 @@ recording what the optimizer hands to the shared helpers:
 """
 
 import copy
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import DIM, FINGERS, AnalyticEnv, space_of  # noqa: E402
 
 import optimizers.psopf as psopf
 from optimizers import ImprovedPSOPF
-
-sys.path.insert(0, str(Path(__file__).parent))
-from analytic import DIM, FINGERS, AnalyticEnv, space_of  # noqa: E402
 
 GLOBAL = np.setdiff1d(np.arange(DIM), FINGERS)
 # optimizers.common's default Sigma for this layout: 2 global DOF (both translations, 1 mm), fingers 2 deg

@@ -5,7 +5,7 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import SMALL
+from helpers import SMALL
 
 pytestmark = pytest.mark.slow
 

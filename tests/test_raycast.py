@@ -32,7 +32,7 @@ import pytest
 
 pytest.importorskip("numba", reason="the [raycast] extra (numba) is part of [dev]")
 
-from conftest import SMALL  # noqa: E402
+from helpers import SMALL  # noqa: E402
 
 import hand_fit_env  # noqa: E402, F401  (registers HandFit-v0)
 from hand_fit_env import Camera, FrameEvaluator, HandModel, RegionOfInterest  # noqa: E402

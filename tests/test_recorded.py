@@ -6,7 +6,7 @@ import cv2
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import SMALL
+from helpers import SMALL
 
 import optimizers
 from hand_fit_env import Camera, DepthSequence, SyntheticSequence

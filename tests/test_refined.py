@@ -1,16 +1,12 @@
 """psopf-refine (ours): budget, determinism, the elite particles, and what the refinement adds (analytic objective)."""
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import DIM, AnalyticEnv  # noqa: E402
 
 import optimizers
 from optimizers import RefinedPSOPF, track
-
-sys.path.insert(0, str(Path(__file__).parent))
-from analytic import DIM, AnalyticEnv  # noqa: E402
 
 
 def run(budget=600, seed=0, frames=4, **params):

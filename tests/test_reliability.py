@@ -11,8 +11,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import SMALL
 from gymnasium.wrappers import FlattenObservation, RecordEpisodeStatistics, TimeLimit
+from helpers import SMALL
 
 import hand_fit_env  # noqa: F401
 import optimizers

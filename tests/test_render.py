@@ -62,9 +62,17 @@ def test_close_is_idempotent_and_closed_renderer_raises(hand, small_camera):
 
 
 def test_many_renderers_can_be_created_and_closed(hand, small_camera):
+    import os
+
+    with make_renderer(hand, small_camera) as r:  # the first context may open driver files for good
+        r.render(hand.rest_pose)
+    fds = len(os.listdir("/proc/self/fd"))
     for _ in range(10):
         with make_renderer(hand, small_camera) as r:
-            r.render(hand.rest_pose)
+            depth = r.render(hand.rest_pose)
+            assert depth.shape == (1, *small_camera.shape) and (depth > 0).sum() > 100
+        assert r.closed
+    assert len(os.listdir("/proc/self/fd")) <= fds + 2
 
 
 def test_unknown_backend(hand):

@@ -3,7 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import SMALL
+from helpers import SMALL
 
 from hand_fit_env import Camera, DepthSequence, HandModel
 from hand_fit_env.cli import main

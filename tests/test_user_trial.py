@@ -21,7 +21,7 @@ import pytest
 
 pytest.importorskip("numba", reason="the [raycast] extra (numba) is part of [dev]")
 
-from conftest import SMALL  # noqa: E402
+from helpers import SMALL  # noqa: E402
 
 import hand_fit_env  # noqa: E402, F401  (registers HandFit-v0)
 import optimizers  # noqa: E402

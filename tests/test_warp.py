@@ -6,7 +6,7 @@ import pytest
 
 pytest.importorskip("mujoco_warp", reason="the [warp] extra is part of [dev]; CI installs it")
 
-from conftest import SMALL  # noqa: E402
+from helpers import SMALL  # noqa: E402
 
 from hand_fit_env.render import RendererError, make_renderer  # noqa: E402
 

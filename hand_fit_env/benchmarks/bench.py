@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import Any
 
 from hand_fit_env.benchmarks import (
-    HelpFormatter,
     check_threads_option,
     method_params,
     parse_int_list,
@@ -63,10 +62,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="renderer: egl (MuJoCo's OpenGL renderer, the reference), warp, or raycast (analytic "
                              "ray casting, the [raycast] extra; much the fastest on a CPU)")
     parser.add_argument("--threads", type=positive_int, default=None,
-                        help="raycast only: threads per job (default: the machine's cores divided by --workers, at "
+                        help="raycast only: threads per job (default: the machine's cores divided by --jobs, at "
                              "least 1)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=positive_int, default=1,
+    where.add_argument("--jobs", type=positive_int, default=1,
                        help="jobs run at once in local processes, each with its own renderer")
     where.add_argument("--dask-local", type=positive_int, default=None, metavar="N",
                        help="start a Dask LocalCluster of N workers (needs hand-fit-env[dask])")
@@ -130,15 +129,15 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
     budgets = args.evaluations_per_frame
     if any(b < 1 for b in budgets) or len(set(budgets)) != len(budgets):
         parser.error(f"--evaluations-per-frame must be distinct integers >= 1, got {budgets}")
-    if args.workers < 1 or (args.dask_local is not None and args.dask_local < 1):
-        parser.error("--workers and --dask-local must be >= 1")
+    if args.jobs < 1 or (args.dask_local is not None and args.dask_local < 1):
+        parser.error("--jobs and --dask-local must be >= 1")
     if args.frames is not None and args.frames < 1:
         parser.error(f"--frames must be >= 1, got {args.frames}")
     check_threads_option(parser, args.threads, args.backend)
     tessellation = args.tessellation if args.backend == "egl" else None  # warp and raycast: exact primitives
     threads = args.threads
     if args.backend == "raycast" and threads is None:
-        threads = max(1, (os.cpu_count() or 1) // (args.dask_local or args.workers))
+        threads = max(1, (os.cpu_count() or 1) // (args.dask_local or args.jobs))
 
     model = HandModel()
     sequences = [s.strip() for s in args.sequence.split(",") if s.strip()]
@@ -297,7 +296,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     where = "nothing (all jobs finished before)"
     interrupts = _Interrupts()
     try:
-        with interrupts.watching(), open_runner(args.workers, args.scheduler, args.dask_local,
+        with interrupts.watching(), open_runner(args.jobs, args.scheduler, args.dask_local,
                                                 frame_progress=progress.frame) as runner:
             where = runner.description
             progress.message(f"running on {where}")
@@ -424,10 +423,10 @@ def _report(args: argparse.Namespace, jobs: list[BenchJob], out: Path, where: st
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hand-fit bench", description=__doc__.splitlines()[0].replace("``", ""),
-                                     formatter_class=HelpFormatter)
-    add_arguments(parser)
-    return run(parser, parser.parse_args(argv))
+    """``python -m hand_fit_env.benchmarks.bench``: the same command as ``hand-fit bench``."""
+    from hand_fit_env.cli import main as hand_fit
+
+    return hand_fit(["bench", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

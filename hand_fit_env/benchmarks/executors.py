@@ -1,7 +1,7 @@
 """Where benchmark jobs run, behind the ``concurrent.futures.Executor`` interface.
 
-- :class:`InlineExecutor`: this process, one job at a time (``--workers 1``);
-- ``ProcessPoolExecutor`` with the ``spawn`` start method (``--workers N``): each
+- :class:`InlineExecutor`: this process, one job at a time (``--jobs 1``);
+- ``ProcessPoolExecutor`` with the ``spawn`` start method (``--jobs N``): each
   worker process makes its own EGL context;
 - Dask (``--dask-local N`` starts a ``distributed.LocalCluster``; ``--scheduler
   ADDRESS`` joins a running cluster): ``Client.get_executor()``. Dask is the optional

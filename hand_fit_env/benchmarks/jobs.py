@@ -58,6 +58,14 @@ class BenchJob:
         method = re.sub(r"[^A-Za-z0-9_.-]+", "_", self.method)
         return f"{sequence}__{method}__e{self.evaluations_per_frame}__seed{self.seed}"
 
+    def env_settings(self):
+        """The job's :class:`~hand_fit_env.settings.EnvSettings` (a recording brings its own camera;
+        a synthetic sequence uses the Kinect camera at ``scale``)."""
+        from hand_fit_env.settings import EnvSettings
+
+        return EnvSettings(sequence=self.sequence, scale=self.scale, backend=self.backend,
+                           tessellation=self.tessellation, threads=self.threads)
+
     def config(self) -> dict[str, Any]:
         """JSON-friendly settings; a finished job is reused only when these are equal."""
         config = asdict(self)
@@ -86,12 +94,9 @@ def run_job(job: BenchJob, progress: Any = None) -> JobOutput:
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
     import optimizers
-    from hand_fit_env.runs import make_env
 
     report = _progress_reporter(job.key, progress)
-    # recorded sequences bring their own camera; synthetic ones use the Kinect camera at job.scale
-    env = make_env({"sequence": job.sequence, "scale": job.scale, "tessellation": job.tessellation,
-                    "backend": job.backend, "threads": job.threads})
+    env = job.env_settings().make_env()
     try:
         result = optimizers.track(env, optimizers.make(job.method, **job.params), job.evaluations_per_frame,
                                   seed=job.seed, max_frames=job.frames, on_frame=report)

@@ -23,12 +23,13 @@ import argparse
 import os
 import platform
 import resource
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from hand_fit_env.benchmarks import HelpFormatter, parse_int_list, parse_tessellation
+from hand_fit_env.benchmarks import parse_int_list, parse_tessellation
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
 
 
@@ -58,13 +59,10 @@ def _steady_rate(hand, poses: np.ndarray, min_seconds: float) -> float:
 
 def _open_env(backend: str, scale: float, tessellation: tuple[int, int] | None, frame: int, seed: int,
               workers: int = 1, threads: int | None = None):
-    import gymnasium as gym
+    from hand_fit_env.settings import EnvSettings
 
-    import hand_fit_env  # noqa: F401  (registers HandFit-v0)
-    from hand_fit_env.camera import Camera
-
-    env = gym.make("HandFit-v0", camera=Camera().scaled(scale), backend=backend,
-                   tessellation=tessellation if backend == "egl" else None, workers=workers, threads=threads)
+    env = EnvSettings(scale=scale, backend=backend, tessellation=tessellation if backend == "egl" else None,
+                      threads=threads, eval_workers=workers).make_env()
     env.reset(seed=seed)
     hand = env.unwrapped
     for _ in range(frame):
@@ -117,10 +115,10 @@ def measure(
         renders_before = {name: env.unwrapped.full_frame_renders for name, env in envs.items()}
         rates: dict[str, list[float]] = {name: [] for name in ("naive", *names)}
         with NaiveEvaluator(reference.model, reference.camera, region, reference.weights) as naive:
-            naive.terms(reference._observed, poses[:2], reference.previous_estimate)  # warm-up
+            naive.terms(observed, poses[:2], reference.previous_estimate)  # warm-up
             for _ in range(repeats):  # interleaved: every rate sees the same machine load
                 start = time.perf_counter()
-                naive.terms(reference._observed, poses[:naive_poses], reference.previous_estimate)
+                naive.terms(observed, poses[:naive_poses], reference.previous_estimate)
                 rates["naive"].append(naive_poses / (time.perf_counter() - start))
                 for name, env in envs.items():
                     rates[name].append(_steady_rate(env.unwrapped, poses, min_seconds))
@@ -184,10 +182,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hand-fit speed", description=__doc__.splitlines()[0].replace("``", ""),
-                                     formatter_class=HelpFormatter)
-    add_arguments(parser)
-    return run(parser, parser.parse_args(argv))
+    """``python -m hand_fit_env.benchmarks.speed``: the same command as ``hand-fit speed``."""
+    from hand_fit_env.cli import main as hand_fit
+
+    return hand_fit(["speed", *(sys.argv[1:] if argv is None else argv)])
 
 
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:

@@ -1,4 +1,8 @@
-"""A cheap stand-in for HandFit-v0: same interface, quadratic objective, no rendering."""
+"""Helpers the tests share: the small camera, a fake installed plugin, and a cheap analytic environment.
+
+``AnalyticEnv`` is a stand-in for HandFit-v0 with the same interface, a quadratic objective and
+no rendering.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,22 @@ from types import SimpleNamespace
 
 import numpy as np
 from gymnasium import spaces
+
+from hand_fit_env import Camera
+
+SMALL = Camera().scaled(0.25)  # 160 x 120: fast, still resolves the fingers
+
+
+def install_fake_plugin(folder, monkeypatch, module: str, source: str, entry: str) -> None:
+    """Make ``module`` (with ``source``) importable from ``folder`` and declare it as an installed
+    distribution with the optimizer entry point ``entry`` (e.g. ``"tiny-pso = mod:make"``)."""
+    (folder / f"{module}.py").write_text(source)
+    dist = folder / f"{module}-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {module.replace('_', '-')}\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(f"[hand_fit_env.optimizers]\n{entry}\n")
+    monkeypatch.syspath_prepend(str(folder))
+
 
 DIM = 8
 FINGERS = np.arange(2, DIM)
