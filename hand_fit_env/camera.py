@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from hand_fit_env.checks import positive_number
+
 
 @dataclass(frozen=True)
 class RegionOfInterest:
@@ -67,11 +69,6 @@ class Camera:
         if self.width < 1 or self.height < 1:
             raise ValueError(f"camera image must be at least 1 x 1, got {self.width} x {self.height}")
 
-    @classmethod
-    def kinect_v1(cls) -> Camera:
-        """Kinect v1 depth camera: 640 x 480, fx = fy = 575.8, centred principal point."""
-        return cls()
-
     @property
     def shape(self) -> tuple[int, int]:
         """Image shape ``(height, width)``."""
@@ -87,8 +84,7 @@ class Camera:
         Pixel edges scale: ``cx' = (cx + 0.5) * factor - 0.5``. Width and height
         must come out as integers.
         """
-        if isinstance(factor, bool) or not np.isfinite(factor) or factor <= 0:
-            raise ValueError(f"scale factor must be a finite number > 0, got {factor!r}")
+        positive_number("scale factor", factor)
         w, h = self.width * factor, self.height * factor
         if abs(w - round(w)) > 1e-9 or abs(h - round(h)) > 1e-9:
             raise ValueError(

@@ -90,13 +90,13 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     run = {"method": args.method, "method_params": params, "seed": args.seed,
            "evaluations_per_frame": args.evaluations_per_frame, "frames": frames}
     try:
-        hand = env.unwrapped
-        print(f"{hand.sequence.name}: tracking {frames} of {hand.num_frames} frames at "
-              f"{hand.camera.width}x{hand.camera.height} with {args.method!r}, {args.evaluations_per_frame} "
+        base = env.unwrapped
+        print(f"{base.sequence.name}: tracking {frames} of {base.num_frames} frames at "
+              f"{base.camera.width}x{base.camera.height} with {args.method!r}, {args.evaluations_per_frame} "
               f"evaluations per frame, seed {args.seed}", file=sys.stderr)
         result = optimizers.track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames,
                                   progress=not args.quiet)
-        pixels = [int(np.count_nonzero(hand.observed_frame(t))) for t in range(result.num_frames)]
+        pixels = [int(np.count_nonzero(base.observed_frame(t))) for t in range(result.num_frames)]
         written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,
                             observed_pixels=pixels)
     finally:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hand_fit_env.camera import Camera
+from hand_fit_env.checks import integer, positive_number
 from hand_fit_env.evaluation import Evaluator, check_roi_margin, make_evaluator
 from hand_fit_env.model import OUT_OF_BOUNDS_POLICIES, HandModel
 from hand_fit_env.objective import ObjectiveWeights
@@ -81,10 +82,8 @@ class EnvConfig:
         if camera is not None and not isinstance(camera, Camera):
             raise TypeError(f"camera must be a hand_fit_env.Camera (e.g. Camera() for the Kinect v1 at 640x480, "
                             f"Camera().scaled(0.5) for 320x240) or None, got {camera!r}")
-        if not np.isfinite(max_depth_mm) or max_depth_mm <= 0:
-            raise ValueError(f"max_depth_mm must be a finite number > 0, got {max_depth_mm!r}")
-        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        positive_number("max_depth_mm", max_depth_mm)
+        integer("workers", workers)
         check_renderer_options(backend, tessellation, threads)
         check_roi_margin(roi_margin_px)
         weights = ObjectiveWeights(lambda_d, lambda_s, lambda_m, depth_clamp_mm, lambda_e)

@@ -28,6 +28,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from hand_fit_env.camera import Camera, RegionOfInterest
+from hand_fit_env.checks import integer
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine, pixel_sums
 from hand_fit_env.render.base import DepthRenderer, FusedDepthRenderer
 
@@ -87,10 +88,7 @@ def _leaves_region(rendered: np.ndarray, region: RegionOfInterest, shape: tuple[
 
 def check_roi_margin(roi_margin_px: object) -> None:
     """Raise ``ValueError`` unless ``roi_margin_px`` is an integer >= 1 or ``None``."""
-    if roi_margin_px is not None and (
-        isinstance(roi_margin_px, bool) or not isinstance(roi_margin_px, (int, np.integer)) or roi_margin_px < 1
-    ):
-        raise ValueError(f"roi_margin_px must be an integer >= 1 or None, got {roi_margin_px!r}")
+    integer("roi_margin_px", roi_margin_px, allow_none=True)
 
 
 class FrameEvaluator:
@@ -113,9 +111,7 @@ class FrameEvaluator:
         roi_margin_px: int | None = DEFAULT_ROI_MARGIN_PX,
         chunk_size: int = 256,
     ) -> None:
-        if int(chunk_size) != chunk_size or chunk_size < 1:
-            raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
-        self.chunk_size = int(chunk_size)
+        self.chunk_size = integer("chunk_size", chunk_size, whole_floats=True)
         check_roi_margin(roi_margin_px)
         self.renderer = renderer
         self.weights = weights or ObjectiveWeights()

@@ -16,6 +16,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from hand_fit_env.checks import real_array
+
 BUNDLED_MODEL_NAME = "hand.xml"
 #: what to do with a pose outside ``[lower, upper]`` (:meth:`HandModel.check_poses`)
 OUT_OF_BOUNDS_POLICIES = ("reject", "clip")
@@ -151,13 +153,7 @@ class HandModel:
         for non-numeric dtypes and ``ValueError`` for wrong shapes or non-finite
         values. Bounds are not checked here (see :meth:`out_of_bounds`).
         """
-        arr = np.asarray(poses)
-        if arr.dtype == object or not (
-            np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)
-        ):
-            raise TypeError(
-                f"{name} must be a real numeric array (float or int), got dtype {arr.dtype}"
-            )
+        arr = real_array(name, poses)
         if arr.ndim == 1:
             arr = arr[None, :]
         if arr.ndim != 2 or arr.shape[1] != self.dim:

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hand_fit_env.checks import real_array
+
 PAPER_LAMBDA_D = 1.0
 PAPER_LAMBDA_S = 2.22
 PAPER_LAMBDA_M = 0.005
@@ -191,9 +193,7 @@ def matching_error(
 def _real_array(value: object, name: str, shape: str | None, nonnegative: bool = False) -> np.ndarray:
     """``value`` as float64 with as many dimensions as ``shape`` (e.g. ``"(N, H, W)"``; ``None``: any);
     ``TypeError``/``ValueError`` saying what is wrong."""
-    arr = np.asarray(value)
-    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
-        raise TypeError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
+    arr = real_array(name, value)
     if shape is not None and arr.ndim != shape.count(",") + (0 if shape.endswith(",)") else 1):
         raise ValueError(f"{name} must be {shape}, got shape {arr.shape}")
     arr = arr.astype(np.float64, copy=False)

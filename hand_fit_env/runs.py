@@ -87,12 +87,12 @@ def write_run(out: Path, env: Any, result: Any, settings: dict[str, Any], strip_
               video: bool = True, observed_pixels: Sequence[int] | None = None) -> list[Path]:
     """Write a run folder for ``result`` (tracked on ``env``); returns the files written."""
     out.mkdir(parents=True, exist_ok=True)
-    hand = env.unwrapped
+    base = env.unwrapped
     written = [out / RUN_FILE, result.save(out / "estimates.npz"), out / "estimates.csv", out / "errors.csv"]
     (out / RUN_FILE).write_text(json.dumps(settings, indent=1) + "\n")
     with open(out / "estimates.csv", "w", newline="") as handle:
         writer = csv.writer(handle)
-        writer.writerow(["frame", *hand.model.dof_names])
+        writer.writerow(["frame", *base.model.dof_names])
         for t, pose in enumerate(result.estimates):
             writer.writerow([t, *(f"{v:.6f}" for v in pose)])
     with open(out / "errors.csv", "w", newline="") as handle:
@@ -126,14 +126,14 @@ def run_view(env: Any, estimates: np.ndarray, strip_frames: Sequence[int],
     rendered)`` depth ``(H, W)`` mm, drawn already.
     """
 
-    hand = env.unwrapped
+    base = env.unwrapped
     frames = len(estimates)
     sampled = sorted(set(strip_frames) | set(np.linspace(0, frames - 1, min(sample, frames)).round().astype(int)))
     strip: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def depths():
         for t in sampled:
-            pair = hand.observed_frame(t), hand.render_pose(estimates[t])
+            pair = base.observed_frame(t), base.render_pose(estimates[t])
             if t in strip_frames:
                 strip[t] = pair
             yield from pair
@@ -156,7 +156,7 @@ def write_pictures(out: Path, env: Any, estimates: np.ndarray, strip_frames: Seq
     crop for every strip row and every video frame.
     """
 
-    hand = env.unwrapped
+    base = env.unwrapped
     frames = len(estimates)
     strip_frames = default_strip_frames(frames) if strip_frames is None else list(strip_frames)
     bad = [t for t in strip_frames if not 0 <= t < frames]
@@ -165,7 +165,7 @@ def write_pictures(out: Path, env: Any, estimates: np.ndarray, strip_frames: Seq
     view, drawn = run_view(env, estimates, strip_frames)
 
     def picture(t: int) -> np.ndarray:
-        return _even(draw_rows([(hand.observed_frame(t), hand.render_pose(estimates[t]), f"frame {t}")], view))
+        return _even(draw_rows([(base.observed_frame(t), base.render_pose(estimates[t]), f"frame {t}")], view))
 
     written = []
     if video:

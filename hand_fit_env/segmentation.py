@@ -48,6 +48,8 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+from hand_fit_env.checks import integer, positive_number
+
 #: default upper bound on a hand blob's metric area (m^2): a hand with a forearm stub is well under it
 MAX_HAND_AREA_M2 = 0.06
 #: default upper bound on the fraction of the image's border pixels a hand blob may cover
@@ -88,10 +90,8 @@ def segment_depth_band(
     depth = np.asarray(depth_mm, dtype=np.float32)
     if depth.ndim != 2:
         raise ValueError(f"depth_mm must be one (H, W) frame, got shape {depth.shape}")
-    if not np.isfinite(band_mm) or band_mm <= 0:
-        raise ValueError(f"band_mm must be a finite number > 0, got {band_mm!r}")
-    if int(min_blob_px) != min_blob_px or min_blob_px < 1:
-        raise ValueError(f"min_blob_px must be an integer >= 1, got {min_blob_px!r}")
+    positive_number("band_mm", band_mm)
+    integer("min_blob_px", min_blob_px, whole_floats=True)
     focal = _focal_pair(focal_px)
     if not max_area_m2 > 0:  # also refuses NaN
         raise ValueError(f"max_area_m2 must be > 0 (m^2; inf turns the size test off), got {max_area_m2!r}")

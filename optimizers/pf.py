@@ -66,7 +66,6 @@ class ParticleFilter(Optimizer):
         if errors.shape != (self._n,):
             raise ValueError(f"tell() expects ({self._n},) errors for the last ask, got shape {errors.shape}")
         weights = normalised_weights(errors, self.lambda_e)
-        self.weights = weights
         self._estimate = self._x[np.argmax(weights)].copy()
         self._x = self._x[systematic_resample(weights, self._rng)]
         self._told = True

@@ -9,7 +9,23 @@ from helpers import AnalyticEnv  # noqa: E402
 import hand_fit_env
 import optimizers
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "random_search.py"
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "random_search.py"
+WRITING = ROOT / "examples" / "writing_an_optimizer.py"
+
+
+def test_the_documented_optimizer_is_the_example_and_tracks():
+    source = WRITING.read_text()
+    assert f"```python\n{source}```" in (ROOT / "docs" / "optimizers.md").read_text()  # docs show this file
+    assert len(source.splitlines()) <= 30
+    namespace: dict = {}
+    exec(compile(source, str(WRITING), "exec"), namespace)  # noqa: S102  (our own example file)
+    env = AnalyticEnv(frames=3)
+    result = optimizers.track(env, namespace["HillClimber"](), evaluations_per_frame=250, seed=0)
+    np.testing.assert_array_equal(result.evaluations, [250] * 3)  # 12 batches of 20 and one of 10
+    targets = env.targets
+    standing_still = np.sum(((targets[1:] - targets[:-1]) / 10) ** 2, axis=1)  # committing the last target
+    assert result.matching_errors[1:].mean() < standing_still.mean()  # it does climb
 
 
 @pytest.fixture(scope="module")

@@ -32,7 +32,7 @@ class NaiveEvaluator:
 
     def __init__(self, model: HandModel, camera: Camera, region: RegionOfInterest | None = None,
                  weights: ObjectiveWeights | None = None, camera_name: str = "depth") -> None:
-        self.hand = model
+        self.model = model
         self.region = region or camera.full_region
         self.weights = weights or ObjectiveWeights()
         sub = camera.crop(self.region)
@@ -49,7 +49,7 @@ class NaiveEvaluator:
 
     def render(self, pose: np.ndarray) -> np.ndarray:
         """``(h, w)`` float32 depth in mm of one pose ``(D,)``, 0 where nothing is drawn."""
-        self._data.qpos[:] = self.hand.pose_to_qpos(np.asarray(pose, np.float64)[None, :])[0]
+        self._data.qpos[:] = self.model.pose_to_qpos(np.asarray(pose, np.float64)[None, :])[0]
         mujoco.mj_kinematics(self._model, self._data)
         mujoco.mj_camlight(self._model, self._data)  # camera poses
         self._renderer.update_scene(self._data, camera=self._cam_id)

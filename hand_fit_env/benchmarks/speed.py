@@ -37,20 +37,20 @@ def _rss_mb() -> float:
     return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def _scattered(hand, batch: int, seed: int) -> np.ndarray:
-    truth = hand.sequence.ground_truth[hand.frame_index]
-    sigma = np.where(np.isin(np.arange(hand.model.dim), hand.model.translation_dofs), 5.0, 3.0)
+def _scattered(base, batch: int, seed: int) -> np.ndarray:
+    truth = base.sequence.ground_truth[base.frame_index]
+    sigma = np.where(np.isin(np.arange(base.model.dim), base.model.translation_dofs), 5.0, 3.0)
     rng = np.random.default_rng(seed)
-    return np.clip(truth + rng.normal(size=(batch, hand.model.dim)) * sigma, hand.model.lower, hand.model.upper)
+    return np.clip(truth + rng.normal(size=(batch, base.model.dim)) * sigma, base.model.lower, base.model.upper)
 
 
-def _steady_rate(hand, poses: np.ndarray, min_seconds: float) -> float:
+def _steady_rate(base, poses: np.ndarray, min_seconds: float) -> float:
     """Evaluations/s of back-to-back ``evaluate(poses)`` calls for at least ``min_seconds`` (one call at
     least), as a search method makes them: a single short call after other work would also time the
     wake-up of the backend's idle threads."""
     calls, start = 0, time.perf_counter()
     while True:
-        hand.evaluate(poses)
+        base.evaluate(poses)
         calls += 1
         elapsed = time.perf_counter() - start
         if elapsed >= min_seconds:
@@ -64,9 +64,9 @@ def _open_env(backend: str, scale: float, tessellation: tuple[int, int] | None, 
     env = EnvSettings(scale=scale, backend=backend, tessellation=tessellation if backend == "egl" else None,
                       threads=threads, eval_workers=workers).make_env()
     env.reset(seed=seed)
-    hand = env.unwrapped
+    base = env.unwrapped
     for _ in range(frame):
-        hand.step(hand.sequence.ground_truth[hand.frame_index])
+        base.step(base.sequence.ground_truth[base.frame_index])
     return env
 
 
@@ -129,10 +129,10 @@ def measure(
         for name in names:
             out[f"{name}_per_s"] = float(np.median(rates[name]))
             out[f"{name}_ratio"] = float(np.median(np.array(rates[name]) / np.array(rates["naive"])))
-            hand = envs[name].unwrapped
+            base = envs[name].unwrapped
             before = _rss_mb()
             for _ in range(-(-memory_evaluations // batch)):
-                hand.evaluate(poses)
+                base.evaluate(poses)
             out[f"{name}_rss_before_mb"], out[f"{name}_rss_after_mb"] = before, _rss_mb()
         out["memory_evaluations"] = memory_evaluations
     finally:

@@ -108,7 +108,7 @@ class EGLDepthRenderer:
         buffer_size: tuple[int, int] = (2048, 2048),
         tessellation: tuple[int, int] | None = None,
     ) -> None:
-        self.hand = model
+        self.model = model
         self.camera = camera if camera is not None else Camera()
         m = copy.copy(model.mj_model)
         cam_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera_name)
@@ -193,7 +193,7 @@ class EGLDepthRenderer:
                 f"cannot be used from thread {threading.get_ident()}: its EGL context belongs to one thread. "
                 "Environments are not thread-safe; create one per thread, or use a vector env"
             )
-        poses = self.hand.validate_poses(poses)
+        poses = self.model.validate_poses(poses)
         region = region or self.camera.full_region
         sub = self.camera.crop(region)
         w, h = sub.width, sub.height
@@ -206,7 +206,7 @@ class EGLDepthRenderer:
             return out
         self._context.make_current()
         left, right, bottom, top = sub.frustum(self._znear)
-        qpos = self.hand.pose_to_qpos(poses)
+        qpos = self.model.pose_to_qpos(poses)
         m, d, scn = self._model, self._data, self._scene
         rect = mujoco.MjrRect(0, 0, w, h)
         for start in range(0, n, per_readback):

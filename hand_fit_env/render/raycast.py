@@ -36,6 +36,7 @@ import mujoco
 import numpy as np
 
 from hand_fit_env.camera import Camera, RegionOfInterest
+from hand_fit_env.checks import integer
 from hand_fit_env.model import HandModel
 from hand_fit_env.objective import PixelSums
 from hand_fit_env.render.base import RendererError
@@ -76,11 +77,7 @@ def max_threads() -> int:
 
 def check_threads(threads: object) -> int | None:
     """``threads`` as an int, or ``None`` (all cores); ``ValueError`` unless an integer >= 1."""
-    if threads is None:
-        return None
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
-        raise ValueError(f"threads must be an integer >= 1 or None (all cores), got {threads!r}")
-    return int(threads)
+    return integer("threads", threads, allow_none=True, none_means="all cores")
 
 
 def _geom_alpha(m: mujoco.MjModel, g: int) -> float:
@@ -228,7 +225,7 @@ class RaycastDepthRenderer:
     def __init__(self, model: HandModel, camera: Camera | None = None, *, camera_name: str = "depth",
                  threads: int | None = None) -> None:
         self._k = _kernels()
-        self.hand = model
+        self.model = model
         self.camera = camera if camera is not None else Camera()
         limit = max_threads()
         threads = check_threads(threads)
@@ -294,7 +291,7 @@ class RaycastDepthRenderer:
         return self._zbufs, self._bodies, self._geoms, self._boxes
 
     def _qpos(self, poses: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(self.hand.pose_to_qpos(self.hand.validate_poses(poses)), dtype=np.float64)
+        return np.ascontiguousarray(self.model.pose_to_qpos(self.model.validate_poses(poses)), dtype=np.float64)
 
     def render(self, poses: np.ndarray, region: RegionOfInterest | None = None) -> np.ndarray:
         """Render ``poses`` ``(N, D)`` (mm, degrees) to ``(N, h, w)`` float32 depth in mm (0 = nothing).

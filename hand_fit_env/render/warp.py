@@ -29,6 +29,7 @@ import mujoco
 import numpy as np
 
 from hand_fit_env.camera import Camera, RegionOfInterest
+from hand_fit_env.checks import integer
 from hand_fit_env.model import HandModel
 from hand_fit_env.render.base import RendererError
 
@@ -109,11 +110,10 @@ class WarpDepthRenderer:
     def __init__(self, model: HandModel, camera: Camera | None = None, *, camera_name: str = "depth",
                  device: str | None = None, max_worlds: int | None = None) -> None:
         self._wp, self._mjw = _import_warp()
-        self.hand = model
+        self.model = model
         self.camera = camera if camera is not None else Camera()
         self.device = device or default_device()
-        if max_worlds is not None and (int(max_worlds) != max_worlds or max_worlds < 1):
-            raise ValueError(f"max_worlds must be an integer >= 1, got {max_worlds!r}")
+        integer("max_worlds", max_worlds, allow_none=True, whole_floats=True)
         self.max_worlds = int(max_worlds or (2048 if self.device.startswith("cuda") else 256))
         m = copy.copy(model.mj_model)
         self._cam_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera_name)
@@ -149,13 +149,13 @@ class WarpDepthRenderer:
         """Render ``poses`` ``(N, D)`` (mm, degrees) to ``(N, h, w)`` float32 depth in mm (0 = nothing)."""
         if self._closed:
             raise RendererError("this renderer is closed; create a new one")
-        poses = self.hand.validate_poses(poses)
+        poses = self.model.validate_poses(poses)
         region = region or self.camera.full_region
         n = poses.shape[0]
         out = np.empty((n, region.height, region.width), dtype=np.float32)
         if n == 0:
             return out
-        qpos = self.hand.pose_to_qpos(poses).astype(np.float32)
+        qpos = self.model.pose_to_qpos(poses).astype(np.float32)
         nworld = min(self.max_worlds, 1 << (n - 1).bit_length())  # powers of two: few contexts
         context = self._context_for(region, nworld)
         wp, mjw = self._wp, self._mjw
