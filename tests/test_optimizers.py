@@ -1,4 +1,5 @@
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from helpers import (  # noqa: E402
@@ -302,3 +303,39 @@ def test_summary_has_table_1_statistics():
     assert s["joint_error_std"] == pytest.approx(j.std())
     assert s["joint_error_max"] == pytest.approx(j.max())
     assert s["evaluations_per_frame"] == 120
+
+
+class _Recorder(Optimizer):
+    """Asks the initial pose once per frame and commits it; remembers the errors it was told."""
+
+    def start(self, space, initial_pose, budget, rng):
+        self.pose, self.told = np.array(initial_pose), []
+
+    def begin_frame(self):
+        pass
+
+    def ask(self):
+        return self.pose[None].copy()
+
+    def tell(self, errors):
+        assert errors.dtype == np.float64 and errors.shape == (1,)
+        self.told.append(float(errors[0]))
+
+    def estimate(self):
+        return self.pose
+
+
+def test_track_scores_hypotheses_as_step_commits_them_through_action_wrappers():
+    from helpers import SMALL
+
+    env = gym.make("HandFit-v0", backend="raycast", threads=1, camera=SMALL)
+    shift = np.zeros(env.action_space.shape)
+    shift[0] = 6.0  # the wrapper moves every committed pose 6 mm along x
+    wrapped = gym.wrappers.TransformAction(env, lambda pose: pose + shift, env.action_space)
+    try:
+        recorder = _Recorder()
+        result = optimizers.track(wrapped, recorder, evaluations_per_frame=1, seed=0, max_frames=3)
+        np.testing.assert_allclose(recorder.told, result.matching_errors, rtol=0, atol=1e-12)
+        assert min(recorder.told) > 0.1  # the shift is seen: the unshifted ground truth would score ~0
+    finally:
+        wrapped.close()
