@@ -13,7 +13,8 @@ A run folder holds:
   truth), ``evaluations``, ``wall_time_s``, ``observed_pixels`` (0: no hand seen in that frame);
 - ``tracking.mp4`` (OpenCV ``mp4v``; ``tracking.avi`` with Motion-JPEG where no MP4 encoder
   exists) and ``strip.png``: observed depth with the estimate's contour | rendered estimate |
-  silhouette overlay, frame number on each panel (the paper's Fig. 8).
+  silhouette overlay, under a header with column titles, the overlay legend, a depth colour bar and the
+  crop; the frame number on the first panel of each row (the paper's Fig. 8; ``docs/pictures.md``).
 """
 
 from __future__ import annotations

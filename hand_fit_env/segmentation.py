@@ -74,7 +74,7 @@ def segment_depth_band(
         band_mm: the hand's depth extent behind its nearest pixel (> 0).
         max_depth_mm: farther pixels are no data.
         min_blob_px: blobs with fewer pixels are noise, never the hand (>= 1). When every blob is
-            smaller, the largest is kept.
+            smaller, all of them stay candidates (the nearest hand-like one is kept).
         mask: optional ``(H, W)`` bool, True where the hand may be (a user's segmentation).
         focal_px: the camera's focal length in pixels, ``fx`` or ``(fx, fy)``; enables the metric
             size test. ``None`` (default): only the border test (see the module docstring).

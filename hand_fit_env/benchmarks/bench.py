@@ -78,9 +78,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots (no matplotlib needed)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     parser.epilog = ("The defaults run 9 jobs (pf, pso, psopf x 3 seeds) of 150 frames at 1800 evaluations per "
-                     "frame, 2.4 million evaluations: about 40 minutes with egl on 2 cores, about a minute "
-                     "with --backend raycast. The plan is printed before work starts, and an estimate of the time "
-                     "left after the first job.")
+                     "frame, 2.4 million evaluations: about an hour with egl on 2 cores (58 minutes measured), "
+                     "under a minute with --backend raycast (50 s). The plan is printed before work starts, and "
+                     "an estimate of the time left after the first job.")
 
 
 def describe_optimizers(which: str = "all") -> str:

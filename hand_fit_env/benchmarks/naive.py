@@ -1,7 +1,7 @@
 """The simple path: one ``mujoco.Renderer``, one pose at a time, numpy error.
 
 This is the reference ``evaluate()`` is measured against (``hand-fit speed``) and
-checked against (``tests/test_speed.py``): what a user would write first. For each
+checked against (``tests/test_fast_path_matches_naive.py``): what a user would write first. For each
 pose it sets ``qpos``, runs ``mj_kinematics`` and ``mj_camlight``, ``Renderer.update_scene`` and
 ``Renderer.render`` with depth rendering on, converts metres to millimetres, and
 scores it with :func:`~hand_fit_env.objective.matching_error`. The model keeps its own

@@ -20,7 +20,7 @@ colour) is not 0. A drawn mesh, plane, height field or SDF geom is refused; use
 ``backend="egl"`` for such models.
 
 Install with ``pip install "hand-fit-env[raycast]"`` (numba). The kernels compile on
-first use (see the README for the times) and are cached on disk by numba
+first use (the times: ``docs/raycast.md``) and are cached on disk by numba
 (``__pycache__`` beside the module, or ``NUMBA_CACHE_DIR``), so later processes load
 them.
 """
