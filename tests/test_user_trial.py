@@ -396,7 +396,7 @@ def test_bench_help_estimates_the_default_run(capsys, monkeypatch):
     text = " ".join(help_text(capsys, ["bench"]).split())
     assert f"The defaults run {jobs} jobs" in text
     assert f"{evaluations / 1e6:.1f} million evaluations" in text
-    assert "minutes with egl" in text and "--backend raycast" in text
+    assert "with egl on 2 cores (58 minutes measured)" in text and "--backend raycast" in text
     assert "estimate of the time left after the first job" in text
 
 
