@@ -332,10 +332,9 @@ def track(
     env: Any,
     optimizer: Optimizer,
     evaluations_per_frame: int = 1800,
-    progress: bool = False,
+    progress: bool | Callable[[int, int], None] = False,
     seed: int | None = None,
     max_frames: int | None = None,
-    on_frame: Callable[[int, int], None] | None = None,
 ) -> TrackResult:
     """Track a whole sequence of ``env`` (a ``HandFit-v0`` env, wrapped or not) with ``optimizer``.
 
@@ -358,9 +357,10 @@ def track(
     optimizer's poses, before any action wrapper.
 
     Args:
-        max_frames: stop after this many frames (default: the whole sequence).
-        progress: print one line per 10 frames to stderr.
-        on_frame: called as ``on_frame(frames_done, frames)`` after each frame (progress bars).
+        max_frames: stop after this many frames (default: the whole sequence, or the env's
+            ``max_episode_steps`` where its spec has one).
+        progress: ``True`` prints one line per 10 frames to stderr; a callable is called as
+            ``progress(frames_done, frames)`` after each frame (progress bars, bench workers).
     """
     if int(evaluations_per_frame) != evaluations_per_frame or evaluations_per_frame < 1:
         raise ValueError(f"evaluations_per_frame must be an integer >= 1, got {evaluations_per_frame!r}")
@@ -379,6 +379,9 @@ def track(
     score = _scorer(env)
     _, info = env.reset(seed=seed)
     frames = base.num_frames if max_frames is None else min(int(max_frames), base.num_frames)
+    limit = getattr(getattr(env, "spec", None), "max_episode_steps", None)  # a TimeLimit ends the episode there
+    if limit is not None:
+        frames = min(frames, int(limit))
     optimizer.start(space, np.asarray(info["initial_pose"], np.float64), budget, np.random.default_rng(seed))
     estimates, errors, joint_errors, used, wall = [], [], [], [], []
     for t in range(frames):
@@ -396,12 +399,12 @@ def track(
         errors.append(step_info["matching_error"])
         joint_errors.append(step_info.get("joint_angle_error_deg", np.nan))
         used.append(spent)
-        if progress and (t % 10 == 0 or t == frames - 1 or terminated or truncated):
+        if callable(progress):
+            progress(t + 1, frames)
+        elif progress and (t % 10 == 0 or t == frames - 1 or terminated or truncated):
             joint = "" if np.isnan(joint_errors[-1]) else f", joint error {joint_errors[-1]:.2f} deg"
             print(f"[{optimizer.name}] frame {t + 1}/{frames}: E = {errors[-1]:.4f}{joint}, {wall[-1]:.2f} s",
                   file=sys.stderr)
-        if on_frame is not None:
-            on_frame(t + 1, frames)
         if terminated or truncated:
             break
     joint = np.asarray(joint_errors, dtype=np.float64)

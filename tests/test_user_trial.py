@@ -122,8 +122,8 @@ def test_track_progress_shows_joint_error_only_with_ground_truth(rendered, capsy
         env.close()
     assert result.num_frames == 3
     lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("[pso] frame ")]
-    assert [line.split(":")[0] for line in lines] == [f"[pso] frame 1/{RECORDED_FRAMES}",
-                                                      f"[pso] frame 3/{RECORDED_FRAMES}"]
+    # the frame count shown is the TimeLimit's 3, not the recording's RECORDED_FRAMES
+    assert [line.split(":")[0] for line in lines] == ["[pso] frame 1/3", "[pso] frame 3/3"]
     assert not any("nan" in line.lower() for line in lines), lines
     if with_truth:
         assert all(", joint error " in line and " deg" in line for line in lines), lines

@@ -99,7 +99,7 @@ def run_job(job: BenchJob, progress: Any = None) -> JobOutput:
     env = job.env_settings().make_env()
     try:
         result = optimizers.track(env, optimizers.make(job.method, **job.params), job.evaluations_per_frame,
-                                  seed=job.seed, max_frames=job.frames, on_frame=report)
+                                  seed=job.seed, max_frames=job.frames, progress=report or False)
     finally:
         env.close()
     with tempfile.TemporaryDirectory() as folder:
