@@ -94,6 +94,11 @@ class GaussianPSO(Optimizer):
     def frame_done(self) -> bool:
         return self._k >= self._iterations
 
+    @property
+    def personal_best_errors(self) -> np.ndarray | None:
+        """``(n,)`` errors of the particles' personal bests this frame (``None`` before the first ``tell``)."""
+        return None if self._p_err is None else self._p_err.copy()
+
     def estimate(self) -> np.ndarray:
         return self._g.copy()
 

@@ -112,6 +112,11 @@ class ImprovedPSOPF(GaussianPSO):
         self._fingers = np.asarray(space.finger_dofs, dtype=int)
         self._seeds = np.repeat(np.asarray(initial_pose, np.float64)[None], self.particles, axis=0)
 
+    @property
+    def temperature(self) -> float:
+        """The annealing temperature ``T_k`` of the current iteration (eq. 6; ``T_{k+1} = alpha T_k``)."""
+        return self._temperature
+
     def begin_frame(self) -> None:
         super().begin_frame()
         self._temperature = self.initial_temperature

@@ -105,7 +105,9 @@ def test_evaluate_gives_a_correct_result_or_a_clear_error(env, data):
 @given(data=st.data())
 def test_step_gives_a_correct_result_or_a_clear_error(env, data):
     hand = env.unwrapped
-    if hand._needs_reset:
+    try:
+        hand.previous_estimate  # noqa: B018  (raises before reset and after the last frame)
+    except RuntimeError:
         env.reset(seed=0)
     arr = data.draw(arrays(st.one_of(st.just((D,)), st.tuples(st.integers(0, 2), st.just(D))), -10.0, 10.0))
     if is_real(arr) and np.issubdtype(arr.dtype, np.floating) and arr.shape == (D,):

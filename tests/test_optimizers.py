@@ -104,7 +104,7 @@ def test_temperature_follows_the_cooling_schedule():
     temps = []
     while not opt.frame_done():
         opt.tell(env.errors(opt.ask()))
-        temps.append(opt._temperature)
+        temps.append(opt.temperature)
     np.testing.assert_allclose(temps, 2.0 * 0.8 ** np.arange(6))
 
 
@@ -119,10 +119,10 @@ def test_annealing_accepts_worse_personal_bests_sometimes_greedy_never():
         while not opt.frame_done():
             x = opt.ask()
             e = env.errors(x)
-            before = None if opt._p_err is None else opt._p_err.copy()
+            before = opt.personal_best_errors
             opt.tell(e)
             if before is not None:
-                count += int(np.sum(opt._p_err > before))
+                count += int(np.sum(opt.personal_best_errors > before))
         return count
 
     assert worse_accepted(True) > 0
@@ -164,10 +164,12 @@ def test_resampling_preserves_particle_count():
     env = AnalyticEnv(frames=3)
     pf = ParticleFilter(particles=500)
     track(env, pf, evaluations_per_frame=500, seed=0)
-    assert pf._x.shape == (500, DIM)
+    pf.begin_frame()  # the resampled population keeps its size: the next frame asks for all 500
+    assert pf.ask().shape == (500, DIM)
     psopf = ImprovedPSOPF(particles=20, iterations=5)
     track(AnalyticEnv(frames=3), psopf, evaluations_per_frame=100, seed=0)
-    assert psopf._seeds.shape == (20, DIM)
+    psopf.begin_frame()
+    assert psopf.ask().shape == (20, DIM)
 
 
 @pytest.mark.parametrize("name", METHODS)

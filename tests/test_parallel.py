@@ -1,5 +1,6 @@
 """workers=N: one batch scored across processes gives the single-process errors."""
 
+import multiprocessing
 import pickle
 
 import gymnasium as gym
@@ -38,15 +39,19 @@ def test_two_workers_give_the_single_process_errors(rng):
 
 
 def test_workers_stop_on_close_and_bad_values_are_refused():
+    before = set(multiprocessing.active_children())
     env = gym.make("HandFit-v0", camera=SMALL, workers=2)
     env.reset(seed=0)
-    processes = [p for p, _ in env.unwrapped._evaluator._workers]
-    assert processes and all(p.is_alive() for p in processes)
+    processes = set(multiprocessing.active_children()) - before  # workers=2: this process and one more
+    assert len(processes) == 1 and all(p.is_alive() for p in processes)
     clone = pickle.loads(pickle.dumps(env))  # a pickled env makes its own workers on first use
-    assert clone.unwrapped._evaluator is None
+    assert set(multiprocessing.active_children()) - before == processes
+    clone.reset(seed=0)
+    assert len(set(multiprocessing.active_children()) - before) == 2
     env.close()
     assert not any(p.is_alive() for p in processes)
     clone.close()
+    assert not set(multiprocessing.active_children()) - before
     for bad in (0, 1.5, True):
         with pytest.raises(ValueError, match="workers"):
             gym.make("HandFit-v0", camera=SMALL, workers=bad)
