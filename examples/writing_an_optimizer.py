@@ -4,7 +4,7 @@ import optimizers
 
 
 class HillClimber(optimizers.Optimizer):
-    """Each frame: batches of 20 poses around the best so far; the step halves when none is better."""
+    """Batches of 20 poses around the best so far; the step halves when none is better."""
 
     def start(self, space, initial_pose, budget, rng):
         self.space, self.budget, self.rng, self.best = space, budget, rng, np.array(initial_pose)
@@ -18,11 +18,10 @@ class HillClimber(optimizers.Optimizer):
         return self.asked
 
     def tell(self, errors):
-        self.spent += len(errors)
-        if errors.min() < self.error:
+        self.spent, better = self.spent + len(errors), errors.min() < self.error
+        if better:
             self.best, self.error = self.asked[errors.argmin()].copy(), errors.min()
-        else:
-            self.step /= 2
+        self.step = self.step if better else self.step / 2
 
     def estimate(self):
         return self.best

@@ -80,7 +80,6 @@ class HandFitEnv(gym.Env, EzPickle):
         self._previous: np.ndarray | None = None  # (D,), the committed estimate
         self._needs_reset, self._noise_seed = True, None
 
-    # ---------------------------------------------------------------- properties
     @property
     def frame_index(self) -> int:
         """Index of the frame currently observed."""

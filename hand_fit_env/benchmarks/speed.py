@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hand_fit_env.benchmarks import parse_int_list, parse_tessellation
+from hand_fit_env.benchmarks import parse_int_list, parse_tessellation, positive_int
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
 
 
@@ -154,10 +154,10 @@ def measure(
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--batch", type=int, default=512, help="hypotheses per evaluate() call (default: 512)")
-    parser.add_argument("--repeats", type=int, default=5,
+    parser.add_argument("--batch", type=positive_int, default=512, help="hypotheses per evaluate() call (default: 512)")
+    parser.add_argument("--repeats", type=positive_int, default=5,
                         help="interleaved repetitions; medians are reported (default: 5)")
-    parser.add_argument("--naive-poses", type=int, default=64,
+    parser.add_argument("--naive-poses", type=positive_int, default=64,
                         help="hypotheses the naive loop scores per repetition (default: 64)")
     parser.add_argument("--scale", type=float, default=0.5,
                         help="image scale of the 640x480 Kinect camera (default: 0.5, 320x240)")
@@ -166,11 +166,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "reference always uses the model's own (default: 12x6)")
     parser.add_argument("--min-seconds", type=float, default=0.25,
                         help="each repetition calls evaluate() back to back for at least this long (default: 0.25)")
-    parser.add_argument("--track-frames", type=int, default=10,
+    parser.add_argument("--track-frames", type=positive_int, default=10,
                         help="paper-synthetic frames tracked with psopf (default: 10)")
-    parser.add_argument("--evaluations-per-frame", type=int, default=1800,
+    parser.add_argument("--evaluations-per-frame", type=positive_int, default=1800,
                         help="tracking budget per frame (default: 1800)")
-    parser.add_argument("--memory-evaluations", type=int, default=10_000,
+    parser.add_argument("--memory-evaluations", type=positive_int, default=10_000,
                         help="evaluations between the two resident-memory readings (default: 10000)")
     parser.add_argument("--eval-workers", type=parse_int_list, default=[1],
                         help="comma-separated process counts per evaluate() call to measure, e.g. 1,2 (default: 1)")
