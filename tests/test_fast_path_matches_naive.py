@@ -31,7 +31,7 @@ def test_evaluate_equals_the_naive_renderer_loop(frame, rng):
     fast = hand.evaluate_terms(poses)
     assert hand.full_frame_renders - before >= 3  # the batch really leaves the region
     with NaiveEvaluator(hand.model, hand.camera, weights=hand.weights) as naive:
-        slow = naive.terms(hand._observed, poses, hand.previous_estimate)
+        slow = naive.terms(hand.observed_frame(hand.frame_index), poses, hand.previous_estimate)
     env.close()
     # stated tolerance: rasteriser rounding only (same pixels, depth within 0.01 mm)
     np.testing.assert_allclose(fast.Es, slow.Es, rtol=0, atol=1e-3)
