@@ -7,21 +7,16 @@ from typing import Any
 
 import numpy as np
 
-from optimizers.base import Optimizer
 from optimizers.common import (
-    BestOfFrame,
-    SerialBLAS,
+    LibrarySearch,
     check_number,
     check_positive_int,
-    check_positive_sigma,
     check_sigma_argument,
-    check_told,
     import_extra,
-    resolve_sigma,
 )
 
 
-class CMAES(Optimizer):
+class CMAES(LibrarySearch):
     """pycma's CMA-ES (Hansen), a new ``CMAEvolutionStrategy`` each frame at the previous estimate.
 
     Each frame starts a fresh evolution strategy whose mean is the previous frame's
@@ -69,19 +64,18 @@ class CMAES(Optimizer):
         return {"popsize": self.popsize, "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(),
                 "sigma_scale": self.sigma_scale, "options": self.options, "pycma": self._cma.__version__}
 
+    def _label(self) -> str:
+        return "cma"
+
     def start(self, space, initial_pose, budget, rng) -> None:
         if budget < 2:
             raise ValueError(f"cma needs at least 2 evaluations per frame (one generation of 2), got {budget}")
-        self._budget = int(budget)
-        self._lower, self._upper, self._rng = space.lower, space.upper, rng
-        dim = space.dim
-        self._sigma = check_positive_sigma(resolve_sigma(self.sigma, dim, space.finger_dofs), "cma")
-        default = 4 + int(math.floor(3.0 * math.log(dim)))
+        super().start(space, initial_pose, budget, rng)
+        default = 4 + int(math.floor(3.0 * math.log(space.dim)))
         self._popsize = min(self.popsize or default, self._budget)
-        self._estimate = BestOfFrame(initial_pose)
-        self._serial = SerialBLAS()
 
     def begin_frame(self) -> None:
+        super().begin_frame()
         options = {
             "CMA_stds": self._sigma, "bounds": [self._lower, self._upper], "popsize": self._popsize,
             "randn": lambda count, dim: self._rng.standard_normal((count, dim)),
@@ -90,8 +84,6 @@ class CMAES(Optimizer):
         } | self.options
         with self._serial():
             self._es = self._cma.CMAEvolutionStrategy(self._estimate.pose, self.sigma_scale, options)
-        self._estimate = BestOfFrame(self._estimate.pose)
-        self._left = self._budget
 
     def ask(self) -> np.ndarray:
         count = self._popsize if self._left >= self._popsize else self._left
@@ -100,15 +92,8 @@ class CMAES(Optimizer):
         return self._asked.copy()
 
     def tell(self, errors: np.ndarray) -> None:
-        errors = check_told(errors, self._asked.shape[0])
+        errors = self._scored(errors)
         if self._asked.shape[0] == self._popsize:
             with self._serial():
                 self._es.tell(list(self._asked), errors.tolist())
-        self._estimate.update(self._asked, errors)
-        self._left -= self._asked.shape[0]
-
-    def frame_done(self) -> bool:
-        return self._left <= 0
-
-    def estimate(self) -> np.ndarray:
-        return self._estimate.pose.copy()
+        self._spent(errors)

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+
+from optimizers.base import Optimizer
 
 # Standard deviations of the frame-to-frame transition N(0, Sigma) for the bundled
 # hand's layout (3 translations, 3 rotations, 20 finger angles). The paper sets Sigma
@@ -105,6 +108,49 @@ def check_positive_sigma(sigma: np.ndarray, optimizer: str) -> np.ndarray:
     if np.any(sigma <= 0):
         raise ValueError(f"{optimizer} needs sigma > 0 for every DOF (it scales the search), got {sigma.tolist()}")
     return sigma
+
+
+class LibrarySearch(Optimizer):
+    """What the library adapters share: a new search each frame that spends the frame's budget, the best
+    pose scored in the frame as the estimate, per-DOF Sigma > 0 as the search's scale, and the library's
+    code run with BLAS on one thread (:class:`SerialBLAS`).
+
+    A subclass sets ``self.sigma`` (the user's Sigma or ``None``), builds its search in
+    :meth:`begin_frame` after ``super().begin_frame()``, sets ``self._asked`` in ``ask`` and passes
+    ``tell``'s errors through :meth:`_scored`, then :meth:`_spent`.
+    """
+
+    sigma: Any = None
+
+    def _label(self) -> str:
+        """The method's name in messages."""
+        return self.name
+
+    def start(self, space, initial_pose, budget, rng) -> None:
+        self._budget = int(budget)
+        self._lower, self._upper, self._rng = space.lower, space.upper, rng
+        self._sigma = check_positive_sigma(resolve_sigma(self.sigma, space.dim, space.finger_dofs), self._label())
+        self._estimate = BestOfFrame(initial_pose)
+        self._serial = SerialBLAS()
+
+    def begin_frame(self) -> None:
+        self._estimate = BestOfFrame(self._estimate.pose)
+        self._left = self._budget
+
+    def _scored(self, errors: object) -> np.ndarray:
+        """``tell``'s errors checked against the last ask, as float64 ``(k,)``."""
+        return check_told(errors, self._asked.shape[0])
+
+    def _spent(self, errors: np.ndarray) -> None:
+        """The last ask's poses and errors count: the best pose of the frame, the budget left."""
+        self._estimate.update(self._asked, errors)
+        self._left -= self._asked.shape[0]
+
+    def frame_done(self) -> bool:
+        return self._left <= 0
+
+    def estimate(self) -> np.ndarray:
+        return self._estimate.pose.copy()
 
 
 class BestOfFrame:

@@ -8,16 +8,11 @@ from typing import Any
 
 import numpy as np
 
-from optimizers.base import Optimizer
 from optimizers.common import (
-    BestOfFrame,
-    SerialBLAS,
+    LibrarySearch,
     check_positive_int,
-    check_positive_sigma,
     check_sigma_argument,
-    check_told,
     import_extra,
-    resolve_sigma,
 )
 
 #: how a user sees every valid ``ng:<name>``
@@ -40,7 +35,7 @@ def nevergrad_names() -> list[str]:
     return sorted(ng.optimizers.registry)
 
 
-class NevergradOptimizer(Optimizer):
+class NevergradOptimizer(LibrarySearch):
     """A nevergrad optimizer by its registry name, a new instance each frame at the previous estimate.
 
     Each frame builds ``nevergrad.optimizers.registry[optimizer]`` with ``budget`` = the
@@ -81,20 +76,13 @@ class NevergradOptimizer(Optimizer):
                 "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(),
                 "nevergrad": self._ng.__version__}
 
-    def start(self, space, initial_pose, budget, rng) -> None:
-        self._budget = int(budget)
-        self._lower, self._upper, self._rng = space.lower, space.upper, rng
-        sigma = resolve_sigma(self.sigma, space.dim, space.finger_dofs)
-        self._sigma = check_positive_sigma(sigma, f"ng:{self.optimizer}")
-        self._estimate = BestOfFrame(initial_pose)
-        self._serial = SerialBLAS()
+    def _label(self) -> str:
+        return f"ng:{self.optimizer}"
 
     def begin_frame(self) -> None:
-        ng = self._ng
+        super().begin_frame()
         with _global_rng_kept():
-            self._search = self._new_search(ng)
-        self._estimate = BestOfFrame(self._estimate.pose)
-        self._left = self._budget
+            self._search = self._new_search(self._ng)
 
     def _new_search(self, ng):
         space = ng.p.Array(init=self._estimate.pose)
@@ -114,15 +102,8 @@ class NevergradOptimizer(Optimizer):
         return self._asked.copy()
 
     def tell(self, errors: np.ndarray) -> None:
-        errors = check_told(errors, self._asked.shape[0])
+        errors = self._scored(errors)
         with self._serial(), _global_rng_kept():
             for candidate, error in zip(self._candidates, errors, strict=True):
                 self._search.tell(candidate, float(error))
-        self._estimate.update(self._asked, errors)
-        self._left -= self._asked.shape[0]
-
-    def frame_done(self) -> bool:
-        return self._left <= 0
-
-    def estimate(self) -> np.ndarray:
-        return self._estimate.pose.copy()
+        self._spent(errors)
