@@ -58,10 +58,7 @@ def side_by_side(observed_mm: np.ndarray, rendered_mm: np.ndarray, label: str | 
     both = np.concatenate([observed_mm[observed_mm > 0], rendered_mm[rendered_mm > 0]])
     near = float(both.min()) if both.size else None
     far = float(both.max()) if both.size else None
-    observed_panel = np.ascontiguousarray(colorize_depth(observed_mm, near, far))
-    contours, _ = cv2.findContours((rendered_mm > 0).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    cv2.drawContours(observed_panel, contours, -1, (255, 255, 255), 1)
-    panels = [observed_panel, colorize_depth(rendered_mm, near, far), silhouette_overlay(observed_mm, rendered_mm)]
+    panels = _three_panels(observed_mm, rendered_mm, near, far)
     width = observed_mm.shape[1]
     image = np.ascontiguousarray(np.concatenate(panels, axis=1))
     if label:
@@ -70,6 +67,16 @@ def side_by_side(observed_mm: np.ndarray, rendered_mm: np.ndarray, label: str | 
             cv2.putText(image, label, (k * width + 4, int(18 * scale) + 2), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale,
                         (255, 255, 255), 1, cv2.LINE_AA)
     return image
+
+
+def _three_panels(observed_mm: np.ndarray, rendered_mm: np.ndarray, near_mm: float | None,
+                  far_mm: float | None) -> list[np.ndarray]:
+    """Observed depth with the estimate's contour (white), the rendered estimate, the silhouette overlay:
+    three ``(H, W, 3)`` uint8 RGB panels of ``(H, W)`` mm frames, depth coloured over ``[near_mm, far_mm]``."""
+    observed_panel = np.ascontiguousarray(colorize_depth(observed_mm, near_mm, far_mm))
+    contours, _ = cv2.findContours((rendered_mm > 0).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    cv2.drawContours(observed_panel, contours, -1, (255, 255, 255), 1)
+    return [observed_panel, colorize_depth(rendered_mm, near_mm, far_mm), silhouette_overlay(observed_mm, rendered_mm)]
 
 
 # ------------------------------------------------------------------ annotated pictures (one view per run)
@@ -305,15 +312,13 @@ def draw_row(observed_mm: np.ndarray, rendered_mm: np.ndarray, view: View, label
     """
     observed = zoom_to_view(np.asarray(observed_mm, dtype=np.float32), view)
     rendered = zoom_to_view(np.asarray(rendered_mm, dtype=np.float32), view)
-    first = np.ascontiguousarray(colorize_depth(observed, view.near_mm, view.far_mm))
-    contours, _ = cv2.findContours((rendered > 0).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    cv2.drawContours(first, contours, -1, _WHITE, 1)
+    panels = _three_panels(observed, rendered, view.near_mm, view.far_mm)
+    first = panels[0]
     if label:
         cv2.putText(first, label, (5, 17), _FONT, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
         cv2.putText(first, label, (5, 17), _FONT, 0.5, _WHITE, 1, cv2.LINE_AA)
     gap = np.empty((observed.shape[0], GAP_PX, 3), np.uint8)
     gap[:] = _GAP_GREY
-    panels = [first, colorize_depth(rendered, view.near_mm, view.far_mm), silhouette_overlay(observed, rendered)]
     return np.concatenate([panels[0], gap, panels[1], gap, panels[2]], axis=1)
 
 
