@@ -45,7 +45,8 @@ def _track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     import optimizers  # noqa: F401  (registers the built-in methods)
     from hand_fit_env.benchmarks import check_threads_option, method_params
     from hand_fit_env.model import HandModel
-    from hand_fit_env.runs import MaskError, absolute_sequence_name, default_strip_frames, write_run
+    from hand_fit_env.runs import MaskError, default_strip_frames, write_run
+    from hand_fit_env.sequences import absolute_sequence_name
     from hand_fit_env.settings import EnvSettings
 
     _check_method(parser, args.method)

@@ -38,17 +38,6 @@ class MaskError(ValueError):
     """A mask file that cannot be applied to a recording."""
 
 
-def absolute_sequence_name(name: str) -> str:
-    """``name`` as :func:`~hand_fit_env.sequences.make_sequence` reads it from any folder: a suite name
-    unchanged, a recording's path made absolute (keeping an ``nyu:``/``mm16:`` prefix)."""
-    from hand_fit_env.sequences import SUITE
-
-    if name in SUITE:
-        return name
-    prefix, colon, path = name.partition(":") if name.startswith(("nyu:", "mm16:")) else ("", "", name)
-    return f"{prefix}{colon}{Path(path).resolve()}"
-
-
 def apply_mask(sequence: Any, path: str | Path):
     """``sequence`` (a recording) restricted to a mask file for every frame: a ``.npy`` of ``(H, W)``
     or ``(T, H, W)`` bool or 0/1 values, or an 8-bit image (non-zero = where the hand may be).

@@ -26,6 +26,26 @@ from hand_fit_env.sequences.synthetic import (
 NAMED_SEQUENCES = SUITE
 
 
+#: prefixes of a recording name that choose its PNG encoding (``"nyu:<folder>"``, ``"mm16:<folder>"``)
+ENCODING_PREFIXES = ("nyu", "mm16")
+
+
+def split_encoding(name: str) -> tuple[str | None, str]:
+    """A recording's name as ``(encoding, path)``: ``"nyu:data/seq"`` -> ``("nyu", "data/seq")``, a plain
+    path -> ``(None, path)``."""
+    prefix, colon, path = name.partition(":")
+    return (prefix, path) if colon and prefix in ENCODING_PREFIXES else (None, name)
+
+
+def absolute_sequence_name(name: str) -> str:
+    """``name`` as :func:`make_sequence` reads it from any folder: a suite name unchanged, a recording's
+    path made absolute (keeping an ``nyu:``/``mm16:`` prefix)."""
+    if name in SUITE:
+        return name
+    encoding, path = split_encoding(name)
+    return f"{encoding}:{Path(path).resolve()}" if encoding else str(Path(path).resolve())
+
+
 def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = None) -> FrameSequence:
     """A named sequence for ``model`` (see :data:`NAMED_SEQUENCES`), or a recording on disk.
 
@@ -42,7 +62,7 @@ def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = No
         if depth_scale is not None:
             raise ValueError(f"depth_scale applies to recordings, not to the synthetic sequence {name!r}")
         return named
-    encoding, _, path = name.partition(":") if name.startswith(("nyu:", "mm16:")) else (None, "", name)
+    encoding, path = split_encoding(name)
     if encoding is None and not Path(path).exists():
         raise ValueError(f"unknown sequence {name!r}: not one of {', '.join(NAMED_SEQUENCES)} and no such file or "
                          "folder")
@@ -50,7 +70,10 @@ def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = No
 
 
 __all__ = [
+    "ENCODING_PREFIXES",
     "NAMED_SEQUENCES",
+    "absolute_sequence_name",
+    "split_encoding",
     "SUITE",
     "SUITE_ENTRIES",
     "largest_steps",
