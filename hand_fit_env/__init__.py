@@ -20,25 +20,24 @@ import sys
 if "mujoco" not in sys.modules:
     os.environ.setdefault("MUJOCO_GL", "egl")
 
-import gymnasium as gym  # noqa: E402
-
 from hand_fit_env.camera import Camera, RegionOfInterest  # noqa: E402
 from hand_fit_env.env import HandFitEnv  # noqa: E402
 from hand_fit_env.evaluation import FrameEvaluator  # noqa: E402
 from hand_fit_env.model import HandModel, bundled_model_path  # noqa: E402
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, likelihood, matching_error  # noqa: E402
+from hand_fit_env.registration import ENV_ID, register  # noqa: E402
 from hand_fit_env.render import DepthRenderer, EGLDepthRenderer, RendererError, make_renderer  # noqa: E402
 from hand_fit_env.sequences import DepthSequence, FrameSequence, SyntheticSequence, make_sequence  # noqa: E402
+from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings  # noqa: E402
 
-ENV_ID = "HandFit-v0"
-
-if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point="hand_fit_env.env:HandFitEnv")
+register()
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "CLI_DEFAULTS",
     "ENV_ID",
+    "EnvSettings",
     "Camera",
     "DepthRenderer",
     "DepthSequence",

@@ -1,4 +1,5 @@
-"""The argument checks the package repeats: each raises with a message that says what was expected."""
+"""The argument checks of hand_fit_env and optimizers, in one place: each raises with a message that names the
+argument and says what was expected ("NAME must be ..., got VALUE"). Imports nothing from the project."""
 
 from __future__ import annotations
 
@@ -20,12 +21,41 @@ def integer(name: str, value: object, minimum: int = 1, *, allow_none: bool = Fa
     return int(value)
 
 
+def number(name: str, value: object, minimum: float | None = None, maximum: float | None = None, *,
+           exclusive_minimum: bool = False, exclusive_maximum: bool = False) -> float:
+    """``value`` as a ``float``; ``ValueError`` unless a finite real number (not a bool) within the bounds.
+
+    ``minimum`` / ``maximum`` (``None``: unbounded on that side) are included unless ``exclusive_minimum``
+    / ``exclusive_maximum``. The message names the argument and the range, e.g. ``"alpha must be a finite
+    number in (0, 1), got 1.0"`` or ``"lambda_e must be a finite number > 0, got 0"``.
+    """
+    ok = not isinstance(value, bool) and isinstance(value, (int, np.integer, float, np.floating))
+    ok = ok and bool(np.isfinite(value))
+    if ok and minimum is not None:
+        ok = value > minimum if exclusive_minimum else value >= minimum
+    if ok and maximum is not None:
+        ok = value < maximum if exclusive_maximum else value <= maximum
+    if not ok:
+        expected = _range_text(minimum, maximum, exclusive_minimum, exclusive_maximum)
+        raise ValueError(f"{name} must be a finite number{expected}, got {value!r}")
+    return float(value)
+
+
+def _range_text(minimum: float | None, maximum: float | None, exclusive_minimum: bool,
+                exclusive_maximum: bool) -> str:
+    """`` > 0``, `` <= 1``, `` in [0, 1)`` or nothing: the bounds of :func:`number` in its message."""
+    if minimum is not None and maximum is not None:
+        return f" in {'(' if exclusive_minimum else '['}{minimum:g}, {maximum:g}{')' if exclusive_maximum else ']'}"
+    if minimum is not None:
+        return f" {'>' if exclusive_minimum else '>='} {minimum:g}"
+    if maximum is not None:
+        return f" {'<' if exclusive_maximum else '<='} {maximum:g}"
+    return ""
+
+
 def positive_number(name: str, value: object) -> float:
     """``value`` as a ``float``; ``ValueError`` unless a finite number > 0."""
-    ok = not isinstance(value, bool) and isinstance(value, (int, np.integer, float, np.floating))
-    if not ok or not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
+    return number(name, value, 0, exclusive_minimum=True)
 
 
 def real_array(name: str, value: object) -> np.ndarray:

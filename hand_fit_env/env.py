@@ -1,13 +1,13 @@
 """HandFitEnv: one episode is one depth sequence, one step commits the pose of one frame.
 
-The episode lives here; the checked arguments (:mod:`hand_fit_env.env_config`), what is observed
-(:mod:`hand_fit_env.observation`), the scoring (:func:`hand_fit_env.evaluation.make_evaluator`) and
+The episode lives here; the arguments (:mod:`hand_fit_env.settings`), their checks and the scorer
+(:mod:`hand_fit_env.env_config`), what is observed (:mod:`hand_fit_env.observation`) and
 the bounds policy (:meth:`hand_fit_env.model.HandModel.check_poses`) live in their own modules.
 """
 
 from __future__ import annotations
 
-import os
+import logging
 from typing import Any
 
 import gymnasium as gym
@@ -15,13 +15,15 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from hand_fit_env.camera import Camera
 from hand_fit_env.drawing import draw_frame
 from hand_fit_env.env_config import RENDER_MODES, EnvConfig
-from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX, Evaluator
-from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, likelihood
+from hand_fit_env.evaluation import Evaluator
+from hand_fit_env.objective import ErrorTerms, likelihood
 from hand_fit_env.observation import Observations
 from hand_fit_env.sequences import FrameSequence
+from hand_fit_env.settings import EnvSettings
+
+logger = logging.getLogger(__name__)
 
 #: the episode state a pickled environment carries (constructor arguments travel by EzPickle)
 _EPISODE_STATE = ("_t", "_observed", "_previous", "_frame_evaluations", "_total_evaluations", "_needs_reset",
@@ -42,32 +44,22 @@ class HandFitEnv(gym.Env, EzPickle):
     Poses outside ``[lower, upper]`` are refused (``out_of_bounds="reject"``) or clipped (``"clip"``),
     in ``step`` and ``evaluate`` alike; NaN, wrongly shaped or non-numeric poses always raise.
 
-    The arguments (``gym.make("HandFit-v0", ...)`` keywords), their defaults and checks:
-    :class:`~hand_fit_env.env_config.EnvConfig`.
+    The arguments (``gym.make("HandFit-v0", ...)`` keywords) and their defaults are the fields of
+    :class:`~hand_fit_env.settings.EnvSettings` (``self.settings``); their checks:
+    :class:`~hand_fit_env.env_config.EnvConfig` (``self.config``).
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 30}
 
-    def __init__(self, sequence: str | FrameSequence = "paper-synthetic", *,
-                 model_path: str | os.PathLike[str] | None = None, camera: Camera | None = None,
-                 render_mode: str | None = None, max_depth_mm: float = 2000.0,
-                 lambda_d: float = ObjectiveWeights.lambda_d, lambda_s: float = ObjectiveWeights.lambda_s,
-                 lambda_m: float = ObjectiveWeights.lambda_m, depth_clamp_mm: float = ObjectiveWeights.depth_clamp_mm,
-                 lambda_e: float = ObjectiveWeights.lambda_e, roi_margin_px: int | None = DEFAULT_ROI_MARGIN_PX,
-                 segment_band_mm: float | str | None = "auto", out_of_bounds: str = "reject", backend: str = "egl",
-                 tessellation: tuple[int, int] | None = None, workers: int = 1, threads: int | None = None) -> None:
-        options = dict(model_path=model_path, camera=camera, render_mode=render_mode, max_depth_mm=max_depth_mm,
-                       lambda_d=lambda_d, lambda_s=lambda_s, lambda_m=lambda_m, depth_clamp_mm=depth_clamp_mm,
-                       lambda_e=lambda_e, roi_margin_px=roi_margin_px, segment_band_mm=segment_band_mm,
-                       out_of_bounds=out_of_bounds, backend=backend, tessellation=tessellation, workers=workers,
-                       threads=threads)
-        EzPickle.__init__(self, sequence, **options)
+    def __init__(self, sequence: str | FrameSequence = "paper-synthetic", **settings: Any) -> None:
+        EzPickle.__init__(self, sequence, **settings)
         self._evaluator: Evaluator | None = None
         self._closed = False
-        self.config = c = EnvConfig.build(sequence, **options)
+        self.config = c = EnvConfig.build(EnvSettings.from_kwargs(sequence, **settings))
+        self.settings = s = c.settings
         self.model, self.sequence, self.camera, self.weights = c.model, c.sequence, c.camera, c.weights
-        self.render_mode, self.out_of_bounds, self.workers = c.render_mode, c.out_of_bounds, c.workers
-        self.max_depth_mm, self.segment_band_mm = c.max_depth_mm, c.segment_band_mm
+        self.render_mode, self.out_of_bounds, self.eval_workers = s.render_mode, s.out_of_bounds, s.eval_workers
+        self.max_depth_mm, self.segment_band_mm = s.max_depth_mm, c.segment_band_mm
         self._observations = Observations(self.sequence, self.camera, self.segment_band_mm, self.max_depth_mm)
         lower, upper, dim = self.model.lower, self.model.upper, self.model.dim
         self.action_space = spaces.Box(lower, upper, shape=(dim,), dtype=np.float64)
@@ -141,7 +133,7 @@ class HandFitEnv(gym.Env, EzPickle):
                               Em=float(terms.Em[0]))
         if self.sequence.ground_truth is not None:
             truth = self.sequence.ground_truth[self._t]
-            info["joint_angle_error_deg"] = float(self.model.finger_angle_error_deg(pose, truth))
+            info["joint_angle_error_deg"] = float(self.model.joint_angle_error_deg(pose, truth))
         self._previous, self._frame_evaluations = pose, 0
         terminated = self._t + 1 >= len(self.sequence)
         if terminated:
@@ -156,7 +148,7 @@ class HandFitEnv(gym.Env, EzPickle):
         """``rgb_array``: :func:`~hand_fit_env.drawing.draw_frame` of the current frame and estimate, uint8
         RGB (titles, overlay legend, colour bar; depth range and crop from this frame alone, a fixed size)."""
         if self.render_mode is None:
-            gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
+            logger.warning("render() called with render_mode=None; pass render_mode='rgb_array'")
             return None
         self._check_running(allow_finished=True)
         return draw_frame(self._observed, self.render_pose(self._previous), label=f"frame {self._t}")

@@ -1,114 +1,82 @@
-"""The checked, resolved constructor arguments of :class:`~hand_fit_env.env.HandFitEnv`.
+"""An environment's settings, checked and resolved: what :class:`~hand_fit_env.env.HandFitEnv` is made of.
 
-:meth:`EnvConfig.build` validates every ``gym.make("HandFit-v0", ...)`` argument with a message
-that says what was expected, and resolves the defaults that depend on others (the sequence by
-name, the camera a recording brings, the segmentation band of ``"auto"``).
+:meth:`EnvConfig.build` validates an :class:`~hand_fit_env.settings.EnvSettings` with messages that say
+what was expected, and resolves the defaults that depend on others (the sequence by name, the camera a
+recording brings, the segmentation band of ``"auto"``). :meth:`EnvConfig.make_evaluator` builds the scorer.
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.checks import integer, positive_number
-from hand_fit_env.evaluation import Evaluator, check_roi_margin, make_evaluator
+from hand_fit_env.evaluation import Evaluator, FrameEvaluator
 from hand_fit_env.model import OUT_OF_BOUNDS_POLICIES, HandModel
 from hand_fit_env.objective import ObjectiveWeights
 from hand_fit_env.observation import resolve_segment_band
-from hand_fit_env.render import check_renderer_options
-from hand_fit_env.sequences import FrameSequence, make_sequence
+from hand_fit_env.parallel import ParallelEvaluator
+from hand_fit_env.render import check_renderer_options, make_renderer
+from hand_fit_env.sequences import FrameSequence
+from hand_fit_env.settings import EnvSettings
 
 RENDER_MODES = ("rgb_array",)
 
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """What an environment is made of: :class:`~hand_fit_env.env.HandFitEnv`'s arguments, checked and resolved.
+    """The checked settings and what they resolve to.
 
-    Arguments of ``HandFitEnv(...)`` / ``gym.make("HandFit-v0", ...)``:
-        sequence: a suite name (:func:`~hand_fit_env.sequences.make_sequence`) or a
-            :class:`~hand_fit_env.sequences.FrameSequence`.
-        model_path: an MJCF hand (default: the bundled ``assets/hand.xml``).
-        camera: a :class:`~hand_fit_env.camera.Camera` for synthetic sequences (default Kinect v1,
-            640 x 480); a recording brings its own, and a different one here is an error.
-        render_mode: ``None`` or ``"rgb_array"`` (``"human"`` is Gymnasium's ``HumanRendering``
-            wrapper, which needs pygame and a display).
-        max_depth_mm: farther observed pixels are no data.
-        lambda_d, lambda_s, lambda_m, depth_clamp_mm, lambda_e: objective constants
-            (:class:`~hand_fit_env.objective.ObjectiveWeights`, the paper's by default).
-        roi_margin_px: region-of-interest margin for rendering hypotheses with EGL (``None``: full
-            frame); errors are full-frame errors either way.
-        segment_band_mm: depth band of :func:`~hand_fit_env.segmentation.segment_depth_band` (the
-            nearest hand-like blob; a frame without one has no hand); ``"auto"``: 150 mm for
-            recordings, none for synthetic frames; ``None``: never segment.
-        out_of_bounds: ``"reject"`` or ``"clip"``.
-        backend: ``"egl"`` (MuJoCo's OpenGL renderer, the reference), ``"warp"`` (MuJoCo Warp) or
-            ``"raycast"`` (analytic ray casting with the objective fused in, numba).
-        tessellation: EGL's primitive meshes ``(numslices, numstacks)``; ``None`` keeps the model's.
-        workers: processes that score each batch (:class:`~hand_fit_env.parallel.ParallelEvaluator`).
-        threads: ``"raycast"`` only: threads per process (default: all cores); results do not
-            depend on it.
+    Attributes:
+        settings: the :class:`~hand_fit_env.settings.EnvSettings` as given.
+        model: the hand.
+        sequence: the loaded sequence (masked where ``settings.mask`` says).
+        camera: the sequence's own camera (a recording), else ``settings.camera``, else the Kinect v1.
+        weights: the objective constants.
+        segment_band_mm: the band in force (``"auto"`` resolved; ``None``: no segmentation).
     """
 
+    settings: EnvSettings
     model: HandModel
     sequence: FrameSequence
     camera: Camera
     weights: ObjectiveWeights
-    render_mode: str | None
-    out_of_bounds: str
-    max_depth_mm: float
     segment_band_mm: float | None
-    roi_margin_px: int | None
-    backend: str
-    tessellation: tuple[int, int] | None
-    workers: int
-    threads: int | None
 
     @classmethod
-    def build(cls, sequence: str | FrameSequence, *, model_path: str | os.PathLike[str] | None,
-              camera: Camera | None, render_mode: str | None, max_depth_mm: float, lambda_d: float,
-              lambda_s: float, lambda_m: float, depth_clamp_mm: float, lambda_e: float, roi_margin_px: int | None,
-              segment_band_mm: float | str | None, out_of_bounds: str, backend: str,
-              tessellation: tuple[int, int] | None, workers: int, threads: int | None) -> EnvConfig:
-        """Check the arguments and resolve the dependent defaults; ``ValueError``/``TypeError`` say what
+    def build(cls, settings: EnvSettings) -> EnvConfig:
+        """Check ``settings`` and resolve the dependent defaults; ``ValueError``/``TypeError`` say what
         was expected."""
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if out_of_bounds not in OUT_OF_BOUNDS_POLICIES:
-            raise ValueError(f"out_of_bounds must be one of {OUT_OF_BOUNDS_POLICIES}, got {out_of_bounds!r}")
-        if camera is not None and not isinstance(camera, Camera):
-            raise TypeError(f"camera must be a hand_fit_env.Camera (e.g. Camera() for the Kinect v1 at 640x480, "
-                            f"Camera().scaled(0.5) for 320x240) or None, got {camera!r}")
-        positive_number("max_depth_mm", max_depth_mm)
-        integer("workers", workers)
-        check_renderer_options(backend, tessellation, threads)
-        check_roi_margin(roi_margin_px)
-        weights = ObjectiveWeights(lambda_d, lambda_s, lambda_m, depth_clamp_mm, lambda_e)
-        model = HandModel(model_path)
-        frames = make_sequence(sequence, model) if isinstance(sequence, str) else sequence
+        check_settings(settings)
+        weights = settings.weights
+        model = HandModel(settings.model_path)
+        frames = settings.load_sequence(model)
         if not isinstance(frames, FrameSequence) or len(frames) == 0:
-            raise ValueError(f"sequence must be a suite name or a non-empty FrameSequence object, got {sequence!r}")
+            raise ValueError(f"sequence must be a suite name or a non-empty FrameSequence object, "
+                             f"got {settings.sequence!r}")
         truth = frames.ground_truth
         if truth is not None and np.shape(truth)[1] != model.dim:
             raise ValueError(f"sequence ground truth has {np.shape(truth)[1]} DOF, the model has {model.dim}")
-        own_camera = frames.camera
+        own_camera, camera = frames.camera, settings.camera
         if own_camera is not None and camera is not None and camera != own_camera:
             raise ValueError(f"camera={camera} differs from the sequence's own camera {own_camera}")
-        return cls(model=model, sequence=frames, camera=own_camera or camera or Camera(), weights=weights,
-                   render_mode=render_mode, out_of_bounds=out_of_bounds, max_depth_mm=float(max_depth_mm),
-                   segment_band_mm=resolve_segment_band(segment_band_mm, recorded=own_camera is not None),
-                   roi_margin_px=roi_margin_px, backend=backend, tessellation=tessellation, workers=int(workers),
-                   threads=threads)
+        band = resolve_segment_band(settings.segment_band_mm, recorded=own_camera is not None)
+        return cls(settings=settings, model=model, sequence=frames, camera=own_camera or camera or Camera(),
+                   weights=weights, segment_band_mm=band)
 
     def make_evaluator(self, observed_mm: np.ndarray | None = None,
                        previous_estimate: np.ndarray | None = None) -> Evaluator:
-        """A new evaluator for this configuration (:func:`~hand_fit_env.evaluation.make_evaluator`), set to
-        ``observed_mm`` ``(H, W)`` and ``previous_estimate`` ``(D,)`` where given (an unpickled episode)."""
-        evaluator = make_evaluator(self.model, self.camera, self.backend, self.tessellation, self.weights,
-                                   self.roi_margin_px, self.workers, self.threads)
+        """A new evaluator: a :class:`~hand_fit_env.evaluation.FrameEvaluator` on one renderer, or with
+        ``eval_workers > 1`` a :class:`~hand_fit_env.parallel.ParallelEvaluator`; set to ``observed_mm``
+        ``(H, W)`` and ``previous_estimate`` ``(D,)`` where given (an unpickled episode)."""
+        s = self.settings
+        if s.eval_workers > 1:
+            evaluator: Evaluator = ParallelEvaluator(self.model, self.camera, s)
+        else:
+            renderer = make_renderer(self.model, self.camera, s.backend, s.tessellation, s.threads)
+            evaluator = FrameEvaluator(renderer, self.weights, s.roi_margin_px)
         try:
             if observed_mm is not None:
                 evaluator.set_frame(observed_mm, previous_estimate)
@@ -116,3 +84,19 @@ class EnvConfig:
             evaluator.close()
             raise
         return evaluator
+
+
+def check_settings(s: EnvSettings) -> None:
+    """Every check of ``s`` that needs nothing loaded (:meth:`EnvConfig.build` makes them first);
+    ``ValueError``/``TypeError`` say what was expected."""
+    if s.render_mode is not None and s.render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode must be None or 'rgb_array', got {s.render_mode!r}")
+    if s.out_of_bounds not in OUT_OF_BOUNDS_POLICIES:
+        raise ValueError(f"out_of_bounds must be one of {OUT_OF_BOUNDS_POLICIES}, got {s.out_of_bounds!r}")
+    if s.camera is not None and not isinstance(s.camera, Camera):
+        raise TypeError(f"camera must be a hand_fit_env.Camera (e.g. Camera() for the Kinect v1 at 640x480, "
+                        f"Camera().scaled(0.5) for 320x240) or None, got {s.camera!r}")
+    positive_number("max_depth_mm", s.max_depth_mm)
+    integer("eval_workers", s.eval_workers)
+    integer("roi_margin_px", s.roi_margin_px, allow_none=True)
+    check_renderer_options(s.backend, s.tessellation, s.threads)

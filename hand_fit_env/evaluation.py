@@ -27,7 +27,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from hand_fit_env.camera import Camera, RegionOfInterest
+from hand_fit_env.camera import RegionOfInterest
 from hand_fit_env.checks import integer
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine, pixel_sums
 from hand_fit_env.render.base import DepthRenderer, FusedDepthRenderer
@@ -38,7 +38,8 @@ DEFAULT_ROI_MARGIN_PX = 16  # pixels around the observed hand's bounding box
 @runtime_checkable
 class Evaluator(Protocol):
     """What the environment scores hypotheses with: :class:`FrameEvaluator` in this process, or
-    :class:`~hand_fit_env.parallel.ParallelEvaluator` across processes (:func:`make_evaluator`)."""
+    :class:`~hand_fit_env.parallel.ParallelEvaluator` across processes
+    (:meth:`~hand_fit_env.env_config.EnvConfig.make_evaluator` picks one)."""
 
     renderer: DepthRenderer
     #: hypotheses re-rendered at full frame because they left the region of interest (diagnostics)
@@ -57,19 +58,6 @@ class Evaluator(Protocol):
         """Free the renderer(s) and processes (idempotent)."""
 
 
-def make_evaluator(model, camera: Camera, backend: str, tessellation: tuple[int, int] | None,
-                   weights: ObjectiveWeights, roi_margin_px: int | None, workers: int = 1,
-                   threads: int | None = None) -> Evaluator:
-    """The evaluator for ``model`` seen by ``camera``: a :class:`FrameEvaluator` on one renderer, or
-    with ``workers > 1`` a :class:`~hand_fit_env.parallel.ParallelEvaluator` over that many processes."""
-    from hand_fit_env.parallel import ParallelEvaluator
-    from hand_fit_env.render import make_renderer
-
-    if workers > 1:
-        return ParallelEvaluator(model, camera, backend, tessellation, weights, roi_margin_px, workers, threads)
-    return FrameEvaluator(make_renderer(model, camera, backend, tessellation, threads), weights, roi_margin_px)
-
-
 def _leaves_region(rendered: np.ndarray, region: RegionOfInterest, shape: tuple[int, int]) -> np.ndarray:
     """``(N,)`` bool: silhouette empty, or touching a region edge that is inside the image."""
     sil = rendered > 0
@@ -84,11 +72,6 @@ def _leaves_region(rendered: np.ndarray, region: RegionOfInterest, shape: tuple[
     if region.x1 < width:
         leaves |= sil[:, :, -1].any(axis=1)
     return leaves
-
-
-def check_roi_margin(roi_margin_px: object) -> None:
-    """Raise ``ValueError`` unless ``roi_margin_px`` is an integer >= 1 or ``None``."""
-    integer("roi_margin_px", roi_margin_px, allow_none=True)
 
 
 class FrameEvaluator:
@@ -112,7 +95,7 @@ class FrameEvaluator:
         chunk_size: int = 256,
     ) -> None:
         self.chunk_size = integer("chunk_size", chunk_size, whole_floats=True)
-        check_roi_margin(roi_margin_px)
+        integer("roi_margin_px", roi_margin_px, allow_none=True)
         self.renderer = renderer
         self.weights = weights or ObjectiveWeights()
         self.roi_margin_px = roi_margin_px

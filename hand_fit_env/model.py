@@ -211,7 +211,7 @@ class HandModel:
             pose[self.translation_dofs[:3]] = centroid[: len(self.translation_dofs[:3])]
         return np.clip(pose, self.lower, self.upper)
 
-    def finger_angle_error_deg(self, estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    def joint_angle_error_deg(self, estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
         """Joint-angle error of the paper's Table 1 and Fig. 5b (Li & Zhou 2014, section 5).
 
         Mean absolute difference in degrees over the finger DOF. ``estimate`` and

@@ -2,9 +2,9 @@
 
 :class:`ParallelEvaluator` has the interface of
 :class:`~hand_fit_env.evaluation.FrameEvaluator`. It keeps one evaluator in this
-process and starts ``workers - 1`` more in ``spawn``-ed processes, each with its own
+process and starts ``eval_workers - 1`` more in ``spawn``-ed processes, each with its own
 renderer (GL context or Warp device data). The observed frame goes to every worker
-once, in :meth:`set_frame`; a batch is split into ``workers`` contiguous parts, each
+once, in :meth:`set_frame`; a batch is split into ``eval_workers`` contiguous parts, each
 worker returns its part's pixel sums (six numbers per hypothesis), and the errors are
 combined here. Poses travel, images do not.
 
@@ -22,20 +22,21 @@ from typing import Any
 import numpy as np
 
 from hand_fit_env.camera import Camera
+from hand_fit_env.checks import integer
 from hand_fit_env.evaluation import FrameEvaluator
 from hand_fit_env.model import HandModel
-from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine
+from hand_fit_env.objective import ErrorTerms, PixelSums, combine
 from hand_fit_env.render import make_renderer
+from hand_fit_env.settings import EnvSettings
 
 
-def _serve(connection, settings: dict[str, Any]) -> None:
+def _serve(connection, camera: Camera, settings: EnvSettings) -> None:
     """A worker: build an evaluator, then answer ("frame", ...), ("sums", poses), ("close",)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
-        model = HandModel(settings["model_path"])
-        renderer = make_renderer(model, settings["camera"], settings["backend"], settings["tessellation"],
-                                 settings["threads"])
-        evaluator = FrameEvaluator(renderer, settings["weights"], settings["roi_margin_px"])
+        renderer = make_renderer(HandModel(settings.model_path), camera, settings.backend, settings.tessellation,
+                                 settings.threads)
+        evaluator = FrameEvaluator(renderer, settings.weights, settings.roi_margin_px)
     except Exception as exc:  # report why, then stop
         connection.send(("error", f"{type(exc).__name__}: {exc}"))
         return
@@ -58,34 +59,34 @@ def _serve(connection, settings: dict[str, Any]) -> None:
 
 
 class ParallelEvaluator:
-    """A :class:`FrameEvaluator` spread over ``workers`` processes (this one included).
+    """A :class:`FrameEvaluator` spread over ``settings.eval_workers`` processes (this one included),
+    scoring as ``settings`` say (backend, tessellation, threads, weights, region-of-interest margin).
 
     Raises:
-        ValueError: ``workers < 2``, or this process is daemonic (a daemonic process,
+        ValueError: ``eval_workers < 2``, or this process is daemonic (a daemonic process,
             such as an ``AsyncVectorEnv`` worker, may not start processes).
         RuntimeError: a worker could not build its renderer (the message says why).
     """
 
-    def __init__(self, model: HandModel, camera: Camera, backend: str, tessellation: tuple[int, int] | None,
-                 weights: ObjectiveWeights, roi_margin_px: int | None, workers: int,
-                 threads: int | None = None) -> None:
-        if int(workers) != workers or workers < 2:
-            raise ValueError(f"ParallelEvaluator needs workers >= 2, got {workers!r}")
+    def __init__(self, model: HandModel, camera: Camera, settings: EnvSettings) -> None:
+        workers = integer("eval_workers", settings.eval_workers)
+        if workers < 2:
+            raise ValueError(f"ParallelEvaluator needs eval_workers >= 2, got {workers!r}")
         if multiprocessing.current_process().daemon:
             raise ValueError("evaluation workers cannot be started from a daemonic process (e.g. an AsyncVectorEnv "
-                             "worker); use workers=1 there")
-        self.weights = weights
-        self.local = FrameEvaluator(make_renderer(model, camera, backend, tessellation, threads), weights,
-                                    roi_margin_px)
+                             "worker); use eval_workers=1 there")
+        self.weights = settings.weights
+        self.local = FrameEvaluator(make_renderer(model, camera, settings.backend, settings.tessellation,
+                                                  settings.threads), self.weights, settings.roi_margin_px)
         self._remote_full_frame_renders = 0
         self._workers: list[tuple[Any, Any]] = []
-        settings = {"model_path": model.path, "camera": camera, "backend": backend, "tessellation": tessellation,
-                    "weights": weights, "roi_margin_px": roi_margin_px, "threads": threads}
+        # the workers score against frames sent to them: they need the scoring settings, not the sequence
+        scoring = settings.replace(sequence="", mask=None, depth_scale=None, model_path=model.path)
         context = multiprocessing.get_context("spawn")
         try:
-            for _ in range(int(workers) - 1):
+            for _ in range(workers - 1):
                 mine, theirs = context.Pipe()
-                process = context.Process(target=_serve, args=(theirs, settings), daemon=True)
+                process = context.Process(target=_serve, args=(theirs, camera, scoring), daemon=True)
                 process.start()
                 theirs.close()
                 self._workers.append((process, mine))

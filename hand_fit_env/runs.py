@@ -20,6 +20,7 @@ A run folder holds:
 from __future__ import annotations
 
 import csv
+import io
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,73 +30,46 @@ import cv2
 import numpy as np
 
 from hand_fit_env.drawing import View, draw_rows, make_view
+from hand_fit_env.files import atomic_path, write_atomic
 from hand_fit_env.settings import EnvSettings
+from optimizers.results import TrackResult
 
 RUN_FILE = "run.json"
 
 
-class MaskError(ValueError):
-    """A mask file that cannot be applied to a recording."""
-
-
-def apply_mask(sequence: Any, path: str | Path):
-    """``sequence`` (a recording) restricted to a mask file for every frame: a ``.npy`` of ``(H, W)``
-    or ``(T, H, W)`` bool or 0/1 values, or an 8-bit image (non-zero = where the hand may be).
-    A mask the recording already has is combined with it (both must allow a pixel).
-
-    Raises:
-        MaskError: ``sequence`` is synthetic, or the file is missing, unreadable or of another shape.
-    """
-    from hand_fit_env.sequences import DepthSequence
-
-    if not isinstance(sequence, DepthSequence):
-        raise MaskError("a mask applies to recordings (a PNG folder or a .npy/.npz file), not synthetic sequences")
-    file = Path(path)
-    if not file.is_file():
-        raise MaskError(f"no such mask file: {file}")
-    mask = np.load(file, allow_pickle=False) if file.suffix == ".npy" else cv2.imread(str(file), cv2.IMREAD_UNCHANGED)
-    if mask is None:
-        raise MaskError(f"{file} is not a readable .npy or image file")
-    mask = np.asarray(mask)
-    frames = sequence.frames
-    if mask.ndim == 3 and mask.shape != frames.shape and mask.shape[2] in (3, 4):
-        mask = mask[..., 0]  # a colour image: its first channel
-    if mask.shape == frames.shape[1:]:
-        mask = np.broadcast_to(mask, frames.shape)
-    if mask.shape != frames.shape:
-        raise MaskError(f"mask of shape {mask.shape}; expected the frames' (H, W) = {frames.shape[1:]} or "
-                         f"(T, H, W) = {frames.shape}")
-    if not (mask.dtype == bool or np.issubdtype(mask.dtype, np.integer)):
-        raise MaskError(f"mask of dtype {mask.dtype}; expected bool or integers (non-zero = hand may be here)")
-    allowed = mask.astype(bool)
-    if sequence.masks is not None:
-        allowed = allowed & sequence.masks
-    return DepthSequence(frames, sequence.camera, sequence.ground_truth, sequence.name, masks=allowed)
-
-
 def write_run(out: Path, env: Any, result: Any, settings: dict[str, Any], strip_frames: Sequence[int] | None = None,
               video: bool = True, observed_pixels: Sequence[int] | None = None) -> list[Path]:
-    """Write a run folder for ``result`` (tracked on ``env``); returns the files written."""
+    """Write a run folder for ``result`` (tracked on ``env``), every file atomically; returns the files written."""
     out.mkdir(parents=True, exist_ok=True)
     base = env.unwrapped
-    written = [out / RUN_FILE, result.save(out / "estimates.npz"), out / "estimates.csv", out / "errors.csv"]
-    (out / RUN_FILE).write_text(json.dumps(settings, indent=1) + "\n")
-    with open(out / "estimates.csv", "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["frame", *base.model.dof_names])
-        for t, pose in enumerate(result.estimates):
-            writer.writerow([t, *(f"{v:.6f}" for v in pose)])
-    with open(out / "errors.csv", "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["frame", "matching_error", "joint_angle_error_deg", "evaluations", "wall_time_s",
-                         "observed_pixels"])
-        for t in range(result.num_frames):
-            joint = "" if result.joint_angle_errors is None else f"{result.joint_angle_errors[t]:.6f}"
-            wall = "" if result.wall_time_s is None else f"{result.wall_time_s[t]:.4f}"
-            pixels = "" if observed_pixels is None else int(observed_pixels[t])
-            writer.writerow([t, f"{result.matching_errors[t]:.6f}", joint, int(result.evaluations[t]), wall, pixels])
-    written += write_pictures(out, env, result.estimates, strip_frames, video)
-    return written
+    with atomic_path(out / "estimates.npz") as temporary:
+        result.save(temporary)
+    write_atomic(out / RUN_FILE, json.dumps(settings, indent=1) + "\n")
+    poses = ([t, *(f"{v:.6f}" for v in pose)] for t, pose in enumerate(result.estimates))
+    write_atomic(out / "estimates.csv", _csv(["frame", *base.model.dof_names], poses))
+    write_atomic(out / "errors.csv", _csv(ERRORS_COLUMNS, _error_rows(result, observed_pixels)))
+    written = [out / RUN_FILE, out / "estimates.npz", out / "estimates.csv", out / "errors.csv"]
+    return written + write_pictures(out, env, result.estimates, strip_frames, video)
+
+
+#: the columns of ``errors.csv``
+ERRORS_COLUMNS = ("frame", "matching_error", "joint_angle_error_deg", "evaluations", "wall_time_s", "observed_pixels")
+
+
+def _error_rows(result: Any, observed_pixels: Sequence[int] | None):
+    for t in range(result.num_frames):
+        joint = "" if result.joint_angle_error_deg is None else f"{result.joint_angle_error_deg[t]:.6f}"
+        wall = "" if result.wall_time_s is None else f"{result.wall_time_s[t]:.4f}"
+        pixels = "" if observed_pixels is None else int(observed_pixels[t])
+        yield [t, f"{result.matching_error[t]:.6f}", joint, int(result.evaluations[t]), wall, pixels]
+
+
+def _csv(header: Sequence[str], rows) -> str:
+    text = io.StringIO()
+    writer = csv.writer(text)
+    writer.writerow(header)
+    writer.writerows(rows)
+    return text.getvalue()
 
 
 def default_strip_frames(frames: int, count: int = 4) -> list[int]:
@@ -161,8 +135,10 @@ def write_pictures(out: Path, env: Any, estimates: np.ndarray, strip_frames: Seq
     if video:
         written.append(_write_video(out, (picture(t) for t in range(frames)), fps))
     strip = draw_rows([(*drawn[t], f"frame {t}") for t in strip_frames], view)
-    if not cv2.imwrite(str(out / "strip.png"), strip[..., ::-1]):
-        raise OSError(f"could not write {out / 'strip.png'}")
+    ok, png = cv2.imencode(".png", strip[..., ::-1])
+    if not ok:
+        raise OSError(f"could not encode {out / 'strip.png'}")
+    write_atomic(out / "strip.png", png.tobytes())
     written.append(out / "strip.png")
     return written
 
@@ -172,26 +148,31 @@ def _write_video(out: Path, pictures, fps: float) -> Path:
     first = next(pictures)
     size = (first.shape[1], first.shape[0])
     for name, codec in (("tracking.mp4", "mp4v"), ("tracking.avi", "MJPG")):
-        writer = cv2.VideoWriter(str(out / name), cv2.VideoWriter_fourcc(*codec), fps, size)
-        if writer.isOpened():
-            break
-        writer.release()
-    else:
-        raise OSError("OpenCV could not open a video writer (mp4v or MJPG)")
-    try:
-        writer.write(first[..., ::-1].copy())
-        for picture in pictures:
-            writer.write(picture[..., ::-1].copy())
-    finally:
-        writer.release()
-    return out / name
+        try:
+            with atomic_path(out / name) as temporary:
+                writer = cv2.VideoWriter(str(temporary), cv2.VideoWriter_fourcc(*codec), fps, size)
+                if not writer.isOpened():
+                    writer.release()
+                    raise _NoVideoWriter(codec)
+                try:
+                    writer.write(first[..., ::-1].copy())
+                    for picture in pictures:
+                        writer.write(picture[..., ::-1].copy())
+                finally:
+                    writer.release()
+        except _NoVideoWriter:
+            continue
+        return out / name
+    raise OSError("OpenCV could not open a video writer (mp4v or MJPG)")
+
+
+class _NoVideoWriter(Exception):
+    """OpenCV has no encoder for this codec (the temporary file is removed, the next codec tried)."""
 
 
 def show_run(run: Path, out: Path | None = None, strip_frames: Sequence[int] | None = None,
              video: bool = True) -> list[Path]:
     """Draw a saved run again (video and strip) without tracking; writes into ``out`` (default: ``run``)."""
-    from optimizers.results import TrackResult
-
     settings_path = run / RUN_FILE
     if not settings_path.exists():
         raise FileNotFoundError(f"{run} is not a run folder: no {RUN_FILE} (made by hand-fit track)")

@@ -1,86 +1,208 @@
-"""One description of the environment a command works on, and the one factory that builds it.
+"""The one description of an environment: :class:`EnvSettings`.
 
-``hand-fit track``/``demo`` (from the command line), ``hand-fit show`` (from ``run.json``),
-a ``hand-fit bench`` job (:meth:`~hand_fit_env.benchmarks.jobs.BenchJob.env_settings`) and
-``hand-fit speed`` all describe their environment as an :class:`EnvSettings` and build it with
-:meth:`EnvSettings.make_env`.
+Every way of making a ``HandFit-v0`` environment goes through it: ``gym.make("HandFit-v0", **kwargs)``
+(the keywords are its fields), ``hand-fit track``/``demo``/``bench``/``show`` (the command-line options
+of :func:`hand_fit_env.cli.options.add_env_options` are its fields too), a bench job (which holds one),
+``hand-fit speed`` and the evaluators. :meth:`EnvSettings.to_json` writes it into ``run.json`` and job
+files; :meth:`EnvSettings.identity` is the part that can change results.
+
+The field defaults are ``gym.make``'s; the command line's differ on purpose in two fields
+(:data:`CLI_DEFAULTS`; the table is in ``docs/environment.md``).
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+import dataclasses
+from dataclasses import dataclass, fields
 from typing import Any
+
+from hand_fit_env.camera import Camera
+from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
+from hand_fit_env.objective import ObjectiveWeights
+
+#: settings that change the speed or how a run is watched, never its numbers (left out of a job's identity)
+RESULT_NEUTRAL = ("threads", "render_mode")
+
+#: the keys a bench job's identity always had, kept so that result files stay byte-identical
+_IDENTITY_ALWAYS = ("sequence", "scale", "tessellation", "backend")
 
 
 @dataclass(frozen=True)
 class EnvSettings:
-    """How to build a ``HandFit-v0`` environment from names and numbers (JSON-friendly).
+    """How to build a ``HandFit-v0`` environment; the fields are ``gym.make``'s keywords and defaults.
 
     Attributes:
-        sequence: a suite name or a recording (a path; ``nyu:``/``mm16:`` prefixes as for
-            :func:`~hand_fit_env.sequences.make_sequence`).
-        scale: image scale of the 640x480 Kinect camera for synthetic sequences; ``None`` where the
-            sequence brings its own camera (a recording).
-        backend: ``"egl"``, ``"warp"`` or ``"raycast"``.
-        tessellation: EGL's primitive meshes ``(slices, stacks)``, ``None`` for the model's own; the
-            ray-tracing backends draw exact primitives and need ``None``.
-        threads: raycast threads per process (``None``: all cores).
-        eval_workers: processes that score each batch (the environment's ``workers``).
-        segment_band_mm: the segmentation band (``"auto"``: 150 mm for recordings, none for synthetic).
+        sequence: a suite name, a recording's path (``nyu:``/``mm16:`` prefixes as for
+            :func:`~hand_fit_env.sequences.make_sequence`) or a
+            :class:`~hand_fit_env.sequences.FrameSequence` object (not JSON-able).
+        camera: a :class:`~hand_fit_env.camera.Camera` for synthetic sequences (``None``: the Kinect v1
+            at 640 x 480); a recording brings its own, and a different one here is an error.
+        model_path: an MJCF hand (``None``: the bundled ``assets/hand.xml``).
+        backend: ``"egl"`` (MuJoCo's OpenGL renderer, the reference), ``"warp"`` (MuJoCo Warp) or
+            ``"raycast"`` (analytic ray casting with the objective fused in, numba).
+        tessellation: EGL's primitive meshes ``(slices, stacks)``; ``None`` keeps the model's (MuJoCo's
+            28 x 16). The ray-tracing backends draw exact primitives and need ``None``.
+        threads: ``"raycast"`` only: threads per evaluation process (``None``: all cores); results do
+            not depend on it.
+        eval_workers: processes that score each batch, each with its own renderer
+            (:class:`~hand_fit_env.parallel.ParallelEvaluator`).
+        roi_margin_px: region-of-interest margin (pixels) for rendering hypotheses with EGL (``None``:
+            full frame); errors are full-frame errors either way.
+        segment_band_mm: depth band of :func:`~hand_fit_env.segmentation.segment_depth_band`;
+            ``"auto"``: 150 mm for recordings, none for synthetic frames; ``None``: never segment.
         max_depth_mm: farther observed pixels are no data.
-        depth_scale: recordings: millimetres per stored depth unit (``None``: the recording's own).
-        mask: recordings: a mask file applied to every frame (:func:`~hand_fit_env.runs.apply_mask`).
+        depth_scale: recordings only: millimetres per stored depth unit (``None``: the recording's own
+            ``intrinsics.json`` value, else 1).
+        mask: recordings only: a mask file applied to every frame
+            (:func:`~hand_fit_env.sequences.apply_mask`).
+        out_of_bounds: poses outside the joint limits are ``"reject"``-ed or ``"clip"``-ped.
+        lambda_d, lambda_s, lambda_m, depth_clamp_mm, lambda_e: objective constants (eq. 1-2,
+            :class:`~hand_fit_env.objective.ObjectiveWeights`; the paper's by default).
+        render_mode: ``None`` or ``"rgb_array"``.
     """
 
-    sequence: str = "paper-synthetic"
-    scale: float | None = 0.5
+    sequence: Any = "paper-synthetic"
+    camera: Camera | None = None
+    model_path: str | None = None
     backend: str = "egl"
-    tessellation: tuple[int, int] | None = (12, 6)
+    tessellation: tuple[int, int] | None = None
     threads: int | None = None
     eval_workers: int = 1
+    roi_margin_px: int | None = DEFAULT_ROI_MARGIN_PX
     segment_band_mm: float | str | None = "auto"
     max_depth_mm: float = 2000.0
     depth_scale: float | None = None
     mask: str | None = None
+    out_of_bounds: str = "reject"
+    lambda_d: float = ObjectiveWeights.lambda_d
+    lambda_s: float = ObjectiveWeights.lambda_s
+    lambda_m: float = ObjectiveWeights.lambda_m
+    depth_clamp_mm: float = ObjectiveWeights.depth_clamp_mm
+    lambda_e: float = ObjectiveWeights.lambda_e
+    render_mode: str | None = None
 
     def __post_init__(self) -> None:
         if self.tessellation is not None:
-            object.__setattr__(self, "tessellation", tuple(int(v) for v in self.tessellation))
+            try:
+                tessellation = tuple(int(v) for v in self.tessellation)
+            except (TypeError, ValueError):
+                tessellation = None
+            if tessellation is None or len(tessellation) != 2:
+                raise ValueError(f"tessellation must be (slices, stacks) or None, got {self.tessellation!r}")
+            object.__setattr__(self, "tessellation", tessellation)
+        if self.model_path is not None:
+            object.__setattr__(self, "model_path", str(self.model_path))
 
+    @classmethod
+    def from_kwargs(cls, sequence: Any = "paper-synthetic", **kwargs: Any) -> EnvSettings:
+        """Settings from ``gym.make("HandFit-v0", ...)`` keywords; an unknown keyword is a ``TypeError``
+        that lists the known ones."""
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(set(kwargs) - set(names))
+        if unknown:
+            raise TypeError(f"unknown HandFit-v0 argument(s) {unknown}; the arguments are: {', '.join(names)}")
+        return cls(sequence=sequence, **kwargs)
+
+    @property
+    def weights(self) -> ObjectiveWeights:
+        """The objective constants as one record (checked there)."""
+        return ObjectiveWeights(self.lambda_d, self.lambda_s, self.lambda_m, self.depth_clamp_mm, self.lambda_e)
+
+    def replace(self, **changes: Any) -> EnvSettings:
+        """A copy with ``changes`` (field names)."""
+        return dataclasses.replace(self, **changes)
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """The ``gym.make("HandFit-v0", **kwargs)`` keywords of these settings (``sequence`` included)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    # ------------------------------------------------------------------ JSON
     def to_json(self) -> dict[str, Any]:
-        """The settings as a JSON-friendly dict (``run.json``)."""
-        data = asdict(self)
+        """Names and numbers (``run.json``, job files): the camera as ``scale`` where it is the Kinect camera
+        scaled (``None``: the default or the recording's own camera), else as ``camera`` intrinsics.
+
+        Raises:
+            ValueError: ``sequence`` is an object rather than a name.
+        """
+        if not isinstance(self.sequence, str):
+            raise ValueError(f"settings with a sequence object ({type(self.sequence).__name__}) have no JSON form; "
+                             "name the sequence (a suite name or a recording's path)")
+        data = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "camera"}
+        data.update(_camera_to_json(self.camera))
         data["tessellation"] = list(self.tessellation) if self.tessellation else None
         return data
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> EnvSettings:
-        """Settings from a dict such as ``run.json`` (keys that are not settings are ignored; missing
-        ones take their defaults, as in runs written before they existed)."""
+        """Settings from :meth:`to_json`'s form (keys that are not settings are ignored; missing ones take
+        their defaults, as in files written before they existed)."""
         names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in names})
+        values = {k: v for k, v in data.items() if k in names and k != "camera"}
+        values["camera"] = _camera_from_json(data)
+        return cls(**values)
 
-    def load_sequence(self, model: Any):
-        """The sequence these settings name, for ``model``, with the mask applied."""
-        from hand_fit_env.runs import apply_mask
-        from hand_fit_env.sequences import make_sequence
+    def identity(self, defaults: EnvSettings | None = None) -> dict[str, Any]:
+        """What can change results, JSON-friendly: :data:`_IDENTITY_ALWAYS` (as bench jobs always stored
+        them) and every other setting that differs from ``defaults`` (default :data:`CLI_DEFAULTS`),
+        except :data:`RESULT_NEUTRAL`. Two runs with equal identities give the same numbers."""
+        mine, theirs = self.to_json(), (defaults or CLI_DEFAULTS).replace(sequence=self.sequence).to_json()
+        return {k: v for k, v in mine.items()
+                if k not in RESULT_NEUTRAL and (k in _IDENTITY_ALWAYS or v != theirs.get(k))}
 
-        sequence = make_sequence(self.sequence, model, depth_scale=self.depth_scale)
+    # ------------------------------------------------------------------ building
+    def load_sequence(self, model: Any) -> Any:
+        """The sequence these settings name, for ``model`` (a :class:`~hand_fit_env.model.HandModel`), read
+        with ``depth_scale`` and restricted to ``mask``; a sequence object as it is (masked where asked)."""
+        from hand_fit_env.sequences import apply_mask, make_sequence
+
+        if isinstance(self.sequence, str):
+            sequence = make_sequence(self.sequence, model, depth_scale=self.depth_scale)
+        elif self.depth_scale is not None:
+            raise ValueError("depth_scale applies to a recording named by its path, not to a sequence object "
+                             "(scale its frames before making it)")
+        else:
+            sequence = self.sequence
         return apply_mask(sequence, self.mask) if self.mask else sequence
 
+    def for_sequence(self, sequence: Any) -> EnvSettings:
+        """These settings for a loaded ``sequence``: no camera where the sequence brings its own (a
+        recording keeps its camera; the command line's ``--scale`` is for synthetic sequences)."""
+        return self.replace(camera=None) if getattr(sequence, "camera", None) is not None else self
+
     def make_env(self, sequence: Any = None, **gym_kwargs: Any):
-        """``gym.make("HandFit-v0", ...)`` for these settings; ``sequence``, if given, is the already
-        loaded :meth:`load_sequence` (a recording is then not read again). ``gym_kwargs`` go to
-        ``gym.make`` too (``max_episode_steps``, ``render_mode``, ...)."""
+        """``gym.make("HandFit-v0", ...)`` for these settings. ``sequence``: the already loaded
+        :meth:`load_sequence` (a recording is then not read again). ``gym_kwargs`` go to ``gym.make``
+        (``max_episode_steps``, ...)."""
         import gymnasium as gym
 
-        import hand_fit_env  # noqa: F401  (registers HandFit-v0)
-        from hand_fit_env.camera import Camera
-        from hand_fit_env.model import HandModel
+        from hand_fit_env.registration import ENV_ID, register
 
-        if sequence is None:
-            sequence = self.load_sequence(HandModel())
-        camera = None if sequence.camera is not None else Camera().scaled(0.5 if self.scale is None else self.scale)
-        return gym.make("HandFit-v0", sequence=sequence, camera=camera, tessellation=self.tessellation,
-                        segment_band_mm=self.segment_band_mm, backend=self.backend, workers=self.eval_workers,
-                        threads=self.threads, max_depth_mm=self.max_depth_mm, **gym_kwargs)
+        register()
+        kwargs = self.env_kwargs()
+        if sequence is not None:  # loaded already: read with depth_scale, masked
+            kwargs.update(sequence=sequence, depth_scale=None, mask=None)
+        return gym.make(ENV_ID, **kwargs, **gym_kwargs)
+
+
+def _camera_to_json(camera: Camera | None) -> dict[str, Any]:
+    if camera is None:
+        return {"scale": None}
+    scale = camera.width / Camera().width
+    try:
+        if Camera().scaled(scale) == camera:
+            return {"scale": scale}
+    except ValueError:
+        pass
+    return {"scale": None, "camera": dataclasses.asdict(camera)}
+
+
+def _camera_from_json(data: dict[str, Any]) -> Camera | None:
+    if data.get("camera") is not None:
+        return Camera(**data["camera"])
+    scale = data.get("scale")
+    return None if scale is None else Camera().scaled(scale)
+
+
+#: the command line's defaults (``hand-fit track``, ``demo``, ``bench``): 320 x 240 and 12 x 6 meshes, which
+#: score about 2x faster with EGL than ``gym.make``'s 640 x 480 and MuJoCo's 28 x 16
+CLI_DEFAULTS = EnvSettings(camera=Camera().scaled(0.5), tessellation=(12, 6))

@@ -4,23 +4,37 @@ Built in: ``"pf"`` (SIR particle filter), ``"pso"`` (Gaussian PSO tracker),
 ``"psopf"`` (the paper's improved PSOPF), and its ablations ``"psopf-sa"``
 (annealing only), ``"psopf-pr"`` (partial randomisation only) and
 ``"psopf-plain"`` (neither: plain PSOPF); and ours, beyond the paper,
-``"psopf-refine"`` (:class:`RefinedPSOPF`: an elite particle and a local refinement of
-the best pose with part of the budget). General-purpose baselines from libraries (the
-``[baselines]`` extra): ``"cma"`` (pycma's CMA-ES, :class:`CMAES`) and ``"ng:<name>"``
-(any nevergrad optimizer, :class:`NevergradOptimizer`). Third-party optimizers subclass
-:class:`Optimizer` and are registered with :func:`register` or declared under the
-``hand_fit_env.optimizers`` entry-point group.
+``"psopf-refine"`` (:class:`RefinedPSOPF`: the improved PSOPF on part of each frame's budget,
+with two elite particles started at the previous estimate and at its constant-velocity
+extrapolation, then a per-DOF parabolic pattern search around the best pose with the rest).
+General-purpose baselines from libraries (the ``[baselines]`` extra): ``"cma"`` (pycma's
+CMA-ES, :class:`CMAES`) and ``"ng:<name>"`` (any nevergrad optimizer,
+:class:`NevergradOptimizer`). Third-party optimizers subclass :class:`Optimizer` and are
+registered with :func:`register` or declared under the ``hand_fit_env.optimizers``
+entry-point group.
+
+Modules, one job each: :mod:`optimizers.protocol` (the ask/tell protocol, :class:`SearchSpace`,
+:class:`OptimizerError`), :mod:`optimizers.registry` (names -> factories, one
+:class:`~optimizers.registry.OptimizerSpec` per name), :mod:`optimizers.tracking` (:func:`track`,
+the loop), :mod:`optimizers.results` (:class:`TrackResult`), :mod:`optimizers.common` (pieces the
+methods share), and one module per method. :func:`track` logs per-frame lines on the
+``optimizers`` logger at INFO.
 """
 
 from __future__ import annotations
 
+import logging
 from functools import partial
 
-from optimizers.base import (
+from optimizers.cma_es import CMAES
+from optimizers.nevergrad_family import NevergradOptimizer
+from optimizers.pf import ParticleFilter
+from optimizers.protocol import Optimizer, OptimizerError, SearchSpace
+from optimizers.pso import GaussianPSO
+from optimizers.psopf import ImprovedPSOPF
+from optimizers.refined import RefinedPSOPF
+from optimizers.registry import (
     ENTRY_POINT_GROUP,
-    Optimizer,
-    OptimizerError,
-    SearchSpace,
     available,
     describe,
     families,
@@ -29,16 +43,12 @@ from optimizers.base import (
     origin,
     register,
     register_family,
-    track,
     unregister,
 )
-from optimizers.cma_es import CMAES
-from optimizers.nevergrad_family import NevergradOptimizer
-from optimizers.pf import ParticleFilter
-from optimizers.pso import GaussianPSO
-from optimizers.psopf import ImprovedPSOPF
-from optimizers.refined import RefinedPSOPF
 from optimizers.results import TrackResult
+from optimizers.tracking import track
+
+logging.getLogger(__name__).addHandler(logging.NullHandler())  # a library's logger: the application shows it
 
 _BUILT_IN = (
     ("pf", ParticleFilter, "the paper's baseline, a SIR particle filter (sections 4.1 and 5, eq. 2)"),

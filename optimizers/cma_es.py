@@ -7,13 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from optimizers.common import (
-    LibrarySearch,
-    check_number,
-    check_positive_int,
-    check_sigma_argument,
-    import_extra,
-)
+from hand_fit_env.checks import integer, positive_number
+from optimizers.common import LibrarySearch, check_sigma_argument, import_extra
+from optimizers.protocol import SearchSpace
 
 
 class CMAES(LibrarySearch):
@@ -54,10 +50,11 @@ class CMAES(LibrarySearch):
             raise ValueError(f"cma sets the pycma options {', '.join(taken)} itself; use popsize=, sigma= and "
                              "sigma_scale= instead")
         self.options = options
-        self.popsize = check_positive_int("popsize", popsize, minimum=2)
+        self.popsize = integer("popsize", popsize, 2, allow_none=True, none_means="pycma's default",
+                               whole_floats=True)
         check_sigma_argument(sigma)
         self.sigma = sigma
-        self.sigma_scale = check_number("sigma_scale", sigma_scale, 0.0, np.inf, low_open=True)
+        self.sigma_scale = positive_number("sigma_scale", sigma_scale)
         self._budget: int | None = None
 
     def params(self) -> dict[str, Any]:
@@ -67,7 +64,7 @@ class CMAES(LibrarySearch):
     def _label(self) -> str:
         return "cma"
 
-    def start(self, space, initial_pose, budget, rng) -> None:
+    def start(self, space: SearchSpace, initial_pose: np.ndarray, budget: int, rng: np.random.Generator) -> None:
         if budget < 2:
             raise ValueError(f"cma needs at least 2 evaluations per frame (one generation of 2), got {budget}")
         super().start(space, initial_pose, budget, rng)

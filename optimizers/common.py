@@ -1,13 +1,16 @@
-"""Pieces the built-in methods share: the frame-transition noise, weights, resampling."""
+"""Pieces the built-in methods share: the frame-transition noise, weights, resampling, ``tell``'s check,
+and what the library adapters share (:class:`LibrarySearch`)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import AbstractContextManager
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
-from optimizers.base import Optimizer
+from optimizers.protocol import Optimizer, SearchSpace
 
 # Standard deviations of the frame-to-frame transition N(0, Sigma) for the bundled
 # hand's layout (3 translations, 3 rotations, 20 finger angles). The paper sets Sigma
@@ -73,26 +76,7 @@ def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.nda
     return np.searchsorted(cumulative, positions, side="right").clip(0, n - 1)
 
 
-def check_positive_int(name: str, value: object, minimum: int = 1) -> int | None:
-    if value is None:
-        return None
-    if isinstance(value, bool) or int(value) != value or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def check_number(name: str, value: float, low: float, high: float, *, low_open: bool = False,
-                 high_open: bool = False) -> float:
-    value = float(value)
-    bad = not np.isfinite(value) or value < low or value > high or (low_open and value == low) or (
-        high_open and value == high)
-    if bad:
-        lo, hi = ("(" if low_open else "["), (")" if high_open else "]")
-        raise ValueError(f"{name} must lie in {lo}{low}, {high}{hi}, got {value!r}")
-    return value
-
-
-def import_extra(module: str, optimizer: str, extra: str = "baselines"):
+def import_extra(module: str, optimizer: str, extra: str = "baselines") -> ModuleType:
     """``importlib.import_module(module)``, or an ImportError naming the extra that installs it."""
     import importlib
 
@@ -126,7 +110,7 @@ class LibrarySearch(Optimizer):
         """The method's name in messages."""
         return self.name
 
-    def start(self, space, initial_pose, budget, rng) -> None:
+    def start(self, space: SearchSpace, initial_pose: np.ndarray, budget: int, rng: np.random.Generator) -> None:
         self._budget = int(budget)
         self._lower, self._upper, self._rng = space.lower, space.upper, rng
         self._sigma = check_positive_sigma(resolve_sigma(self.sigma, space.dim, space.finger_dofs), self._label())
@@ -192,7 +176,7 @@ class SerialBLAS:
         else:
             self._controller = ThreadpoolController()
 
-    def __call__(self):
+    def __call__(self) -> AbstractContextManager:
         import contextlib
 
         if self._controller is None:

@@ -4,23 +4,20 @@ from __future__ import annotations
 
 import contextlib
 import difflib
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
-from optimizers.common import (
-    LibrarySearch,
-    check_positive_int,
-    check_sigma_argument,
-    import_extra,
-)
+from hand_fit_env.checks import integer
+from optimizers.common import LibrarySearch, check_sigma_argument, import_extra
 
 #: how a user sees every valid ``ng:<name>``
 LIST_COMMAND = "hand-fit bench --list ng"
 
 
 @contextlib.contextmanager
-def _global_rng_kept():
+def _global_rng_kept() -> Iterator[None]:
     """NumPy's global generator as it was before: nevergrad seeds sub-parameters' random states from it."""
     state = np.random.get_state()  # noqa: NPY002  (the legacy global generator is what is kept)
     try:
@@ -66,7 +63,7 @@ class NevergradOptimizer(LibrarySearch):
             raise ValueError(f"nevergrad has no optimizer {optimizer!r}{hint}; `{LIST_COMMAND}` lists all "
                              f"{len(registry)} (names are case-sensitive)")
         self.optimizer = optimizer
-        self.batch = check_positive_int("batch", batch)
+        self.batch = integer("batch", batch, 1, whole_floats=True)
         check_sigma_argument(sigma)
         self.sigma = sigma
         self._budget: int | None = None
@@ -84,7 +81,7 @@ class NevergradOptimizer(LibrarySearch):
         with _global_rng_kept():
             self._search = self._new_search(self._ng)
 
-    def _new_search(self, ng):
+    def _new_search(self, ng: Any) -> Any:
         space = ng.p.Array(init=self._estimate.pose)
         space.set_bounds(self._lower, self._upper, method="bouncing", full_range_sampling=False)
         space.set_mutation(sigma=self._sigma)

@@ -6,16 +6,16 @@ from typing import Any
 
 import numpy as np
 
-from optimizers.base import Optimizer
+from hand_fit_env.checks import integer, positive_number
 from optimizers.common import (
-    check_number,
-    check_positive_int,
     check_sigma_argument,
+    check_told,
     normalised_weights,
     perturb,
     resolve_sigma,
     systematic_resample,
 )
+from optimizers.protocol import Optimizer, SearchSpace
 
 
 class ParticleFilter(Optimizer):
@@ -34,10 +34,11 @@ class ParticleFilter(Optimizer):
     """
 
     def __init__(self, particles: int | None = None, sigma: Any = None, lambda_e: float = 10.0) -> None:
-        self.particles = check_positive_int("particles", particles)
+        self.particles = integer("particles", particles, 1, allow_none=True, none_means="the budget",
+                                 whole_floats=True)
         check_sigma_argument(sigma)
         self.sigma = sigma
-        self.lambda_e = check_number("lambda_e", lambda_e, 0.0, np.inf, low_open=True)
+        self.lambda_e = positive_number("lambda_e", lambda_e)
         self._budget: int | None = None
         self._n: int | None = None  # particles in use, fixed at start()
 
@@ -45,7 +46,7 @@ class ParticleFilter(Optimizer):
         return {"particles": self._n or self.particles,
                 "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(), "lambda_e": self.lambda_e}
 
-    def start(self, space, initial_pose, budget, rng) -> None:
+    def start(self, space: SearchSpace, initial_pose: np.ndarray, budget: int, rng: np.random.Generator) -> None:
         self._lower, self._upper, self._rng = space.lower, space.upper, rng
         self._budget = int(budget)
         self._n = self.particles or self._budget
@@ -62,9 +63,7 @@ class ParticleFilter(Optimizer):
         return self._x.copy()
 
     def tell(self, errors: np.ndarray) -> None:
-        errors = np.asarray(errors, dtype=np.float64)
-        if errors.shape != (self._n,):
-            raise ValueError(f"tell() expects ({self._n},) errors for the last ask, got shape {errors.shape}")
+        errors = check_told(errors, self._n)
         weights = normalised_weights(errors, self.lambda_e)
         self._estimate = self._x[np.argmax(weights)].copy()
         self._x = self._x[systematic_resample(weights, self._rng)]

@@ -6,8 +6,9 @@ from typing import Any
 
 import numpy as np
 
-from optimizers.base import Optimizer
-from optimizers.common import check_positive_int, check_sigma_argument, perturb, resolve_sigma
+from hand_fit_env.checks import integer
+from optimizers.common import check_sigma_argument, check_told, perturb, resolve_sigma
+from optimizers.protocol import Optimizer, SearchSpace
 
 
 def gaussian_swarm_step(x: np.ndarray, personal_best: np.ndarray, global_best: np.ndarray, lower: np.ndarray,
@@ -38,8 +39,9 @@ class GaussianPSO(Optimizer):
     """
 
     def __init__(self, particles: int = 60, iterations: int | None = None, sigma: Any = None) -> None:
-        self.particles = check_positive_int("particles", particles)
-        self.iterations = check_positive_int("iterations", iterations)
+        self.particles = integer("particles", particles, 1, whole_floats=True)
+        self.iterations = integer("iterations", iterations, 1, allow_none=True, none_means="from the budget",
+                                  whole_floats=True)
         check_sigma_argument(sigma)
         self.sigma = sigma
         self._budget: int | None = None
@@ -61,7 +63,7 @@ class GaussianPSO(Optimizer):
             )
         return self._budget // self.particles
 
-    def start(self, space, initial_pose, budget, rng) -> None:
+    def start(self, space: SearchSpace, initial_pose: np.ndarray, budget: int, rng: np.random.Generator) -> None:
         self._lower, self._upper, self._rng = space.lower, space.upper, rng
         self._budget = int(budget)
         self._iterations = self._resolved_iterations()
@@ -81,9 +83,7 @@ class GaussianPSO(Optimizer):
         return self._x.copy()
 
     def tell(self, errors: np.ndarray) -> None:
-        errors = np.asarray(errors, dtype=np.float64)
-        if errors.shape != (self._x.shape[0],):
-            raise ValueError(f"tell() expects ({self._x.shape[0]},) errors for the last ask, got shape {errors.shape}")
+        errors = check_told(errors, self._x.shape[0])
         if self._p is None:
             self._p, self._p_err = self._x.copy(), errors.copy()
         else:

@@ -12,7 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from optimizers.common import check_number, normalised_weights, perturb, systematic_resample
+from hand_fit_env.checks import integer, number, positive_number
+from optimizers.common import normalised_weights, perturb, systematic_resample
+from optimizers.protocol import SearchSpace
 from optimizers.pso import GaussianPSO
 
 
@@ -85,16 +87,12 @@ class ImprovedPSOPF(GaussianPSO):
         randomisation: bool = True,
     ) -> None:
         super().__init__(particles, iterations, sigma)
-        self.lambda_e = check_number("lambda_e", lambda_e, 0.0, np.inf, low_open=True)
-        self.initial_temperature = check_number("initial_temperature", initial_temperature, 0.0, np.inf,
-                                                low_open=True)
-        self.alpha = check_number("alpha", alpha, 0.0, 1.0, low_open=True, high_open=True)
-        self.randomisation_probability = check_number("randomisation_probability", randomisation_probability, 0, 1)
-        if int(randomisation_from_iteration) != randomisation_from_iteration or randomisation_from_iteration < 1:
-            raise ValueError(
-                f"randomisation_from_iteration must be an integer >= 1, got {randomisation_from_iteration}"
-            )
-        self.randomisation_from_iteration = int(randomisation_from_iteration)
+        self.lambda_e = positive_number("lambda_e", lambda_e)
+        self.initial_temperature = positive_number("initial_temperature", initial_temperature)
+        self.alpha = number("alpha", alpha, 0, 1, exclusive_minimum=True, exclusive_maximum=True)
+        self.randomisation_probability = number("randomisation_probability", randomisation_probability, 0, 1)
+        self.randomisation_from_iteration = integer("randomisation_from_iteration", randomisation_from_iteration, 1,
+                                                    whole_floats=True)
         self.annealing = bool(annealing)
         self.randomisation = bool(randomisation)
         self.randomised_fraction: float = 0.0  # of finger coordinates, over the last frame's eligible iterations
@@ -107,7 +105,7 @@ class ImprovedPSOPF(GaussianPSO):
             "annealing": self.annealing, "randomisation": self.randomisation,
         }
 
-    def start(self, space, initial_pose, budget, rng) -> None:
+    def start(self, space: SearchSpace, initial_pose: np.ndarray, budget: int, rng: np.random.Generator) -> None:
         super().start(space, initial_pose, budget, rng)
         self._fingers = np.asarray(space.finger_dofs, dtype=int)
         self._seeds = np.repeat(np.asarray(initial_pose, np.float64)[None], self.particles, axis=0)

@@ -27,7 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from optimizers.common import check_number
+from hand_fit_env.checks import number, positive_number
+from optimizers.common import check_told
+from optimizers.protocol import SearchSpace
 from optimizers.psopf import ImprovedPSOPF
 
 
@@ -50,10 +52,10 @@ class RefinedPSOPF(ImprovedPSOPF):
         if psopf.get("iterations") is not None:
             raise ValueError("RefinedPSOPF sizes the swarm from the budget and swarm_share; do not pass iterations")
         super().__init__(**psopf)
-        self.swarm_share = check_number("swarm_share", swarm_share, 0.0, 1.0, low_open=True)
+        self.swarm_share = number("swarm_share", swarm_share, 0, 1, exclusive_minimum=True)
         self.elitism = bool(elitism)
         self.velocity_elite = bool(velocity_elite)
-        self.initial_step = check_number("initial_step", initial_step, 0.0, np.inf, low_open=True)
+        self.initial_step = positive_number("initial_step", initial_step)
 
     def params(self) -> dict[str, Any]:
         return super().params() | {"swarm_share": self.swarm_share, "elitism": self.elitism,
@@ -70,7 +72,7 @@ class RefinedPSOPF(ImprovedPSOPF):
                              f"{self.particles} particles; use fewer particles or a larger budget")
         return max(1, int(budget * self.swarm_share) // self.particles)
 
-    def start(self, space, initial_pose, budget, rng) -> None:
+    def start(self, space: SearchSpace, initial_pose: np.ndarray, budget: int, rng: np.random.Generator) -> None:
         super().start(space, initial_pose, budget, rng)
         self._max_step = 4.0 * self._sigma
         self._before = self._g.copy()  # the estimate two frames back
@@ -124,9 +126,7 @@ class RefinedPSOPF(ImprovedPSOPF):
                 self._step = self.initial_step * self._sigma.copy()
                 self._refining = True
             return
-        errors = np.asarray(errors, dtype=np.float64)
-        if errors.shape != (self._asked.shape[0],):
-            raise ValueError(f"tell() expects ({self._asked.shape[0]},) errors for the last ask, got {errors.shape}")
+        errors = check_told(errors, self._asked.shape[0])
         self._left -= errors.shape[0]
         if self._probing and errors.shape[0] > 1:
             self._plan_move(errors)

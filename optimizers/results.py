@@ -11,21 +11,36 @@ from typing import Any
 
 import numpy as np
 
-_ARRAYS = ("estimates", "matching_errors", "joint_angle_errors", "evaluations", "wall_time_s")
+#: attribute of :class:`TrackResult` -> the name of its member in saved files (``.json`` key, ``.npz``
+#: member), in the order written. The attributes were renamed (one name per quantity, as the env's
+#: ``step`` info names it); the files keep the names they had before, so a result written before and
+#: after the rename is the same bytes and files written before still load. This table is the one place
+#: that maps the two.
+_FILE_KEYS = {
+    "estimates": "estimates",
+    "matching_error": "matching_errors",
+    "joint_angle_error_deg": "joint_angle_errors",
+    "evaluations": "evaluations",
+    "wall_time_s": "wall_time_s",
+}
 
 
 @dataclass
 class TrackResult:
-    """Per-frame results of one (method, sequence, seed) run.
+    """Per-frame results of one (method, sequence, seed) run of ``T`` frames and ``D`` DOF.
 
     Attributes:
+        method, sequence, seed: what ran (the registry name, the sequence's name, the seed or ``None``).
+        evaluations_per_frame: the budget of each frame (evaluations), as given to ``track``.
+        dof_names: the ``D`` pose dimensions' names.
         estimates: ``(T, D)`` committed poses, mm and degrees.
-        matching_errors: ``(T,)`` ``E`` of each committed pose.
-        joint_angle_errors: ``(T,)`` mean absolute finger-joint error in degrees, or
-            ``None`` without ground truth.
-        evaluations: ``(T,)`` hypotheses scored per frame.
+        matching_error: ``(T,)`` ``E`` of each committed pose (the env's ``matching_error``).
+        joint_angle_error_deg: ``(T,)`` mean absolute finger-joint error in degrees (the env's
+            ``joint_angle_error_deg``), or ``None`` without ground truth.
+        evaluations: ``(T,)`` hypotheses scored per frame (at most ``evaluations_per_frame``).
         wall_time_s: ``(T,)`` seconds per frame (search and step), or ``None`` where the
             timing was kept apart (see ``save(..., timing=False)``).
+        params: the optimizer's parameters (JSON-friendly).
     """
 
     method: str
@@ -34,29 +49,34 @@ class TrackResult:
     evaluations_per_frame: int
     dof_names: list[str]
     estimates: np.ndarray
-    matching_errors: np.ndarray
-    joint_angle_errors: np.ndarray | None
+    matching_error: np.ndarray
+    joint_angle_error_deg: np.ndarray | None
     evaluations: np.ndarray
     wall_time_s: np.ndarray | None
     params: dict[str, Any] = field(default_factory=dict)
 
     @property
     def num_frames(self) -> int:
-        return int(self.matching_errors.shape[0])
+        """``T``, the number of frames tracked."""
+        return int(self.matching_error.shape[0])
 
     def summary(self) -> dict[str, float]:
-        """Table 1 statistics: mean / std / max of the per-frame joint-angle error (degrees),
-        mean matching error, mean evaluations and wall time per frame."""
+        """Table 1 statistics, each ``<attribute>_<statistic>`` over the frames.
+
+        ``matching_error_mean``; ``evaluations_mean`` (evaluations spent per frame, on average);
+        ``wall_time_s_mean`` (seconds per frame; where the timing was kept); and where there is
+        ground truth ``joint_angle_error_deg_mean`` / ``_std`` / ``_max`` (degrees).
+        """
         out = {
-            "mean_matching_error": float(np.mean(self.matching_errors)),
-            "evaluations_per_frame": float(np.mean(self.evaluations)),
+            "matching_error_mean": float(np.mean(self.matching_error)),
+            "evaluations_mean": float(np.mean(self.evaluations)),
         }
         if self.wall_time_s is not None:
-            out["wall_time_per_frame_s"] = float(np.mean(self.wall_time_s))
-        if self.joint_angle_errors is not None:
-            j = self.joint_angle_errors
-            out.update(joint_error_mean=float(np.mean(j)), joint_error_std=float(np.std(j)),
-                       joint_error_max=float(np.max(j)))
+            out["wall_time_s_mean"] = float(np.mean(self.wall_time_s))
+        if self.joint_angle_error_deg is not None:
+            j = self.joint_angle_error_deg
+            out.update(joint_angle_error_deg_mean=float(np.mean(j)), joint_angle_error_deg_std=float(np.std(j)),
+                       joint_angle_error_deg_max=float(np.max(j)))
         return out
 
     def save(self, path: str | Path, timing: bool = True, extra_meta: dict[str, Any] | None = None) -> Path:
@@ -66,16 +86,16 @@ class TrackResult:
         (npz members carry a fixed timestamp). ``timing=False`` leaves out
         ``wall_time_s``, the one field that differs between identical runs.
         ``extra_meta`` (JSON-friendly) is stored with the metadata and read back by
-        :meth:`load_meta`.
+        :meth:`load_meta`. Arrays are stored under the names of :data:`_FILE_KEYS`.
         """
         path = Path(path)
         meta = {"method": self.method, "sequence": self.sequence, "seed": self.seed,
                 "evaluations_per_frame": self.evaluations_per_frame, "dof_names": self.dof_names,
                 "params": self.params, **(extra_meta or {})}
-        names = [n for n in _ARRAYS if getattr(self, n) is not None and (timing or n != "wall_time_s")]
-        arrays = {name: np.asarray(getattr(self, name)) for name in names}
+        arrays = {key: np.asarray(getattr(self, attribute)) for attribute, key in _FILE_KEYS.items()
+                  if getattr(self, attribute) is not None and (timing or attribute != "wall_time_s")}
         if path.suffix == ".json":
-            meta.update({name: value.tolist() for name, value in arrays.items()})
+            meta.update({key: value.tolist() for key, value in arrays.items()})
             path.write_text(json.dumps(meta, indent=1))
         elif path.suffix == ".npz":
             _write_npz(path, {"meta": np.array(json.dumps(meta, sort_keys=True)), **arrays})
@@ -89,33 +109,36 @@ class TrackResult:
         path = Path(path)
         if path.suffix == ".json":
             data = json.loads(path.read_text())
-            return {k: v for k, v in data.items() if k not in _ARRAYS}
+            return {k: v for k, v in data.items() if k not in _FILE_KEYS.values()}
         with np.load(path, allow_pickle=False) as npz:
             return json.loads(str(npz["meta"]))
 
     @classmethod
     def load(cls, path: str | Path) -> TrackResult:
-        """Read a file written by :meth:`save`."""
+        """Read a file written by :meth:`save` (by this version or an earlier one: the file names are the same)."""
         path = Path(path)
         if path.suffix == ".json":
             data = json.loads(path.read_text())
-            arrays = {name: np.asarray(data.pop(name)) for name in _ARRAYS if name in data}
+            stored = {attribute: np.asarray(data.pop(key)) for attribute, key in _FILE_KEYS.items() if key in data}
             meta = data
         elif path.suffix == ".npz":
             with np.load(path, allow_pickle=False) as npz:
                 meta = json.loads(str(npz["meta"]))
-                arrays = {name: npz[name] for name in _ARRAYS if name in npz.files}
+                stored = {attribute: npz[key] for attribute, key in _FILE_KEYS.items() if key in npz.files}
         else:
             raise ValueError(f"load() reads .json or .npz files, got {path.name!r}")
+
+        def optional(attribute: str) -> np.ndarray | None:
+            return np.asarray(stored[attribute], dtype=np.float64) if attribute in stored else None
+
         return cls(
             method=meta["method"], sequence=meta["sequence"], seed=meta["seed"],
             evaluations_per_frame=int(meta["evaluations_per_frame"]), dof_names=list(meta["dof_names"]),
-            estimates=np.asarray(arrays["estimates"], dtype=np.float64),
-            matching_errors=np.asarray(arrays["matching_errors"], dtype=np.float64),
-            joint_angle_errors=(np.asarray(arrays["joint_angle_errors"], dtype=np.float64)
-                                if "joint_angle_errors" in arrays else None),
-            evaluations=np.asarray(arrays["evaluations"], dtype=np.int64),
-            wall_time_s=(np.asarray(arrays["wall_time_s"], dtype=np.float64) if "wall_time_s" in arrays else None),
+            estimates=np.asarray(stored["estimates"], dtype=np.float64),
+            matching_error=np.asarray(stored["matching_error"], dtype=np.float64),
+            joint_angle_error_deg=optional("joint_angle_error_deg"),
+            evaluations=np.asarray(stored["evaluations"], dtype=np.int64),
+            wall_time_s=optional("wall_time_s"),
             params=dict(meta.get("params", {})),
         )
 

@@ -1,7 +1,7 @@
 """Library baselines behind ask/tell: pycma's CMA-ES (``"cma"``) and the nevergrad family (``"ng:<name>"``).
 
 Covers the adapters (:mod:`optimizers.cma_es`, :mod:`optimizers.nevergrad_family`), their shared
-pieces (:mod:`optimizers.common`), the family registry of :mod:`optimizers.base` and what
+pieces (:mod:`optimizers.common`), the family registry of :mod:`optimizers.registry` and what
 ``hand-fit bench`` does with them (``--list ng``, name validation, a missing extra).
 
 Tracking runs use the ray caster at 160 x 120 (``SMALL``) for a few frames with small budgets;
@@ -24,8 +24,8 @@ from helpers import SMALL  # noqa: E402
 
 import hand_fit_env  # noqa: E402, F401  (registers HandFit-v0)
 import optimizers  # noqa: E402
-import optimizers.base as base  # noqa: E402
-from hand_fit_env.benchmarks import bench  # noqa: E402
+import optimizers.registry as registry  # noqa: E402
+from hand_fit_env.cli import main  # noqa: E402
 from optimizers import CMAES, GaussianPSO, NevergradOptimizer, OptimizerError, SearchSpace  # noqa: E402
 from optimizers.common import BestOfFrame, SerialBLAS, check_positive_sigma, check_told, import_extra  # noqa: E402
 
@@ -51,8 +51,8 @@ def env():
 @pytest.fixture
 def restore_registries(monkeypatch):
     """Any family or name a test registers disappears afterwards (the module's own tables come back)."""
-    monkeypatch.setattr(base, "_FAMILIES", dict(base._FAMILIES))
-    monkeypatch.setattr(base, "_REGISTRY", dict(base._REGISTRY))
+    monkeypatch.setattr(registry, "_FAMILIES", dict(registry._FAMILIES))
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
 
 
 def spy(optimizer: optimizers.Optimizer) -> list[dict[str, list[np.ndarray]]]:
@@ -117,7 +117,7 @@ def test_tracks_three_frames_spending_exactly_the_budget(env, name):
     assert result.method == name
     assert result.estimates.shape == (3, env.unwrapped.model.dim)
     assert result.evaluations.tolist() == [250, 250, 250]
-    assert np.all(np.isfinite(result.matching_errors)) and result.joint_angle_errors is not None
+    assert np.all(np.isfinite(result.matching_error)) and result.joint_angle_error_deg is not None
     assert len(frames) == 3
     expected = [CMA_DEFAULT_POPSIZE] * 19 + [3] if name == "cma" else [60] * 4 + [10]
     for t, frame in enumerate(frames):
@@ -127,7 +127,7 @@ def test_tracks_three_frames_spending_exactly_the_budget(env, name):
         poses, errors = np.concatenate(frame["asked"]), np.concatenate(frame["errors"])
         best = int(np.argmin(errors))
         np.testing.assert_array_equal(result.estimates[t], poses[best])
-        assert result.matching_errors[t] == pytest.approx(errors[best], rel=1e-9, abs=1e-12)
+        assert result.matching_error[t] == pytest.approx(errors[best], rel=1e-9, abs=1e-12)
     json.dumps(result.params)  # results files need JSON-friendly parameters
 
 
@@ -188,7 +188,7 @@ def test_same_seed_same_run_other_seed_other_run(env, name):
 
     first, again, other = run(3), run(3), run(4)
     np.testing.assert_array_equal(first.estimates, again.estimates)
-    np.testing.assert_array_equal(first.matching_errors, again.matching_errors)
+    np.testing.assert_array_equal(first.matching_error, again.matching_error)
     assert not np.array_equal(first.estimates, other.estimates)
 
 
@@ -503,6 +503,31 @@ def test_a_registered_family_makes_its_members(restore_registries):
         optimizers.make("bad:x")
 
 
+def test_one_record_per_name(restore_registries):
+    record = registry.spec("psopf-refine")
+    assert isinstance(record, registry.OptimizerSpec) and record.name == "psopf-refine"
+    assert record.origin == "registered" and record.description == optimizers.describe("psopf-refine")
+    assert record.load() is optimizers.RefinedPSOPF
+    with pytest.raises(AttributeError):  # frozen: a name's record is replaced, never edited
+        record.description = "other"
+    member = registry.spec("ng:NGOpt")
+    assert member.origin == "family ng" == optimizers.origin("ng:NGOpt")
+    assert member.description == optimizers.families()["ng"] == optimizers.describe("ng:NGOpt")
+    optimizers.register("toy-pso", GaussianPSO, description="a toy")
+    assert registry._REGISTRY["toy-pso"] == registry.OptimizerSpec("toy-pso", GaussianPSO, "a toy", "registered")
+    optimizers.register("toy-pso", GaussianPSO, overwrite=True)  # a new record: the old description goes with it
+    assert optimizers.describe("toy-pso").startswith("GaussianPSO: Single-hypothesis Gaussian PSO tracker")
+    optimizers.unregister("toy-pso")
+    assert "toy-pso" not in registry._REGISTRY
+    optimizers.register_family("toy", _toy_family, "a toy family")
+    assert registry._FAMILIES["toy"] == registry.FamilySpec("toy", _toy_family, "a toy family")
+    for unknown in ("nope", "toy"):
+        with pytest.raises(ValueError, match=f"unknown optimizer '{unknown}'"):
+            optimizers.origin(unknown)
+        with pytest.raises(ValueError, match=f"unknown optimizer '{unknown}'"):
+            optimizers.describe(unknown)
+
+
 def test_the_registry_fixture_cleans_up():
     assert "toy" not in optimizers.families() and "bad" not in optimizers.families()
     assert "ng" in optimizers.families()
@@ -514,7 +539,7 @@ def test_the_registry_fixture_cleans_up():
 def test_bench_list_ng_prints_every_nevergrad_name(capsys):
     import nevergrad
 
-    assert bench.main(["--list", "ng"]) == 0
+    assert main(["bench", "--list", "ng"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines and all(line.startswith("ng:") for line in lines)
     assert "ng:NGOpt" in lines and "ng:TwoPointsDE" in lines
@@ -523,7 +548,7 @@ def test_bench_list_ng_prints_every_nevergrad_name(capsys):
 
 @needs_cma
 def test_bench_list_shows_cma_and_the_family(capsys):
-    assert bench.main(["--list"]) == 0
+    assert main(["bench", "--list"]) == 0
     lines = capsys.readouterr().out.splitlines()
     cma_line = [line for line in lines if line.split()[0] == "cma"]
     assert len(cma_line) == 1 and "CMA-ES" in cma_line[0] and "cannot be made" not in cma_line[0]
@@ -534,7 +559,7 @@ def test_bench_list_shows_cma_and_the_family(capsys):
 
 def test_bench_list_says_which_extra_is_missing(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "cma", None)
-    assert bench.main(["--list"]) == 0
+    assert main(["bench", "--list"]) == 0
     cma_line = next(line for line in capsys.readouterr().out.splitlines() if line.split()[0] == "cma")
     assert "unavailable" in cma_line and "hand-fit-env[baselines]" in cma_line
 
@@ -542,7 +567,7 @@ def test_bench_list_says_which_extra_is_missing(monkeypatch, capsys):
 def test_bench_list_ng_without_nevergrad_is_a_usage_error(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "nevergrad", None)
     with pytest.raises(SystemExit) as info:
-        bench.main(["--list", "ng"])
+        main(["bench", "--list", "ng"])
     assert info.value.code == 2
     assert EXTRA in capsys.readouterr().err
 
@@ -550,7 +575,7 @@ def test_bench_list_ng_without_nevergrad_is_a_usage_error(monkeypatch, capsys):
 @needs_ng
 def test_bench_refuses_an_unknown_nevergrad_member(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
-        bench.main(run_bench(["--methods", "pso,ng:Foo"], tmp_path))
+        main(["bench", *run_bench(["--methods", "pso,ng:Foo"], tmp_path)])
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert "ng:Foo" in err and "'Foo'" in err and "hand-fit bench --list ng" in err
@@ -559,16 +584,16 @@ def test_bench_refuses_an_unknown_nevergrad_member(tmp_path, capsys):
 
 def test_bench_refuses_an_unknown_name(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
-        bench.main(run_bench(["--methods", "pso,zz:Foo"], tmp_path))
+        main(["bench", *run_bench(["--methods", "pso,zz:Foo"], tmp_path)])
     assert info.value.code == 2
     err = capsys.readouterr().err
-    assert "--methods: unknown ['zz:Foo']" in err and "ng:<name>" in err
+    assert "methods: unknown ['zz:Foo']" in err and "ng:<name>" in err
 
 
 def test_bench_without_pycma_names_the_extra(monkeypatch, tmp_path, capsys):
     monkeypatch.setitem(sys.modules, "cma", None)
     with pytest.raises(SystemExit) as info:
-        bench.main(run_bench(["--methods", "cma"], tmp_path))
+        main(["bench", *run_bench(["--methods", "cma"], tmp_path)])
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert "method cma" in err and EXTRA in err
@@ -579,7 +604,7 @@ def test_bench_refuses_cma_at_a_budget_of_one(tmp_path, capsys):
     argv = run_bench(["--methods", "cma"], tmp_path)
     argv[argv.index("--evaluations-per-frame") + 1] = "1"
     with pytest.raises(SystemExit) as info:
-        bench.main(argv)
+        main(["bench", *argv])
     assert info.value.code == 2
     assert "cma needs at least 2 evaluations per frame" in capsys.readouterr().err
 
@@ -587,7 +612,7 @@ def test_bench_refuses_cma_at_a_budget_of_one(tmp_path, capsys):
 @needs_cma
 @needs_ng
 def test_bench_runs_the_baselines(tmp_path):
-    assert bench.main(run_bench(["--methods", "cma,ng:OnePlusOne"], tmp_path)) == 0
+    assert main(["bench", *run_bench(["--methods", "cma,ng:OnePlusOne"], tmp_path)]) == 0
     names = sorted(p.name for p in (tmp_path / "jobs").glob("*.npz"))
     assert len(names) == 2 and any("cma" in n for n in names) and any("OnePlusOne" in n for n in names)
     rows = json.loads((tmp_path / "summary.json").read_text())["rows"]

@@ -16,7 +16,9 @@ from helpers import install_fake_plugin
 
 import optimizers
 from hand_fit_env.benchmarks.report import TIMING_FIELDS
+from hand_fit_env.camera import Camera
 from hand_fit_env.cli import main
+from hand_fit_env.settings import CLI_DEFAULTS
 
 ROOT = Path(__file__).resolve().parents[1]
 # 2 methods x 2 budgets x 2 seeds = 8 jobs of 2 frames at 160 x 120
@@ -56,21 +58,22 @@ def test_every_job_has_a_file_and_the_summary_is_table_1(serial_run):
     # recompute one row from the per-job results
     results = [optimizers.TrackResult.load(serial_run / "jobs" / f"paper-synthetic__psopf__e120__seed{k}.npz")
                for k in (0, 1)]
-    means = [np.mean(r.joint_angle_errors) for r in results]
-    maxes = [np.max(r.joint_angle_errors) for r in results]
+    means = [np.mean(r.joint_angle_error_deg) for r in results]
+    maxes = [np.max(r.joint_angle_error_deg) for r in results]
     row = rows[3]
     assert row["seeds"] == 2 and row["frames"] == 2
-    assert row["joint_error_mean"] == pytest.approx(np.mean(means), abs=1e-12)
-    assert row["joint_error_mean_spread"] == pytest.approx(np.std(means), abs=1e-12)
-    assert row["joint_error_max"] == pytest.approx(np.mean(maxes), abs=1e-12)
-    assert row["mean_matching_error"] == pytest.approx(np.mean([np.mean(r.matching_errors) for r in results]))
+    assert row["joint_angle_error_deg_mean"] == pytest.approx(np.mean(means), abs=1e-12)
+    assert row["joint_angle_error_deg_mean_spread"] == pytest.approx(np.std(means), abs=1e-12)
+    assert row["joint_angle_error_deg_max"] == pytest.approx(np.mean(maxes), abs=1e-12)
+    assert row["matching_error_mean"] == pytest.approx(np.mean([np.mean(r.matching_error) for r in results]))
     assert row["evaluations_used_per_frame"] == 120 and row["evaluations_total"] == 2 * 2 * 120
     assert row["seconds_per_frame"] > 0
     assert results[0].wall_time_s is None  # timing lives in the .timing.json beside it
 
     with open(serial_run / "summary.csv") as handle:
         csv_rows = list(csv.DictReader(handle))
-    assert len(csv_rows) == 4 and float(csv_rows[3]["joint_error_mean"]) == pytest.approx(row["joint_error_mean"])
+    assert len(csv_rows) == 4
+    assert float(csv_rows[3]["joint_angle_error_deg_mean"]) == pytest.approx(row["joint_angle_error_deg_mean"])
     md = (serial_run / "summary.md").read_text()
     table_1 = md.split("\n\n")[0]  # the per-group table follows after a blank line
     assert table_1.count("| paper-synthetic |") == 4 and "± " in table_1
@@ -157,7 +160,8 @@ def test_an_interrupted_bench_resumes_where_it_stopped(serial_run, tmp_path):
     (["--sequence", "no-such-sequence"], "unknown sequence"),
     (["--frames", "151"], "has only 150 frames"),
     (["--frames", "0"], "argument --frames: expected an integer >= 1, got 0"),
-    (["--evaluations-per-frame", "0"], "must be distinct integers >= 1"),
+    (["--evaluations-per-frame", "0"], "evaluations_per_frame must be an integer >= 1, got 0"),
+    (["--evaluations-per-frame", "60,60"], "must be distinct integers >= 1"),
     (["--evaluations-per-frame", "abc"], "comma-separated integers"),
     (["--methods", "pso", "--evaluations-per-frame", "30"], "less than one iteration"),
     (["--seeds", "0"], "argument --seeds: expected an integer >= 1, got 0"),
@@ -165,7 +169,7 @@ def test_an_interrupted_bench_resumes_where_it_stopped(serial_run, tmp_path):
     (["--method-param", "particles"], "expected NAME=VALUE"),
     (["--methods", "pso", "--method-param", "particles=0"], "particles must be an integer >= 1"),
     (["--methods", "pso", "--method-param", "swarm=3"], "unexpected keyword argument 'swarm'"),
-    (["--methods", "pso", "--reference", "psopf"], "--reference psopf: not among --methods pso"),
+    (["--methods", "pso", "--reference", "psopf"], "reference psopf: not among the methods pso"),
     (["--scale", "0.33"], "--scale"),
 ])
 def test_bad_arguments_fail_before_any_work(args, message, tmp_path, capsys):
@@ -217,7 +221,7 @@ def test_bench_runs_on_a_recorded_sequence(tmp_path, hand, renderer):
     assert main(["bench", "--methods", "pso", "--seeds", "1", "--evaluations-per-frame", "60", "--sequence",
                  str(path), "--out", str(out), "--quiet", "--no-plots"]) == 0
     rows = json.loads((out / "summary.json").read_text())["rows"]
-    assert rows[0]["sequence"] == str(path) and rows[0]["frames"] == 2 and rows[0]["joint_error_mean"] >= 0
+    assert rows[0]["sequence"] == str(path) and rows[0]["frames"] == 2 and rows[0]["joint_angle_error_deg_mean"] >= 0
     assert (out / "jobs" / "rec.npz__pso__e60__seed0.npz").exists()
 
 
@@ -243,7 +247,8 @@ def test_raycast_jobs_record_their_backend_and_refuse_other_settings(tmp_path):
 def test_job_files_from_before_the_backend_setting_count_as_egl(tmp_path):
     from hand_fit_env.benchmarks.jobs import BenchJob, finished, result_path, run_job, write_output
 
-    job = BenchJob("pso", "paper-synthetic", 0, 60, frames=1, scale=0.25)
+    env = CLI_DEFAULTS.replace(camera=Camera().scaled(0.25))
+    job = BenchJob("pso", 0, 60, env, frames=1)
     write_output(tmp_path, run_job(job))
     path = result_path(tmp_path, job)
     result = optimizers.TrackResult.load(path)
@@ -251,5 +256,4 @@ def test_job_files_from_before_the_backend_setting_count_as_egl(tmp_path):
     result.save(path, timing=False, extra_meta={"bench_job": old})
     assert finished(tmp_path, job)
     with pytest.raises(ValueError, match="backend"):
-        finished(tmp_path, BenchJob("pso", "paper-synthetic", 0, 60, frames=1, scale=0.25, tessellation=None,
-                                    backend="raycast"))
+        finished(tmp_path, BenchJob("pso", 0, 60, env.replace(tessellation=None, backend="raycast"), frames=1))

@@ -13,7 +13,8 @@ def test_demo_is_a_preset_of_track(tmp_path, capsys):
     args = ["demo", "--out", str(out), "--frames", "2", "--scale", "0.25", "--evaluations-per-frame", "120"]
     assert main(args) == 0
     captured = capsys.readouterr()
-    assert "joint_error_mean = " in captured.out and "paper-synthetic: tracking 2 of 150 frames" in captured.err
+    assert "joint_angle_error_deg_mean = " in captured.out
+    assert "paper-synthetic: tracking 2 of 150 frames" in captured.err
     settings = json.loads((out / "run.json").read_text())
     assert settings["sequence"] == "paper-synthetic" and settings["frames"] == 2 and settings["backend"] == "egl"
     assert settings["tessellation"] == [12, 6] and settings["method"] == "psopf"
@@ -38,7 +39,7 @@ def test_speed_command_reports_throughput(capsys):
     (["demo", "--frames", "0"], "argument --frames: expected an integer >= 1, got 0"),
     (["fly"], "invalid choice: 'fly'"),
     (["demo", "--method", "gradient-descent"], "unknown method 'gradient-descent'"),
-    (["speed", "--scale", "0.33"], "--scale 0.33"),
+    (["speed", "--scale", "0.33"], "argument --scale: scale factor 0.33 gives a non-integer image size"),
 ])
 def test_bad_arguments_exit_with_usage(args, message, capsys):
     with pytest.raises(SystemExit) as exc:

@@ -25,7 +25,7 @@ def test_the_documented_optimizer_is_the_example_and_tracks():
     np.testing.assert_array_equal(result.evaluations, [250] * 3)  # 12 batches of 20 and one of 10
     targets = env.targets
     standing_still = np.sum(((targets[1:] - targets[:-1]) / 10) ** 2, axis=1)  # committing the last target
-    assert result.matching_errors[1:].mean() < standing_still.mean()  # it does climb
+    assert result.matching_error[1:].mean() < standing_still.mean()  # it does climb
 
 
 @pytest.fixture(scope="module")
@@ -57,4 +57,4 @@ def test_third_party_optimizer_on_the_real_environment(random_search):
     finally:
         env.close()
     assert result.num_frames == 2 and result.sequence == "paper-synthetic"
-    assert np.all(np.isfinite(result.matching_errors)) and result.joint_angle_errors.shape == (2,)
+    assert np.all(np.isfinite(result.matching_error)) and result.joint_angle_error_deg.shape == (2,)

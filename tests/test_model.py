@@ -93,9 +93,9 @@ def test_validate_poses(hand):
         hand.validate_poses(np.zeros(26, dtype=complex))
 
 
-def test_finger_angle_error(hand):
+def test_joint_angle_error(hand):
     a = hand.rest_pose.copy()
     b = a.copy()
     b[hand.index("ring_pip_flex")] += 20.0
     b[0] += 100.0  # translation does not count
-    assert hand.finger_angle_error_deg(b, a) == pytest.approx(1.0)
+    assert hand.joint_angle_error_deg(b, a) == pytest.approx(1.0)

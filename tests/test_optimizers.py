@@ -1,3 +1,7 @@
+import json
+import logging
+import re
+import zipfile
 
 import gymnasium as gym
 import numpy as np
@@ -11,6 +15,7 @@ from helpers import (  # noqa: E402
 )
 
 import optimizers
+from hand_fit_env.checks import number
 from optimizers import GaussianPSO, ImprovedPSOPF, Optimizer, OptimizerError, ParticleFilter, TrackResult, track
 from optimizers.common import normalised_weights, systematic_resample
 from optimizers.psopf import annealing_acceptance, partial_randomisation
@@ -53,6 +58,10 @@ def test_entry_point_plugins_are_found(tmp_path, monkeypatch):
     assert "tiny-pso" in optimizers.available()
     opt = optimizers.make("tiny-pso")
     assert isinstance(opt, GaussianPSO) and opt.name == "tiny-pso" and opt.params()["particles"] == 7
+    record = optimizers.registry.spec("tiny-pso")
+    assert record.factory == "plugin_opt:make"  # an entry point's record names its object, imported by make
+    assert record.origin == optimizers.origin("tiny-pso") == "plugin plugin-opt (plugin_opt:make)"
+    assert optimizers.describe("tiny-pso").startswith("GaussianPSO: ")
 
 
 @pytest.mark.parametrize("name", METHODS)
@@ -178,7 +187,7 @@ def test_determinism_for_a_fixed_seed(name):
     _, b = run(name, seed=11)
     _, c = run(name, seed=12)
     np.testing.assert_array_equal(a.estimates, b.estimates)
-    np.testing.assert_array_equal(a.matching_errors, b.matching_errors)
+    np.testing.assert_array_equal(a.matching_error, b.matching_error)
     assert not np.array_equal(a.estimates, c.estimates)
 
 
@@ -187,7 +196,7 @@ def test_methods_track_the_analytic_target(name):
     _, result = run(name, frames=6, budget=1200, sigma=3.0)  # sigma matched to the target's speed
     targets = AnalyticEnv(frames=6).targets
     standing_still = np.sum(((targets[1:] - targets[:-1]) / 10) ** 2, axis=1)  # committing the last target
-    assert result.matching_errors[1:].mean() < standing_still.mean()
+    assert result.matching_error[1:].mean() < standing_still.mean()
 
 
 def test_estimate_is_the_best_hypothesis_of_the_frame():
@@ -278,10 +287,74 @@ def test_parameters_are_validated():
         track(AnalyticEnv(frames=1), GaussianPSO(), evaluations_per_frame=60, max_frames=0)
 
 
-def test_progress_lines_go_to_stderr(capsys):
-    track(AnalyticEnv(frames=2), GaussianPSO(particles=10), evaluations_per_frame=60, progress=True)
-    err = capsys.readouterr().err
-    assert "frame 1/2" in err and "frame 2/2" in err
+def test_frame_lines_go_to_the_optimizers_logger_at_info(caplog, capsys):
+    with caplog.at_level(logging.INFO, logger="optimizers"):
+        track(AnalyticEnv(frames=12), optimizers.make("pso", particles=10), evaluations_per_frame=60)
+    lines = [r.getMessage() for r in caplog.records if r.name.startswith("optimizers") and r.levelno == logging.INFO]
+    # one line per 10 frames and the last: frames 1, 11 and 12 (the env's last step terminates)
+    assert [line.split(":")[0] for line in lines] == ["[pso] frame 1/12", "[pso] frame 11/12", "[pso] frame 12/12"]
+    assert re.fullmatch(r"\[pso\] frame 1/12: E = \d+\.\d{4}, joint error \d+\.\d{2} deg, \d+\.\d{2} s", lines[0])
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == ""  # nothing is printed
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="optimizers"):
+        track(AnalyticEnv(frames=2), GaussianPSO(particles=10), evaluations_per_frame=60)
+    assert not caplog.records
+
+
+def test_track_checks_its_arguments_with_messages_naming_them():
+    env = AnalyticEnv(frames=2)
+    for kwargs, message in (({"evaluations_per_frame": 0}, "evaluations_per_frame must be an integer >= 1, got 0"),
+                            ({"evaluations_per_frame": 1.5}, "evaluations_per_frame must be an integer >= 1"),
+                            ({"evaluations_per_frame": True}, "evaluations_per_frame must be an integer >= 1"),
+                            ({"max_frames": 0}, r"max_frames must be an integer >= 1 or None, got 0"),
+                            ({"seed": -1}, r"seed must be an integer >= 0 or None, got -1"),
+                            ({"seed": 1.5}, r"seed must be an integer >= 0 or None, got 1.5")):
+        with pytest.raises(ValueError, match=message):
+            track(env, GaussianPSO(particles=10), **({"evaluations_per_frame": 60} | kwargs))
+    with pytest.raises(TypeError, match=r"optimizers.Optimizer \(e.g. optimizers.make\('pso'\)\), got str"):
+        track(env, "pso", 60)
+    result = track(env, GaussianPSO(particles=10), evaluations_per_frame=60.0, max_frames=1.0, seed=0)
+    assert result.evaluations_per_frame == 60 and type(result.evaluations_per_frame) is int and result.num_frames == 1
+
+
+def test_the_number_checks_name_the_argument_and_the_range():
+    for value in (0.0, 1.0, -0.5, 2, np.nan, np.inf, True, "0.5", None):
+        with pytest.raises(ValueError, match=r"alpha must be a finite number in \(0, 1\), got "):
+            number("alpha", value, 0, 1, exclusive_minimum=True, exclusive_maximum=True)
+    assert number("alpha", 0.5, 0, 1, exclusive_minimum=True, exclusive_maximum=True) == 0.5
+    assert number("p", 0, 0, 1) == 0.0 and number("p", np.float32(1), 0, 1) == 1.0
+    with pytest.raises(ValueError, match=r"^p must be a finite number in \[0, 1\], got 1.5$"):
+        number("p", 1.5, 0, 1)
+    with pytest.raises(ValueError, match=r"^s must be a finite number in \(0, 1\], got 0$"):
+        number("s", 0, 0, 1, exclusive_minimum=True)
+    with pytest.raises(ValueError, match=r"^x must be a finite number >= 2, got 1$"):
+        number("x", 1, 2)
+    with pytest.raises(ValueError, match=r"^x must be a finite number < 2, got 2$"):
+        number("x", 2, maximum=2, exclusive_maximum=True)
+    with pytest.raises(ValueError, match=r"^lambda_e must be a finite number > 0, got 0$"):
+        ParticleFilter(lambda_e=0)
+    with pytest.raises(ValueError, match=r"^particles must be an integer >= 1 or None \(the budget\), got 0$"):
+        ParticleFilter(particles=0)
+    with pytest.raises(ValueError, match=r"^randomisation_from_iteration must be an integer >= 1, got 0$"):
+        ImprovedPSOPF(randomisation_from_iteration=0)
+    with pytest.raises(ValueError, match=r"^swarm_share must be a finite number in \(0, 1\], got 1.5$"):
+        optimizers.RefinedPSOPF(swarm_share=1.5)
+    assert ImprovedPSOPF(particles=60.0, randomisation_from_iteration=3.0).params()["randomisation_from_iteration"] == 3
+
+
+def test_progress_is_a_callable_called_after_each_frame():
+    calls = []
+    track(AnalyticEnv(frames=3), GaussianPSO(particles=10), evaluations_per_frame=60,
+          progress=lambda done, frames: calls.append((done, frames)))
+    assert calls == [(1, 3), (2, 3), (3, 3)]
+
+
+@pytest.mark.parametrize("progress", [True, False, "yes", 1])
+def test_progress_that_is_not_a_callable_is_a_type_error_pointing_to_the_logger(progress):
+    with pytest.raises(TypeError, match=r"progress must be None or a callable progress\(frames_done, frames\).*"
+                                        r"'optimizers' logger at INFO"):
+        track(AnalyticEnv(frames=1), GaussianPSO(particles=10), evaluations_per_frame=60, progress=progress)
 
 
 @pytest.mark.parametrize("suffix", [".json", ".npz"])
@@ -289,7 +362,7 @@ def test_track_result_round_trip(tmp_path, suffix):
     _, result = run("psopf", frames=3, budget=120)
     path = result.save(tmp_path / f"run{suffix}")
     loaded = TrackResult.load(path)
-    for name in ("estimates", "matching_errors", "joint_angle_errors", "evaluations", "wall_time_s"):
+    for name in ("estimates", "matching_error", "joint_angle_error_deg", "evaluations", "wall_time_s"):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(result, name))
     assert loaded.method == "psopf" and loaded.seed == 0 and loaded.params == result.params
     assert loaded.summary() == result.summary()
@@ -297,14 +370,35 @@ def test_track_result_round_trip(tmp_path, suffix):
         result.save(tmp_path / "run.csv")
 
 
+@pytest.mark.parametrize("suffix", [".json", ".npz"])
+def test_saved_files_keep_their_member_names(tmp_path, suffix):
+    """The attributes were renamed; the files were not: old files load, new ones are the same bytes."""
+    _, result = run("pso", frames=2, budget=120)
+    path = result.save(tmp_path / f"run{suffix}")
+    if suffix == ".json":
+        keys = set(json.loads(path.read_text()))
+    else:
+        with zipfile.ZipFile(path) as archive:
+            keys = {name.removesuffix(".npy") for name in archive.namelist()}
+    assert {"estimates", "matching_errors", "joint_angle_errors", "evaluations", "wall_time_s"} <= keys
+    assert not keys & {"matching_error", "joint_angle_error_deg"}
+    assert set(TrackResult.load_meta(path)) == {"method", "sequence", "seed", "evaluations_per_frame", "dof_names",
+                                                "params"}
+
+
 def test_summary_has_table_1_statistics():
     _, result = run("pso", frames=4, budget=120)
     s = result.summary()
-    j = result.joint_angle_errors
-    assert s["joint_error_mean"] == pytest.approx(j.mean())
-    assert s["joint_error_std"] == pytest.approx(j.std())
-    assert s["joint_error_max"] == pytest.approx(j.max())
-    assert s["evaluations_per_frame"] == 120
+    j = result.joint_angle_error_deg
+    assert s["joint_angle_error_deg_mean"] == pytest.approx(j.mean())
+    assert s["joint_angle_error_deg_std"] == pytest.approx(j.std())
+    assert s["joint_angle_error_deg_max"] == pytest.approx(j.max())
+    assert s["matching_error_mean"] == pytest.approx(result.matching_error.mean())
+    assert s["wall_time_s_mean"] == pytest.approx(result.wall_time_s.mean())
+    assert s["evaluations_mean"] == 120
+    assert set(s) == {"matching_error_mean", "evaluations_mean", "wall_time_s_mean", "joint_angle_error_deg_mean",
+                      "joint_angle_error_deg_std", "joint_angle_error_deg_max"}
+    assert result.evaluations_per_frame == 120  # the budget, an attribute
 
 
 class _Recorder(Optimizer):
@@ -337,7 +431,7 @@ def test_track_scores_hypotheses_as_step_commits_them_through_action_wrappers():
     try:
         recorder = _Recorder()
         result = optimizers.track(wrapped, recorder, evaluations_per_frame=1, seed=0, max_frames=3)
-        np.testing.assert_allclose(recorder.told, result.matching_errors, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(recorder.told, result.matching_error, rtol=0, atol=1e-12)
         assert min(recorder.told) > 0.1  # the shift is seen: the unshifted ground truth would score ~0
     finally:
         wrapped.close()

@@ -15,7 +15,7 @@ from hand_fit_env.segmentation import segment_depth_band
 from hand_fit_env.sequences import (
     NYU_CAMERA,
     SequenceFileError,
-    load_sequence,
+    load_recording,
     make_sequence,
     save_npz,
     save_nyu_folder,
@@ -55,14 +55,14 @@ def track(sequence, frames=3):
 def test_every_format_round_trips_frames_and_tracking_exactly(recorded, saved):
     reference = track(recorded)
     for kind, path in saved.items():
-        loaded = load_sequence(path)
+        loaded = load_recording(path)
         np.testing.assert_array_equal(loaded.frames, recorded.frames, err_msg=kind)
         np.testing.assert_array_equal(loaded.ground_truth, recorded.ground_truth, err_msg=kind)
         assert loaded.camera == recorded.camera, kind
         spec = f"nyu:{path}" if kind == "nyu" else str(path)  # intrinsics.json also says "nyu"
         result = track(spec)
         np.testing.assert_array_equal(result.estimates, reference.estimates, err_msg=kind)
-        np.testing.assert_array_equal(result.matching_errors, reference.matching_errors, err_msg=kind)
+        np.testing.assert_array_equal(result.matching_error, reference.matching_error, err_msg=kind)
 
 
 def test_png_frames_sort_naturally_and_scale_to_mm(tmp_path):
@@ -70,7 +70,7 @@ def test_png_frames_sort_naturally_and_scale_to_mm(tmp_path):
         cv2.imwrite(str(tmp_path / f"f{k}.png"), np.full((3, 4), k, np.uint16))
     (tmp_path / "intrinsics.json").write_text(json.dumps(
         {"fx": 5.0, "fy": 5.0, "cx": 1.5, "cy": 1.0, "width": 4, "height": 3, "depth_scale": 0.5}))
-    sequence = load_sequence(tmp_path)
+    sequence = load_recording(tmp_path)
     assert [f.rsplit("/", 1)[-1] for f in sequence.files] == ["f1.png", "f2.png", "f10.png"]
     np.testing.assert_array_equal(sequence.frames[:, 0, 0], [0.5, 1.0, 5.0])
     assert sequence.camera == Camera(5.0, 5.0, 1.5, 1.0, 4, 3) and sequence.ground_truth is None
@@ -80,7 +80,7 @@ def test_nyu_encoding_is_green_high_byte_blue_low_byte(tmp_path):
     rgb = np.zeros((480, 640, 3), np.uint8)
     rgb[..., 1], rgb[..., 2] = 2, 88  # G, B: (2 << 8) | 88 = 600 mm
     cv2.imwrite(str(tmp_path / "depth_1_0000001.png"), rgb[..., ::-1])
-    sequence = load_sequence(tmp_path, encoding="nyu")
+    sequence = load_recording(tmp_path, encoding="nyu")
     assert sequence.camera == NYU_CAMERA
     assert np.all(sequence.frames == 600.0)
 
@@ -110,7 +110,7 @@ def write(path, image):
 def test_bad_folders_say_which_file_and_what_is_wrong(tmp_path, setup, message):
     setup(tmp_path)
     with pytest.raises(SequenceFileError) as exc:
-        load_sequence(tmp_path)
+        load_recording(tmp_path)
     assert message in str(exc.value)
     assert str(tmp_path) in str(exc.value)
 
@@ -118,15 +118,15 @@ def test_bad_folders_say_which_file_and_what_is_wrong(tmp_path, setup, message):
 def test_bad_numpy_files_and_paths(tmp_path):
     np.savez(tmp_path / "x.npz", frames=np.zeros((2, 120, 160)))
     with pytest.raises(SequenceFileError, match="needs a 'depth' array"):
-        load_sequence(tmp_path / "x.npz")
+        load_recording(tmp_path / "x.npz")
     (tmp_path / "cut.npy").write_bytes(b"\x93NUMPY garbage")
     with pytest.raises(SequenceFileError, match="cut.npy: not a readable NumPy file"):
-        load_sequence(tmp_path / "cut.npy")
+        load_recording(tmp_path / "cut.npy")
     np.save(tmp_path / "neg.npy", np.full((2, 120, 160), -5.0))
     with pytest.raises(SequenceFileError, match="neg.npy: frames must be finite depth values >= 0"):
-        load_sequence(tmp_path / "neg.npy")
+        load_recording(tmp_path / "neg.npy")
     with pytest.raises(SequenceFileError, match="no such file"):
-        load_sequence(tmp_path / "missing")
+        load_recording(tmp_path / "missing")
     with pytest.raises(ValueError, match="unknown sequence"):
         make_sequence("no-such-sequence", None)
 

@@ -68,7 +68,7 @@ def test_the_refinement_finds_lower_errors_than_the_swarm_alone_at_the_same_budg
     errors = {}
     for name, params in (("swarm only", {"swarm_share": 1.0}), ("refined", {})):
         _, result = run(budget=600, frames=6, **params)
-        errors[name] = result.matching_errors.mean()
+        errors[name] = result.matching_error.mean()
     assert errors["refined"] < 0.5 * errors["swarm only"], errors
 
 

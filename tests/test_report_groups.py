@@ -14,6 +14,7 @@ from hand_fit_env.benchmarks.jobs import BenchJob
 from hand_fit_env.cli import main
 from hand_fit_env.model import HandModel
 from hand_fit_env.sequences import make_sequence
+from hand_fit_env.settings import EnvSettings
 
 FINGERS = ("index", "middle", "ring", "little")
 # written out by hand, independently of HandModel.dof_groups
@@ -92,7 +93,7 @@ def test_group_errors_recomputed_from_the_saved_estimates_and_the_ground_truth(t
             assert row[f"{column}_spread"] == pytest.approx(np.std(per_seed), abs=1e-12), column
         # the five finger groups hold 4 DOF each: their mean is the joint-angle error's mean
         finger = [row[COLUMNS[g]] for g in ("dip", "pip", "mcp_flex", "mcp_abd", "thumb")]
-        assert np.mean(finger) == pytest.approx(row["joint_error_mean"], abs=1e-12)
+        assert np.mean(finger) == pytest.approx(row["joint_angle_error_deg_mean"], abs=1e-12)
 
     with open(tiny_run / "summary.csv") as handle:
         csv_rows = list(csv.DictReader(handle))
@@ -125,17 +126,17 @@ def test_the_markdown_keeps_table_1_and_adds_the_group_table(tiny_run):
 
 def _without_ground_truth(result):
     return optimizers.TrackResult(result.method, "recording", result.seed, result.evaluations_per_frame,
-                                  result.dof_names, result.estimates, result.matching_errors, None,
+                                  result.dof_names, result.estimates, result.matching_error, None,
                                   result.evaluations, None, result.params)
 
 
 def test_results_without_ground_truth_give_nan_and_null(tiny_run, tmp_path, hand):
     loaded = optimizers.TrackResult.load(tiny_run / "jobs" / "paper-synthetic__pso__e60__seed0.npz")
     result = _without_ground_truth(loaded)
-    job = BenchJob("pso", "recording", 0, 60, frames=2, scale=0.25, tessellation=None, backend="raycast")
+    job = BenchJob("pso", 0, 60, EnvSettings(sequence="recording", backend="raycast"), frames=2)
     rows = report.summary_rows([(job, result)], ["pso"], ground_truth={"recording": None}, model=hand)
     assert all(math.isnan(rows[0][c]) and math.isnan(rows[0][f"{c}_spread"]) for c in COLUMNS.values())
-    assert math.isnan(rows[0]["joint_error_mean"]) and rows[0]["mean_matching_error"] > 0
+    assert math.isnan(rows[0]["joint_angle_error_deg_mean"]) and rows[0]["matching_error_mean"] > 0
     default = report.summary_rows([(job, result)], ["pso"])[0]  # no mapping, bundled model: the same
     assert all(math.isnan(default[c]) for c in COLUMNS.values())
     report.write_summary(tmp_path, rows, {})
@@ -159,7 +160,7 @@ def test_a_bench_on_a_recording_without_ground_truth_writes_nulls(tmp_path, hand
     assert main(["bench", "--methods", "pso", "--seeds", "1", "--evaluations-per-frame", "60", "--sequence",
                  str(path), "--backend", "raycast", "--threads", "1", "--out", str(out), "--quiet", "--no-plots"]) == 0
     row = json.loads((out / "summary.json").read_text())["rows"][0]
-    assert row["joint_error_mean"] is None
+    assert row["joint_angle_error_deg_mean"] is None
     assert all(row[c] is None and row[f"{c}_spread"] is None for c in COLUMNS.values())
-    assert row["mean_matching_error"] is not None
+    assert row["matching_error_mean"] is not None
     assert "| - | - | - | - | - | - | - |" in (out / "summary.md").read_text()

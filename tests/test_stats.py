@@ -16,6 +16,7 @@ from hand_fit_env.benchmarks.stats import (
     wilcoxon_signed_rank,
 )
 from hand_fit_env.model import HandModel
+from hand_fit_env.settings import EnvSettings
 from optimizers.results import TrackResult
 
 
@@ -87,13 +88,13 @@ def _result(sequence, method, seed, mean_error):
     joint = np.array([mean_error - 0.5, mean_error + 0.5])
     return TrackResult(method=method, sequence=sequence, seed=seed, evaluations_per_frame=60,
                        dof_names=list(MODEL.dof_names), estimates=np.tile(MODEL.rest_pose, (2, 1)),
-                       matching_errors=np.array([0.5, 0.5 + seed]), joint_angle_errors=joint,
+                       matching_error=np.array([0.5, 0.5 + seed]), joint_angle_error_deg=joint,
                        evaluations=np.array([60, 60]), wall_time_s=np.array([0.1, 0.1]))
 
 
 @pytest.fixture(scope="module")
 def tiny_rows():
-    results = [(BenchJob(method, sequence, seed, 60, backend="raycast", tessellation=None),
+    results = [(BenchJob(method, seed, 60, EnvSettings(sequence=sequence, backend="raycast")),
                 _result(sequence, method, seed, value))
                for (sequence, method), values in TABLE.items() for seed, value in enumerate(values)]
     return report.summary_rows(results, ["psopf", "ours", "pf"], model=MODEL, reference="psopf")
@@ -105,12 +106,13 @@ def _row(rows, sequence, method):
 
 def test_confidence_interval_of_the_mean_by_hand(tiny_rows):
     row = _row(tiny_rows, "seq-a", "psopf")  # 2, 3, 4: mean 3, sample std 1
-    assert row["score_metric"] == "joint_error_mean"
-    assert row["joint_error_mean"] == pytest.approx(3.0)
-    assert row["joint_error_mean_ci95"] == pytest.approx(4.3026527 / math.sqrt(3), rel=1e-6)
-    assert row["score"] == row["joint_error_mean"] and row["score_ci95"] == row["joint_error_mean_ci95"]
+    assert row["score_metric"] == "joint_angle_error_deg_mean"
+    assert row["joint_angle_error_deg_mean"] == pytest.approx(3.0)
+    assert row["joint_angle_error_deg_mean_ci95"] == pytest.approx(4.3026527 / math.sqrt(3), rel=1e-6)
+    assert row["score"] == row["joint_angle_error_deg_mean"]
+    assert row["score_ci95"] == row["joint_angle_error_deg_mean_ci95"]
     # mean E per seed: 0.5, 1.0, 1.5 -> mean 1, sample std 0.5
-    assert row["mean_matching_error_ci95"] == pytest.approx(4.3026527 * 0.5 / math.sqrt(3), rel=1e-6)
+    assert row["matching_error_mean_ci95"] == pytest.approx(4.3026527 * 0.5 / math.sqrt(3), rel=1e-6)
 
 
 def test_paired_comparison_with_the_reference_by_hand(tiny_rows):
@@ -155,7 +157,7 @@ def test_markdown_shows_the_interval_comparison_and_leaderboard(tiny_rows):
 
 
 def test_one_seed_shows_no_spread_or_interval():
-    results = [(BenchJob("pso", "seq", 0, 60, backend="raycast", tessellation=None), _result("seq", "pso", 0, 2.0))]
+    results = [(BenchJob("pso", 0, 60, EnvSettings(sequence="seq", backend="raycast")), _result("seq", "pso", 0, 2.0))]
     rows = report.summary_rows(results, ["pso"], model=MODEL, reference=None)
     line = report.markdown(rows).splitlines()[2]
     cells = [c.strip() for c in line.strip("|").split("|")]

@@ -9,7 +9,6 @@ checked on the ground truth with MuJoCo forward kinematics; the names in ``make_
 
 from __future__ import annotations
 
-import argparse
 import json
 import re
 
@@ -19,9 +18,9 @@ import pytest
 
 import hand_fit_env.sequences.suite as suite
 from hand_fit_env.benchmarks import bench
+from hand_fit_env.cli import main
 from hand_fit_env.noise import SensorNoise
 from hand_fit_env.sequences import (
-    NAMED_SEQUENCES,
     PAPER_FRAMES_PER_SEGMENT,
     SUITE,
     SUITE_ENTRIES,
@@ -31,6 +30,7 @@ from hand_fit_env.sequences import (
     paper_key_poses,
     suite_sequence,
 )
+from hand_fit_env.settings import CLI_DEFAULTS
 
 ENTRIES = {entry.name: entry for entry in SUITE_ENTRIES}
 CLEAN = tuple(ENTRIES)
@@ -75,7 +75,6 @@ def forward(model, pose: np.ndarray) -> mujoco.MjData:
 def test_the_suite_names():
     assert CLEAN == ("paper-synthetic", "fast-motion", "wrist-turn", "crossing-fingers")
     assert SUITE == tuple(n for name in CLEAN for n in (name, name + "-noisy"))
-    assert NAMED_SEQUENCES == SUITE
     assert len(set(SUITE)) == 8
 
 
@@ -232,22 +231,20 @@ def test_other_names_are_not_in_the_suite(hand, name, tmp_path, monkeypatch):
 
 
 # -------------------------------------------------------------------------------- 4. bench --sequence suite
-def validate(*argv: str):
-    parser = argparse.ArgumentParser(prog="hand-fit bench")
-    bench.add_arguments(parser)
-    return bench._validate(parser, parser.parse_args([*argv, "--no-plots", "--backend", "raycast"]))
+RAYCAST = CLI_DEFAULTS.replace(backend="raycast", tessellation=None)
 
 
 def test_bench_sequence_suite_expands_to_the_eight_names(tmp_path):
-    jobs, frames = validate("--sequence", "suite", "--methods", "pso", "--seeds", "1",
-                            "--evaluations-per-frame", "60", "--out", str(tmp_path))
-    assert [job.sequence for job in jobs] == list(SUITE)
-    assert frames == {name: documented_table()[name.removesuffix("-noisy")][0] for name in SUITE}
+    the_plan = bench.plan(["pso"], ["suite"], seeds=1, evaluations_per_frame=[60], env=RAYCAST, out=tmp_path,
+                          plots=False)
+    assert [job.sequence for job in the_plan.jobs] == list(SUITE)
+    assert the_plan.frames == {name: documented_table()[name.removesuffix("-noisy")][0] for name in SUITE}
 
 
 def test_bench_sequence_suite_with_a_repeated_name_runs_each_once(tmp_path):
-    jobs, frames = validate("--sequence", "wrist-turn,suite,paper-synthetic", "--methods", "pso", "--seeds", "1",
-                            "--evaluations-per-frame", "60", "--frames", "2", "--out", str(tmp_path))
+    the_plan = bench.plan(["pso"], ["wrist-turn", "suite", "paper-synthetic"], seeds=1, evaluations_per_frame=[60],
+                          env=RAYCAST, frames=2, out=tmp_path, plots=False)
+    jobs, frames = the_plan.jobs, the_plan.frames
     names = [job.sequence for job in jobs]
     assert names[0] == "wrist-turn" and sorted(names) == sorted(SUITE) and len(names) == 8
     assert set(frames.values()) == {2}
@@ -256,7 +253,7 @@ def test_bench_sequence_suite_with_a_repeated_name_runs_each_once(tmp_path):
 def test_bench_runs_the_whole_suite(tmp_path):
     argv = ["--sequence", "suite", "--frames", "1", "--seeds", "1", "--methods", "pso", "--evaluations-per-frame",
             "60", "--backend", "raycast", "--scale", "0.25", "--no-plots", "--quiet", "--out", str(tmp_path)]
-    assert bench.main(argv) == 0
+    assert main(["bench", *argv]) == 0
     files = sorted(p.name for p in (tmp_path / "jobs").glob("*.npz"))
     assert files == sorted(f"{name}__pso__e60__seed0.npz" for name in SUITE)
     rows = json.loads((tmp_path / "summary.json").read_text())["rows"]

@@ -24,7 +24,7 @@ def test_psopf_tracks_better_than_pf_when_fingers_move_fast(hand):
             results[method] = optimizers.track(env, optimizers.make(method), evaluations_per_frame=600, seed=0)
         finally:
             env.close()
-    pf, psopf = (results[m].summary()["joint_error_mean"] for m in ("pf", "psopf"))
+    pf, psopf = (results[m].summary()["joint_angle_error_deg_mean"] for m in ("pf", "psopf"))
     assert psopf < 0.7 * pf, (psopf, pf)
-    assert results["psopf"].summary()["mean_matching_error"] < results["pf"].summary()["mean_matching_error"]
+    assert results["psopf"].summary()["matching_error_mean"] < results["pf"].summary()["matching_error_mean"]
     np.testing.assert_array_equal(results["psopf"].evaluations, 600)

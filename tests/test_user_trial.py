@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import logging
 import os
 from pathlib import Path
 
@@ -105,32 +106,33 @@ def test_track_stops_when_a_time_limit_truncates_the_episode():
         result = optimizers.track(env, optimizers.make("pso"), 60, seed=0)
         assert result.num_frames == 3
         assert result.estimates.shape == (3, env.unwrapped.model.dim)
-        assert result.matching_errors.shape == (3,) and result.evaluations.tolist() == [60, 60, 60]
+        assert result.matching_error.shape == (3,) and result.evaluations.tolist() == [60, 60, 60]
         assert env.unwrapped.frame_index == 3  # three steps were taken, no more
     finally:
         env.close()
 
 
 @pytest.mark.parametrize("with_truth", [False, True], ids=["no-ground-truth", "ground-truth"])
-def test_track_progress_shows_joint_error_only_with_ground_truth(rendered, capsys, with_truth):
+def test_track_progress_shows_joint_error_only_with_ground_truth(rendered, caplog, with_truth):
     frames, poses = rendered
     sequence = DepthSequence(frames, SMALL, poses if with_truth else None, name="rec")
     env = gym.make("HandFit-v0", sequence=sequence, backend="raycast", threads=1, max_episode_steps=3)
     try:
-        result = optimizers.track(env, optimizers.make("pso"), 60, seed=0, progress=True)
+        with caplog.at_level(logging.INFO, logger="optimizers"):
+            result = optimizers.track(env, optimizers.make("pso"), 60, seed=0)
     finally:
         env.close()
     assert result.num_frames == 3
-    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("[pso] frame ")]
+    lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("[pso] frame ")]
     # the frame count shown is the TimeLimit's 3, not the recording's RECORDED_FRAMES
     assert [line.split(":")[0] for line in lines] == ["[pso] frame 1/3", "[pso] frame 3/3"]
     assert not any("nan" in line.lower() for line in lines), lines
     if with_truth:
         assert all(", joint error " in line and " deg" in line for line in lines), lines
-        assert result.joint_angle_errors is not None and np.all(np.isfinite(result.joint_angle_errors))
+        assert result.joint_angle_error_deg is not None and np.all(np.isfinite(result.joint_angle_error_deg))
     else:
         assert not any("joint error" in line for line in lines), lines
-        assert result.joint_angle_errors is None
+        assert result.joint_angle_error_deg is None
 
 
 # ------------------------------------------------------------------------------ 2. track's arguments

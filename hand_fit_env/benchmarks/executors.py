@@ -7,18 +7,22 @@
   ADDRESS`` joins a running cluster): ``Client.get_executor()``. Dask is the optional
   extra ``hand-fit-env[dask]``.
 
-Frame-level progress reaches the caller through a queue for local processes; Dask
-jobs report when they finish.
+Frame-level progress reaches the caller's callable: directly in this process, through a queue
+that :meth:`Runner.poll` empties for local processes; Dask jobs report when they finish.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import queue as queue_module
 from collections.abc import Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
+
+from hand_fit_env.benchmarks.jobs import FrameProgress
 
 
 class ExecutorError(RuntimeError):
@@ -46,26 +50,46 @@ class Runner:
     Attributes:
         executor: submit jobs here.
         capacity: jobs worth keeping in flight (workers, or Dask worker threads).
-        progress: what to pass to ``run_job(job, progress)`` for frame progress, or ``None``.
+        progress: the picklable ``progress(key, frames_done, frames)`` to pass to
+            :func:`~hand_fit_env.benchmarks.jobs.run_job`, or ``None``.
         description: for logs, e.g. ``"2 local processes"``.
+        queue: where worker processes put their frame reports (``None``: reported directly).
+        frame_progress: the caller's callable that :meth:`poll` hands the queued reports to.
     """
 
     executor: Executor
     capacity: int
-    progress: Any
+    progress: FrameProgress | None
     description: str
+    queue: Any = None
+    frame_progress: FrameProgress | None = None
+
+    def poll(self) -> None:
+        """Hand the frame reports that worker processes queued to ``frame_progress``."""
+        if self.queue is None or self.frame_progress is None:
+            return
+        while True:
+            try:
+                key, done, frames = self.queue.get_nowait()
+            except queue_module.Empty:
+                return
+            self.frame_progress(key, done, frames)
+
+
+def _put(queue: Any, key: str, done: int, frames: int) -> None:
+    queue.put((key, done, frames))
 
 
 @contextmanager
-def open_runner(workers: int = 1, scheduler: str | None = None, dask_local: int | None = None,
-                frame_progress: Any = None) -> Iterator[Runner]:
+def open_runner(jobs: int = 1, scheduler: str | None = None, dask_local: int | None = None,
+                frame_progress: FrameProgress | None = None) -> Iterator[Runner]:
     """Open the executor the options ask for; closes it (and any cluster it started) on exit.
 
     Args:
-        workers: local processes (1 = this process).
+        jobs: jobs run at once in local processes (1 = in this process).
         scheduler: address of a running Dask scheduler, e.g. ``tcp://host:8786``.
         dask_local: start a Dask ``LocalCluster`` with this many single-threaded workers.
-        frame_progress: callable ``(key, done, frames)`` for per-frame progress, or ``None``.
+        frame_progress: ``frame_progress(key, frames_done, frames)`` per frame, or ``None``.
 
     Raises:
         ExecutorError: Dask is not installed or the scheduler cannot be reached.
@@ -74,15 +98,16 @@ def open_runner(workers: int = 1, scheduler: str | None = None, dask_local: int 
         with _dask_runner(scheduler, dask_local) as runner:
             yield runner
         return
-    if workers == 1:
+    if jobs == 1:
         yield Runner(InlineExecutor(), 1, frame_progress, "this process")
         return
     context = multiprocessing.get_context("spawn")
     with context.Manager() if frame_progress is not None else _nothing() as manager:
-        queue = manager.Queue() if manager is not None else None
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+        reports = manager.Queue() if manager is not None else None
+        progress = partial(_put, reports) if reports is not None else None
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context)
         try:
-            yield Runner(pool, workers, queue, f"{workers} local processes")
+            yield Runner(pool, jobs, progress, f"{jobs} local processes", reports, frame_progress)
         except BaseException:
             # interrupted or failed: stop the running jobs now rather than wait for them
             # (their results would be lost anyway); finished jobs are already on disk

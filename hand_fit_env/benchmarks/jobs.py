@@ -10,7 +10,7 @@ writes them (workers need no shared file system). Per-job files:
   settings in its metadata under ``"bench_job"``;
 - ``jobs/<key>.timing.json``: wall time per frame, host, process.
 
-Both are written atomically (temporary file, then rename), the timing first, so a
+Both are written atomically (:func:`~hand_fit_env.files.write_atomic`), the timing first, so a
 job counts as finished exactly when its ``.npz`` exists.
 """
 
@@ -22,58 +22,67 @@ import platform
 import re
 import tempfile
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+import optimizers
+from hand_fit_env.files import write_atomic
+from hand_fit_env.settings import EnvSettings
+from optimizers.results import TrackResult
 
 JOBS_FOLDER = "jobs"
 
 
 @dataclass(frozen=True)
 class BenchJob:
-    """One tracking run. ``frames=None`` tracks the whole sequence; ``tessellation=None``
-    keeps the model's own primitive meshes (always ``None`` for the ray-tracing backends);
-    ``scale`` scales the 640x480 Kinect camera; ``backend`` is the renderer. ``threads``
-    (raycast only) changes the speed, not the result, so it is not part of the job's
-    identity (:meth:`config`). ``params`` are the optimizer's keyword arguments
-    (``optimizers.make(method, **params)``, JSON values; ``hand-fit bench --method-param``)."""
+    """One tracking run: ``method`` (with ``params``, its keyword arguments: ``optimizers.make(method,
+    **params)``, JSON values; ``hand-fit bench --method-param``) at ``evaluations_per_frame`` with ``seed``
+    on the environment ``env`` (whose ``sequence`` is a name: a suite name or a recording's path).
+    ``frames=None`` tracks the whole sequence."""
 
     method: str
-    sequence: str
     seed: int
     evaluations_per_frame: int
+    env: EnvSettings
     frames: int | None = None
-    scale: float = 0.5
-    tessellation: tuple[int, int] | None = (12, 6)
-    backend: str = "egl"
-    threads: int | None = field(default=None, compare=False)
     params: dict[str, Any] = field(default_factory=dict, hash=False)
+
+    @property
+    def sequence(self) -> str:
+        """The sequence's name (``env.sequence``)."""
+        return self.env.sequence
 
     @property
     def key(self) -> str:
         """File-name stem per (sequence, method, budget, seed), portable: characters other than
         letters, digits, ``_ . -`` become ``_`` (``ng:NGOpt`` -> ``ng_NGOpt``). Two names that differ
         only there share a file, and :func:`finished` then refuses the other's settings."""
-        sequence = re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(self.sequence).name or self.sequence)
-        method = re.sub(r"[^A-Za-z0-9_.-]+", "_", self.method)
-        return f"{sequence}__{method}__e{self.evaluations_per_frame}__seed{self.seed}"
-
-    def env_settings(self):
-        """The job's :class:`~hand_fit_env.settings.EnvSettings` (a recording brings its own camera;
-        a synthetic sequence uses the Kinect camera at ``scale``)."""
-        from hand_fit_env.settings import EnvSettings
-
-        return EnvSettings(sequence=self.sequence, scale=self.scale, backend=self.backend,
-                           tessellation=self.tessellation, threads=self.threads)
+        method, budget = _portable(self.method), self.evaluations_per_frame
+        return f"{sequence_stem(self.sequence)}__{method}__e{budget}__seed{self.seed}"
 
     def config(self) -> dict[str, Any]:
-        """JSON-friendly settings; a finished job is reused only when these are equal."""
-        config = asdict(self)
-        del config["threads"]
-        if not self.params:
-            del config["params"]  # as in files written before jobs had parameters
-        config["tessellation"] = list(self.tessellation) if self.tessellation else None
+        """The job's identity, JSON-friendly: a finished job is reused only when these are equal. The
+        environment's part is :meth:`EnvSettings.identity` (what can change results: not the threads,
+        nor how many jobs run at once)."""
+        config = {"method": self.method, "seed": self.seed, "evaluations_per_frame": self.evaluations_per_frame,
+                  "frames": self.frames, **self.env.identity()}
+        if self.params:  # absent, as in files written before jobs had parameters
+            config["params"] = self.params
         return config
+
+
+def sequence_stem(sequence: str) -> str:
+    """A sequence's part of file names: a recording's folder or file name, a suite name as it is, with
+    characters other than letters, digits, ``_ . -`` made ``_``."""
+    return _portable(Path(sequence).name or sequence)
+
+
+def _portable(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text)
 
 
 @dataclass(frozen=True)
@@ -85,21 +94,19 @@ class JobOutput:
     timing: dict[str, Any]
 
 
-def run_job(job: BenchJob, progress: Any = None) -> JobOutput:
+FrameProgress = Callable[[str, int, int], None]
+"""``progress(job_key, frames_done, frames)``, called after each frame of a job."""
+
+
+def run_job(job: BenchJob, progress: FrameProgress | None = None) -> JobOutput:
     """Track ``job`` in this process with a fresh environment; deterministic for its seed.
-
-    Args:
-        progress: ``None``, a callable ``progress(key, frames_done, frames)``, or a queue
-            whose ``put((key, frames_done, frames))`` reports each frame.
-    """
+    ``progress(key, frames_done, frames)`` is called after each frame."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    import optimizers
-
-    report = _progress_reporter(job.key, progress)
-    env = job.env_settings().make_env()
+    report = None if progress is None else partial(progress, job.key)
+    env = job.env.make_env()
     try:
         result = optimizers.track(env, optimizers.make(job.method, **job.params), job.evaluations_per_frame,
-                                  seed=job.seed, max_frames=job.frames, progress=report or False)
+                                  seed=job.seed, max_frames=job.frames, progress=report)
     finally:
         env.close()
     with tempfile.TemporaryDirectory() as folder:
@@ -111,14 +118,6 @@ def run_job(job: BenchJob, progress: Any = None) -> JobOutput:
         "pid": os.getpid(),
     }
     return JobOutput(job, data, timing)
-
-
-def _progress_reporter(key: str, progress: Any) -> Callable[[int, int], None] | None:
-    if progress is None:
-        return None
-    if callable(progress):
-        return lambda done, frames: progress(key, done, frames)
-    return lambda done, frames: progress.put((key, done, frames))
 
 
 def result_path(out: Path, job: BenchJob) -> Path:
@@ -133,29 +132,8 @@ def write_output(out: Path, output: JobOutput) -> Path:
     """Write a finished job's files under ``out/jobs/`` atomically; returns the ``.npz`` path."""
     folder = out / JOBS_FOLDER
     folder.mkdir(parents=True, exist_ok=True)
-    _atomic_write(timing_path(out, output.job), json.dumps(output.timing, indent=1).encode())
-    return _atomic_write(result_path(out, output.job), output.result_npz)
-
-
-def _atomic_write(path: Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file and a rename, with the mode a plain
-    ``open()`` would give (``0o666`` less the umask; ``mkstemp`` alone makes ``0o600``)."""
-    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        os.chmod(temporary, 0o666 & ~_umask())
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+    write_atomic(timing_path(out, output.job), json.dumps(output.timing, indent=1))
+    return write_atomic(result_path(out, output.job), output.result_npz)
 
 
 class StaleResultError(ValueError):
@@ -168,8 +146,6 @@ def finished(out: Path, job: BenchJob) -> bool:
     Raises:
         StaleResultError: the file exists but was made with other settings, or cannot be read.
     """
-    from optimizers.results import TrackResult
-
     path = result_path(out, job)
     if not path.exists():
         return False
@@ -189,10 +165,6 @@ def finished(out: Path, job: BenchJob) -> bool:
 
 def load_result(out: Path, job: BenchJob):
     """The finished job's :class:`TrackResult`, with its wall times where the timing file exists."""
-    import numpy as np
-
-    from optimizers.results import TrackResult
-
     result = TrackResult.load(result_path(out, job))
     timing = timing_path(out, job)
     if timing.exists():

@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.benchmarks.jobs import BenchJob
+from hand_fit_env.benchmarks.jobs import BenchJob, sequence_stem
+from hand_fit_env.files import atomic_path
 
 
 def check_available() -> None:
@@ -47,12 +48,13 @@ def _save(figure, axes, path: Path) -> Path:
     axes.grid(alpha=0.3)
     axes.legend(fontsize=8)
     figure.tight_layout()
-    figure.savefig(path)
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary)
     return path
 
 
 def _slug(sequence: str) -> str:
-    return BenchJob("m", sequence, 0, 1).key.split("__")[0]
+    return sequence_stem(sequence)
 
 
 def write_plots(out: Path, results: Sequence[tuple[BenchJob, Any]], rows: list[dict[str, Any]],
@@ -63,16 +65,16 @@ def write_plots(out: Path, results: Sequence[tuple[BenchJob, Any]], rows: list[d
     for sequence in sorted({job.sequence for job, _ in results}):
         mine = [(j, r) for j, r in results if j.sequence == sequence]
         budgets = sorted({j.evaluations_per_frame for j, _ in mine})
-        has_truth = all(r.joint_angle_errors is not None for _, r in mine)
+        has_truth = all(r.joint_angle_error_deg is not None for _, r in mine)
         for budget in budgets:
             at_budget = [(j, r) for j, r in mine if j.evaluations_per_frame == budget]
             written.append(_per_frame(out / f"matching_error-{_slug(sequence)}-e{budget}.png", at_budget, methods,
-                                      "matching_errors", "matching error E", f"{sequence}, {budget} evaluations/frame"))
+                                      "matching_error", "matching error E", f"{sequence}, {budget} evaluations/frame"))
             if has_truth:
                 written.append(_per_frame(out / f"joint_error-{_slug(sequence)}-e{budget}.png", at_budget, methods,
-                                          "joint_angle_errors", "joint-angle error (deg)",
+                                          "joint_angle_error_deg", "joint-angle error (deg)",
                                           f"{sequence}, {budget} evaluations/frame"))
-        stat = "joint_error_mean" if has_truth else "mean_matching_error"
+        stat = "joint_angle_error_deg_mean" if has_truth else "matching_error_mean"
         label = "mean joint-angle error (deg)" if has_truth else "mean matching error E"
         seq_rows = [r for r in rows if r["sequence"] == sequence]
         written.append(_bars(out / f"mean_error-{_slug(sequence)}.png", seq_rows, methods, budgets, stat, label,
@@ -120,7 +122,8 @@ def _bars(path: Path, rows, methods, budgets, stat: str, ylabel: str, sequence: 
     axes.grid(alpha=0.3, axis="y")
     axes.legend(fontsize=8)
     figure.tight_layout()
-    figure.savefig(path)
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary)
     return path
 
 

@@ -10,7 +10,7 @@ Confidence and comparisons (:mod:`~hand_fit_env.benchmarks.stats`): each row's *
 is the per-seed mean joint-angle error (degrees), or the mean matching error ``E`` for a
 sequence without ground truth (``score_metric`` says which). ``score_ci95`` is the
 half-width of the 95 % Student-t confidence interval of its mean across seeds (NaN for
-one seed); ``joint_error_mean_ci95`` and ``mean_matching_error_ci95`` the same for those
+one seed); ``joint_angle_error_deg_mean_ci95`` and ``matching_error_mean_ci95`` the same for those
 two statistics. Every method is compared with a reference method (``--reference``,
 default ``psopf``) on the seeds both ran for the same sequence and budget: the paired
 differences ``score(method) - score(reference)`` give ``vs_reference_mean`` (negative:
@@ -51,12 +51,13 @@ import numpy as np
 
 from hand_fit_env.benchmarks.jobs import BenchJob
 from hand_fit_env.benchmarks.stats import average_ranks, t_halfwidth, wilcoxon_signed_rank
+from hand_fit_env.files import write_atomic
 
 #: the paper's Table 1 (degrees): mean, std, max of the joint-angle error at 1800 evaluations per frame
 PAPER_TABLE_1 = {"pf": (13.83, 10.77, 38.49), "pso": (5.30, 4.02, 13.98), "psopf": (2.29, 1.66, 5.93)}
 TIMING_FIELDS = ("seconds_per_frame",)
 
-_STATS = ("joint_error_mean", "joint_error_std", "joint_error_max", "mean_matching_error")
+_STATS = ("joint_angle_error_deg_mean", "joint_angle_error_deg_std", "joint_angle_error_deg_max", "matching_error_mean")
 
 
 #: headings of the known joint groups in the second ``summary.md`` table
@@ -127,19 +128,20 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
         members.sort(key=lambda jr: jr[0].seed)
         summaries = [r.summary() for _, r in members]
         row: dict[str, Any] = {
-            "sequence": sequence, "method": method, "backend": members[0][0].backend, "evaluations_per_frame": budget,
+            "sequence": sequence, "method": method, "backend": members[0][0].env.backend,
+            "evaluations_per_frame": budget,
             "seeds": len(members), "frames": members[0][1].num_frames,
         }
         for stat in _STATS:
             values = np.array([s.get(stat, np.nan) for s in summaries], dtype=np.float64)
             row[stat] = float(np.mean(values))
             row[f"{stat}_spread"] = float(np.std(values))
-            if stat in ("joint_error_mean", "mean_matching_error"):
+            if stat in ("joint_angle_error_deg_mean", "matching_error_mean"):
                 row[f"{stat}_ci95"] = t_halfwidth(values)
-        joint = np.array([s.get("joint_error_mean", np.nan) for s in summaries], dtype=np.float64)
-        metric = "joint_error_mean" if not np.any(np.isnan(joint)) else "mean_matching_error"
-        scores = joint if metric == "joint_error_mean" else np.array(
-            [s.get("mean_matching_error", np.nan) for s in summaries], dtype=np.float64)
+        joint = np.array([s.get("joint_angle_error_deg_mean", np.nan) for s in summaries], dtype=np.float64)
+        metric = "joint_angle_error_deg_mean" if not np.any(np.isnan(joint)) else "matching_error_mean"
+        scores = joint if metric == "joint_angle_error_deg_mean" else np.array(
+            [s.get("matching_error_mean", np.nan) for s in summaries], dtype=np.float64)
         row["score_metric"] = metric
         row["score"] = float(np.mean(scores))
         row["score_ci95"] = t_halfwidth(scores)
@@ -228,8 +230,8 @@ def leaderboard_markdown(rows: list[dict[str, Any]]) -> str:
         return ""
     sequences = list(dict.fromkeys(r["sequence"] for r in rows))
     metrics = {r["score_metric"] for r in rows}
-    unit = ("mean joint-angle error (deg)" if metrics == {"joint_error_mean"} else "mean matching error E"
-            if metrics == {"mean_matching_error"} else "mean joint-angle error (deg), or mean E without ground truth")
+    unit = ("mean joint-angle error (deg)" if metrics == {"joint_angle_error_deg_mean"} else "mean matching error E"
+            if metrics == {"matching_error_mean"} else "mean joint-angle error (deg), or mean E without ground truth")
     parts = []
     for budget in dict.fromkeys(e["evaluations_per_frame"] for e in board):
         lines = [
@@ -272,16 +274,16 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         paper = PAPER_TABLE_1.get(r["method"]) if r["evaluations_per_frame"] == 1800 else None
         paper_text = " / ".join(f"{v:.2f}" for v in paper) if paper else "-"
         seeds = r["seeds"]
-        mean = _ci(r["joint_error_mean"], r["joint_error_mean_ci95"])
+        mean = _ci(r["joint_angle_error_deg_mean"], r["joint_angle_error_deg_mean_ci95"])
         spread = [_pm(r[s], r[f"{s}_spread"], seeds=seeds) for s in _STATS[1:3]]
         if np.isnan(r["vs_reference_mean"]):
             versus, p_value, better = "-", "-", "-"
         else:
-            digits = 2 if r["score_metric"] == "joint_error_mean" else 3
+            digits = 2 if r["score_metric"] == "joint_angle_error_deg_mean" else 3
             versus = _ci(r["vs_reference_mean"], r["vs_reference_ci95"], digits, signed=True)
             p_value = f"{r['vs_reference_p']:.3g}"
             better = f"{r['vs_reference_better']}/{r['vs_reference_seeds']}"
-        energy = _pm(r["mean_matching_error"], r["mean_matching_error_spread"], 3, seeds)
+        energy = _pm(r["matching_error_mean"], r["matching_error_mean_spread"], 3, seeds)
         lines.append(
             f"| {r['sequence']} | {r['method']} | {r['backend']} | {r['evaluations_per_frame']} | {seeds} | "
             f"{mean} | {' | '.join(spread)} | {energy} | {versus} | {p_value} | {better} | "
@@ -345,13 +347,13 @@ def write_summary(out: Path, rows: list[dict[str, Any]], header: dict[str, Any])
     NaN as ``null``), ``summary.md`` and ``leaderboard.csv``."""
     paths = [out / "summary.csv", out / "summary.json", out / "summary.md", out / "leaderboard.csv"]
     board = leaderboard(rows)
-    paths[0].write_text(csv_text(rows))
+    write_atomic(paths[0], csv_text(rows))
 
     def safe(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
         return [{k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in r.items()} for r in records]
 
     document = {"bench": header, "rows": safe(rows), "leaderboard": safe(board)}
-    paths[1].write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
-    paths[2].write_text(markdown(rows) + "\n")
-    paths[3].write_text(csv_text(board))
+    write_atomic(paths[1], json.dumps(document, indent=1, allow_nan=False) + "\n")
+    write_atomic(paths[2], markdown(rows) + "\n")
+    write_atomic(paths[3], csv_text(board))
     return paths

@@ -6,10 +6,12 @@ from pathlib import Path
 
 from hand_fit_env.model import HandModel
 from hand_fit_env.sequences.base import DepthSequence, FrameSequence
+from hand_fit_env.sequences.mask import MaskError, apply_mask
 from hand_fit_env.sequences.recorded import (
+    ENCODINGS,
     NYU_CAMERA,
     SequenceFileError,
-    load_sequence,
+    load_recording,
     save_npz,
     save_nyu_folder,
     save_png_folder,
@@ -22,19 +24,12 @@ from hand_fit_env.sequences.synthetic import (
     paper_key_poses,
 )
 
-#: the named synthetic sequences (the benchmark suite, :mod:`hand_fit_env.sequences.suite`)
-NAMED_SEQUENCES = SUITE
-
-
-#: prefixes of a recording name that choose its PNG encoding (``"nyu:<folder>"``, ``"mm16:<folder>"``)
-ENCODING_PREFIXES = ("nyu", "mm16")
-
 
 def split_encoding(name: str) -> tuple[str | None, str]:
     """A recording's name as ``(encoding, path)``: ``"nyu:data/seq"`` -> ``("nyu", "data/seq")``, a plain
-    path -> ``(None, path)``."""
+    path -> ``(None, path)``; the prefixes are :data:`~hand_fit_env.sequences.recorded.ENCODINGS`."""
     prefix, colon, path = name.partition(":")
-    return (prefix, path) if colon and prefix in ENCODING_PREFIXES else (None, name)
+    return (prefix, path) if colon and prefix in ENCODINGS else (None, name)
 
 
 def absolute_sequence_name(name: str) -> str:
@@ -47,12 +42,12 @@ def absolute_sequence_name(name: str) -> str:
 
 
 def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = None) -> FrameSequence:
-    """A named sequence for ``model`` (see :data:`NAMED_SEQUENCES`), or a recording on disk.
+    """A named sequence for ``model`` (see :data:`~hand_fit_env.sequences.suite.SUITE`), or a recording on disk.
 
     The named ones are the benchmark suite: ``"paper-synthetic"``, ``"fast-motion"``,
     ``"wrist-turn"`` and ``"crossing-fingers"``, each also with ``-noisy`` appended (the default
     :class:`~hand_fit_env.noise.SensorNoise`, Kinect v1, seeded by the env's ``reset(seed=...)``).
-    Any other string is a path for :func:`~hand_fit_env.sequences.recorded.load_sequence`
+    Any other string is a path for :func:`~hand_fit_env.sequences.recorded.load_recording`
     (a PNG folder or a ``.npy``/``.npz`` file); ``"nyu:<folder>"`` reads NYU-encoded PNGs.
     ``depth_scale`` (recordings only): millimetres per stored depth unit, e.g. 1000 for metres
     (default: the recording's ``intrinsics.json`` value, else 1).
@@ -64,14 +59,15 @@ def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = No
         return named
     encoding, path = split_encoding(name)
     if encoding is None and not Path(path).exists():
-        raise ValueError(f"unknown sequence {name!r}: not one of {', '.join(NAMED_SEQUENCES)} and no such file or "
+        raise ValueError(f"unknown sequence {name!r}: not one of {', '.join(SUITE)} and no such file or "
                          "folder")
-    return load_sequence(path, encoding=encoding, depth_scale=depth_scale)
+    return load_recording(path, encoding=encoding, depth_scale=depth_scale)
 
 
 __all__ = [
-    "ENCODING_PREFIXES",
-    "NAMED_SEQUENCES",
+    "ENCODINGS",
+    "MaskError",
+    "apply_mask",
     "absolute_sequence_name",
     "split_encoding",
     "SUITE",
@@ -80,7 +76,7 @@ __all__ = [
     "suite_sequence",
     "NYU_CAMERA",
     "SequenceFileError",
-    "load_sequence",
+    "load_recording",
     "save_npz",
     "save_nyu_folder",
     "save_png_folder",

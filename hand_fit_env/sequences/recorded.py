@@ -3,7 +3,7 @@
 Depth units: the environment works in **millimetres** (0 = no data). Stored values are
 multiplied by ``depth_scale``, the millimetres per stored unit: 1 (default) for mm, the
 usual 16-bit Kinect / RealSense / OpenNI dump; 1000 for metres; 0.1 for 1/10 mm; 0.125
-for 1/8 mm. It comes from :func:`load_sequence`'s ``depth_scale`` argument, else from
+for 1/8 mm. It comes from :func:`load_recording`'s ``depth_scale`` argument, else from
 ``intrinsics.json``'s ``"depth_scale"``, else 1. Floating-point depth (``.npy`` /
 ``.npz``) that, after scaling, has most valid (> 0) values below :data:`MIN_PLAUSIBLE_MM`
 (10 mm, closer than any depth camera measures) is refused as metres-like with a message
@@ -61,7 +61,7 @@ def natural_key(path: Path) -> list[Any]:
     return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", path.name)]
 
 
-def load_sequence(path: str | Path, encoding: str | None = None, camera: Camera | None = None,
+def load_recording(path: str | Path, encoding: str | None = None, camera: Camera | None = None,
                   name: str | None = None, *, depth_scale: float | None = None) -> DepthSequence:
     """Read a PNG folder (``encoding`` ``"mm16"`` or ``"nyu"``) or a ``.npy``/``.npz`` stack.
 
@@ -76,7 +76,7 @@ def load_sequence(path: str | Path, encoding: str | None = None, camera: Camera 
     ``depth_scale=1000``. A bad ``depth_scale`` argument is a ``ValueError``.
     """
     if depth_scale is not None:
-        depth_scale = _check_depth_scale(depth_scale, "load_sequence", ValueError)
+        depth_scale = _check_depth_scale(depth_scale, "load_recording", ValueError)
     path = Path(path)
     if not path.exists():
         raise SequenceFileError(f"{path}: no such file or folder")

@@ -1,0 +1,173 @@
+"""``hand-fit bench``: parse the options, call :mod:`hand_fit_env.benchmarks.bench` (plan, run,
+summarise), show progress, and turn errors into messages."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+import optimizers
+from hand_fit_env.benchmarks import bench as library
+from hand_fit_env.benchmarks import report
+from hand_fit_env.benchmarks.executors import ExecutorError, open_runner
+from hand_fit_env.benchmarks.jobs import StaleResultError
+from hand_fit_env.cli.messages import through_tqdm
+from hand_fit_env.cli.options import (
+    add_env_options,
+    add_method_param_option,
+    env_settings,
+    method_params,
+    parse_int_list,
+    positive_int,
+)
+from hand_fit_env.sequences.suite import SUITE
+
+logger = logging.getLogger(__name__)
+
+EPILOG = ("The defaults run 9 jobs (pf, pso, psopf x 3 seeds) of 150 frames at 1800 evaluations per frame, 2.4 "
+          "million evaluations: about an hour with egl on 2 cores (58 minutes measured), under a minute with "
+          "--backend raycast (50 s). The plan is printed before work starts, and an estimate of the time left "
+          "after the first job.")
+
+
+def add_bench(command) -> None:
+    parser = command("bench", run_bench, help="compare search methods over seeds and budgets; Table 1, summaries, "
+                                             "plots",
+                     description=library.__doc__.split("\n\n")[0].replace("``", ""), epilog=EPILOG)
+    add = parser.add_argument
+    add("--list", nargs="?", const="all", choices=("all", "ng"), default=None,
+        help="list the registered optimizers (with plugins) and exit; '--list ng' lists every nevergrad optimizer "
+             "usable as ng:NAME")
+    add("--methods", default="pf,pso,psopf", help="comma-separated optimizer names (see --list)")
+    add_method_param_option(parser, "every method")
+    add("--sequence", default="paper-synthetic",
+        help="comma-separated sequence names or recordings; 'suite' stands for the benchmark suite "
+             f"({', '.join(SUITE)})")
+    add("--seeds", type=positive_int, default=3, help="number of seeds per method (0 .. N-1)")
+    add("--evaluations-per-frame", type=parse_int_list, default=[1800],
+        help="budget per frame; a comma-separated list runs a budget sweep (default: 1800)")
+    add("--frames", type=positive_int, default=None,
+        help="track only the first N frames (default: every frame of each sequence)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--jobs", type=positive_int, default=1,
+                       help="jobs run at once in local processes, each with its own renderer")
+    where.add_argument("--dask-local", type=positive_int, default=None, metavar="N",
+                       help="start a Dask LocalCluster of N workers (needs hand-fit-env[dask])")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on a Dask cluster, e.g. tcp://host:8786 (needs hand-fit-env[dask])")
+    add("--reference", default=None,
+        help="method every other is compared with, seed by seed, in the summary (default: psopf when it is among "
+             "--methods, else no comparison)")
+    add("--out", default="results", help="folder for per-job files, summaries and plots")
+    add("--no-plots", action="store_true", help="skip the PNG plots (no matplotlib needed)")
+    add("--quiet", action="store_true", help="print nothing but warnings and errors")
+    add_env_options(parser, threads_help="threads per job (default: the machine's cores divided by the jobs run "
+                                         "at once, at least 1)")
+
+
+def describe_optimizers(which: str = "all") -> str:
+    """One line per optimizer: name, one-line description, where it comes from; then one per family
+    (``ng:<name>``). ``which="ng"``: every nevergrad name, one per line."""
+    if which == "ng":
+        from optimizers.nevergrad_family import nevergrad_names
+
+        return "\n".join(f"ng:{name}" for name in nevergrad_names())
+    lines = []
+    for name in optimizers.available():
+        try:
+            text = optimizers.describe(name)
+            optimizers.make(name)
+        except ImportError as exc:  # a missing extra
+            text += f" [unavailable: {exc}]"
+        except Exception as exc:  # a broken plugin is worth showing, not hiding
+            text = f"cannot be made: {type(exc).__name__}: {exc}"
+        lines.append(f"{name:14s} {text}  [{optimizers.origin(name)}]")
+    for prefix, description in optimizers.families().items():
+        lines.append(f"{prefix + ':<name>':14s} {description}  [family; list: hand-fit bench --list {prefix}]")
+    return "\n".join(lines)
+
+
+def _plan(parser: argparse.ArgumentParser, args: argparse.Namespace) -> library.BenchPlan:
+    try:
+        return library.plan(
+            args.methods.split(","), args.sequence.split(","), seeds=args.seeds,
+            evaluations_per_frame=args.evaluations_per_frame, env=env_settings(args, "paper-synthetic"),
+            frames=args.frames, params=method_params(args.method_param), out=args.out, reference=args.reference,
+            plots=not args.no_plots)
+    except (ValueError, ImportError) as exc:
+        parser.error(str(exc))
+
+
+class _Bars:
+    """tqdm bars over jobs and frames (where stderr is a terminal and tqdm is installed): the runner's
+    frame progress. A job counts once its last frame is reported."""
+
+    def __init__(self, total_jobs: int, done_jobs: int, frames_to_run: int) -> None:
+        from tqdm import tqdm
+
+        self._frames_seen: dict[str, int] = {}
+        self.jobs = tqdm(total=total_jobs, initial=done_jobs, desc="jobs", unit="job", position=0)
+        self.frames = tqdm(total=frames_to_run, desc="frames", unit="frame", position=1, smoothing=0.1)
+
+    def __call__(self, key: str, done: int, frames: int) -> None:
+        step = done - self._frames_seen.get(key, 0)
+        self._frames_seen[key] = done
+        if step > 0:
+            self.frames.update(step)
+            if done == frames:
+                self.jobs.update(1)
+
+    def close(self) -> None:
+        self.jobs.close()
+        self.frames.close()
+
+
+def _bars(args: argparse.Namespace, the_plan: library.BenchPlan, pending) -> _Bars | None:
+    if args.quiet or not sys.stderr.isatty():
+        return None
+    try:
+        return _Bars(len(the_plan.jobs), len(the_plan.jobs) - len(pending),
+                     sum(the_plan.frames[job.sequence] for job in pending))
+    except ImportError:
+        return None
+
+
+def run_bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    if args.list:
+        try:
+            print(describe_optimizers(args.list))
+        except ImportError as exc:
+            parser.error(str(exc))
+        return 0
+    the_plan = _plan(parser, args)
+    try:
+        pending = the_plan.pending()
+    except StaleResultError as exc:
+        parser.error(str(exc))
+    bars = _bars(args, the_plan, pending)
+    try:
+        with through_tqdm(bars is not None), open_runner(args.jobs, args.scheduler, args.dask_local,
+                                                         frame_progress=bars) as runner:
+            outcome = library.run(the_plan, runner)
+    except ExecutorError as exc:
+        parser.error(str(exc))
+    except KeyboardInterrupt:
+        saved = len(the_plan.jobs) - len(the_plan.pending())
+        print(f"\ninterrupted: {saved} of {len(the_plan.jobs)} jobs are saved in {the_plan.out}/jobs; rerun the same "
+              "command to finish the rest", file=sys.stderr)
+        return 130
+    finally:
+        if bars is not None:
+            bars.close()
+    for job, exc in outcome.failures:
+        logger.error(f"job {job.key} failed: {type(exc).__name__}: {exc}")
+    if outcome.failures:
+        logger.error(f"{len(outcome.failures)} of {len(the_plan.jobs)} jobs failed; no summary written. Fix the cause "
+                     "and rerun: finished jobs are kept.")
+        return 1
+    rows, written = library.summarise(the_plan, outcome)
+    if not args.quiet:
+        print(report.markdown(rows))
+    logger.info(f"wrote {', '.join(str(p) for p in written)}")
+    return 0

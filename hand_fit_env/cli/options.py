@@ -1,0 +1,215 @@
+"""The options every ``hand-fit`` command shares: argument types, the help formatter, and the environment.
+
+:func:`add_env_options` adds one option per :class:`~hand_fit_env.settings.EnvSettings` field that a
+command line can set (all but the sequence, which each command reads in its own way, and
+``render_mode``), and :func:`env_settings` reads them back, so ``track``, ``demo`` and ``bench`` describe
+an environment in exactly the same words.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from hand_fit_env.camera import Camera
+from hand_fit_env.render import BACKENDS
+from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's default in ``--help``: appended as ``(default: X)`` unless the help text
+    already states it; flags (``store_true``) and options without a default show none."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if "(default" in text or default is None or default is False or default == argparse.SUPPRESS or \
+                not action.option_strings:
+            return text
+        return super()._get_help_string(action)
+
+
+# ----------------------------------------------------------------------------- argument types
+def positive_int(text: str) -> int:
+    """An integer >= 1 (argparse type)."""
+    return _bounded_int(text, 1)
+
+
+def non_negative_int(text: str) -> int:
+    """An integer >= 0 (argparse type)."""
+    return _bounded_int(text, 0)
+
+
+def _bounded_int(text: str, minimum: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}") from None
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {value}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    """A finite number >= 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not 0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+def parse_scale(text: str) -> float:
+    """An image scale of the 640x480 Kinect camera that gives whole pixels (``0.5`` -> 320x240)."""
+    value = positive_float(text)
+    try:
+        Camera().scaled(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return value
+
+
+def parse_tessellation(text: str) -> tuple[int, int] | None:
+    """``"12x6"`` -> ``(12, 6)``; ``"default"`` -> ``None`` (the model's own meshes)."""
+    if text in ("", "default", "none"):
+        return None
+    try:
+        slices, stacks = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected SLICESxSTACKS such as 12x6, or 'default'; got {text!r}") from None
+    return slices, stacks
+
+
+def parse_band(text: str) -> float | str | None:
+    """``"auto"``, ``"none"`` (never segment) or a band in mm > 0."""
+    if text.lower() in ("auto", "none"):
+        return text.lower() if text.lower() == "auto" else None
+    return positive_float(text)
+
+
+def parse_margin(text: str) -> int | None:
+    """An integer >= 1, or ``"none"`` (render the full frame)."""
+    return None if text.lower() == "none" else positive_int(text)
+
+
+def parse_int_list(text: str) -> list[int]:
+    """``"300,900,1800"`` -> ``[300, 900, 1800]``; at least one integer."""
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 300,900,1800; got {text!r}") \
+            from None
+    if not values:
+        raise argparse.ArgumentTypeError("expected at least one integer")
+    return values
+
+
+def parse_method_param(text: str) -> tuple[str, object]:
+    """``"particles=30"`` -> ``("particles", 30)``: the value is read as JSON (numbers, ``true``,
+    ``null``, lists such as ``[1,2]``) and kept as a string where it is not JSON."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip().isidentifier():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE such as particles=30, got {text!r}")
+    try:
+        parsed = json.loads(value)
+    except json.JSONDecodeError:
+        parsed = value
+    return key.strip(), parsed
+
+
+def method_params(pairs: list[tuple[str, object]] | None) -> dict[str, object]:
+    """The ``--method-param`` pairs as keyword arguments; a name given twice is an error."""
+    params: dict[str, object] = {}
+    for key, value in pairs or []:
+        if key in params:
+            raise ValueError(f"--method-param {key} is given twice")
+        params[key] = value
+    return params
+
+
+def add_method_param_option(parser: argparse.ArgumentParser, who: str = "the method") -> None:
+    parser.add_argument("--method-param", type=parse_method_param, action="append", default=None,
+                        metavar="NAME=VALUE",
+                        help=f"keyword argument for {who}, e.g. particles=30 (JSON values); repeatable "
+                             "(default: none, the defaults)")
+
+
+# ----------------------------------------------------------------------------- the environment
+def _shown(value: Any) -> str:
+    if isinstance(value, tuple):
+        return "x".join(map(str, value))
+    return "none" if value is None else str(value)
+
+
+def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI_DEFAULTS,
+                    threads_help: str = "threads per evaluation process (default: all cores)") -> None:
+    """Add the environment options (every :class:`~hand_fit_env.settings.EnvSettings` field but
+    ``sequence`` and ``render_mode``) to ``parser``, in a group of their own, with ``defaults``."""
+    d = defaults
+    scale = d.camera.width / Camera().width if d.camera is not None else 1.0
+    group = parser.add_argument_group("environment (as gym.make('HandFit-v0', ...) takes it)")
+    add = group.add_argument
+    add("--scale", type=parse_scale, default=scale,
+        help="image scale of the 640x480 Kinect camera for synthetic sequences (recordings keep their own camera)")
+    add("--backend", default=d.backend, choices=BACKENDS,
+        help="renderer: egl (MuJoCo's OpenGL renderer, the reference), warp (the [warp] extra) or raycast "
+             "(analytic ray casting, the [raycast] extra; much the fastest on a CPU)")
+    add("--tessellation", type=parse_tessellation, default=d.tessellation,
+        help=f"egl only: primitive meshes SLICESxSTACKS, or 'default' for MuJoCo's 28x16 "
+             f"(default: {_shown(d.tessellation)})")
+    add("--threads", type=positive_int, default=d.threads, help=f"raycast only: {threads_help}")
+    add("--eval-workers", type=positive_int, default=d.eval_workers,
+        help="processes that score each batch, each with its own renderer")
+    add("--roi-margin-px", type=parse_margin, default=d.roi_margin_px,
+        help="egl: pixels around the observed hand that hypotheses are rendered in, or 'none' for the full frame "
+             f"(errors are full-frame errors either way) (default: {_shown(d.roi_margin_px)})")
+    add("--segment-band-mm", type=parse_band, default=d.segment_band_mm,
+        help="the hand's depth band behind its nearest pixel, or 'none' (never segment); 'auto': 150 for "
+             "recordings, synthetic frames are not segmented")
+    add("--max-depth-mm", type=positive_float, default=d.max_depth_mm,
+        help="observed pixels farther than this are no data")
+    add("--depth-scale", type=positive_float, default=d.depth_scale,
+        help="recordings only: millimetres per stored depth unit, e.g. 1000 for depth in metres (default: the "
+             "recording's intrinsics.json value, else 1)")
+    add("--mask", default=d.mask, metavar="FILE",
+        help="recordings only: where the hand may be, an (H, W) or (T, H, W) .npy or an 8-bit PNG (non-zero = "
+             "allowed) (default: no mask)")
+    add("--model", dest="model_path", default=d.model_path, metavar="MJCF",
+        help="an MJCF hand with the bundled hand's joints (default: the bundled assets/hand.xml)")
+    add("--out-of-bounds", default=d.out_of_bounds, choices=("reject", "clip"),
+        help="poses outside the joint limits are rejected (an error) or clipped")
+    for name, help_text in (("lambda_d", "weight of the depth term Ed (eq. 1)"),
+                            ("lambda_s", "weight of the silhouette term Es (eq. 1)"),
+                            ("lambda_m", "weight of the smoothness term Em (eq. 1)"),
+                            ("depth_clamp_mm", "depth difference clamp T_d of Ed, in mm (eq. 1)"),
+                            ("lambda_e", "likelihood exp(-lambda_e E) scale (eq. 2)")):
+        add("--" + name.replace("_", "-"), type=non_negative_float, default=getattr(d, name), help=help_text)
+
+
+def env_settings(args: argparse.Namespace, sequence: Any) -> EnvSettings:
+    """The :class:`~hand_fit_env.settings.EnvSettings` of :func:`add_env_options`' options and ``sequence``.
+    The tessellation applies to egl only (the ray-tracing backends draw exact primitives); a mask file is
+    made absolute, so a run folder's ``run.json`` works from any folder."""
+    return EnvSettings(
+        sequence=sequence, camera=Camera().scaled(args.scale), model_path=args.model_path, backend=args.backend,
+        tessellation=args.tessellation if args.backend == "egl" else None, threads=args.threads,
+        eval_workers=args.eval_workers, roi_margin_px=args.roi_margin_px, segment_band_mm=args.segment_band_mm,
+        max_depth_mm=args.max_depth_mm, depth_scale=args.depth_scale,
+        mask=str(Path(args.mask).resolve()) if args.mask else None, out_of_bounds=args.out_of_bounds,
+        lambda_d=args.lambda_d, lambda_s=args.lambda_s, lambda_m=args.lambda_m,
+        depth_clamp_mm=args.depth_clamp_mm, lambda_e=args.lambda_e)

@@ -1,0 +1,170 @@
+"""``hand-fit track``, ``demo`` (a preset of track) and ``show``: parse, build, translate errors."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from hand_fit_env.cli.options import (
+    add_env_options,
+    add_method_param_option,
+    env_settings,
+    method_params,
+    non_negative_int,
+    parse_int_list,
+    parse_scale,
+    positive_int,
+)
+from hand_fit_env.env_config import check_settings
+from hand_fit_env.model import HandModel
+from hand_fit_env.render import BACKENDS
+from hand_fit_env.runs import default_strip_frames, show_run, write_run
+from hand_fit_env.sequences import MaskError, absolute_sequence_name
+
+logger = logging.getLogger(__name__)
+
+SEQUENCE_HELP = ("a suite name (paper-synthetic, fast-motion, wrist-turn, crossing-fingers, each also with -noisy), "
+                 "a PNG folder, a .npy/.npz file, or nyu:FOLDER")
+
+
+def add_track(command) -> argparse.ArgumentParser:
+    track = command("track", run_track, help="track one sequence (a name or a recording) and write estimates, "
+                                            "errors, a video and a picture strip")
+    track.add_argument("--sequence", default="paper-synthetic", help=SEQUENCE_HELP)
+    track.add_argument("--method", default="psopf", help="optimizer name (see hand-fit bench --list)")
+    add_method_param_option(track)
+    track.add_argument("--evaluations-per-frame", type=positive_int, default=1800,
+                       help="matching-error evaluations per frame (the search budget)")
+    track.add_argument("--seed", type=non_negative_int, default=0, help="seed of the method and of sensor noise")
+    track.add_argument("--frames", type=positive_int, default=None, help="track only the first N frames (default: all)")
+    track.add_argument("--strip-frames", type=parse_int_list, default=None,
+                       help="frames pictured in strip.png (default: 4 spread over the run)")
+    track.add_argument("--no-video", action="store_true", help="skip the video")
+    track.add_argument("--quiet", action="store_true", help="print nothing but the summary, warnings and errors")
+    track.add_argument("--out", default="run", help="run folder to write")
+    add_env_options(track)
+    return track
+
+
+def add_demo(command, track: argparse.ArgumentParser) -> None:
+    demo = command("demo", run_demo, help="track the start of the paper sequence: a preset of track",
+                   description="hand-fit track with presets: the first frames of paper-synthetic, no video; "
+                               "writes a run folder with strip.png (hand-fit show draws it again).")
+    demo.add_argument("--out", default="hand-fit-demo", help="run folder to write (strip.png, errors.csv, ...)")
+    demo.add_argument("--frames", type=positive_int, default=10,
+                      help="frames to track, at most the sequence's 150 (4 of them are pictured)")
+    demo.add_argument("--method", default="psopf", help="optimizer name (see hand-fit bench --list)")
+    demo.add_argument("--evaluations-per-frame", type=positive_int, default=1800,
+                      help="matching-error evaluations per frame (the search budget)")
+    demo.add_argument("--scale", type=parse_scale, default=0.5, help="image scale of the 640x480 Kinect camera")
+    demo.add_argument("--backend", default="egl", choices=BACKENDS,
+                      help="renderer: egl (the reference) or raycast (much faster on a CPU)")
+    demo.add_argument("--quiet", action="store_true", help="print nothing but the summary, warnings and errors")
+    demo.set_defaults(track_parser=track)
+
+
+def add_show(command) -> None:
+    show = command("show", run_show, help="draw a saved run (video and strip) again without tracking")
+    show.add_argument("run", help="a folder written by hand-fit track")
+    show.add_argument("--out", default=None, help="folder for the pictures (default: the run folder)")
+    show.add_argument("--strip-frames", type=parse_int_list, default=None,
+                      help="frames pictured in strip.png (default: 4 spread over the run)")
+    show.add_argument("--no-video", action="store_true", help="skip the video")
+
+
+def run_demo(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """``hand-fit track`` with the demo's presets: the first frames of paper-synthetic, no video."""
+    preset = args.track_parser.parse_args([])
+    for name in ("out", "frames", "method", "evaluations_per_frame", "scale", "backend", "quiet"):
+        setattr(preset, name, getattr(args, name))
+    preset.no_video = True
+    if args.frames > 150:
+        parser.error(f"--frames {args.frames}: paper-synthetic has only 150 frames")
+    return run_track(parser, preset)
+
+
+def make_optimizer(parser: argparse.ArgumentParser, method: str, params: dict):
+    """``optimizers.make(method, **params)``, or ``parser.error`` saying why not."""
+    import optimizers
+
+    if not optimizers.is_known(method):
+        names = optimizers.available() + [f"{prefix}:<name>" for prefix in optimizers.families()]
+        parser.error(f"unknown method {method!r}; available: {', '.join(names)}")
+    try:
+        return optimizers.make(method, **params)
+    except ImportError as exc:
+        parser.error(f"--method {method}: {exc}")
+    except (TypeError, ValueError) as exc:
+        parser.error(f"--method {method} with --method-param {params}: {exc}")
+
+
+def _frames_to_track(parser: argparse.ArgumentParser, args: argparse.Namespace, sequence) -> tuple[int, list[int]]:
+    if args.frames is not None and args.frames > len(sequence):
+        parser.error(f"--frames {args.frames}: sequence {sequence.name} has only {len(sequence)} frames")
+    frames = args.frames or len(sequence)
+    strip = args.strip_frames if args.strip_frames is not None else default_strip_frames(frames)
+    if not strip or any(not 0 <= t < frames for t in strip):
+        parser.error(f"--strip-frames must be frame numbers in 0..{frames - 1}, got {strip}")
+    return frames, strip
+
+
+def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    import optimizers
+
+    try:
+        params = method_params(args.method_param)
+        # a recording by absolute path, so that hand-fit show works from any folder
+        settings = env_settings(args, absolute_sequence_name(args.sequence))
+        check_settings(settings)
+    except ValueError as exc:
+        parser.error(str(exc))
+    optimizer = make_optimizer(parser, args.method, params)
+    try:
+        sequence = settings.load_sequence(HandModel(settings.model_path))
+    except MaskError as exc:
+        parser.error(f"--mask {args.mask}: {exc}")
+    except (ValueError, OSError) as exc:
+        parser.error(f"--sequence {args.sequence}: {exc}")
+    settings = settings.for_sequence(sequence)
+    frames, strip = _frames_to_track(parser, args, sequence)
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        parser.error(f"--out {args.out}: {exc}")
+    try:
+        env = settings.make_env(sequence)
+    except ValueError as exc:
+        parser.error(str(exc))
+    run = {"method": args.method, "method_params": params, "seed": args.seed,
+           "evaluations_per_frame": args.evaluations_per_frame, "frames": frames}
+    try:
+        base = env.unwrapped
+        logger.info(f"{base.sequence.name}: tracking {frames} of {base.num_frames} frames at {base.camera.width}x"
+                    f"{base.camera.height} with {args.method!r}, {args.evaluations_per_frame} evaluations per frame, "
+                    f"seed {args.seed}")
+        result = optimizers.track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames)
+        pixels = [int(np.count_nonzero(base.observed_frame(t))) for t in range(result.num_frames)]
+        written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,
+                            observed_pixels=pixels)
+    finally:
+        env.close()
+    print(", ".join(f"{k} = {v:.3f}" for k, v in result.summary().items()))
+    empty = [t for t, n in enumerate(pixels) if n == 0]
+    if empty:
+        logger.warning(f"no hand seen in frames {empty} (observed_pixels = 0 in errors.csv)")
+    logger.info(f"wrote {', '.join(p.name for p in written)} in {out}")
+    return 0
+
+
+def run_show(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    try:
+        written = show_run(Path(args.run), Path(args.out) if args.out else None, args.strip_frames,
+                           video=not args.no_video)
+    except (FileNotFoundError, ValueError) as exc:
+        parser.error(str(exc))
+    logger.info(f"wrote {', '.join(str(p) for p in written)}")
+    return 0

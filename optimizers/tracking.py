@@ -1,0 +1,255 @@
+"""The tracking loop: :func:`track` runs an :class:`~optimizers.protocol.Optimizer` over a sequence.
+
+Per frame it drives ``begin_frame`` / ``ask`` / ``tell`` within the frame's budget, scores each batch
+as ``env.step`` would commit it, checks what the optimizer returns (:class:`OptimizerError` for a
+broken protocol), commits the estimate through ``env.step`` and records the frame. Every 10th frame
+(and the last) is logged at INFO on the ``optimizers`` logger (``logging.getLogger("optimizers")``)::
+
+    [psopf] frame 11/90: E = 0.4213, joint error 3.12 deg, 0.41 s
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hand_fit_env.checks import integer
+from optimizers.protocol import Optimizer, OptimizerError, SearchSpace
+from optimizers.results import TrackResult
+
+logger = logging.getLogger(__name__)
+
+#: ``progress(frames_done, frames)``, called after each frame
+Progress = Callable[[int, int], None]
+
+#: log a frame's line every this many frames (and the last frame)
+LOG_EVERY = 10
+
+
+def track(
+    env: Any,
+    optimizer: Optimizer,
+    evaluations_per_frame: int = 1800,
+    progress: Progress | None = None,
+    seed: int | None = None,
+    max_frames: int | None = None,
+) -> TrackResult:
+    """Track a whole sequence of ``env`` (a ``HandFit-v0`` env, wrapped or not) with ``optimizer``.
+
+    The loop ends after the last frame, after ``max_frames``, or when ``env.step`` reports
+    ``terminated`` or ``truncated`` (so a ``TimeLimit``, e.g. ``gym.make("HandFit-v0",
+    max_episode_steps=8)``, ends it as it ends any Gymnasium episode).
+
+    Each frame gets exactly ``evaluations_per_frame`` matching-error evaluations at
+    most: the loop stops asking when the budget is spent or ``frame_done()`` says so. An
+    ``ask()`` may return fewer hypotheses than are left; one that returns more raises
+    :class:`OptimizerError` and nothing of it is scored (batches are never silently
+    truncated). The environment is reset with ``seed`` and the optimizer gets
+    ``np.random.default_rng(seed)``; the run is deterministic for a seed.
+
+    Hypotheses are scored as ``env.step`` would commit them: the search space is
+    ``env.action_space`` (the outermost one), and every ``gymnasium.ActionWrapper`` around
+    the environment transforms each hypothesis before the unwrapped environment scores it,
+    as it transforms the committed pose; the estimate is committed through ``env.step``,
+    so every wrapper (``TimeLimit`` included) sees it. ``TrackResult.estimates`` are the
+    optimizer's poses, before any action wrapper.
+
+    Args:
+        evaluations_per_frame: the budget of each frame, an integer >= 1.
+        progress: ``None``, or a callable called as ``progress(frames_done, frames)`` after each
+            frame (progress bars, bench workers). Per-frame lines go to the ``optimizers`` logger
+            at INFO, one per 10 frames (``logging.basicConfig(level=logging.INFO)`` shows them).
+        seed: an integer >= 0, or ``None`` (fresh randomness).
+        max_frames: stop after this many frames (default: the whole sequence, or the env's
+            ``max_episode_steps`` where its spec has one).
+
+    Returns:
+        A :class:`~optimizers.results.TrackResult` of ``T`` frames: estimates ``(T, D)`` (mm, degrees),
+        ``matching_error`` ``(T,)``, ``joint_angle_error_deg`` ``(T,)`` (``None`` without ground truth),
+        ``evaluations`` ``(T,)`` and ``wall_time_s`` ``(T,)`` (seconds).
+    """
+    budget, max_frames = _checked_arguments(optimizer, evaluations_per_frame, progress, seed, max_frames)
+    space = _search_space(env)
+    score = _scorer(env)
+    _, info = env.reset(seed=seed)
+    frames = _frame_count(env, max_frames)
+    optimizer.start(space, np.asarray(info["initial_pose"], np.float64), budget, np.random.default_rng(seed))
+    record = _Frames()
+    for t in range(frames):
+        started = time.perf_counter()
+        pose, spent = _search_frame(optimizer, score, space, budget)
+        _, _, terminated, truncated, step_info = env.step(pose)
+        record.add(pose, step_info, spent, time.perf_counter() - started)
+        if progress is not None:
+            progress(t + 1, frames)
+        if t % LOG_EVERY == 0 or t == frames - 1 or terminated or truncated:
+            _log_frame(optimizer.name, t + 1, frames, record)
+        if terminated or truncated:
+            break
+    return record.result(optimizer, env.unwrapped.sequence.name, seed, budget, space)
+
+
+# ------------------------------------------------------------------------------------ argument checks
+def _checked_arguments(optimizer: object, evaluations_per_frame: object, progress: object, seed: object,
+                       max_frames: object) -> tuple[int, int | None]:
+    """``(budget, max_frames)`` as ints, or the ``ValueError`` / ``TypeError`` naming the bad argument."""
+    budget = integer("evaluations_per_frame", evaluations_per_frame, 1, whole_floats=True)
+    frames = integer("max_frames", max_frames, 1, allow_none=True, whole_floats=True)
+    if not isinstance(optimizer, Optimizer):
+        hint = f" (e.g. optimizers.make({optimizer!r}))" if isinstance(optimizer, str) else ""
+        raise TypeError(f"optimizer must be an optimizers.Optimizer{hint}, got {type(optimizer).__name__}")
+    integer("seed", seed, 0, allow_none=True)
+    if progress is not None and not callable(progress):
+        raise TypeError(
+            f"progress must be None or a callable progress(frames_done, frames), got {progress!r}; per-frame "
+            "lines go to the 'optimizers' logger at INFO (e.g. logging.basicConfig(level=logging.INFO))"
+        )
+    return budget, frames
+
+
+def _search_space(env: Any) -> SearchSpace:
+    """The box of ``env.action_space`` (the outermost one) with the hand model's DOF names and finger DOF."""
+    model = env.unwrapped.model
+    return SearchSpace(env.action_space.low, env.action_space.high, tuple(model.dof_names), model.finger_dofs)
+
+
+def _frame_count(env: Any, max_frames: int | None) -> int:
+    """Frames to track: the sequence's, at most ``max_frames`` and the env spec's ``max_episode_steps``."""
+    frames = env.unwrapped.num_frames
+    if max_frames is not None:
+        frames = min(max_frames, frames)
+    limit = getattr(getattr(env, "spec", None), "max_episode_steps", None)  # a TimeLimit ends the episode there
+    if limit is not None:
+        frames = min(frames, int(limit))
+    return frames
+
+
+# ------------------------------------------------------------------------------------- one frame's search
+def _scorer(env: Any) -> Callable[[np.ndarray], np.ndarray]:
+    """``score(poses (k, D)) -> (k,)`` errors of what ``env.step`` would commit for each pose: every
+    Gymnasium ``ActionWrapper`` around the environment transforms each pose (outermost first), as it
+    transforms the action of ``step``, then the unwrapped environment evaluates them."""
+    import gymnasium as gym
+
+    transforms = []
+    layer = env
+    while isinstance(layer, gym.Wrapper):
+        if isinstance(layer, gym.ActionWrapper):
+            transforms.append(layer.action)
+        layer = layer.env
+    evaluate = env.unwrapped.evaluate
+    if not transforms:
+        return evaluate
+
+    def score(poses: np.ndarray) -> np.ndarray:
+        committed = []
+        for pose in poses:
+            for transform in transforms:
+                pose = transform(pose)
+            committed.append(np.asarray(pose, dtype=np.float64))
+        return evaluate(np.stack(committed))
+
+    return score
+
+
+def _search_frame(optimizer: Optimizer, score: Callable[[np.ndarray], np.ndarray], space: SearchSpace,
+                  budget: int) -> tuple[np.ndarray, int]:
+    """One frame's ask/tell search within ``budget``: the checked estimate ``(D,)`` and the evaluations spent."""
+    optimizer.begin_frame()
+    spent = 0
+    while spent < budget and not optimizer.frame_done():
+        poses = _check_asked(optimizer.ask(), optimizer, space, budget - spent)
+        optimizer.tell(np.asarray(score(poses), dtype=np.float64).reshape(poses.shape[0]))
+        spent += poses.shape[0]
+    return _check_estimate(optimizer.estimate(), optimizer, space), spent
+
+
+def _who(optimizer: Optimizer) -> str:
+    return f"optimizer {optimizer.name!r} ({type(optimizer).__name__})"
+
+
+def _check_asked(poses: object, optimizer: Optimizer, space: SearchSpace, left: int) -> np.ndarray:
+    """``ask()``'s ``(k, D)`` poses as float64, ``1 <= k <= left``, finite and in bounds; else OptimizerError."""
+    arr = np.asarray(poses)
+    dim = space.dim
+    if arr.ndim != 2 or arr.shape[1] != dim or arr.shape[0] == 0:
+        raise OptimizerError(f"{_who(optimizer)}: ask() must return a non-empty (k, {dim}) array, got shape "
+                             f"{arr.shape}")
+    if not np.issubdtype(arr.dtype, np.floating) and not np.issubdtype(arr.dtype, np.integer):
+        raise OptimizerError(f"{_who(optimizer)}: ask() returned dtype {arr.dtype}; expected real numbers")
+    arr = arr.astype(np.float64, copy=False)
+    if not np.all(np.isfinite(arr)):
+        raise OptimizerError(f"{_who(optimizer)}: ask() returned NaN or infinite poses")
+    if np.any(arr < space.lower) or np.any(arr > space.upper):
+        raise OptimizerError(f"{_who(optimizer)}: ask() returned poses outside [lower, upper]; keep hypotheses "
+                             "in bounds")
+    if arr.shape[0] > left:
+        raise OptimizerError(
+            f"{_who(optimizer)}: ask() returned {arr.shape[0]} hypotheses but only {left} evaluations are left in "
+            "this frame's budget; nothing was scored. Ask for at most what is left (start() receives the budget)"
+        )
+    return arr
+
+
+def _check_estimate(pose: object, optimizer: Optimizer, space: SearchSpace) -> np.ndarray:
+    """``estimate()``'s pose as a finite float64 ``(D,)`` in bounds; else OptimizerError."""
+    arr = np.asarray(pose, dtype=np.float64) if np.asarray(pose).dtype != object else None
+    if arr is None or arr.shape != space.lower.shape or not np.all(np.isfinite(arr)):
+        raise OptimizerError(f"{_who(optimizer)}: estimate() must return a finite ({space.dim},) pose, got "
+                             f"{pose!r}")
+    if np.any(arr < space.lower) or np.any(arr > space.upper):
+        raise OptimizerError(f"{_who(optimizer)}: estimate() returned a pose outside [lower, upper]")
+    return arr
+
+
+# ------------------------------------------------------------------------------------ what is recorded
+@dataclass
+class _Frames:
+    """Per frame so far: committed poses, the env's errors, evaluations spent, seconds."""
+
+    estimates: list[np.ndarray] = field(default_factory=list)
+    matching_error: list[float] = field(default_factory=list)
+    joint_angle_error_deg: list[float] = field(default_factory=list)
+    evaluations: list[int] = field(default_factory=list)
+    wall_time_s: list[float] = field(default_factory=list)
+
+    def add(self, pose: np.ndarray, step_info: dict[str, Any], spent: int, seconds: float) -> None:
+        """One committed frame: its pose ``(D,)``, ``env.step``'s info, evaluations spent and wall time (s)."""
+        self.wall_time_s.append(seconds)
+        self.estimates.append(pose)
+        self.matching_error.append(step_info["matching_error"])
+        self.joint_angle_error_deg.append(step_info.get("joint_angle_error_deg", np.nan))
+        self.evaluations.append(spent)
+
+    def result(self, optimizer: Optimizer, sequence: str, seed: int | None, budget: int,
+               space: SearchSpace) -> TrackResult:
+        """The :class:`TrackResult` of the frames recorded (joint errors ``None`` where no frame had one)."""
+        joint = np.asarray(self.joint_angle_error_deg, dtype=np.float64)
+        return TrackResult(
+            method=optimizer.name,
+            sequence=sequence,
+            seed=seed,
+            evaluations_per_frame=budget,
+            dof_names=list(space.dof_names),
+            estimates=np.asarray(self.estimates),
+            matching_error=np.asarray(self.matching_error, dtype=np.float64),
+            joint_angle_error_deg=None if np.all(np.isnan(joint)) else joint,
+            evaluations=np.asarray(self.evaluations, dtype=np.int64),
+            wall_time_s=np.asarray(self.wall_time_s, dtype=np.float64),
+            params=optimizer.params(),
+        )
+
+
+def _log_frame(method: str, done: int, frames: int, record: _Frames) -> None:
+    """``[method] frame done/frames: E = ..., joint error ... deg, ... s`` at INFO (the last frame recorded)."""
+    if not logger.isEnabledFor(logging.INFO):
+        return
+    joint_error = record.joint_angle_error_deg[-1]
+    joint = "" if np.isnan(joint_error) else f", joint error {joint_error:.2f} deg"
+    logger.info("[%s] frame %d/%d: E = %.4f%s, %.2f s", method, done, frames, record.matching_error[-1], joint,
+                record.wall_time_s[-1])
