@@ -65,3 +65,19 @@ def real_array(name: str, value: object) -> np.ndarray:
             np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
         raise TypeError(f"{name} must be a real numeric array (float or int), got dtype {array.dtype}")
     return array
+
+
+def float_array(name: str, value: object, shape: str | None = None, *, nonnegative: bool = False) -> np.ndarray:
+    """``value`` as a finite float64 array with as many dimensions as ``shape`` says (e.g. ``"(N, H, W)"``,
+    ``"(D,)"``; ``None``: any); ``TypeError`` unless real numbers (:func:`real_array`), ``ValueError`` for
+    another number of dimensions, NaN or infinite values, or (with ``nonnegative``) values below 0."""
+    arr = real_array(name, value)
+    if shape is not None and arr.ndim != shape.count(",") + (0 if shape.endswith(",)") else 1):
+        raise ValueError(f"{name} must be {shape}, got shape {arr.shape}")
+    arr = arr.astype(np.float64, copy=False)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    if nonnegative and np.any(arr < 0):
+        raise ValueError(f"{name} must be >= 0, got values down to {arr.min()}")
+    return arr
+

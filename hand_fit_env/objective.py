@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hand_fit_env.checks import real_array
+from hand_fit_env.checks import float_array, number
 
 PAPER_LAMBDA_D = 1.0
 PAPER_LAMBDA_S = 2.22
@@ -177,36 +177,21 @@ def matching_error(
         weights: the constants; the paper's by default.
     """
     weights = weights or ObjectiveWeights()
-    observed_mm = _real_array(observed_mm, "observed_mm", "(H, W)", nonnegative=True)
-    rendered_mm = _real_array(rendered_mm, "rendered_mm", "(N, H, W)", nonnegative=True)
-    poses = _real_array(poses, "poses", "(N, D)")
+    observed_mm = float_array("observed_mm", observed_mm, "(H, W)", nonnegative=True)
+    rendered_mm = float_array("rendered_mm", rendered_mm, "(N, H, W)", nonnegative=True)
+    poses = float_array("poses", poses, "(N, D)")
     if poses.shape[0] != rendered_mm.shape[0]:
         raise ValueError(f"poses must be (N, D) with N = {rendered_mm.shape[0]} renderings, got shape {poses.shape}")
     if previous_estimate is not None:
-        previous_estimate = _real_array(previous_estimate, "previous_estimate", "(D,)")
+        previous_estimate = float_array("previous_estimate", previous_estimate, "(D,)")
         if previous_estimate.shape[0] != poses.shape[1]:
             raise ValueError(f"previous_estimate must be ({poses.shape[1]},), got shape {previous_estimate.shape}")
     sums = pixel_sums(observed_mm, rendered_mm, weights.depth_clamp_mm)
     return combine(sums, poses, previous_estimate, weights)
 
 
-def _real_array(value: object, name: str, shape: str | None, nonnegative: bool = False) -> np.ndarray:
-    """``value`` as float64 with as many dimensions as ``shape`` (e.g. ``"(N, H, W)"``; ``None``: any);
-    ``TypeError``/``ValueError`` saying what is wrong."""
-    arr = real_array(name, value)
-    if shape is not None and arr.ndim != shape.count(",") + (0 if shape.endswith(",)") else 1):
-        raise ValueError(f"{name} must be {shape}, got shape {arr.shape}")
-    arr = arr.astype(np.float64, copy=False)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or infinite values")
-    if nonnegative and np.any(arr < 0):
-        raise ValueError(f"{name} must be >= 0 (depth in mm, 0 = no data)")
-    return arr
-
-
 def likelihood(errors: np.ndarray, lambda_e: float) -> np.ndarray:
     """Eq. (2), unnormalised: ``exp(-lambda_e * E)`` for ``errors`` ``(N,)`` (finite, >= 0)."""
-    errors = _real_array(errors, "errors", None, nonnegative=True)
-    if not np.isfinite(lambda_e) or lambda_e < 0:
-        raise ValueError(f"lambda_e must be a finite number >= 0, got {lambda_e!r}")
+    errors = float_array("errors", errors, None, nonnegative=True)
+    number("lambda_e", lambda_e, minimum=0)
     return np.exp(-lambda_e * errors)

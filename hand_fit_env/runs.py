@@ -42,8 +42,7 @@ def write_run(out: Path, env: Any, result: Any, settings: dict[str, Any], strip_
     """Write a run folder for ``result`` (tracked on ``env``), every file atomically; returns the files written."""
     out.mkdir(parents=True, exist_ok=True)
     base = env.unwrapped
-    with atomic_path(out / "estimates.npz") as temporary:
-        result.save(temporary)
+    result.save(out / "estimates.npz")
     write_atomic(out / RUN_FILE, json.dumps(settings, indent=1) + "\n")
     poses = ([t, *(f"{v:.6f}" for v in pose)] for t, pose in enumerate(result.estimates))
     write_atomic(out / "estimates.csv", _csv(["frame", *base.model.dof_names], poses))

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from hand_fit_env.files import write_atomic
+
 #: attribute of :class:`TrackResult` -> the name of its member in saved files (``.json`` key, ``.npz``
 #: member), in the order written. The attributes were renamed (one name per quantity, as the env's
 #: ``step`` info names it); the files keep the names they had before, so a result written before and
@@ -80,7 +82,8 @@ class TrackResult:
         return out
 
     def save(self, path: str | Path, timing: bool = True, extra_meta: dict[str, Any] | None = None) -> Path:
-        """Write to ``path``: ``.json`` (text) or ``.npz`` (binary), by suffix.
+        """Write to ``path`` atomically (:func:`~hand_fit_env.files.write_atomic`): ``.json`` (text) or ``.npz``
+        (binary, :meth:`npz_bytes`), by suffix.
 
         Both formats are byte-deterministic: the same result gives the same bytes
         (npz members carry a fixed timestamp). ``timing=False`` leaves out
@@ -89,19 +92,26 @@ class TrackResult:
         :meth:`load_meta`. Arrays are stored under the names of :data:`_FILE_KEYS`.
         """
         path = Path(path)
+        if path.suffix == ".json":
+            meta, arrays = self._stored(timing, extra_meta)
+            meta.update({key: value.tolist() for key, value in arrays.items()})
+            return write_atomic(path, json.dumps(meta, indent=1))
+        if path.suffix == ".npz":
+            return write_atomic(path, self.npz_bytes(timing, extra_meta))
+        raise ValueError(f"save() writes .json or .npz files, got {path.name!r}")
+
+    def npz_bytes(self, timing: bool = True, extra_meta: dict[str, Any] | None = None) -> bytes:
+        """The bytes :meth:`save` writes to a ``.npz`` file (for writing elsewhere: a bench worker sends them)."""
+        meta, arrays = self._stored(timing, extra_meta)
+        return _npz_bytes({"meta": np.array(json.dumps(meta, sort_keys=True)), **arrays})
+
+    def _stored(self, timing: bool, extra_meta: dict[str, Any] | None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         meta = {"method": self.method, "sequence": self.sequence, "seed": self.seed,
                 "evaluations_per_frame": self.evaluations_per_frame, "dof_names": self.dof_names,
                 "params": self.params, **(extra_meta or {})}
         arrays = {key: np.asarray(getattr(self, attribute)) for attribute, key in _FILE_KEYS.items()
                   if getattr(self, attribute) is not None and (timing or attribute != "wall_time_s")}
-        if path.suffix == ".json":
-            meta.update({key: value.tolist() for key, value in arrays.items()})
-            path.write_text(json.dumps(meta, indent=1))
-        elif path.suffix == ".npz":
-            _write_npz(path, {"meta": np.array(json.dumps(meta, sort_keys=True)), **arrays})
-        else:
-            raise ValueError(f"save() writes .json or .npz files, got {path.name!r}")
-        return path
+        return meta, arrays
 
     @staticmethod
     def load_meta(path: str | Path) -> dict[str, Any]:
@@ -143,10 +153,12 @@ class TrackResult:
         )
 
 
-def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` with fixed member timestamps, so equal arrays give equal bytes."""
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_STORED) as archive:
+def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """What ``np.savez`` writes, with fixed member timestamps, so equal arrays give equal bytes."""
+    data = io.BytesIO()
+    with zipfile.ZipFile(data, "w", compression=zipfile.ZIP_STORED) as archive:
         for name, value in arrays.items():
             buffer = io.BytesIO()
             np.lib.format.write_array(buffer, np.asanyarray(value), allow_pickle=False)
             archive.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)), buffer.getvalue())
+    return data.getvalue()

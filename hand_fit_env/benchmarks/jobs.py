@@ -20,7 +20,6 @@ import json
 import os
 import platform
 import re
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
@@ -109,9 +108,7 @@ def run_job(job: BenchJob, progress: FrameProgress | None = None) -> JobOutput:
                                   seed=job.seed, max_frames=job.frames, progress=report)
     finally:
         env.close()
-    with tempfile.TemporaryDirectory() as folder:
-        path = result.save(Path(folder) / "result.npz", timing=False, extra_meta={"bench_job": job.config()})
-        data = path.read_bytes()
+    data = result.npz_bytes(timing=False, extra_meta={"bench_job": job.config()})
     timing = {
         "wall_time_s": [float(v) for v in result.wall_time_s],
         "host": platform.node(),

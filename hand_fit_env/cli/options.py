@@ -119,6 +119,14 @@ def parse_int_list(text: str) -> list[int]:
     return values
 
 
+def positive_int_list(text: str) -> list[int]:
+    """``"1,2"`` -> ``[1, 2]``: comma-separated integers >= 1."""
+    values = parse_int_list(text)
+    if min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers >= 1, got {text!r}")
+    return values
+
+
 def parse_method_param(text: str) -> tuple[str, object]:
     """``"particles=30"`` -> ``("particles", 30)``: the value is read as JSON (numbers, ``true``,
     ``null``, lists such as ``[1,2]``) and kept as a string where it is not JSON."""

@@ -11,10 +11,10 @@ from hand_fit_env.benchmarks import speed as speed_benchmark
 from hand_fit_env.camera import Camera
 from hand_fit_env.cli.options import (
     non_negative_float,
-    parse_int_list,
     parse_scale,
     parse_tessellation,
     positive_int,
+    positive_int_list,
 )
 from hand_fit_env.render import BACKENDS
 from hand_fit_env.settings import CLI_DEFAULTS
@@ -37,9 +37,9 @@ def add_speed(command) -> None:
     add("--evaluations-per-frame", type=positive_int, default=1800, help="tracking budget per frame")
     add("--memory-evaluations", type=positive_int, default=10_000,
         help="evaluations between the two resident-memory readings")
-    add("--eval-workers", type=parse_int_list, default=[1],
+    add("--eval-workers", type=positive_int_list, default=[1],
         help="comma-separated process counts per evaluate() call to measure, e.g. 1,2 (default: 1)")
-    add("--threads", type=parse_int_list, default=None,
+    add("--threads", type=positive_int_list, default=None,
         help="comma-separated raycast thread counts to measure (default: 1 and all cores)")
     add("--backends", default=None,
         help="comma-separated renderer backends (default: egl, and warp and raycast where installed)")
@@ -61,9 +61,6 @@ def run_speed(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     backends = _backends(parser, args.backends)
     eval_workers = tuple(args.eval_workers)
     threads = tuple(dict.fromkeys((1, os.cpu_count() or 1))) if args.threads is None else tuple(args.threads)
-    for option, values in (("--eval-workers", eval_workers), ("--threads", threads)):
-        if min(values) < 1:
-            parser.error(f"{option} must be integers >= 1, got {','.join(map(str, values))}")
     settings = CLI_DEFAULTS.replace(camera=Camera().scaled(args.scale), tessellation=args.tessellation)
     r = speed_benchmark.measure(
         settings, batch=args.batch, repeats=args.repeats, naive_poses=args.naive_poses,

@@ -8,6 +8,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from hand_fit_env.camera import Camera
+from hand_fit_env.checks import float_array, real_array
 
 DrawPose = Callable[[np.ndarray], np.ndarray]
 """Renders one pose ``(D,)`` (mm, degrees) to a depth frame ``(H, W)`` float32 mm."""
@@ -60,11 +61,9 @@ class DepthSequence:
         name: str = "depth-sequence",
         masks: np.ndarray | None = None,
     ) -> None:
-        frames = np.asarray(frames)
+        frames = real_array("frames", frames)
         if frames.ndim != 3 or frames.shape[0] == 0:
             raise ValueError(f"frames must be a non-empty (T, H, W) depth stack in mm, got shape {frames.shape}")
-        if not (np.issubdtype(frames.dtype, np.floating) or np.issubdtype(frames.dtype, np.integer)):
-            raise TypeError(f"frames must hold real depth values in mm, got dtype {frames.dtype}")
         if frames.shape[1:] != camera.shape:
             raise ValueError(f"frames are {frames.shape[1:]} (H, W) but the camera is {camera.shape}")
         with np.errstate(over="ignore"):  # values beyond float32 become inf and are refused just below
@@ -72,17 +71,11 @@ class DepthSequence:
         if not np.all(np.isfinite(frames)) or np.any(frames < 0):
             raise ValueError("frames must be finite depth values >= 0 mm (0 = no data, at most 3.4e38)")
         if ground_truth is not None:
-            ground_truth = np.asarray(ground_truth)
-            if ground_truth.dtype == bool or not (np.issubdtype(ground_truth.dtype, np.floating)
-                                                  or np.issubdtype(ground_truth.dtype, np.integer)):
-                raise TypeError(f"ground_truth must hold real poses (mm, degrees), got dtype {ground_truth.dtype}")
-            if ground_truth.ndim != 2 or ground_truth.shape[0] != frames.shape[0]:
+            ground_truth = float_array("ground_truth", ground_truth, "(T, D)")
+            if ground_truth.shape[0] != frames.shape[0]:
                 raise ValueError(
                     f"ground_truth must be (T, D) with T = {frames.shape[0]} frames, got {ground_truth.shape}"
                 )
-            ground_truth = ground_truth.astype(np.float64)
-            if not np.all(np.isfinite(ground_truth)):
-                raise ValueError("ground_truth contains NaN or infinite values")
         if masks is not None:
             masks = np.asarray(masks)
             if masks.shape != frames.shape or not (masks.dtype == bool or np.issubdtype(masks.dtype, np.integer)):
