@@ -61,6 +61,13 @@ class CMAES(LibrarySearch):
         return {"popsize": self.popsize, "sigma": None if self.sigma is None else np.asarray(self.sigma).tolist(),
                 "sigma_scale": self.sigma_scale, "options": self.options, "pycma": self._cma.__version__}
 
+    @property
+    def generations(self) -> int:
+        """The pycma generations told in the current frame (each a full batch of ``popsize``; a frame's
+        smaller last batch is not one); 0 before the first frame. Read-only."""
+        es = getattr(self, "_es", None)
+        return 0 if es is None else int(es.countiter)
+
     def _label(self) -> str:
         return "cma"
 

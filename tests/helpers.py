@@ -1,4 +1,5 @@
-"""Helpers the tests share: the small camera, a fake installed plugin, and a cheap analytic environment.
+"""Helpers the tests share: the small camera, a fake installed plugin, a cheap analytic environment, and
+running the ``hand-fit`` command.
 
 ``AnalyticEnv`` is a stand-in for HandFit-v0 with the same interface, a quadratic objective and
 no rendering.
@@ -6,12 +7,18 @@ no rendering.
 
 from __future__ import annotations
 
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from gymnasium import spaces
 
 from hand_fit_env import Camera
+from hand_fit_env.cli import main
 
 SMALL = Camera().scaled(0.25)  # 160 x 120: fast, still resolves the fingers
 
@@ -81,3 +88,75 @@ def space_of(env: AnalyticEnv):
     from optimizers import SearchSpace
 
     return SearchSpace(env.action_space.low, env.action_space.high, env.model.dof_names, env.model.finger_dofs)
+
+
+# ----------------------------------------------------------------------------- the hand-fit command
+#: track options for a quick run: the ray caster on one thread, pso, 60 evaluations per frame
+FAST = ["--backend", "raycast", "--threads", "1", "--method", "pso", "--evaluations-per-frame", "60"]
+#: frames of the ``paper_frames`` fixture (conftest.py)
+RECORDED_FRAMES = 4
+
+
+def exit_code(argv: list[str]) -> int:
+    """The code of the SystemExit that ``hand-fit argv`` raises (a usage error: 2)."""
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    return exc.value.code
+
+
+def run_settings(run: Path) -> dict:
+    """The ``run.json`` of a run folder written by ``hand-fit track``."""
+    return json.loads((Path(run) / "run.json").read_text())
+
+
+def help_text(capsys, argv: list[str]) -> str:
+    """What ``hand-fit argv --help`` prints (it exits with 0)."""
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--help"])
+    assert exc.value.code == 0
+    return capsys.readouterr().out
+
+
+@dataclass(frozen=True)
+class HelpOption:
+    """One option as ``--help`` lists it: ``names`` (e.g. ``("-h", "--help")``), whether it takes a value (a
+    metavar follows its name), the heading of its group (e.g. ``"options"``) and ``text``, its entry's lines
+    (the option's line and the deeper-indented help lines after it) joined by single spaces."""
+
+    names: tuple[str, ...]
+    takes_value: bool
+    group: str
+    text: str
+
+    @property
+    def long_name(self) -> str:
+        """The first ``--name`` (else the first name)."""
+        return next((name for name in self.names if name.startswith("--")), self.names[0])
+
+
+def help_options(text: str) -> list[HelpOption]:
+    """The options of an argparse ``--help`` text, in order: an entry starts with a line of two spaces and
+    ``-``; its help follows after two or more spaces or on deeper-indented lines; group headings are
+    unindented lines that end with ``:``."""
+    options: list[HelpOption] = []
+    group, entry = "", None
+
+    def close() -> None:
+        if entry is not None:
+            invocation = re.split(r"\s{2,}", entry[0].strip(), maxsplit=1)[0]
+            parts = [part.split() for part in invocation.split(", ")]
+            options.append(HelpOption(tuple(part[0] for part in parts), any(len(part) > 1 for part in parts), group,
+                                      " ".join(line.strip() for line in entry)))
+
+    for line in text.splitlines():
+        if entry is not None and line.startswith("   "):
+            entry.append(line)
+            continue
+        close()
+        entry = None
+        if line.startswith("  -"):
+            entry = [line]
+        elif line and not line[0].isspace() and line.endswith(":"):
+            group = line[:-1]
+    close()
+    return options

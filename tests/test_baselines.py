@@ -138,14 +138,17 @@ def test_cma_remainder_batch_is_scored_but_not_told_to_pycma(env):
     original_begin = optimizer.begin_frame
 
     def begin_frame():
-        if getattr(optimizer, "_es", None) is not None:
-            generations.append(optimizer._es.countiter)
+        generations.append(optimizer.generations)  # those of the frame before (0 before the first)
         original_begin()
+        assert optimizer.generations == 0  # a fresh evolution strategy each frame
 
     optimizer.begin_frame = begin_frame
     optimizers.track(env, optimizer, 250, seed=1, max_frames=2)
-    generations.append(optimizer._es.countiter)
-    assert generations == [250 // CMA_DEFAULT_POPSIZE] * 2  # 19 full generations, the 3 left over not told
+    generations.append(optimizer.generations)
+    assert generations[0] == 0
+    with pytest.raises(AttributeError):
+        optimizer.generations = 0  # read-only
+    assert generations[1:] == [250 // CMA_DEFAULT_POPSIZE] * 2  # 19 full generations, the 3 left over not told
 
 
 @needs_cma
@@ -162,7 +165,7 @@ def test_cma_batches_follow_the_budget(hand, budget, popsize, expected):
     sizes, asked = drive(optimizer, hand, budget, 2)
     assert sizes == [expected, expected]
     full = budget // min(popsize or CMA_DEFAULT_POPSIZE, budget)
-    assert optimizer._es.countiter == full
+    assert optimizer.generations == full
     assert np.all(asked >= hand.lower) and np.all(asked <= hand.upper)
 
 

@@ -257,3 +257,54 @@ def test_job_files_from_before_the_backend_setting_count_as_egl(tmp_path):
     assert finished(tmp_path, job)
     with pytest.raises(ValueError, match="backend"):
         finished(tmp_path, BenchJob("pso", 0, 60, env.replace(tessellation=None, backend="raycast"), frames=1))
+
+
+# ------------------------------------------------------- the log without a terminal; job file names and modes
+def test_bench_log_without_a_terminal_plan_estimate_and_file_modes(tmp_path, capsys):
+    pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
+    out = tmp_path / "bench"
+    mask = os.umask(0o002)  # a group-writable umask: files must follow it (0o664), not be 0o600
+    try:
+        assert main(["bench", "--backend", "raycast", "--threads", "1", "--methods", "pso", "--seeds", "2",
+                     "--frames", "2", "--evaluations-per-frame", "60", "--no-plots", "--out", str(out)]) == 0
+    finally:
+        os.umask(mask)
+    captured = capsys.readouterr()
+    assert "\x1b[" not in captured.err and "\x1b[" not in captured.out and "\r" not in captured.err
+    err = captured.err.splitlines()
+    keys = ["paper-synthetic__pso__e60__seed0", "paper-synthetic__pso__e60__seed1"]
+    done = [line for line in err if line.startswith("done ")]
+    assert sorted(line.split(":")[0] for line in done) == [f"done {key}" for key in keys], err
+    plan = [i for i, line in enumerate(err) if line.startswith("2 jobs: 0 already finished in ")]
+    assert len(plan) == 1 and "2 to run (4 frames, 240 evaluations)" in err[plan[0]], err
+    assert plan[0] < min(err.index(line) for line in done)
+    estimate = [line for line in err if line.startswith("first job:")]
+    assert len(estimate) == 1 and "left for 1 jobs" in estimate[0], err
+    assert err.index(estimate[0]) > err.index(done[0])
+
+    summary_mode = os.stat(out / "summary.csv").st_mode & 0o777
+    assert summary_mode == 0o664
+    files = sorted((out / "jobs").iterdir())
+    assert [f.name for f in files] == sorted(f"{key}{suffix}" for key in keys for suffix in (".npz", ".timing.json"))
+    assert {f.name: os.stat(f).st_mode & 0o777 for f in files} == {f.name: summary_mode for f in files}
+
+    # rerun: everything is finished, no estimate
+    assert main(["bench", "--backend", "raycast", "--threads", "1", "--methods", "pso", "--seeds", "2",
+                 "--frames", "2", "--evaluations-per-frame", "60", "--no-plots", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "2 jobs: 2 already finished" in err and "0 to run (0 frames, 0 evaluations)" in err
+    assert "first job:" not in err and "done " not in err
+
+
+def test_bench_job_files_of_a_family_method_have_no_colon(tmp_path, capsys):
+    pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
+    pytest.importorskip("nevergrad")
+    out = tmp_path / "bench"
+    assert main(["bench", "--backend", "raycast", "--threads", "1", "--methods", "ng:OnePlusOne", "--seeds", "1",
+                 "--frames", "1", "--evaluations-per-frame", "60", "--no-plots", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    names = sorted(f.name for f in (out / "jobs").iterdir())
+    assert names == ["paper-synthetic__ng_OnePlusOne__e60__seed0.npz",
+                     "paper-synthetic__ng_OnePlusOne__e60__seed0.timing.json"]
+    assert not any(":" in name for name in names)
+    assert "1 jobs: 0 already finished" in err and "first job:" not in err  # nothing left to estimate

@@ -91,6 +91,13 @@ def test_projection_helpers():
         cam.crop(RegionOfInterest(150, 0, 250, 10))
 
 
+@pytest.mark.parametrize("factor", [0, 0.0, -1, float("nan"), float("inf")])
+def test_camera_scaled_refuses_factors_that_are_not_positive_and_finite(factor):
+    with pytest.raises(ValueError) as exc:
+        Camera().scaled(factor)
+    assert "must be a finite number > 0" in str(exc.value)
+
+
 def test_region_around_mask():
     cam = Camera(width=20, height=10, cx=9.5, cy=4.5)
     mask = np.zeros((10, 20), bool)

@@ -1,13 +1,25 @@
+"""The hand-fit command: demo, speed, and the arguments track and demo check before any work.
+
+Recordings through the command line are in test_cli_recordings.py, --help in test_cli_help.py, bench in
+test_bench.py.
+"""
+
+import importlib.util
 import json
 
 import cv2
 import numpy as np
 import pytest
+from helpers import FAST, exit_code, run_settings
 
 from hand_fit_env import drawing
 from hand_fit_env.cli import main
 
+needs_raycast = pytest.mark.skipif(importlib.util.find_spec("numba") is None,
+                                   reason="the [raycast] extra (numba) is part of [dev]")
 
+
+# ---------------------------------------------------------------------------------------- demo and speed
 def test_demo_is_a_preset_of_track(tmp_path, capsys):
     out = tmp_path / "demo"
     args = ["demo", "--out", str(out), "--frames", "2", "--scale", "0.25", "--evaluations-per-frame", "120"]
@@ -35,6 +47,19 @@ def test_speed_command_reports_throughput(capsys):
         assert line in text
 
 
+def test_speed_measures_raycast_at_each_thread_count(capsys):
+    pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
+    assert main(["speed", "--backends", "raycast", "--threads", "1,2", "--batch", "16", "--repeats", "2",
+                 "--naive-poses", "4", "--min-seconds", "0", "--track-frames", "1", "--evaluations-per-frame", "60",
+                 "--memory-evaluations", "32", "--scale", "0.25"]) == 0
+    text = capsys.readouterr().out
+    for line in ("naive mujoco.Renderer loop", "evaluate() [raycast, 1 process(es), batch 16, exact primitives, "
+                 "1 thread(s)]", "2 thread(s)]", "region of interest"):
+        assert line in text
+    assert "region of interest 160x120" not in text  # the naive loop renders EGL's region, not the full image
+
+
+# --------------------------------------------------------------------------------- arguments refused
 @pytest.mark.parametrize(("args", "message"), [
     (["demo", "--frames", "0"], "argument --frames: expected an integer >= 1, got 0"),
     (["fly"], "invalid choice: 'fly'"),
@@ -48,16 +73,63 @@ def test_bad_arguments_exit_with_usage(args, message, capsys):
     assert message in capsys.readouterr().err
 
 
-def test_speed_measures_raycast_at_each_thread_count(capsys):
-    pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
-    assert main(["speed", "--backends", "raycast", "--threads", "1,2", "--batch", "16", "--repeats", "2",
-                 "--naive-poses", "4", "--min-seconds", "0", "--track-frames", "1", "--evaluations-per-frame", "60",
-                 "--memory-evaluations", "32", "--scale", "0.25"]) == 0
-    text = capsys.readouterr().out
-    for line in ("naive mujoco.Renderer loop", "evaluate() [raycast, 1 process(es), batch 16, exact primitives, "
-                 "1 thread(s)]", "2 thread(s)]", "region of interest"):
-        assert line in text
-    assert "region of interest 160x120" not in text  # the naive loop renders EGL's region, not the full image
+def test_demo_refuses_more_frames_than_the_sequence_has_before_tracking(tmp_path, capsys):
+    out = tmp_path / "demo.png"
+    assert exit_code(["demo", "--frames", "1000", "--scale", "0.25", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert "--frames 1000" in captured.err and "only 150 frames" in captured.err
+    assert "tracking" not in captured.out and not out.exists()
+
+
+@needs_raycast
+def test_track_refuses_more_frames_than_the_sequence_has(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert exit_code(["track", *FAST, "--scale", "0.25", "--frames", "1000", "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--frames 1000" in err and "paper-synthetic has only 150 frames" in err
+    assert not out.exists()
+
+
+@needs_raycast
+def test_track_refuses_a_negative_seed_on_the_command_line(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert exit_code(["track", *FAST, "--scale", "0.25", "--frames", "1", "--seed", "-1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--seed" in err and "expected an integer >= 0, got -1" in err
+    assert not out.exists()
+
+
+@needs_raycast
+def test_track_refuses_a_method_param_the_method_does_not_take(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert exit_code(["track", *FAST, "--scale", "0.25", "--frames", "1", "--method-param", "swarm=3",
+                      "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--method pso" in err and "--method-param" in err and "swarm" in err
+    assert not out.exists()
+
+
+@needs_raycast
+def test_track_refuses_a_method_param_without_a_value(tmp_path, capsys):
+    assert exit_code(["track", *FAST, "--frames", "1", "--method-param", "particles",
+                      "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert "--method-param" in err and "expected NAME=VALUE" in err and "'particles'" in err
+
+
+# ------------------------------------------------------------------------------------- what a run records
+@needs_raycast
+def test_track_passes_method_params_and_records_them(tmp_path):
+    from optimizers.results import TrackResult
+
+    out = tmp_path / "run"
+    assert main(["track", *FAST, "--scale", "0.25", "--frames", "2", "--method-param", "particles=10", "--no-video",
+                 "--quiet", "--out", str(out)]) == 0
+    settings = run_settings(out)
+    assert settings["method"] == "pso" and settings["method_params"] == {"particles": 10}
+    result = TrackResult.load(out / "estimates.npz")
+    assert result.params["particles"] == 10 and result.params["iterations"] == 6  # 60 evaluations / 10
+    assert result.evaluations.tolist() == [60, 60]
 
 
 def test_track_with_the_raycast_backend_records_it(tmp_path):

@@ -160,9 +160,28 @@ def test_bad_input_is_refused():
         zoom_to_view(np.zeros((3, 4)), make_view([np.zeros((5, 5))]))
 
 
-def test_side_by_side_is_unchanged():
-    a = frame((5, 10, 5, 10, 500.0))
-    assert side_by_side(a, a, "frame 0").shape == (30, 120, 3)
+def test_side_by_side_is_observed_depth_with_contour_then_estimate_then_overlay():
+    observed = frame((5, 10, 5, 10, 500.0))
+    rendered = frame((8, 14, 7, 15, 600.0))
+    picture = side_by_side(observed, rendered)
+    assert picture.shape == (30, 120, 3) and picture.dtype == np.uint8
+    first, estimate, overlay = picture[:, :40], picture[:, 40:80], picture[:, 80:]
+    # one depth range for both depth panels: the near (500) and far (600) ends of what the two frames hold
+    np.testing.assert_array_equal(estimate, colorize_depth(rendered, 500.0, 600.0))
+    np.testing.assert_array_equal(overlay, drawing.silhouette_overlay(observed, rendered))
+    # the observed panel: its depth, with the estimate's silhouette outline (its border pixels) in white
+    hand = rendered > 0
+    inside = hand & np.roll(hand, 1, 0) & np.roll(hand, -1, 0) & np.roll(hand, 1, 1) & np.roll(hand, -1, 1)
+    outline = hand & ~inside
+    assert (first[outline] == 255).all()
+    np.testing.assert_array_equal(first[~outline], colorize_depth(observed, 500.0, 600.0)[~outline])
+    assert tuple(first[6, 6]) == tuple(TURBO[255]) and tuple(estimate[11, 11]) == tuple(TURBO[40])  # near, far
+    # a label goes on each panel, top left; below it the panels are unchanged
+    labelled = side_by_side(observed, rendered, "frame 0")
+    assert labelled.shape == picture.shape
+    for k in range(3):
+        assert not np.array_equal(labelled[:12, 40 * k:40 * k + 20], picture[:12, 40 * k:40 * k + 20]), k
+    np.testing.assert_array_equal(labelled[16:], picture[16:])
 
 
 def test_env_render_draws_the_header_layout():

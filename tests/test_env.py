@@ -139,6 +139,22 @@ def test_bad_actions_and_poses_are_rejected_with_clear_errors(env):
     assert hand.evaluate(np.zeros((0, 26))).shape == (0,)
 
 
+def test_step_with_a_pose_of_the_wrong_length_names_one_pose_of_shape_26():
+    pytest.importorskip("numba", reason="the [raycast] extra (numba) is part of [dev]")
+    env = gym.make("HandFit-v0", backend="raycast", camera=SMALL, threads=1)
+    try:
+        env.reset(seed=0)
+        dim = env.unwrapped.model.dim
+        assert dim == 26
+        with pytest.raises(ValueError) as exc:
+            env.step(np.zeros(dim - 1))
+        message = str(exc.value)
+        assert "one pose of shape (26,)" in message and "(25,)" in message
+        assert "(N, 26)" not in message
+    finally:
+        env.close()
+
+
 def test_out_of_bound_actions_are_rejected_by_default_and_clipped_on_request(hand):
     bent = hand.rest_pose.copy()
     bent[hand.index("index_pip_flex")] = 150.0  # limit is 110
@@ -254,3 +270,9 @@ def test_bad_constructor_options_fail_fast(hand):
         HandFitEnv(short_sequence(hand), camera=SMALL, render_mode="human")
     with pytest.raises(ValueError, match="unknown sequence"):
         HandFitEnv("nyu", camera=SMALL)
+
+
+def test_a_camera_that_is_not_a_camera_is_a_type_error_naming_camera():
+    with pytest.raises(TypeError) as exc:
+        gym.make("HandFit-v0", camera="kinect")
+    assert "hand_fit_env.Camera" in str(exc.value) and "'kinect'" in str(exc.value)
