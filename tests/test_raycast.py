@@ -18,6 +18,7 @@ out of the image.
 
 from __future__ import annotations
 
+import ast
 import json
 import os
 import subprocess
@@ -35,10 +36,11 @@ pytest.importorskip("numba", reason="the [raycast] extra (numba) is part of [dev
 from helpers import SMALL  # noqa: E402
 
 import hand_fit_env  # noqa: E402, F401  (registers HandFit-v0)
+import hand_fit_env.render.raycast_kernels as kernels  # noqa: E402
 from hand_fit_env import Camera, FrameEvaluator, HandModel, RegionOfInterest  # noqa: E402
 from hand_fit_env.objective import pixel_sums  # noqa: E402
 from hand_fit_env.render import EGLDepthRenderer, RendererError, make_renderer  # noqa: E402
-from hand_fit_env.render.raycast import RaycastDepthRenderer, max_threads  # noqa: E402
+from hand_fit_env.render.raycast import _SUPPORTED, RaycastDepthRenderer, max_threads  # noqa: E402
 from hand_fit_env.sequences import SyntheticSequence  # noqa: E402
 
 PACKAGE_ROOT = Path(hand_fit_env.__file__).resolve().parents[1]  # subprocesses import this same hand_fit_env
@@ -368,7 +370,11 @@ def check_kinematics(model: HandModel, r: RaycastDepthRenderer, poses: np.ndarra
     bodies, geoms = r.kinematics(poses)
     m = model.mj_model
     ids = r.scene.geom_ids
-    assert bodies.shape == (len(poses), m.nbody, 16) and geoms.shape == (len(poses), len(ids), 12)
+    assert bodies.shape == (len(poses), m.nbody, kernels.BODY_FLOATS)
+    assert geoms.shape == (len(poses), len(ids), kernels.GEOM_FLOATS)
+    xpos, xquat, xmat = (slice(k, k + n) for k, n in ((kernels.BODY_XPOS, 3), (kernels.BODY_XQUAT, 4),
+                                                      (kernels.BODY_XMAT, 9)))
+    centre, rotation = (slice(k, k + n) for k, n in ((kernels.GEOM_CENTRE, 3), (kernels.GEOM_ROT, 9)))
     data = mujoco.MjData(m)
     cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "depth")
     flip = np.diag([1.0, -1.0, -1.0])  # MuJoCo's camera (y up, looking along -z) -> OpenCV's
@@ -376,15 +382,15 @@ def check_kinematics(model: HandModel, r: RaycastDepthRenderer, poses: np.ndarra
         data.qpos[:] = qpos
         mujoco.mj_kinematics(m, data)
         mujoco.mj_camlight(m, data)
-        np.testing.assert_allclose(bodies[k, :, 0:3], data.xpos, rtol=0, atol=1e-9)  # m
-        np.testing.assert_allclose(bodies[k, :, 7:16], data.xmat, rtol=0, atol=1e-9)
-        sign = np.where(np.sum(bodies[k, :, 3:7] * data.xquat, axis=1) < 0, -1.0, 1.0)
-        np.testing.assert_allclose(bodies[k, :, 3:7] * sign[:, None], data.xquat, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(bodies[k, :, xpos], data.xpos, rtol=0, atol=1e-9)  # m
+        np.testing.assert_allclose(bodies[k, :, xmat], data.xmat, rtol=0, atol=1e-9)
+        sign = np.where(np.sum(bodies[k, :, xquat] * data.xquat, axis=1) < 0, -1.0, 1.0)
+        np.testing.assert_allclose(bodies[k, :, xquat] * sign[:, None], data.xquat, rtol=0, atol=1e-9)
         to_camera = flip @ data.cam_xmat[cam].reshape(3, 3).T  # rows: the OpenCV axes in the world
         centres = 1000.0 * (data.geom_xpos[ids] - data.cam_xpos[cam]) @ to_camera.T
-        np.testing.assert_allclose(geoms[k, :, 0:3], centres, rtol=0, atol=1e-6)  # mm
+        np.testing.assert_allclose(geoms[k, :, centre], centres, rtol=0, atol=1e-6)  # mm
         rotations = to_camera @ data.geom_xmat[ids].reshape(-1, 3, 3)
-        np.testing.assert_allclose(geoms[k, :, 3:12], rotations.reshape(-1, 9), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(geoms[k, :, rotation], rotations.reshape(-1, 9), rtol=0, atol=1e-9)
 
 
 def test_forward_kinematics_agree_with_mujoco(hand, traced):
@@ -505,7 +511,8 @@ def test_a_camera_off_the_origin_agrees_with_egl(tmp_path):
     with RaycastDepthRenderer(model, SMALL) as r:
         check_kinematics(model, r, poses)
         _, in_camera = r.kinematics(np.zeros(model.dim))
-    np.testing.assert_allclose(in_camera[0, :, :3], [at for at, _ in placed.values()], atol=1e-4)  # mm
+    centre = slice(kernels.GEOM_CENTRE, kernels.GEOM_CENTRE + 3)
+    np.testing.assert_allclose(in_camera[0, :, centre], [at for at, _ in placed.values()], atol=1e-4)  # mm
 
 
 # ---------------------------------------------------------------------- 9. behind the camera
@@ -760,3 +767,85 @@ def test_a_forked_child_needs_one_thread_and_then_renders_the_same(tmp_path):
     if result["layer"] == "omp":
         for name in ("new", "inherited"):
             assert child[name].startswith("RendererError") and "threads=1" in child[name], child
+
+
+# ------------------------------------------------------------------------------- 16. the kernels' constants
+def test_kernel_constants_are_mujocos_enum_values():
+    geoms = {"SPHERE": mujoco.mjtGeom.mjGEOM_SPHERE, "CAPSULE": mujoco.mjtGeom.mjGEOM_CAPSULE,
+             "ELLIPSOID": mujoco.mjtGeom.mjGEOM_ELLIPSOID, "CYLINDER": mujoco.mjtGeom.mjGEOM_CYLINDER,
+             "BOX": mujoco.mjtGeom.mjGEOM_BOX}
+    joints = {"SLIDE": mujoco.mjtJoint.mjJNT_SLIDE, "HINGE": mujoco.mjtJoint.mjJNT_HINGE}
+    for name, value in {**geoms, **joints}.items():
+        constant = getattr(kernels, name)
+        assert type(constant) is int and constant == int(value), name  # a plain int: numba folds it
+    assert {getattr(kernels, name) for name in geoms} == set(_SUPPORTED)  # the kinds the kernels trace
+
+
+def test_scratch_row_layouts_fit():
+    """The sub-offsets of a body row (xpos 3, xquat 4, xmat 9) and a geom row (centre 3, rotation 9) tile
+    their rows; a box row is (y0, y1, x0, x1) then the in-front flag."""
+    assert (kernels.BODY_XPOS, kernels.BODY_XQUAT, kernels.BODY_XMAT, kernels.BODY_FLOATS) == (0, 3, 7, 16)
+    assert (kernels.GEOM_CENTRE, kernels.GEOM_ROT, kernels.GEOM_FLOATS) == (0, 3, 12)
+    assert (kernels.BOX_IN_FRONT, kernels.BOX_INTS) == (4, 5)
+
+
+# ------------------------------------------------------------------------------- 17. import structure
+def imports_of(path: Path) -> list[tuple[str, list[str]]]:
+    """``(module, names)`` of every import statement in ``path``, inside functions too; relative imports are
+    resolved against ``hand_fit_env.render``."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            found += [(alias.name, []) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            module = node.module or ""
+            if node.level:  # from . import x, from .x import y
+                base = "hand_fit_env.render".rsplit(".", node.level - 1)[0]
+                module = f"{base}.{module}" if module else base
+            found.append((module, [alias.name for alias in node.names]))
+    return found
+
+
+def test_render_modules_do_not_import_their_own_package():
+    """A module of ``hand_fit_env.render`` imports its siblings as submodules (``import
+    hand_fit_env.render.x as x``, ``from hand_fit_env.render.x import y``), never through the package
+    (``from hand_fit_env.render import x``), whose ``__init__`` imports them back: no import cycle."""
+    folder = Path(kernels.__file__).parent
+    modules = sorted(p for p in folder.glob("*.py") if p.name != "__init__.py")
+    assert {p.stem for p in modules} >= {"base", "egl", "raycast", "raycast_kernels"}
+    for path in modules:
+        for module, names in imports_of(path):
+            assert module != "hand_fit_env.render", f"{path.name}: from hand_fit_env.render import {names}"
+    assert ("hand_fit_env.render.raycast_kernels", []) in imports_of(folder / "raycast.py")
+
+
+# ------------------------------------------------------------------------------- 18. numba's cache
+@pytest.mark.slow
+def test_another_process_loads_the_kernels_from_numbas_cache(hand):
+    """The kernels take NamedTuple records (cache=True, parallel=True): once compiled here, a new process
+    loads all of them from the cache instead of compiling them again."""
+    for threads in (1, 2) if max_threads() >= 2 else (1,):
+        with RaycastDepthRenderer(hand, SMALL, threads=threads) as r:
+            r.pixel_sums(hand.rest_pose[None], r.observe(r.render(hand.rest_pose)[0], 40.0))
+            r.kinematics(hand.rest_pose)
+    done = run_script("""
+        import json
+        import numba
+        import hand_fit_env.render.raycast_kernels as kernels
+        from hand_fit_env import Camera, HandModel
+        from hand_fit_env.render.raycast import RaycastDepthRenderer
+        hand = HandModel()
+        for threads in (1, 2) if numba.config.NUMBA_NUM_THREADS >= 2 else (1,):
+            with RaycastDepthRenderer(hand, Camera().scaled(0.25), threads=threads) as r:
+                r.pixel_sums(hand.rest_pose[None], r.observe(r.render(hand.rest_pose)[0], 40.0))
+                r.kinematics(hand.rest_pose)
+        names = ["score_serial", "render_serial", "kinematics_serial"]
+        if numba.config.NUMBA_NUM_THREADS >= 2:
+            names += ["score_parallel", "render_parallel"]
+        stats = {name: getattr(kernels, name).stats for name in names}
+        print(json.dumps({name: [sum(s.cache_hits.values()), sum(s.cache_misses.values())]
+                          for name, s in stats.items()}))
+        """, extra_env={"NUMBA_NUM_THREADS": str(min(2, max_threads()))})
+    stats = json.loads(done.stdout.strip().splitlines()[-1])
+    for name, (hits, misses) in stats.items():
+        assert hits == 1 and misses == 0, (name, stats)

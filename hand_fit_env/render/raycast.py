@@ -31,6 +31,7 @@ import copy
 import os
 import threading
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -40,6 +41,9 @@ from hand_fit_env.checks import integer
 from hand_fit_env.model import HandModel
 from hand_fit_env.objective import PixelSums
 from hand_fit_env.render.base import RendererError
+
+if TYPE_CHECKING:
+    from hand_fit_env.render.raycast_kernels import ModelArrays, ObservedFrame
 
 RAYCAST_HELP = 'the "raycast" backend needs numba: pip install "hand-fit-env[raycast]"'
 
@@ -61,8 +65,10 @@ _PARALLEL_PID: int | None = None
 
 
 def _kernels():
+    """The kernel module (:mod:`hand_fit_env.render.raycast_kernels`), imported on first use; ``RendererError``
+    without numba. Imported as a submodule, not through this package's ``__init__``, which imports this module."""
     try:
-        from hand_fit_env.render import raycast_kernels
+        import hand_fit_env.render.raycast_kernels as raycast_kernels
     except ImportError as exc:
         raise RendererError(f"{RAYCAST_HELP} ({exc})") from None
     return raycast_kernels
@@ -87,23 +93,54 @@ def _geom_alpha(m: mujoco.MjModel, g: int) -> float:
     return float(rgba[3])
 
 
+def _drawn_geoms(m: mujoco.MjModel, source: str) -> np.ndarray:
+    """Ids ``(G,)`` int64 of the geoms MuJoCo's default visualisation draws; ``ValueError`` for a drawn geom of
+    an unsupported type."""
+    drawn = []
+    for g in range(m.ngeom):
+        if int(m.geom_group[g]) not in _DRAWN_GROUPS or _geom_alpha(m, g) == 0.0:
+            continue  # MuJoCo's default visualisation does not draw it either
+        kind = int(m.geom_type[g])
+        if kind not in _SUPPORTED:
+            name = m.geom(g).name or f"#{g}"
+            type_name = mujoco.mjtGeom(kind).name.removeprefix("mjGEOM_").lower()
+            raise ValueError(
+                f"{source}: geom {name!r} is a {type_name}; the raycast backend traces spheres, capsules, "
+                "ellipsoids, cylinders and boxes only. Use backend='egl' (MuJoCo's renderer) for this model, "
+                "or move the geom to group 3 or higher to leave it undrawn")
+        drawn.append(g)
+    return np.asarray(drawn, dtype=np.int64)
+
+
+def _extents(types: np.ndarray, size_mm: np.ndarray) -> np.ndarray:
+    """Half-extents ``(G, 3)`` mm of each geom's oriented bounding box, from its type ``(G,)`` (mjtGeom) and
+    MuJoCo size ``(G, 3)`` mm."""
+    extent = np.empty_like(size_mm)
+    for k, (kind, s) in enumerate(zip(types, size_mm, strict=True)):
+        if kind == int(mujoco.mjtGeom.mjGEOM_SPHERE):
+            extent[k] = (s[0], s[0], s[0])
+        elif kind == int(mujoco.mjtGeom.mjGEOM_CAPSULE):
+            extent[k] = (s[0], s[0], s[1] + s[0])
+        elif kind == int(mujoco.mjtGeom.mjGEOM_CYLINDER):
+            extent[k] = (s[0], s[0], s[1])
+        else:  # ellipsoid, box: the three half-sizes
+            extent[k] = s
+    return extent
+
+
 @dataclass(frozen=True)
 class RaycastScene:
-    """What the kernels read from a compiled model: the body tree, the drawn geoms and the camera.
+    """What the kernels read from a compiled model: the body tree and the drawn geoms (``arrays``), and the
+    depth camera's pose and clip planes.
 
-    Lengths in metres (the tree, geom positions) except ``geom_size``/``geom_extent`` and
-    ``intrinsics``' depth limits, which are in millimetres.
+    Lengths in metres, except ``arrays.geom_size``, ``arrays.geom_extent`` and the clip planes
+    ``znear_mm``/``zfar_mm``, in millimetres. The camera's intrinsics are not here: they come from
+    :class:`~hand_fit_env.camera.Camera` (:class:`RaycastDepthRenderer` joins both into the kernels'
+    :class:`~hand_fit_env.render.raycast_kernels.View`).
     """
 
-    tree: tuple  # body_parent, body_jntadr, body_jntnum, body_pos, body_quat, jnt_type, jnt_qposadr,
-    #              jnt_pos, jnt_axis, qpos0
-    geom_ids: np.ndarray  # (G,) MuJoCo ids of the drawn geoms
-    geom_body: np.ndarray  # (G,) int64
-    geom_pos: np.ndarray  # (G, 3) m, in the body frame
-    geom_quat: np.ndarray  # (G, 4)
-    geom_type: np.ndarray  # (G,) int64, mjtGeom
-    geom_size: np.ndarray  # (G, 3) mm, MuJoCo's size meaning per type
-    geom_extent: np.ndarray  # (G, 3) mm, half-extents of the oriented bounding box
+    geom_ids: np.ndarray  # (G,) MuJoCo ids of the drawn geoms, in the order of arrays' geom rows
+    arrays: ModelArrays
     cam_pos: np.ndarray  # (3,) m
     cam_axes: np.ndarray  # (3, 3) rows: the camera's x right, y down, z forward in the world
     znear_mm: float
@@ -111,7 +148,8 @@ class RaycastScene:
 
     @classmethod
     def from_model(cls, m: mujoco.MjModel, camera_name: str = "depth", source: str = "model") -> RaycastScene:
-        """Read ``m``; ``ValueError`` for a drawn geom of an unsupported type or a moving camera."""
+        """Read ``m``; ``ValueError`` for a drawn geom of an unsupported type or a moving camera;
+        ``RendererError`` without numba."""
         cam_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera_name)
         if cam_id < 0:
             raise ValueError(f"{source}: no camera named {camera_name!r}; the MJCF needs a depth camera "
@@ -125,32 +163,8 @@ class RaycastScene:
             if int(m.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
                 raise ValueError(f"{source}: joint {m.joint(j).name!r} is not a hinge or slide; the raycast "
                                  "backend's kinematics handle those only, use backend='egl'")
-        drawn = []
-        for g in range(m.ngeom):
-            if int(m.geom_group[g]) not in _DRAWN_GROUPS or _geom_alpha(m, g) == 0.0:
-                continue  # MuJoCo's default visualisation does not draw it either
-            kind = int(m.geom_type[g])
-            if kind not in _SUPPORTED:
-                name = m.geom(g).name or f"#{g}"
-                type_name = mujoco.mjtGeom(kind).name.removeprefix("mjGEOM_").lower()
-                raise ValueError(
-                    f"{source}: geom {name!r} is a {type_name}; the raycast backend traces spheres, capsules, "
-                    "ellipsoids, cylinders and boxes only. Use backend='egl' (MuJoCo's renderer) for this model, "
-                    "or move the geom to group 3 or higher to leave it undrawn")
-            drawn.append(g)
-        ids = np.asarray(drawn, dtype=np.int64)
+        ids = _drawn_geoms(m, source)
         size_mm = 1000.0 * np.asarray(m.geom_size[ids], dtype=np.float64).reshape(-1, 3)
-        extent = np.empty_like(size_mm)
-        for k, (g, s) in enumerate(zip(ids, size_mm, strict=True)):
-            kind = int(m.geom_type[g])
-            if kind == int(mujoco.mjtGeom.mjGEOM_SPHERE):
-                extent[k] = (s[0], s[0], s[0])
-            elif kind == int(mujoco.mjtGeom.mjGEOM_CAPSULE):
-                extent[k] = (s[0], s[0], s[1] + s[0])
-            elif kind == int(mujoco.mjtGeom.mjGEOM_CYLINDER):
-                extent[k] = (s[0], s[0], s[1])
-            else:  # ellipsoid, box: the three half-sizes
-                extent[k] = s
         data = mujoco.MjData(m)
         mujoco.mj_kinematics(m, data)
         mujoco.mj_camlight(m, data)
@@ -164,38 +178,19 @@ class RaycastScene:
         def floats(a):
             return np.ascontiguousarray(a, dtype=np.float64)
 
-        tree = (ints(m.body_parentid), ints(m.body_jntadr), ints(m.body_jntnum), floats(m.body_pos),
-                floats(m.body_quat), ints(m.jnt_type), ints(m.jnt_qposadr), floats(m.jnt_pos), floats(m.jnt_axis),
-                floats(m.qpos0))
-        return cls(
-            tree=tree, geom_ids=ids, geom_body=ints(m.geom_bodyid[ids]), geom_pos=floats(m.geom_pos[ids]),
+        arrays = _kernels().ModelArrays(
+            body_parent=ints(m.body_parentid), body_jntadr=ints(m.body_jntadr), body_jntnum=ints(m.body_jntnum),
+            body_pos=floats(m.body_pos), body_quat=floats(m.body_quat), jnt_type=ints(m.jnt_type),
+            jnt_qposadr=ints(m.jnt_qposadr), jnt_pos=floats(m.jnt_pos), jnt_axis=floats(m.jnt_axis),
+            qpos0=floats(m.qpos0), geom_body=ints(m.geom_bodyid[ids]), geom_pos=floats(m.geom_pos[ids]),
             geom_quat=floats(m.geom_quat[ids]), geom_type=ints(m.geom_type[ids]), geom_size=floats(size_mm),
-            geom_extent=floats(extent), cam_pos=floats(data.cam_xpos[cam_id]), cam_axes=floats(cam_axes),
+            geom_extent=floats(_extents(m.geom_type[ids], size_mm)))
+        return cls(
+            geom_ids=ids, arrays=arrays, cam_pos=floats(data.cam_xpos[cam_id]), cam_axes=floats(cam_axes),
             # the same near and far planes as the EGL renderer (float32, as OpenGL holds them)
             znear_mm=1000.0 * float(np.float32(m.vis.map.znear * extent_scale)),
             zfar_mm=1000.0 * float(np.float32(m.vis.map.zfar * extent_scale)),
         )
-
-    def geom_args(self) -> tuple:
-        return (self.tree, self.geom_body, self.geom_pos, self.geom_quat, self.geom_type, self.geom_size,
-                self.geom_extent, self.cam_pos, self.cam_axes)
-
-
-@dataclass(frozen=True)
-class ObservedFrame:
-    """An observed frame prepared for :meth:`RaycastDepthRenderer.pixel_sums`.
-
-    ``depth``: ``(H, W)`` float32 mm (0 = no hand); ``pixels``: its hand pixel count;
-    ``row_prefix`` ``(H, W + 1)`` float64: per row, the running sum over columns of
-    ``min(z, T)`` (0 where there is no hand); ``rows_prefix`` ``(H + 1,)``: the running sum
-    of whole rows; ``clamp``: ``T_d`` in mm as float32.
-    """
-
-    depth: np.ndarray
-    pixels: int
-    row_prefix: np.ndarray
-    rows_prefix: np.ndarray
-    clamp: np.float32
 
 
 class RaycastDepthRenderer:
@@ -232,17 +227,18 @@ class RaycastDepthRenderer:
         if threads is not None and threads > limit:
             raise ValueError(f"threads={threads} is more than the {limit} numba may use (NUMBA_NUM_THREADS)")
         self._threads = threads or limit
-        self.scene = RaycastScene.from_model(copy.copy(model.mj_model), camera_name, str(model.path))
-        c = self.camera
-        self._intrinsics = np.array([c.fx, c.fy, c.cx, c.cy, self.scene.znear_mm, self.scene.zfar_mm])
-        self._columns = ((np.arange(c.width) - c.cx) / c.fx).astype(np.float32)  # xn of each pixel column
+        self.scene = s = RaycastScene.from_model(copy.copy(model.mj_model), camera_name, str(model.path))
+        c, k = self.camera, self._k
+        self._view = k.View(cam_pos=s.cam_pos, cam_axes=s.cam_axes, fx=float(c.fx), fy=float(c.fy), cx=float(c.cx),
+                            cy=float(c.cy), znear=s.znear_mm, zfar=s.zfar_mm,
+                            columns=((np.arange(c.width) - c.cx) / c.fx).astype(np.float32))
         self._full = np.array([0, c.height, 0, c.width], dtype=np.int64)
-        ngeom, nbody = len(self.scene.geom_ids), len(self.scene.tree[0])
+        rows, nbody, ngeom = self._threads, len(s.arrays.body_parent), max(len(s.geom_ids), 1)
         # one scratch row per thread (numba's thread ids run from 0 to the thread count - 1)
-        self._zbufs = np.empty((self._threads, c.height, c.width), dtype=np.float32)
-        self._bodies = np.empty((self._threads, nbody, 16), dtype=np.float64)
-        self._geoms = np.empty((self._threads, max(ngeom, 1), 12), dtype=np.float64)
-        self._boxes = np.empty((self._threads, max(ngeom, 1), 5), dtype=np.int64)
+        self._scratch = k.Scratch(zbufs=np.empty((rows, c.height, c.width), dtype=np.float32),
+                                  bodies=np.empty((rows, nbody, k.BODY_FLOATS), dtype=np.float64),
+                                  geoms=np.empty((rows, ngeom, k.GEOM_FLOATS), dtype=np.float64),
+                                  boxes=np.empty((rows, ngeom, k.BOX_INTS), dtype=np.int64))
         self._closed = False
 
     @property
@@ -282,14 +278,6 @@ class RaycastDepthRenderer:
                 numba.set_num_threads(previous)
         _PARALLEL_PID = _PARALLEL_PID or os.getpid()
 
-    def _camera_args(self) -> tuple:
-        """The kernels' model and camera arguments, in their order."""
-        return (*self.scene.geom_args(), self._intrinsics, self._columns)
-
-    def _scratch(self) -> tuple:
-        """The kernels' per-thread scratch buffers, in their order."""
-        return self._zbufs, self._bodies, self._geoms, self._boxes
-
     def _qpos(self, poses: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(self.model.pose_to_qpos(self.model.validate_poses(poses)), dtype=np.float64)
 
@@ -306,12 +294,13 @@ class RaycastDepthRenderer:
         out = np.empty((qpos.shape[0], region.height, region.width), dtype=np.float32)
         if qpos.shape[0]:
             box = np.array([region.y0, region.y1, region.x0, region.x1], dtype=np.int64)
-            self._launch(self._k.render_parallel, self._k.render_serial, qpos, *self._camera_args(), box,
-                         *self._scratch(), out)
+            self._launch(self._k.render_parallel, self._k.render_serial, qpos, self.scene.arrays, self._view, box,
+                         self._scratch, out)
         return out
 
     def observe(self, observed_mm: np.ndarray, depth_clamp_mm: float) -> ObservedFrame:
-        """Prepare the segmented observed depth ``(H, W)`` mm for :meth:`pixel_sums`."""
+        """Prepare the segmented observed depth ``(H, W)`` mm for :meth:`pixel_sums`: its prefix sums of
+        ``min(z, T)`` with ``T`` = ``depth_clamp_mm`` (:class:`~hand_fit_env.render.raycast_kernels.ObservedFrame`)."""
         depth = np.ascontiguousarray(observed_mm, dtype=np.float32)
         if depth.shape != self.camera.shape:
             raise ValueError(f"observed depth has shape {depth.shape}, expected {self.camera.shape}")
@@ -321,7 +310,7 @@ class RaycastDepthRenderer:
         np.cumsum(missed, axis=1, out=row_prefix[:, 1:])
         rows_prefix = np.zeros(depth.shape[0] + 1)
         np.cumsum(row_prefix[:, -1], out=rows_prefix[1:])
-        return ObservedFrame(depth, int(np.count_nonzero(depth)), row_prefix, rows_prefix, clamp)
+        return self._k.ObservedFrame(depth, int(np.count_nonzero(depth)), row_prefix, rows_prefix, clamp)
 
     def pixel_sums(self, poses: np.ndarray, frame: ObservedFrame) -> PixelSums:
         """The objective's pixel sums of ``poses`` ``(N, D)`` against ``frame``, over the full image.
@@ -337,29 +326,29 @@ class RaycastDepthRenderer:
         qpos = self._qpos(poses)
         raw = np.zeros((qpos.shape[0], 3), dtype=np.float64)
         if qpos.shape[0]:
-            self._launch(self._k.score_parallel, self._k.score_serial, qpos, *self._camera_args(), self._full,
-                         frame.depth, frame.row_prefix, frame.rows_prefix, frame.clamp, *self._scratch(), raw)
+            self._launch(self._k.score_parallel, self._k.score_serial, qpos, self.scene.arrays, self._view,
+                         self._full, frame, self._scratch, raw)
         observed = np.full(qpos.shape[0], float(frame.pixels))
         rendered, overlap = raw[:, 1], raw[:, 2]
         return PixelSums(depth_residual=raw[:, 0], union=observed + rendered - overlap, observed=observed,
                          rendered=rendered, missed=observed - overlap, extra=rendered - overlap)
 
     def kinematics(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The kernels' forward kinematics of ``poses`` ``(N, D)``: body poses ``(N, nbody, 16)``
+        """The kernels' forward kinematics of ``poses`` ``(N, D)``: body poses ``(N, nbody, BODY_FLOATS)``
         (xpos in m, xquat, row-major xmat, MuJoCo's body order) and the drawn geoms in the camera
-        frame ``(N, G, 12)`` (centre in mm, row-major rotation geom -> camera)."""
+        frame ``(N, G, GEOM_FLOATS)`` (centre in mm, row-major rotation geom -> camera); the offsets
+        within a row are those of :mod:`~hand_fit_env.render.raycast_kernels` (``BODY_XPOS``, ...)."""
         self._check_open()
         qpos = self._qpos(poses)
-        bodies = np.zeros((qpos.shape[0], len(self.scene.tree[0]), 16))
-        geoms = np.zeros((qpos.shape[0], len(self.scene.geom_ids), 12))
-        s = self.scene
-        self._k.kinematics_serial(qpos, s.tree, s.geom_body, s.geom_pos, s.geom_quat, s.cam_pos, s.cam_axes,
-                                  bodies, geoms)
+        k, s = self._k, self.scene
+        bodies = np.zeros((qpos.shape[0], len(s.arrays.body_parent), k.BODY_FLOATS))
+        geoms = np.zeros((qpos.shape[0], len(s.geom_ids), k.GEOM_FLOATS))
+        k.kinematics_serial(qpos, s.arrays, self._view, bodies, geoms)
         return bodies, geoms
 
     def close(self) -> None:
         """Free the scratch buffers. Safe to call twice."""
-        self._zbufs = self._bodies = self._geoms = self._boxes = None
+        self._scratch = None
         self._closed = True
 
     def __enter__(self) -> RaycastDepthRenderer:

@@ -24,6 +24,11 @@ beyond; where its front surface lies in front of the near plane (or the camera
 is inside it) the ray sees through it. Rays parallel to a capsule's or
 cylinder's axis take the caps (no division by zero).
 
+The kernels take their inputs as the records below (:class:`ModelArrays`,
+:class:`View`, :class:`ObservedFrame`, :class:`Scratch`), typed by numba from
+their fields. They live in this file so that numba's cache, which is keyed on
+this file, is invalidated whenever a record or a constant changes.
+
 Batches run over hypotheses with ``prange``; each thread uses its own scratch
 rows (``numba.get_thread_id()``), so results do not depend on the thread count.
 No ``fastmath``: IEEE arithmetic in a fixed order, bit-identical run to run.
@@ -32,17 +37,102 @@ No ``fastmath``: IEEE arithmetic in a fixed order, bit-identical run to run.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
+import mujoco
 import numba
 import numpy as np
 from numba import njit, prange
 
-# MuJoCo enum values (mjtGeom, mjtJoint); numba folds module-level ints into constants
-SPHERE, CAPSULE, ELLIPSOID, CYLINDER, BOX = 2, 3, 4, 5, 6
-SLIDE, HINGE = 2, 3
+# MuJoCo's enum values as plain module-level ints, which numba folds into constants
+SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
+CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+ELLIPSOID = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
+CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
+SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
+HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
 
-# Scratch rows: per body 16 floats, xpos (m, 3), xquat (4), row-major xmat (9); per drawn geom 12 floats,
-# its centre in the camera frame (mm, 3) and its row-major rotation geom -> camera (9).
+# Scratch rows (offsets into one row). Per body BODY_FLOATS floats: xpos (m, 3) at BODY_XPOS, xquat (4) at
+# BODY_XQUAT, row-major xmat (9) at BODY_XMAT. Per drawn geom GEOM_FLOATS floats: its centre in the camera
+# frame (mm, 3) at GEOM_CENTRE, its row-major rotation geom -> camera (9) at GEOM_ROT. Per drawn geom
+# BOX_INTS ints: its pixel box (y0, y1, x0, x1) at 0-3, and 1 at BOX_IN_FRONT if it lies wholly in front of
+# the near plane (else 0).
+BODY_XPOS, BODY_XQUAT, BODY_XMAT, BODY_FLOATS = 0, 3, 7, 16
+GEOM_CENTRE, GEOM_ROT, GEOM_FLOATS = 0, 3, 12
+BOX_IN_FRONT, BOX_INTS = 4, 5
+
+# A geom's pixel box at most this many pixels wide is cast row by row whole: narrowing each row to the
+# pixels that can meet the geom (_row_span) costs more than it saves there.
+SPAN_MIN_WIDTH = 16
+# float32 lanes of the 256-bit (AVX2) vectors that the pixel loop of _cast compiles to; its rows are padded
+# to whole vectors.
+SIMD_WIDTH = 8
+# Projected box corners are clamped to [-1, PIXEL_CLAMP] px before int(), which keeps the conversion in
+# range for any pose; every value past the image's edge gives the same box.
+PIXEL_CLAMP = 1e9
+
+
+class ModelArrays(NamedTuple):
+    """What the kernels read from the compiled ``MjModel``: the body tree (MuJoCo's arrays, in its order)
+    and the ``G`` drawn geoms. Lengths in metres except ``geom_size`` and ``geom_extent`` (mm)."""
+
+    body_parent: np.ndarray  # (nbody,) int64
+    body_jntadr: np.ndarray  # (nbody,) int64, the body's first joint
+    body_jntnum: np.ndarray  # (nbody,) int64
+    body_pos: np.ndarray  # (nbody, 3) float64 m, in the parent's frame
+    body_quat: np.ndarray  # (nbody, 4) float64, in the parent's frame
+    jnt_type: np.ndarray  # (njnt,) int64, SLIDE or HINGE
+    jnt_qposadr: np.ndarray  # (njnt,) int64
+    jnt_pos: np.ndarray  # (njnt, 3) float64 m, the anchor in the body's frame
+    jnt_axis: np.ndarray  # (njnt, 3) float64, unit, in the body's frame
+    qpos0: np.ndarray  # (nq,) float64
+    geom_body: np.ndarray  # (G,) int64
+    geom_pos: np.ndarray  # (G, 3) float64 m, in the body's frame
+    geom_quat: np.ndarray  # (G, 4) float64, in the body's frame
+    geom_type: np.ndarray  # (G,) int64: SPHERE, CAPSULE, ELLIPSOID, CYLINDER or BOX
+    geom_size: np.ndarray  # (G, 3) float64 mm, MuJoCo's size meaning per type
+    geom_extent: np.ndarray  # (G, 3) float64 mm, half-extents of the oriented bounding box
+
+
+class View(NamedTuple):
+    """The depth camera: its pose in the world, its pinhole intrinsics and the clip planes."""
+
+    cam_pos: np.ndarray  # (3,) float64 m
+    cam_axes: np.ndarray  # (3, 3) float64, rows: the camera's x (right), y (down), z (forward) in the world
+    fx: float  # px
+    fy: float  # px
+    cx: float  # px
+    cy: float  # px
+    znear: float  # mm
+    zfar: float  # mm
+    columns: np.ndarray  # (W,) float32: (x - cx) / fx of each pixel column
+
+
+class ObservedFrame(NamedTuple):
+    """An observed frame prepared for scoring (:meth:`~hand_fit_env.render.raycast.RaycastDepthRenderer.observe`).
+
+    ``depth``: ``(H, W)`` float32 mm (0 = no hand); ``pixels``: its hand pixel count;
+    ``row_prefix`` ``(H, W + 1)`` float64: per row, the running sum over columns of
+    ``min(z, T)`` (0 where there is no hand); ``rows_prefix`` ``(H + 1,)`` float64: the
+    running sum of whole rows; ``clamp``: ``T_d`` in mm as float32.
+    """
+
+    depth: np.ndarray
+    pixels: int
+    row_prefix: np.ndarray
+    rows_prefix: np.ndarray
+    clamp: np.float32
+
+
+class Scratch(NamedTuple):
+    """Work buffers, one row per thread: row ``numba.get_thread_id()`` in the parallel kernels, row 0 in the
+    serial ones. ``T`` threads, ``G`` drawn geoms (at least 1 row)."""
+
+    zbufs: np.ndarray  # (T, H, W) float32 mm, z-buffers
+    bodies: np.ndarray  # (T, nbody, BODY_FLOATS) float64, body poses
+    geoms: np.ndarray  # (T, max(G, 1), GEOM_FLOATS) float64, drawn geoms in the camera frame
+    boxes: np.ndarray  # (T, max(G, 1), BOX_INTS) int64, their pixel boxes
 
 
 # --------------------------------------------------------------------------- small vector algebra
@@ -83,41 +173,53 @@ def _quat_to_mat(row, k, q0, q1, q2, q3):
     row[k + 7] = 2.0 * (q23 + q01)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _body_point(body, x, y, z):
+    """The point ``x, y, z`` (m) of a body's frame in the world (m); ``body``: its scratch row."""
+    return (body[BODY_XMAT] * x + body[BODY_XMAT + 1] * y + body[BODY_XMAT + 2] * z + body[BODY_XPOS],
+            body[BODY_XMAT + 3] * x + body[BODY_XMAT + 4] * y + body[BODY_XMAT + 5] * z + body[BODY_XPOS + 1],
+            body[BODY_XMAT + 6] * x + body[BODY_XMAT + 7] * y + body[BODY_XMAT + 8] * z + body[BODY_XPOS + 2])
+
+
 # --------------------------------------------------------------------------- forward kinematics
 @njit(cache=True, error_model="numpy")
-def _kinematics(qpos, body_parent, body_jntadr, body_jntnum, body_pos, body_quat,
-                jnt_type, jnt_qposadr, jnt_pos, jnt_axis, qpos0, bodies):
-    """Body poses of one ``qpos`` into ``bodies`` ``(nbody, 16)``: xpos (m), xquat, xmat (row-major)."""
-    bodies[0, 0:3] = 0.0
-    bodies[0, 3] = 1.0
-    bodies[0, 4:7] = 0.0
-    _quat_to_mat(bodies[0], 7, 1.0, 0.0, 0.0, 0.0)
+def _kinematics(qpos, model, bodies):
+    """Body poses of one ``qpos`` ``(nq,)`` into ``bodies`` ``(nbody, BODY_FLOATS)``: xpos (m), xquat,
+    row-major xmat, MuJoCo's body order."""
+    # fields read once, outside the loops: numba counts a reference for each read of a record's array field
+    body_parent, body_jntadr, body_jntnum, body_pos, body_quat = model.body_parent, model.body_jntadr, \
+        model.body_jntnum, model.body_pos, model.body_quat
+    jnt_type, jnt_qposadr, jnt_pos, jnt_axis, qpos0 = model.jnt_type, model.jnt_qposadr, model.jnt_pos, \
+        model.jnt_axis, model.qpos0
+    root = bodies[0]
+    root[BODY_XPOS:BODY_XPOS + 3] = 0.0
+    root[BODY_XQUAT] = 1.0
+    root[BODY_XQUAT + 1:BODY_XQUAT + 4] = 0.0
+    _quat_to_mat(root, BODY_XMAT, 1.0, 0.0, 0.0, 0.0)
     for i in range(1, body_parent.shape[0]):
-        p = body_parent[i]
-        par = bodies[p]
-        bx, by, bz = body_pos[i, 0], body_pos[i, 1], body_pos[i, 2]
-        px = par[7] * bx + par[8] * by + par[9] * bz + par[0]
-        py = par[10] * bx + par[11] * by + par[12] * bz + par[1]
-        pz = par[13] * bx + par[14] * by + par[15] * bz + par[2]
-        q0, q1, q2, q3 = _mul_quat(par[3], par[4], par[5], par[6],
+        par = bodies[body_parent[i]]
+        px, py, pz = _body_point(par, body_pos[i, 0], body_pos[i, 1], body_pos[i, 2])
+        q0, q1, q2, q3 = _mul_quat(par[BODY_XQUAT], par[BODY_XQUAT + 1], par[BODY_XQUAT + 2], par[BODY_XQUAT + 3],
                                    body_quat[i, 0], body_quat[i, 1], body_quat[i, 2], body_quat[i, 3])
         for j in range(body_jntadr[i], body_jntadr[i] + body_jntnum[i]):
             value = qpos[jnt_qposadr[j]] - qpos0[jnt_qposadr[j]]
+            ax, ay, az = jnt_axis[j, 0], jnt_axis[j, 1], jnt_axis[j, 2]
             if jnt_type[j] == SLIDE:
-                ax, ay, az = _rotate(q0, q1, q2, q3, jnt_axis[j, 0], jnt_axis[j, 1], jnt_axis[j, 2])
+                ax, ay, az = _rotate(q0, q1, q2, q3, ax, ay, az)
                 px += ax * value
                 py += ay * value
                 pz += az * value
             else:  # HINGE: rotate about the anchor
-                vx, vy, vz = _rotate(q0, q1, q2, q3, jnt_pos[j, 0], jnt_pos[j, 1], jnt_pos[j, 2])
+                jx, jy, jz = jnt_pos[j, 0], jnt_pos[j, 1], jnt_pos[j, 2]
+                vx, vy, vz = _rotate(q0, q1, q2, q3, jx, jy, jz)
                 anchor_x, anchor_y, anchor_z = px + vx, py + vy, pz + vz
                 if value == 0.0:
                     l0, l1, l2, l3 = 1.0, 0.0, 0.0, 0.0
                 else:
                     s = math.sin(0.5 * value)
-                    l0, l1, l2, l3 = math.cos(0.5 * value), jnt_axis[j, 0] * s, jnt_axis[j, 1] * s, jnt_axis[j, 2] * s
+                    l0, l1, l2, l3 = math.cos(0.5 * value), ax * s, ay * s, az * s
                 q0, q1, q2, q3 = _mul_quat(q0, q1, q2, q3, l0, l1, l2, l3)
-                vx, vy, vz = _rotate(q0, q1, q2, q3, jnt_pos[j, 0], jnt_pos[j, 1], jnt_pos[j, 2])
+                vx, vy, vz = _rotate(q0, q1, q2, q3, jx, jy, jz)
                 px, py, pz = anchor_x - vx, anchor_y - vy, anchor_z - vz
         norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
         if norm < 1e-15:
@@ -125,32 +227,31 @@ def _kinematics(qpos, body_parent, body_jntadr, body_jntnum, body_pos, body_quat
         else:
             q0, q1, q2, q3 = q0 / norm, q1 / norm, q2 / norm, q3 / norm
         row = bodies[i]
-        row[0], row[1], row[2] = px, py, pz
-        row[3], row[4], row[5], row[6] = q0, q1, q2, q3
-        _quat_to_mat(row, 7, q0, q1, q2, q3)
+        row[BODY_XPOS], row[BODY_XPOS + 1], row[BODY_XPOS + 2] = px, py, pz
+        row[BODY_XQUAT], row[BODY_XQUAT + 1], row[BODY_XQUAT + 2], row[BODY_XQUAT + 3] = q0, q1, q2, q3
+        _quat_to_mat(row, BODY_XMAT, q0, q1, q2, q3)
 
 
 @njit(cache=True, error_model="numpy")
-def _geoms_in_camera(bodies, geom_body, geom_pos, geom_quat, cam_pos, cam_axes, geoms):
+def _geoms_in_camera(bodies, model, view, geoms):
     """Each drawn geom's centre in the camera frame (mm) and its rotation geom -> camera into ``geoms``
-    ``(G, 12)``. ``cam_axes`` ``(3, 3)``: rows are the camera's x (right), y (down) and z (forward) axes
-    in the world."""
+    ``(G, GEOM_FLOATS)``, from the body poses ``bodies`` ``(nbody, BODY_FLOATS)``."""
+    cam_pos, cam_axes = view.cam_pos, view.cam_axes  # read once (see _kinematics)
+    geom_body, geom_pos, geom_quat = model.geom_body, model.geom_pos, model.geom_quat
     for g in range(geom_body.shape[0]):
         b = bodies[geom_body[g]]
-        gx, gy, gz = geom_pos[g, 0], geom_pos[g, 1], geom_pos[g, 2]
-        wx = b[7] * gx + b[8] * gy + b[9] * gz + b[0] - cam_pos[0]
-        wy = b[10] * gx + b[11] * gy + b[12] * gz + b[1] - cam_pos[1]
-        wz = b[13] * gx + b[14] * gy + b[15] * gz + b[2] - cam_pos[2]
+        px, py, pz = _body_point(b, geom_pos[g, 0], geom_pos[g, 1], geom_pos[g, 2])
+        wx, wy, wz = px - cam_pos[0], py - cam_pos[1], pz - cam_pos[2]
         row = geoms[g]
         for k in range(3):
-            row[k] = 1000.0 * (cam_axes[k, 0] * wx + cam_axes[k, 1] * wy + cam_axes[k, 2] * wz)
-        q0, q1, q2, q3 = _mul_quat(b[3], b[4], b[5], b[6], geom_quat[g, 0], geom_quat[g, 1], geom_quat[g, 2],
-                                   geom_quat[g, 3])
-        _quat_to_mat(row, 3, q0, q1, q2, q3)  # world rotation, then turned into the camera frame in place
-        for c in range(3):
-            m0, m1, m2 = row[3 + c], row[6 + c], row[9 + c]
+            row[GEOM_CENTRE + k] = 1000.0 * (cam_axes[k, 0] * wx + cam_axes[k, 1] * wy + cam_axes[k, 2] * wz)
+        q0, q1, q2, q3 = _mul_quat(b[BODY_XQUAT], b[BODY_XQUAT + 1], b[BODY_XQUAT + 2], b[BODY_XQUAT + 3],
+                                   geom_quat[g, 0], geom_quat[g, 1], geom_quat[g, 2], geom_quat[g, 3])
+        _quat_to_mat(row, GEOM_ROT, q0, q1, q2, q3)  # world rotation, then turned into the camera frame in place
+        for c in range(3):  # column c of the 3 x 3 matrix at GEOM_ROT
+            m0, m1, m2 = row[GEOM_ROT + c], row[GEOM_ROT + 3 + c], row[GEOM_ROT + 6 + c]
             for r in range(3):
-                row[3 + 3 * r + c] = cam_axes[r, 0] * m0 + cam_axes[r, 1] * m1 + cam_axes[r, 2] * m2
+                row[GEOM_ROT + 3 * r + c] = cam_axes[r, 0] * m0 + cam_axes[r, 1] * m1 + cam_axes[r, 2] * m2
 
 
 # --------------------------------------------------------------------------- ray-primitive entry points
@@ -246,7 +347,8 @@ def _box_entry(ox, oy, oz, dx, dy, dz, sx, sy, sz):
 @njit(cache=True, inline="always", error_model="numpy")
 def _entry(kind, ox, oy, oz, dx, dy, dz, s0, s1, s2):
     """Depth (mm, float32) where the ray enters geom ``kind`` of size ``s`` (mm, MuJoCo's meaning); inf on a
-    miss. ``kind`` is a constant at every call site (:func:`_trace`), so the branches fold away."""
+    miss. ``kind`` is a constant at every call site (:func:`_trace` passes literals to :func:`_cast`), so the
+    branches fold away."""
     if kind == CAPSULE:
         return _capsule_entry(ox, oy, oz, dx, dy, dz, s0, s1)
     if kind == SPHERE:
@@ -262,17 +364,22 @@ def _entry(kind, ox, oy, oz, dx, dy, dz, s0, s1, s2):
 
 # --------------------------------------------------------------------------- one hypothesis
 @njit(cache=True, inline="always", error_model="numpy")
-def _row_span(kind, ox, oy, oz, bx, by, bz, ex, ey, ez, s0, s1, s2, fx, cx, x0, x1):
+def _row_span(kind, o, b, e, size, fx, cx, x0, x1):
     """Pixels ``[xa, xb)`` of one image row whose rays can meet the geom, within ``[x0, x1)``.
 
-    The ray of column ``xn = (x - cx) / fx`` has direction ``b + e xn`` in the geom frame; it meets the
-    bounding quadric (the sphere, the unit sphere of the scaled ellipsoid, or the infinite cylinder of a
-    capsule or cylinder) where ``disc(xn) = (o.d)^2 - |d|^2 (|o|^2 - r^2) >= 0``, a quadratic in ``xn``
-    that is >= 0 on one interval when the geom lies wholly in front of the camera (``A < 0``). Boxes, and
-    any other case, keep the whole row; one pixel of margin on each side absorbs rounding.
+    In the geom's frame (mm): ``o`` the camera centre, and the ray of column ``xn = (x - cx) / fx`` has
+    direction ``b + e xn`` (3-tuples); ``size``: the geom's size (mm). The ray meets the bounding quadric
+    (the sphere, the unit sphere of the scaled ellipsoid, or the infinite cylinder of a capsule or
+    cylinder) where ``disc(xn) = (o.d)^2 - |d|^2 (|o|^2 - r^2) >= 0``, a quadratic in ``xn`` that is >= 0
+    on one interval when the geom lies wholly in front of the camera (``A < 0``). Boxes, and any other
+    case, keep the whole row; one pixel of margin on each side absorbs rounding.
     """
     if kind == BOX:
         return x0, x1
+    ox, oy, oz = o
+    bx, by, bz = b
+    ex, ey, ez = e
+    s0, s1, s2 = size
     if kind == ELLIPSOID:
         ox, oy, oz, bx, by, bz, ex, ey, ez = ox / s0, oy / s1, oz / s2, bx / s0, by / s1, bz / s2, ex / s0, \
             ey / s1, ez / s2
@@ -306,35 +413,42 @@ def _row_span(kind, ox, oy, oz, bx, by, bz, ex, ey, ez, s0, s1, s2, fx, cx, x0, 
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _cast(kind, row, size, y0, y1, x0, x1, intrinsics, columns, zbuf, spans):
-    """Cast the rays of pixels ``[y0, y1) x [x0, x1)`` at one geom (``row``: its centre in the camera frame,
-    mm, and rotation geom -> camera) and keep the nearest entry between the near and far planes in ``zbuf``
-    (float32). ``columns`` ``(W,)`` float32: ``(x - cx) / fx`` of each column. With ``spans``, each row is
-    narrowed to the pixels that can meet the geom (:func:`_row_span`, in float64)."""
-    fx, fy, cx, cy = intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3]
-    znear, zfar = np.float32(intrinsics[4]), np.float32(intrinsics[5])
+def _cast(kind, row, size, box, spans, view, zbuf):
+    """Cast the rays of pixels ``box`` = ``(y0, y1, x0, x1)`` at one geom and keep the nearest entry between
+    the near and far planes in ``zbuf`` ``(H, W)`` (float32 mm).
+
+    ``row``: the geom's scratch row (centre in the camera frame, mm, and rotation geom -> camera);
+    ``size`` ``(3,)`` mm. With ``spans``, each row is narrowed to the pixels that can meet the geom
+    (:func:`_row_span`, in float64).
+    """
+    fx, fy, cx, cy = view.fx, view.fy, view.cx, view.cy
+    znear, zfar = np.float32(view.znear), np.float32(view.zfar)
+    y0, y1, x0, x1 = box
     s0, s1, s2 = size[0], size[1], size[2]
     f0, f1, f2 = np.float32(s0), np.float32(s1), np.float32(s2)
+    # rows of the rotation geom -> camera: the camera's axes in the geom frame
+    exx, exy, exz = row[GEOM_ROT], row[GEOM_ROT + 1], row[GEOM_ROT + 2]
+    eyx, eyy, eyz = row[GEOM_ROT + 3], row[GEOM_ROT + 4], row[GEOM_ROT + 5]
+    ezx, ezy, ezz = row[GEOM_ROT + 6], row[GEOM_ROT + 7], row[GEOM_ROT + 8]
     # the camera centre in the geom frame, and the ray direction there: d = ex * xn + ey * yn + ez
-    ox = -(row[3] * row[0] + row[6] * row[1] + row[9] * row[2])
-    oy = -(row[4] * row[0] + row[7] * row[1] + row[10] * row[2])
-    oz = -(row[5] * row[0] + row[8] * row[1] + row[11] * row[2])
+    t0, t1, t2 = row[GEOM_CENTRE], row[GEOM_CENTRE + 1], row[GEOM_CENTRE + 2]
+    ox = -(exx * t0 + eyx * t1 + ezx * t2)
+    oy = -(exy * t0 + eyy * t1 + ezy * t2)
+    oz = -(exz * t0 + eyz * t1 + ezz * t2)
     ox32, oy32, oz32 = np.float32(ox), np.float32(oy), np.float32(oz)
-    exx, exy, exz = row[3], row[4], row[5]
-    eyx, eyy, eyz = row[6], row[7], row[8]
-    ezx, ezy, ezz = row[9], row[10], row[11]
     ex32, ey32, ez32 = np.float32(exx), np.float32(exy), np.float32(exz)
+    columns = view.columns
     for y in range(y0, y1):
         yn = (y - cy) / fy
         bx, by, bz = eyx * yn + ezx, eyy * yn + ezy, eyz * yn + ezz
         xa, xb = x0, x1
         if spans:
-            xa, xb = _row_span(kind, ox, oy, oz, bx, by, bz, exx, exy, exz, s0, s1, s2, fx, cx, x0, x1)
+            xa, xb = _row_span(kind, (ox, oy, oz), (bx, by, bz), (exx, exy, exz), (s0, s1, s2), fx, cx, x0, x1)
         if xa >= xb:
             continue
-        # whole vectors of 8: the loop then never falls back to its scalar remainder. The extra pixels are
-        # tested exactly like the others; outside the geom's box they miss, so they change nothing read.
-        width = ((xb - xa + 7) // 8) * 8
+        # whole vectors: the loop then never falls back to its scalar remainder. The extra pixels are tested
+        # exactly like the others; outside the geom's box they miss, so they change nothing read.
+        width = ((xb - xa + SIMD_WIDTH - 1) // SIMD_WIDTH) * SIMD_WIDTH
         xb = min(zbuf.shape[1], xa + width)
         xa = max(0, xb - width)
         bx32, by32, bz32 = np.float32(bx), np.float32(by), np.float32(bz)
@@ -347,34 +461,24 @@ def _cast(kind, row, size, y0, y1, x0, x1, intrinsics, columns, zbuf, spans):
             segment[i] = t if seen else segment[i]
 
 
+# One function with the loop inside: a helper inlined per geom, taking View and array arguments, measured
+# 0.6 us per hypothesis slower (about 2 %).
 @njit(cache=True, error_model="numpy")
-def _trace(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent,
-           cam_pos, cam_axes, intrinsics, columns, region, zbuf, bodies, geoms, boxes):
-    """Depth of one pose into ``zbuf`` (mm, inf = nothing) over the returned union box ``(y0, y1, x0, x1)``.
-
-    ``intrinsics`` = ``(fx, fy, cx, cy, znear_mm, zfar_mm)``; ``columns`` ``(W,)`` float32 ``(x - cx) / fx``;
-    ``region`` = ``(y0, y1, x0, x1)``; ``zbuf`` float32;
-    ``boxes`` ``(G, 5)`` int64 scratch (pixel box, wholly in front); ``geom_extent`` ``(G, 3)``:
-    half-extents of each geom's oriented bounding box, mm.
-    """
-    body_parent, body_jntadr, body_jntnum, body_pos, body_quat, jnt_type, jnt_qposadr, jnt_pos, jnt_axis, \
-        qpos0 = tree
-    _kinematics(qpos, body_parent, body_jntadr, body_jntnum, body_pos, body_quat, jnt_type, jnt_qposadr,
-                jnt_pos, jnt_axis, qpos0, bodies)
-    _geoms_in_camera(bodies, geom_body, geom_pos, geom_quat, cam_pos, cam_axes, geoms)
-    fx, fy, cx, cy, znear, zfar = intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3], intrinsics[4], \
-        intrinsics[5]
+def _pixel_boxes(geoms, model, view, region, boxes):
+    """Each drawn geom's pixel box within ``region`` ``(y0, y1, x0, x1)`` px into ``boxes`` ``(G, BOX_INTS)``
+    (``y0 >= y1``: none); returns their union ``(y0, y1, x0, x1)``, empty (``y0 >= y1``) when no geom can be
+    seen. ``geoms`` ``(G, GEOM_FLOATS)``: the drawn geoms in the camera frame."""
+    fx, fy, cx, cy, znear, zfar = view.fx, view.fy, view.cx, view.cy, view.znear, view.zfar
+    extents = model.geom_extent  # read once (see _kinematics)
     ry0, ry1, rx0, rx1 = region[0], region[1], region[2], region[3]
     uy0, uy1, ux0, ux1 = ry1, ry0, rx1, rx0
-    ngeom = geom_body.shape[0]
-    for g in range(ngeom):
+    for g in range(extents.shape[0]):
         row = geoms[g]
-        ex, ey, ez = geom_extent[g, 0], geom_extent[g, 1], geom_extent[g, 2]
-        reach = abs(row[9]) * ex + abs(row[10]) * ey + abs(row[11]) * ez
-        zmin, zmax = row[2] - reach, row[2] + reach
-        boxes[g, 0] = 0
-        boxes[g, 1] = 0  # empty unless set below
-        boxes[g, 4] = 0
+        ex, ey, ez = extents[g, 0], extents[g, 1], extents[g, 2]
+        cz = row[GEOM_CENTRE + 2]
+        reach = abs(row[GEOM_ROT + 6]) * ex + abs(row[GEOM_ROT + 7]) * ey + abs(row[GEOM_ROT + 8]) * ez
+        zmin, zmax = cz - reach, cz + reach
+        boxes[g, 0] = boxes[g, 1] = boxes[g, BOX_IN_FRONT] = 0  # empty unless set below
         if zmax < znear or zmin > zfar:
             continue
         in_front = zmin > znear
@@ -384,47 +488,60 @@ def _trace(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geo
                 sx = ex if corner & 1 else -ex
                 sy = ey if corner & 2 else -ey
                 sz = ez if corner & 4 else -ez
-                px = row[0] + row[3] * sx + row[4] * sy + row[5] * sz
-                py = row[1] + row[6] * sx + row[7] * sy + row[8] * sz
-                pz = row[2] + row[9] * sx + row[10] * sy + row[11] * sz
+                px = row[GEOM_CENTRE] + row[GEOM_ROT] * sx + row[GEOM_ROT + 1] * sy + row[GEOM_ROT + 2] * sz
+                py = row[GEOM_CENTRE + 1] + row[GEOM_ROT + 3] * sx + row[GEOM_ROT + 4] * sy + row[GEOM_ROT + 5] * sz
+                pz = cz + row[GEOM_ROT + 6] * sx + row[GEOM_ROT + 7] * sy + row[GEOM_ROT + 8] * sz
                 u = fx * px / pz + cx
                 v = fy * py / pz + cy
                 umin, umax = min(umin, u), max(umax, u)
                 vmin, vmax = min(vmin, v), max(vmax, v)
             y0 = max(ry0, int(math.floor(max(vmin, -1.0))))
-            y1 = min(ry1, int(math.floor(min(vmax, 1e9))) + 1)
+            y1 = min(ry1, int(math.floor(min(vmax, PIXEL_CLAMP))) + 1)
             x0 = max(rx0, int(math.floor(max(umin, -1.0))))
-            x1 = min(rx1, int(math.floor(min(umax, 1e9))) + 1)
+            x1 = min(rx1, int(math.floor(min(umax, PIXEL_CLAMP))) + 1)
         else:  # crosses the near plane: any ray of the region may enter it beyond znear
             y0, y1, x0, x1 = ry0, ry1, rx0, rx1
         if y0 >= y1 or x0 >= x1:
             continue
         boxes[g, 0], boxes[g, 1], boxes[g, 2], boxes[g, 3] = y0, y1, x0, x1
-        boxes[g, 4] = 1 if in_front else 0
+        boxes[g, BOX_IN_FRONT] = 1 if in_front else 0
         uy0, uy1, ux0, ux1 = min(uy0, y0), max(uy1, y1), min(ux0, x0), max(ux1, x1)
+    return uy0, uy1, ux0, ux1
+
+
+@njit(cache=True, error_model="numpy")
+def _trace(qpos, model, view, region, scratch, tid):
+    """Depth of one pose ``qpos`` ``(nq,)`` into ``scratch.zbufs[tid]`` (float32 mm, inf = nothing) over
+    the returned union box ``(y0, y1, x0, x1)`` within ``region`` ``(y0, y1, x0, x1)`` px; outside that
+    box the z-buffer is stale. Uses row ``tid`` of every :class:`Scratch` buffer."""
+    zbuf, bodies, geoms, boxes = scratch.zbufs[tid], scratch.bodies[tid], scratch.geoms[tid], scratch.boxes[tid]
+    _kinematics(qpos, model, bodies)
+    _geoms_in_camera(bodies, model, view, geoms)
+    uy0, uy1, ux0, ux1 = _pixel_boxes(geoms, model, view, region, boxes)
     if uy0 >= uy1:
         return uy0, uy0, ux0, ux0
     for y in range(uy0, uy1):
         for x in range(ux0, ux1):
             zbuf[y, x] = np.inf
-    for g in range(ngeom):
+    geom_type, geom_size = model.geom_type, model.geom_size  # read once (see _kinematics)
+    for g in range(geom_type.shape[0]):
         y0, y1, x0, x1 = boxes[g, 0], boxes[g, 1], boxes[g, 2], boxes[g, 3]
         if y0 >= y1:
             continue
-        row = geoms[g]
-        kind = geom_type[g]
-        spans = boxes[g, 4] == 1 and (boxes[g, 3] - boxes[g, 2]) > 16  # narrow boxes: not worth it
+        box = (y0, y1, x0, x1)
+        spans = boxes[g, BOX_IN_FRONT] == 1 and (x1 - x0) > SPAN_MIN_WIDTH
+        row, size, kind = geoms[g], geom_size[g], geom_type[g]
         # each kind gets its own copy of the pixel loop, with no branch on the kind inside
         if kind == CAPSULE:
-            _cast(CAPSULE, row, geom_size[g], y0, y1, x0, x1, intrinsics, columns, zbuf, spans)
+            _cast(CAPSULE, row, size, box, spans, view, zbuf)
         elif kind == SPHERE:
-            _cast(SPHERE, row, geom_size[g], y0, y1, x0, x1, intrinsics, columns, zbuf, spans)
+            _cast(SPHERE, row, size, box, spans, view, zbuf)
         elif kind == BOX:
-            _cast(BOX, row, geom_size[g], y0, y1, x0, x1, intrinsics, columns, zbuf, spans)
+            _cast(BOX, row, size, box, spans, view, zbuf)
         elif kind == CYLINDER:
-            _cast(CYLINDER, row, geom_size[g], y0, y1, x0, x1, intrinsics, columns, zbuf, spans)
+            _cast(CYLINDER, row, size, box, spans, view, zbuf)
         else:
-            _cast(ELLIPSOID, row, geom_size[g], y0, y1, x0, x1, intrinsics, columns, zbuf, spans)
+            _cast(ELLIPSOID, row, size, box, spans, view, zbuf)
     return uy0, uy1, ux0, ux1
 
 
@@ -437,16 +554,16 @@ def _residual(t, z, clamp):
 
 
 @njit(cache=True, error_model="numpy")
-def _sums(zbuf, box, observed, row_prefix, rows_prefix, clamp):
-    """``(depth residual, rendered, overlap)`` of one traced hypothesis against the observed frame.
+def _sums(zbuf, box, frame):
+    """``(depth residual, rendered, overlap)`` of one traced hypothesis against the :class:`ObservedFrame`.
 
     Inside the union box every pixel adds :func:`_residual` (branch-free, four partial sums per row so
     the additions do not wait on each other); outside it nothing is drawn, so each observed pixel adds
-    ``min(z, T)``, taken from the frame's prefix sums (``row_prefix`` ``(H, W + 1)``: per row, over
-    columns; ``rows_prefix`` ``(H + 1,)``: over whole rows). Differences of equal prefixes are exactly 0,
-    so a hypothesis that covers every observed pixel gets no rounding from them.
+    ``min(z, T)``, taken from the frame's prefix sums. Differences of equal prefixes are exactly 0, so a
+    hypothesis that covers every observed pixel gets no rounding from them.
     """
     uy0, uy1, ux0, ux1 = box
+    observed, row_prefix, rows_prefix, clamp = frame.depth, frame.row_prefix, frame.rows_prefix, frame.clamp
     height, width = observed.shape
     residual = rows_prefix[uy0] + (rows_prefix[height] - rows_prefix[uy1])
     rendered = 0
@@ -478,46 +595,42 @@ def _sums(zbuf, box, observed, row_prefix, rows_prefix, clamp):
 
 
 # --------------------------------------------------------------------------- batches
+# Arguments of every batch kernel: ``qpos`` ``(N, nq)`` float64, a :class:`ModelArrays`, a :class:`View`,
+# ``region`` ``(y0, y1, x0, x1)`` int64 px, (scoring) an :class:`ObservedFrame`, a :class:`Scratch`, ``out``.
+# Each parallel kernel has a serial twin with the same arguments and results. The twins are the threads=1
+# path of RaycastDepthRenderer: they run in the calling thread and never start numba's threading layer, so
+# they work in a child forked after its parent ran parallel kernels on GNU OpenMP (which cannot run there),
+# and they need no launch lock (parallel launches from two Python threads at once are not safe on the
+# workqueue layer; serial ones are, each on its own Scratch).
 @njit(cache=True, error_model="numpy")
-def _score_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-               cam_axes, intrinsics, columns, region, observed, row_prefix, rows_prefix, clamp, zbuf, bodies,
-               geoms, boxes, out):
-    box = _trace(qpos[i], tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                 cam_axes, intrinsics, columns, region, zbuf, bodies, geoms, boxes)
-    residual, rendered, overlap = _sums(zbuf, box, observed, row_prefix, rows_prefix, clamp)
+def _score_one(i, qpos, model, view, region, frame, scratch, tid, out):
+    box = _trace(qpos[i], model, view, region, scratch, tid)
+    residual, rendered, overlap = _sums(scratch.zbufs[tid], box, frame)
     out[i, 0] = residual
     out[i, 1] = rendered
     out[i, 2] = overlap
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def score_parallel(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                   cam_axes, intrinsics, columns, region, observed, row_prefix, rows_prefix, clamp, zbufs,
-                   bodies, geoms, boxes, out):
-    """``out[i] = (depth residual, rendered, overlap)`` of every pose ``qpos[i]``, threads over poses."""
+def score_parallel(qpos, model, view, region, frame, scratch, out):
+    """``out[i] = (depth residual, rendered, overlap)`` ``(N, 3)`` float64 of every pose ``qpos[i]``
+    against ``frame`` over ``region`` (the full image, for the objective); threads over poses."""
     for i in prange(qpos.shape[0]):
-        tid = numba.get_thread_id()
-        _score_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                   cam_axes, intrinsics, columns, region, observed, row_prefix, rows_prefix, clamp, zbufs[tid],
-                   bodies[tid], geoms[tid], boxes[tid], out)
+        _score_one(i, qpos, model, view, region, frame, scratch, numba.get_thread_id(), out)
 
 
 @njit(cache=True, error_model="numpy")
-def score_serial(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                 cam_axes, intrinsics, columns, region, observed, row_prefix, rows_prefix, clamp, zbufs,
-                 bodies, geoms, boxes, out):
-    """:func:`score_parallel` in the calling thread (no threading layer: safe in forked children)."""
+def score_serial(qpos, model, view, region, frame, scratch, out):
+    """:func:`score_parallel` in the calling thread."""
+    tid = np.int64(0)  # scratch row 0, as an int64: the literal 0 would compile _trace a second time
     for i in range(qpos.shape[0]):
-        _score_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                   cam_axes, intrinsics, columns, region, observed, row_prefix, rows_prefix, clamp, zbufs[0],
-                   bodies[0], geoms[0], boxes[0], out)
+        _score_one(i, qpos, model, view, region, frame, scratch, tid, out)
 
 
 @njit(cache=True, error_model="numpy")
-def _render_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                cam_axes, intrinsics, columns, region, zbuf, bodies, geoms, boxes, out):
-    uy0, uy1, ux0, ux1 = _trace(qpos[i], tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent,
-                                cam_pos, cam_axes, intrinsics, columns, region, zbuf, bodies, geoms, boxes)
+def _render_one(i, qpos, model, view, region, scratch, tid, out):
+    uy0, uy1, ux0, ux1 = _trace(qpos[i], model, view, region, scratch, tid)
+    zbuf = scratch.zbufs[tid]
     image = out[i]
     image[:, :] = 0.0
     for y in range(uy0, uy1):
@@ -528,31 +641,26 @@ def _render_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_s
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def render_parallel(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                    cam_axes, intrinsics, columns, region, zbufs, bodies, geoms, boxes, out):
-    """Depth images ``out`` ``(N, h, w)`` float32 mm (0 = nothing) of the ``region`` of every pose."""
+def render_parallel(qpos, model, view, region, scratch, out):
+    """Depth images ``out`` ``(N, h, w)`` float32 mm (0 = nothing) of the ``region`` of every pose; threads
+    over poses."""
     for i in prange(qpos.shape[0]):
-        tid = numba.get_thread_id()
-        _render_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                    cam_axes, intrinsics, columns, region, zbufs[tid], bodies[tid], geoms[tid], boxes[tid], out)
+        _render_one(i, qpos, model, view, region, scratch, numba.get_thread_id(), out)
 
 
 @njit(cache=True, error_model="numpy")
-def render_serial(qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                  cam_axes, intrinsics, columns, region, zbufs, bodies, geoms, boxes, out):
+def render_serial(qpos, model, view, region, scratch, out):
     """:func:`render_parallel` in the calling thread."""
+    tid = np.int64(0)  # scratch row 0, as an int64: the literal 0 would compile _trace a second time
     for i in range(qpos.shape[0]):
-        _render_one(i, qpos, tree, geom_body, geom_pos, geom_quat, geom_type, geom_size, geom_extent, cam_pos,
-                    cam_axes, intrinsics, columns, region, zbufs[0], bodies[0], geoms[0], boxes[0], out)
+        _render_one(i, qpos, model, view, region, scratch, tid, out)
 
 
 @njit(cache=True, error_model="numpy")
-def kinematics_serial(qpos, tree, geom_body, geom_pos, geom_quat, cam_pos, cam_axes, bodies_out, geoms_out):
-    """Body poses ``bodies_out`` ``(N, nbody, 16)`` (xpos m, xquat, xmat) and drawn geoms in the camera
-    frame ``geoms_out`` ``(N, G, 12)`` (centre mm, rotation geom -> camera) of every pose: for tests."""
-    body_parent, body_jntadr, body_jntnum, body_pos, body_quat, jnt_type, jnt_qposadr, jnt_pos, jnt_axis, \
-        qpos0 = tree
+def kinematics_serial(qpos, model, view, bodies_out, geoms_out):
+    """Body poses ``bodies_out`` ``(N, nbody, BODY_FLOATS)`` (xpos m, xquat, xmat) and drawn geoms in the
+    camera frame ``geoms_out`` ``(N, G, GEOM_FLOATS)`` (centre mm, rotation geom -> camera) of every pose
+    ``qpos`` ``(N, nq)``: for tests."""
     for i in range(qpos.shape[0]):
-        _kinematics(qpos[i], body_parent, body_jntadr, body_jntnum, body_pos, body_quat, jnt_type, jnt_qposadr,
-                    jnt_pos, jnt_axis, qpos0, bodies_out[i])
-        _geoms_in_camera(bodies_out[i], geom_body, geom_pos, geom_quat, cam_pos, cam_axes, geoms_out[i])
+        _kinematics(qpos[i], model, bodies_out[i])
+        _geoms_in_camera(bodies_out[i], model, view, geoms_out[i])
