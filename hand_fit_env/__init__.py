@@ -29,6 +29,7 @@ from hand_fit_env.registration import ENV_ID, register  # noqa: E402
 from hand_fit_env.render import DepthRenderer, EGLDepthRenderer, RendererError, make_renderer  # noqa: E402
 from hand_fit_env.sequences import DepthSequence, FrameSequence, SyntheticSequence, make_sequence  # noqa: E402
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings  # noqa: E402
+from hand_fit_env.shape import HandShape  # noqa: E402
 
 register()
 
@@ -46,6 +47,7 @@ __all__ = [
     "FrameEvaluator",
     "HandFitEnv",
     "HandModel",
+    "HandShape",
     "ObjectiveWeights",
     "RegionOfInterest",
     "RendererError",

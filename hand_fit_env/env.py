@@ -16,8 +16,9 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from hand_fit_env.drawing import draw_frame
-from hand_fit_env.env_config import RENDER_MODES, EnvConfig
+from hand_fit_env.env_config import RENDER_MODES, EnvConfig, make_drawer
 from hand_fit_env.evaluation import Evaluator
+from hand_fit_env.keypoints import keypoint_indices
 from hand_fit_env.objective import ErrorTerms, likelihood
 from hand_fit_env.observation import Observations
 from hand_fit_env.sequences import FrameSequence
@@ -60,6 +61,9 @@ class HandFitEnv(gym.Env, EzPickle):
         self.model, self.sequence, self.camera, self.weights = c.model, c.sequence, c.camera, c.weights
         self.render_mode, self.out_of_bounds, self.eval_workers = s.render_mode, s.out_of_bounds, s.eval_workers
         self.max_depth_mm, self.segment_band_mm = s.max_depth_mm, c.segment_band_mm
+        self._drawer: Evaluator | None = None  # draws a shape-mismatch sequence's frames (make_drawer)
+        self._keypoint_index = (keypoint_indices(c.keypoint_names) if c.true_keypoints is not None
+                                else np.zeros(0, dtype=np.int64))
         self._observations = Observations(self.sequence, self.camera, self.segment_band_mm, self.max_depth_mm)
         lower, upper, dim = self.model.lower, self.model.upper, self.model.dim
         self.action_space = spaces.Box(lower, upper, shape=(dim,), dtype=np.float64)
@@ -134,6 +138,9 @@ class HandFitEnv(gym.Env, EzPickle):
         if self.sequence.ground_truth is not None:
             truth = self.sequence.ground_truth[self._t]
             info["joint_angle_error_deg"] = float(self.model.joint_angle_error_deg(pose, truth))
+        if self.config.true_keypoints is not None:
+            errors = self.keypoint_errors_mm(pose, self._t)
+            info["keypoint_error_mm"], info["keypoint_errors_mm"] = float(np.mean(errors)), errors
         self._previous, self._frame_evaluations = pose, 0
         terminated = self._t + 1 >= len(self.sequence)
         if terminated:
@@ -155,9 +162,10 @@ class HandFitEnv(gym.Env, EzPickle):
 
     def close(self) -> None:
         """Free the renderer. Safe to call more than once; any later use raises ``RuntimeError``."""
-        if getattr(self, "_evaluator", None) is not None:
-            self._evaluator.close()
-        self._evaluator = None
+        for name in ("_evaluator", "_drawer"):
+            if getattr(self, name, None) is not None:
+                getattr(self, name).close()
+            setattr(self, name, None)
         self._closed = True
 
     # ------------------------------------------------------------- pickling
@@ -192,6 +200,20 @@ class HandFitEnv(gym.Env, EzPickle):
         """Eq. (2) ``exp(-lambda_e E)`` ``(N,)`` of ``poses`` ``(N, D)``; counted like :meth:`evaluate`."""
         return likelihood(self.evaluate(poses), self.weights.lambda_e)
 
+    @property
+    def keypoint_names(self) -> tuple[str, ...]:
+        """The keypoints the sequence knows (:meth:`keypoint_errors_mm` scores them); ``()`` for none."""
+        return self.config.keypoint_names if self.config.true_keypoints is not None else ()
+
+    def keypoint_errors_mm(self, pose: np.ndarray, t: int) -> np.ndarray:
+        """``(K,)`` float64: the 3-D distance in mm between each known keypoint (:attr:`keypoint_names`)
+        of ``pose`` ``(D,)`` on this environment's hand and the truth of frame ``t``."""
+        self._check_open()
+        if self.config.true_keypoints is None:
+            raise ValueError(f"sequence {self.sequence.name!r} has no keypoints")
+        estimate = self.model.keypoints(pose)[0, self._keypoint_index]
+        return np.linalg.norm(estimate - self.config.true_keypoints[int(t)], axis=-1)
+
     def observed_frame(self, t: int) -> np.ndarray:
         """The segmented observed depth ``(H, W)`` float32 mm of frame ``t``, as ``step`` shows it."""
         self._check_open()
@@ -224,7 +246,12 @@ class HandFitEnv(gym.Env, EzPickle):
         return self._evaluator
 
     def _load_frame(self, t: int) -> np.ndarray:
-        return self._observations.frame(t, self._ready_evaluator().draw_observation, self._noise_seed)
+        drawer = self._ready_evaluator()
+        if self.config.draw_model is not self.model:  # a shape mismatch: the sequence's own hand draws
+            if self._drawer is None:
+                self._drawer = make_drawer(self.config)
+            drawer = self._drawer
+        return self._observations.frame(t, drawer.draw_observation, self._noise_seed)
 
     def _check_pose(self, pose: object, name: str) -> np.ndarray:
         return self.model.check_pose(pose, name=name, out_of_bounds=self.out_of_bounds)

@@ -36,6 +36,11 @@ class EnvConfig:
         camera: the sequence's own camera (a recording), else ``settings.camera``, else the Kinect v1.
         weights: the objective constants.
         segment_band_mm: the band in force (``"auto"`` resolved; ``None``: no segmentation).
+        draw_model: the hand a synthetic sequence's frames are drawn by: ``model`` itself, or ``model`` at
+            the sequence's own ``shape`` (a shape mismatch).
+        keypoint_names: the keypoints the sequence knows (``()``: none).
+        true_keypoints: ``(T, K, 3)`` float64 mm in the camera frame, or ``None``: a recording's
+            ``keypoints``, or a synthetic sequence's ground truth posed on ``draw_model``.
     """
 
     settings: EnvSettings
@@ -44,6 +49,9 @@ class EnvConfig:
     camera: Camera
     weights: ObjectiveWeights
     segment_band_mm: float | None
+    draw_model: HandModel
+    keypoint_names: tuple[str, ...]
+    true_keypoints: np.ndarray | None
 
     @classmethod
     def build(cls, settings: EnvSettings) -> EnvConfig:
@@ -51,7 +59,7 @@ class EnvConfig:
         was expected."""
         check_settings(settings)
         weights = settings.weights
-        model = HandModel(settings.model_path)
+        model = HandModel(settings.model_path, settings.shape)
         frames = settings.load_sequence(model)
         if not isinstance(frames, FrameSequence) or len(frames) == 0:
             raise ValueError(f"sequence must be a suite name or a non-empty FrameSequence object, "
@@ -63,8 +71,11 @@ class EnvConfig:
         if own_camera is not None and camera is not None and camera != own_camera:
             raise ValueError(f"camera={camera} differs from the sequence's own camera {own_camera}")
         band = resolve_segment_band(settings.segment_band_mm, recorded=own_camera is not None)
+        draw_model = model.with_shape(getattr(frames, "shape", None) or model.shape)
+        names, keypoints = _true_keypoints(frames, draw_model)
         return cls(settings=settings, model=model, sequence=frames, camera=own_camera or camera or Camera(),
-                   weights=weights, segment_band_mm=band)
+                   weights=weights, segment_band_mm=band, draw_model=draw_model, keypoint_names=names,
+                   true_keypoints=keypoints)
 
     def make_evaluator(self, observed_mm: np.ndarray | None = None,
                        previous_estimate: np.ndarray | None = None) -> Evaluator:
@@ -84,6 +95,28 @@ class EnvConfig:
             evaluator.close()
             raise
         return evaluator
+
+
+def make_drawer(config: EnvConfig) -> Evaluator | None:
+    """An evaluator whose :meth:`draw_observation` draws the sequence's frames at its own shape, or ``None``
+    where the environment's evaluator draws them (no shape mismatch)."""
+    if config.draw_model is config.model:
+        return None
+    s = config.settings
+    renderer = make_renderer(config.draw_model, config.camera, s.backend, s.tessellation, s.threads)
+    return FrameEvaluator(renderer, config.weights, s.roi_margin_px)
+
+
+def _true_keypoints(sequence: FrameSequence, draw_model: HandModel) -> tuple[tuple[str, ...], np.ndarray | None]:
+    known = getattr(sequence, "keypoints", None)
+    if known is not None:
+        return tuple(sequence.keypoint_names), np.asarray(known, dtype=np.float64)
+    if sequence.ground_truth is not None and sequence.camera is None:  # synthetic: posed on the drawing hand
+        try:
+            return draw_model.keypoint_names, draw_model.keypoints(sequence.ground_truth)
+        except ValueError:  # a model without the bundled hand's names has no keypoints
+            return (), None
+    return (), None
 
 
 def check_settings(s: EnvSettings) -> None:

@@ -17,6 +17,8 @@ import mujoco
 import numpy as np
 
 from hand_fit_env.checks import real_array
+from hand_fit_env.keypoints import KEYPOINT_NAMES, KeypointReader
+from hand_fit_env.shape import HandShape, apply_shape, resolve_shape
 
 BUNDLED_MODEL_NAME = "hand.xml"
 #: what to do with a pose outside ``[lower, upper]`` (:meth:`HandModel.check_poses`)
@@ -70,17 +72,26 @@ class HandModel:
             palm's MJCF position), clipped into the bounds.
     """
 
-    def __init__(self, path: str | os.PathLike[str] | None = None) -> None:
+    def __init__(self, path: str | os.PathLike[str] | None = None, shape: HandShape | str | None = None) -> None:
         self.path = Path(path) if path is not None else bundled_model_path()
         if not self.path.is_file():
             raise FileNotFoundError(
                 f"hand model file not found: {str(self.path)!r}; expected an MJCF .xml file "
                 "(leave model_path unset to use the bundled hand)"
             )
+        #: the shape applied (``None``: the model as drawn)
+        self.shape = resolve_shape(shape)
         try:
-            self.mj_model = mujoco.MjModel.from_xml_path(str(self.path))
+            if self.shape is None:
+                self.mj_model = mujoco.MjModel.from_xml_path(str(self.path))
+            else:
+                spec = mujoco.MjSpec.from_file(str(self.path))
+                apply_shape(spec, self.shape)
+                self.mj_model = spec.compile()
         except ValueError as exc:
             raise ValueError(f"could not load the MJCF hand {str(self.path)!r}: {exc}") from exc
+        self._keypoints: KeypointReader | None = None
+        self._shaped: dict[HandShape, HandModel] = {}
         m = self.mj_model
         if m.njnt == 0:
             raise ValueError(f"{self.path}: the model has no joints; expected an articulated hand")
@@ -210,6 +221,39 @@ class HandModel:
             centroid = camera.backproject(u, v, observed_mm[v, u]).mean(axis=0)
             pose[self.translation_dofs[:3]] = centroid[: len(self.translation_dofs[:3])]
         return np.clip(pose, self.lower, self.upper)
+
+    @property
+    def keypoint_names(self) -> tuple[str, ...]:
+        """The names of :meth:`keypoints`' points (:data:`~hand_fit_env.keypoints.KEYPOINT_NAMES`): ``wrist``,
+        then per finger (thumb first) its three joints and its tip."""
+        return KEYPOINT_NAMES
+
+    def with_shape(self, shape: HandShape | str | None) -> HandModel:
+        """This hand at ``shape`` (itself where the shape is its own; models made here are kept)."""
+        shape = resolve_shape(shape)
+        if shape == self.shape:
+            return self
+        if shape is None:
+            return HandModel(self.path)
+        if shape not in self._shaped:
+            self._shaped[shape] = HandModel(self.path, shape)
+        return self._shaped[shape]
+
+    def keypoints(self, poses: np.ndarray, shape: HandShape | str | None = None) -> np.ndarray:
+        """``(N, K, 3)`` float64 keypoints (:attr:`keypoint_names`) in mm in the camera frame (x right, y
+        down, z forward) of ``poses`` ``(N, D)`` or ``(D,)`` (mm, degrees), for this hand or at ``shape``
+        (default: this model's own shape). A ``(D,)`` pose gives ``(1, K, 3)``."""
+        model = self if shape is None else self.with_shape(shape)
+        batch = model.validate_poses(poses)
+        if model._keypoints is None:
+            model._keypoints = KeypointReader(model.mj_model)
+        data = mujoco.MjData(model.mj_model)
+        out = np.empty((batch.shape[0], len(KEYPOINT_NAMES), 3))
+        for i, qpos in enumerate(model.pose_to_qpos(batch)):
+            data.qpos[:] = qpos
+            mujoco.mj_kinematics(model.mj_model, data)
+            out[i] = model._keypoints.read(data)
+        return out
 
     def joint_angle_error_deg(self, estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
         """Joint-angle error of the paper's Table 1 and Fig. 5b (Li & Zhou 2014, section 5).

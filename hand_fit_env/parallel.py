@@ -34,8 +34,8 @@ def _serve(connection, camera: Camera, settings: EnvSettings) -> None:
     """A worker: build an evaluator, then answer ("frame", ...), ("sums", poses), ("close",)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
-        renderer = make_renderer(HandModel(settings.model_path), camera, settings.backend, settings.tessellation,
-                                 settings.threads)
+        model = HandModel(settings.model_path, settings.shape)
+        renderer = make_renderer(model, camera, settings.backend, settings.tessellation, settings.threads)
         evaluator = FrameEvaluator(renderer, settings.weights, settings.roi_margin_px)
     except Exception as exc:  # report why, then stop
         connection.send(("error", f"{type(exc).__name__}: {exc}"))
@@ -81,7 +81,8 @@ class ParallelEvaluator:
         self._remote_full_frame_renders = 0
         self._workers: list[tuple[Any, Any]] = []
         # the workers score against frames sent to them: they need the scoring settings, not the sequence
-        scoring = settings.replace(sequence="", mask=None, depth_scale=None, model_path=model.path)
+        scoring = settings.replace(sequence="", mask=None, depth_scale=None, model_path=model.path,
+                                   shape=model.shape)
         context = multiprocessing.get_context("spawn")
         try:
             for _ in range(workers - 1):

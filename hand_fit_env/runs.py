@@ -10,7 +10,8 @@ A run folder holds:
   evaluations, wall times);
 - ``estimates.csv``: one row per frame, ``frame`` then the pose in the model's DOF names (mm, degrees);
 - ``errors.csv``: per frame ``matching_error``, ``joint_angle_error_deg`` (empty without ground
-  truth), ``evaluations``, ``wall_time_s``, ``observed_pixels`` (0: no hand seen in that frame);
+  truth), ``keypoint_error_mm`` (the mean 3-D error over the sequence's keypoints; empty without
+  them), ``evaluations``, ``wall_time_s``, ``observed_pixels`` (0: no hand seen in that frame);
 - ``tracking.mp4`` (OpenCV ``mp4v``; ``tracking.avi`` with Motion-JPEG where no MP4 encoder
   exists) and ``strip.png``: observed depth with the estimate's contour | rendered estimate |
   silhouette overlay, under a header with column titles, the overlay legend, a depth colour bar and the
@@ -52,15 +53,18 @@ def write_run(out: Path, env: Any, result: Any, settings: dict[str, Any], strip_
 
 
 #: the columns of ``errors.csv``
-ERRORS_COLUMNS = ("frame", "matching_error", "joint_angle_error_deg", "evaluations", "wall_time_s", "observed_pixels")
+ERRORS_COLUMNS = ("frame", "matching_error", "joint_angle_error_deg", "keypoint_error_mm", "evaluations",
+                  "wall_time_s", "observed_pixels")
 
 
 def _error_rows(result: Any, observed_pixels: Sequence[int] | None):
+    keypoints = result.keypoint_error_mm
     for t in range(result.num_frames):
         joint = "" if result.joint_angle_error_deg is None else f"{result.joint_angle_error_deg[t]:.6f}"
+        keypoint = "" if keypoints is None else f"{keypoints[t]:.4f}"
         wall = "" if result.wall_time_s is None else f"{result.wall_time_s[t]:.4f}"
         pixels = "" if observed_pixels is None else int(observed_pixels[t])
-        yield [t, f"{result.matching_error[t]:.6f}", joint, int(result.evaluations[t]), wall, pixels]
+        yield [t, f"{result.matching_error[t]:.6f}", joint, keypoint, int(result.evaluations[t]), wall, pixels]
 
 
 def _csv(header: Sequence[str], rows) -> str:

@@ -19,6 +19,7 @@ from typing import Any
 from hand_fit_env.camera import Camera
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
 from hand_fit_env.objective import ObjectiveWeights
+from hand_fit_env.shape import HandShape, resolve_shape
 
 #: settings that change the speed or how a run is watched, never its numbers (left out of a job's identity)
 RESULT_NEUTRAL = ("threads", "render_mode")
@@ -38,6 +39,8 @@ class EnvSettings:
         camera: a :class:`~hand_fit_env.camera.Camera` for synthetic sequences (``None``: the Kinect v1
             at 640 x 480); a recording brings its own, and a different one here is an error.
         model_path: an MJCF hand (``None``: the bundled ``assets/hand.xml``).
+        shape: the hand's shape, a :class:`~hand_fit_env.shape.HandShape` or the path of its JSON file
+            (read here); ``None`` and the identity: the model as drawn.
         backend: ``"egl"`` (MuJoCo's OpenGL renderer, the reference), ``"warp"`` (MuJoCo Warp) or
             ``"raycast"`` (analytic ray casting with the objective fused in, numba).
         tessellation: EGL's primitive meshes ``(slices, stacks)``; ``None`` keeps the model's (MuJoCo's
@@ -64,6 +67,7 @@ class EnvSettings:
     sequence: Any = "paper-synthetic"
     camera: Camera | None = None
     model_path: str | None = None
+    shape: HandShape | None = None
     backend: str = "egl"
     tessellation: tuple[int, int] | None = None
     threads: int | None = None
@@ -92,6 +96,7 @@ class EnvSettings:
             object.__setattr__(self, "tessellation", tessellation)
         if self.model_path is not None:
             object.__setattr__(self, "model_path", str(self.model_path))
+        object.__setattr__(self, "shape", resolve_shape(self.shape))
 
     @classmethod
     def from_kwargs(cls, sequence: Any = "paper-synthetic", **kwargs: Any) -> EnvSettings:
@@ -129,6 +134,7 @@ class EnvSettings:
                              "name the sequence (a suite name or a recording's path)")
         data = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "camera"}
         data.update(_camera_to_json(self.camera))
+        data["shape"] = None if self.shape is None else self.shape.to_json()
         data["tessellation"] = list(self.tessellation) if self.tessellation else None
         return data
 
@@ -139,6 +145,8 @@ class EnvSettings:
         names = {f.name for f in fields(cls)}
         values = {k: v for k, v in data.items() if k in names and k != "camera"}
         values["camera"] = _camera_from_json(data)
+        if data.get("shape") is not None:
+            values["shape"] = HandShape.from_json(data["shape"])
         return cls(**values)
 
     def identity(self, defaults: EnvSettings | None = None) -> dict[str, Any]:
@@ -151,7 +159,8 @@ class EnvSettings:
 
     # ------------------------------------------------------------------ building
     def load_sequence(self, model: Any) -> Any:
-        """The sequence these settings name, for ``model`` (a :class:`~hand_fit_env.model.HandModel`), read
+        """The sequence these settings name, for ``model`` (a :class:`~hand_fit_env.model.HandModel`, whose
+        shape the suite's sequences are drawn at unless they name their own), read
         with ``depth_scale`` and restricted to ``mask``; a sequence object as it is (masked where asked)."""
         from hand_fit_env.sequences import apply_mask, make_sequence
 

@@ -24,7 +24,11 @@ _FILE_KEYS = {
     "joint_angle_error_deg": "joint_angle_errors",
     "evaluations": "evaluations",
     "wall_time_s": "wall_time_s",
+    "keypoint_errors_mm": "keypoint_errors_mm",
 }
+
+#: thresholds (mm) of the fraction-of-frames curve (:meth:`TrackResult.fraction_within_mm`)
+CURVE_THRESHOLDS_MM = np.arange(0.0, 81.0)
 
 
 @dataclass
@@ -43,6 +47,10 @@ class TrackResult:
         wall_time_s: ``(T,)`` seconds per frame (search and step), or ``None`` where the
             timing was kept apart (see ``save(..., timing=False)``).
         params: the optimizer's parameters (JSON-friendly).
+        keypoint_errors_mm: ``(T, K)`` 3-D distance in mm per frame and known keypoint between the
+            estimate's and the true keypoints (the env's ``keypoint_errors_mm``), or ``None`` where the
+            sequence has no keypoints.
+        keypoint_names: the ``K`` keypoints' names (``[]`` without keypoints).
     """
 
     method: str
@@ -56,6 +64,21 @@ class TrackResult:
     evaluations: np.ndarray
     wall_time_s: np.ndarray | None
     params: dict[str, Any] = field(default_factory=dict)
+    keypoint_errors_mm: np.ndarray | None = None
+    keypoint_names: list[str] = field(default_factory=list)
+
+    @property
+    def keypoint_error_mm(self) -> np.ndarray | None:
+        """``(T,)`` mean keypoint error per frame (mm; ``errors.csv``'s ``keypoint_error_mm``), or ``None``."""
+        return None if self.keypoint_errors_mm is None else np.mean(self.keypoint_errors_mm, axis=1)
+
+    def fraction_within_mm(self, thresholds_mm: np.ndarray = CURVE_THRESHOLDS_MM) -> np.ndarray:
+        """The field's curve (NYU, MSRA, ICVL): per threshold ``x`` (mm), the fraction of frames whose worst
+        keypoint error is at most ``x``; ``(len(thresholds_mm),)``. ``ValueError`` without keypoints."""
+        if self.keypoint_errors_mm is None:
+            raise ValueError(f"{self.sequence}: no keypoints, so no keypoint errors")
+        worst = np.max(self.keypoint_errors_mm, axis=1)
+        return np.mean(worst[None, :] <= np.asarray(thresholds_mm, dtype=np.float64)[:, None], axis=1)
 
     @property
     def num_frames(self) -> int:
@@ -66,8 +89,11 @@ class TrackResult:
         """Table 1 statistics, each ``<attribute>_<statistic>`` over the frames.
 
         ``matching_error_mean``; ``evaluations_mean`` (evaluations spent per frame, on average);
-        ``wall_time_s_mean`` (seconds per frame; where the timing was kept); and where there is
-        ground truth ``joint_angle_error_deg_mean`` / ``_std`` / ``_max`` (degrees).
+        ``wall_time_s_mean`` (seconds per frame; where the timing was kept); where there is
+        ground truth ``joint_angle_error_deg_mean`` / ``_std`` / ``_max`` (degrees); and where there are
+        keypoints, in mm: ``keypoint_error_mm_mean`` (over frames and keypoints), ``keypoint_error_mm_max``
+        (the worst keypoint of the worst frame), ``tip_error_mm_mean`` (the five fingertips) and
+        ``<finger>_tip_error_mm_mean`` per fingertip.
         """
         out = {
             "matching_error_mean": float(np.mean(self.matching_error)),
@@ -79,6 +105,14 @@ class TrackResult:
             j = self.joint_angle_error_deg
             out.update(joint_angle_error_deg_mean=float(np.mean(j)), joint_angle_error_deg_std=float(np.std(j)),
                        joint_angle_error_deg_max=float(np.max(j)))
+        if self.keypoint_errors_mm is not None:
+            errors = self.keypoint_errors_mm
+            out.update(keypoint_error_mm_mean=float(np.mean(errors)), keypoint_error_mm_max=float(np.max(errors)))
+            tips = [i for i, name in enumerate(self.keypoint_names) if name.endswith("_tip")]
+            if tips:
+                out["tip_error_mm_mean"] = float(np.mean(errors[:, tips]))
+            for i in tips:
+                out[f"{self.keypoint_names[i]}_error_mm_mean"] = float(np.mean(errors[:, i]))
         return out
 
     def save(self, path: str | Path, timing: bool = True, extra_meta: dict[str, Any] | None = None) -> Path:
@@ -109,6 +143,8 @@ class TrackResult:
         meta = {"method": self.method, "sequence": self.sequence, "seed": self.seed,
                 "evaluations_per_frame": self.evaluations_per_frame, "dof_names": self.dof_names,
                 "params": self.params, **(extra_meta or {})}
+        if self.keypoint_errors_mm is not None:  # absent otherwise, as in files written before keypoints
+            meta["keypoint_names"] = list(self.keypoint_names)
         arrays = {key: np.asarray(getattr(self, attribute)) for attribute, key in _FILE_KEYS.items()
                   if getattr(self, attribute) is not None and (timing or attribute != "wall_time_s")}
         return meta, arrays
@@ -150,6 +186,8 @@ class TrackResult:
             evaluations=np.asarray(stored["evaluations"], dtype=np.int64),
             wall_time_s=optional("wall_time_s"),
             params=dict(meta.get("params", {})),
+            keypoint_errors_mm=optional("keypoint_errors_mm"),
+            keypoint_names=list(meta.get("keypoint_names", [])),
         )
 
 

@@ -91,7 +91,7 @@ def track(
             _log_frame(optimizer.name, t + 1, frames, record)
         if terminated or truncated:
             break
-    return record.result(optimizer, env.unwrapped.sequence.name, seed, budget, space)
+    return record.result(optimizer, env, seed, budget, space)
 
 
 # ------------------------------------------------------------------------------------ argument checks
@@ -217,6 +217,7 @@ class _Frames:
     joint_angle_error_deg: list[float] = field(default_factory=list)
     evaluations: list[int] = field(default_factory=list)
     wall_time_s: list[float] = field(default_factory=list)
+    keypoint_errors_mm: list[np.ndarray] = field(default_factory=list)
 
     def add(self, pose: np.ndarray, step_info: dict[str, Any], spent: int, seconds: float) -> None:
         """One committed frame: its pose ``(D,)``, ``env.step``'s info, evaluations spent and wall time (s)."""
@@ -225,14 +226,18 @@ class _Frames:
         self.matching_error.append(step_info["matching_error"])
         self.joint_angle_error_deg.append(step_info.get("joint_angle_error_deg", np.nan))
         self.evaluations.append(spent)
+        if "keypoint_errors_mm" in step_info:
+            self.keypoint_errors_mm.append(np.asarray(step_info["keypoint_errors_mm"], dtype=np.float64))
 
-    def result(self, optimizer: Optimizer, sequence: str, seed: int | None, budget: int,
+    def result(self, optimizer: Optimizer, env: Any, seed: int | None, budget: int,
                space: SearchSpace) -> TrackResult:
-        """The :class:`TrackResult` of the frames recorded (joint errors ``None`` where no frame had one)."""
+        """The :class:`TrackResult` of the frames recorded on ``env`` (joint and keypoint errors ``None``
+        where no frame had them)."""
         joint = np.asarray(self.joint_angle_error_deg, dtype=np.float64)
+        keypoints = len(self.keypoint_errors_mm) == len(self.estimates) > 0
         return TrackResult(
             method=optimizer.name,
-            sequence=sequence,
+            sequence=env.unwrapped.sequence.name,
             seed=seed,
             evaluations_per_frame=budget,
             dof_names=list(space.dof_names),
@@ -242,6 +247,8 @@ class _Frames:
             evaluations=np.asarray(self.evaluations, dtype=np.int64),
             wall_time_s=np.asarray(self.wall_time_s, dtype=np.float64),
             params=optimizer.params(),
+            keypoint_errors_mm=np.stack(self.keypoint_errors_mm) if keypoints else None,
+            keypoint_names=list(getattr(env.unwrapped, "keypoint_names", ())) if keypoints else [],
         )
 
 

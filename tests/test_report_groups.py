@@ -109,7 +109,8 @@ def test_the_markdown_keeps_table_1_and_adds_the_group_table(tiny_run):
     assert lines[0].startswith("| sequence | method | backend | evaluations/frame | seeds | "
                                "joint error mean (deg) [95 % CI] |")
     assert len(lines) == 4 and lines[2].startswith("| paper-synthetic | pso | raycast | 60 | 2 | ")
-    group_lines = [line for line in rest.splitlines() if line.startswith("|")]
+    group_table = rest[rest.index("Per joint group"):].split("\n\nLeaderboard")[0]
+    group_lines = [line for line in group_table.splitlines() if line.startswith("|")]
     assert group_lines[0] == ("| sequence | method | backend | evaluations/frame | seeds | DIP (deg) | PIP (deg) "
                               "| MCP flex (deg) | MCP abd (deg) | thumb (deg) | global transl. (mm) "
                               "| global rot. (deg) |")

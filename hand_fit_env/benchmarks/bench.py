@@ -43,7 +43,7 @@ from hand_fit_env.benchmarks.jobs import BenchJob, finished, load_result, run_jo
 from hand_fit_env.checks import integer
 from hand_fit_env.env_config import check_settings
 from hand_fit_env.model import HandModel
-from hand_fit_env.sequences.suite import SUITE
+from hand_fit_env.sequences.suite import SEQUENCE_GROUPS
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 
 logger = logging.getLogger(__name__)
@@ -61,6 +61,7 @@ class BenchPlan:
         env: the environment of every job, but for its sequence.
         reference: the method others are compared with in the summary, or ``None``.
         plots: whether :func:`summarise` draws the plots.
+        metric: what the comparison and the leaderboard rank by (:data:`~hand_fit_env.benchmarks.report.METRICS`).
     """
 
     jobs: list[BenchJob]
@@ -73,6 +74,7 @@ class BenchPlan:
     env: EnvSettings
     reference: str | None
     plots: bool
+    metric: str = report.DEFAULT_METRIC
 
     def pending(self) -> list[BenchJob]:
         """The jobs without a finished result file in :attr:`out`.
@@ -96,12 +98,13 @@ class BenchOutcome:
 def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",), *, seeds: int = 3,
          evaluations_per_frame: Sequence[int] = (1800,), env: EnvSettings = CLI_DEFAULTS, frames: int | None = None,
          params: dict[str, Any] | None = None, out: str | os.PathLike[str] = "results", reference: str | None = None,
-         plots: bool = True) -> BenchPlan:
+         plots: bool = True, metric: str = report.DEFAULT_METRIC) -> BenchPlan:
     """Check everything that can fail before work starts and list the jobs.
 
     Args:
         methods: optimizer names (``optimizers.available()``, families such as ``ng:NGOpt``).
-        sequences: suite names or recordings; ``"suite"`` stands for the whole suite.
+        sequences: suite names or recordings; ``"suite"`` stands for the whole suite, ``"shapes"`` for
+            the shape-mismatch suite.
         seeds: seeds ``0 .. seeds - 1`` per method.
         evaluations_per_frame: budgets per frame (several: a budget sweep).
         env: the environment (its ``sequence`` is replaced by each of ``sequences``). A raycast
@@ -111,11 +114,15 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
         out: the results folder (made if missing; must be writable).
         reference: the method the summary compares every other with (default: ``psopf`` where present).
         plots: whether :func:`summarise` draws PNG plots (needs matplotlib).
+        metric: what the comparison and the leaderboard rank by, one of
+            :data:`~hand_fit_env.benchmarks.report.METRICS` (one metric for every sequence).
 
     Raises:
         ValueError: with a message that says what was wrong and what was expected.
     """
     methods = _check_methods(methods, reference)
+    if metric not in report.METRICS:
+        raise ValueError(f"metric {metric!r}: expected one of {', '.join(report.METRICS)}")
     integer("seeds", seeds)
     budgets = [integer("evaluations_per_frame", b) for b in evaluations_per_frame]
     if not budgets or len(set(budgets)) != len(budgets):
@@ -123,10 +130,10 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     integer("frames", frames, allow_none=True, none_means="every frame")
     params = dict(params or {})
     check_settings(env)
-    names = list(dict.fromkeys(n for s in sequences for n in (SUITE if s == "suite" else (s,))))
+    names = list(dict.fromkeys(n for s in sequences for n in SEQUENCE_GROUPS.get(s, (s,))))
     if not names:
         raise ValueError("sequences: none given")
-    model = HandModel(env.model_path)
+    model = HandModel(env.model_path, env.shape)
     envs, lengths = {}, {}
     for name in names:
         envs[name], lengths[name] = _sequence_env(env.replace(sequence=name), model, frames)
@@ -139,7 +146,7 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     reference = reference or (report.DEFAULT_REFERENCE if report.DEFAULT_REFERENCE in methods else None)
     jobs = [BenchJob(m, seed, b, envs[name], frames, params)
             for name in names for b in budgets for seed in range(seeds) for m in methods]
-    return BenchPlan(jobs, lengths, folder, methods, names, seeds, budgets, env, reference, plots)
+    return BenchPlan(jobs, lengths, folder, methods, names, seeds, budgets, env, reference, plots, metric)
 
 
 def _check_methods(methods: Sequence[str], reference: str | None) -> list[str]:
@@ -317,10 +324,11 @@ def summarise(plan: BenchPlan, outcome: BenchOutcome | None = None) -> tuple[lis
     """Read every finished job of ``plan`` and write the summaries (and plots, where the plan says);
     returns the summary rows and the files written. ``outcome``: the last :func:`run`, for the header."""
     results = [(job, load_result(plan.out, job)) for job in plan.jobs]
-    model = HandModel(plan.env.model_path)
+    model = HandModel(plan.env.model_path, plan.env.shape)
     envs = {job.sequence: job.env for job in plan.jobs}
     truths = {name: envs[name].load_sequence(model).ground_truth for name in plan.sequences}
-    rows = report.summary_rows(results, plan.methods, ground_truth=truths, model=model, reference=plan.reference)
+    rows = report.summary_rows(results, plan.methods, ground_truth=truths, model=model, reference=plan.reference,
+                               metric=plan.metric)
     written = report.write_summary(plan.out, rows, _header(plan, outcome))
     if plan.plots:
         from hand_fit_env.benchmarks.plots import write_plots
@@ -341,6 +349,7 @@ def _header(plan: BenchPlan, outcome: BenchOutcome | None) -> dict[str, Any]:
         "image": f"{camera.width}x{camera.height}" if camera is not None else "the sequences' own",
         "backend": env.backend,
         "reference": plan.reference,
+        "metric": plan.metric,
         "tessellation": ("x".join(map(str, env.tessellation)) if env.tessellation
                          else "default" if env.backend == "egl" else "none (exact primitives)"),
         "threads_per_job": env.threads,

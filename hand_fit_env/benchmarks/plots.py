@@ -7,7 +7,10 @@
 - ``mean_error-<sequence>.png``: bar chart of each method's mean error with the spread
   across seeds as error bars, grouped by budget;
 - ``budget_sweep-<sequence>.png``: mean error against evaluations per frame, where
-  several budgets were run.
+  several budgets were run;
+- ``keypoint_error-<sequence>-e<budget>.png`` (mean 3-D keypoint error per frame, mm) and
+  ``keypoint_curve-<sequence>-e<budget>.png`` (the field's curve: the fraction of frames whose worst
+  keypoint is within x mm, 0-80 mm), where the sequence has keypoints.
 
 Figures are made with ``matplotlib.figure.Figure`` and the Agg canvas directly, so no
 global pyplot state or display is touched.
@@ -23,6 +26,7 @@ import numpy as np
 
 from hand_fit_env.benchmarks.jobs import BenchJob, sequence_stem
 from hand_fit_env.files import atomic_path
+from optimizers.results import CURVE_THRESHOLDS_MM
 
 
 def check_available() -> None:
@@ -74,6 +78,8 @@ def write_plots(out: Path, results: Sequence[tuple[BenchJob, Any]], rows: list[d
                 written.append(_per_frame(out / f"joint_error-{_slug(sequence)}-e{budget}.png", at_budget, methods,
                                           "joint_angle_error_deg", "joint-angle error (deg)",
                                           f"{sequence}, {budget} evaluations/frame"))
+            if all(r.keypoint_errors_mm is not None for _, r in at_budget):
+                written += _keypoint_plots(out, sequence, budget, at_budget, rows, methods)
         stat = "joint_angle_error_deg_mean" if has_truth else "matching_error_mean"
         label = "mean joint-angle error (deg)" if has_truth else "mean matching error E"
         seq_rows = [r for r in rows if r["sequence"] == sequence]
@@ -83,6 +89,25 @@ def write_plots(out: Path, results: Sequence[tuple[BenchJob, Any]], rows: list[d
             written.append(_sweep(out / f"budget_sweep-{_slug(sequence)}.png", seq_rows, methods, stat, label,
                                   sequence))
     return written
+
+
+def _keypoint_plots(out: Path, sequence: str, budget: int, results, rows, methods) -> list[Path]:
+    title = f"{sequence}, {budget} evaluations/frame"
+    per_frame = _per_frame(out / f"keypoint_error-{_slug(sequence)}-e{budget}.png", results, methods,
+                           "keypoint_error_mm", "mean keypoint error (mm)", title)
+    figure = _figure()
+    axes = figure.add_subplot()
+    for method in methods:
+        row = next((r for r in rows if (r["sequence"], r["evaluations_per_frame"], r["method"]) ==
+                    (sequence, budget, method)), None)
+        if row is not None and row.get("within_mm"):
+            axes.plot(CURVE_THRESHOLDS_MM, 100 * np.asarray(row["within_mm"]), label=f"{method} ({row['seeds']} "
+                      "seeds)", linewidth=1.2)
+    axes.set_xlabel("worst keypoint error within x (mm)")
+    axes.set_ylabel("frames (%)")
+    axes.set_ylim(0, 100)
+    axes.set_title(title + " (mean over seeds)", fontsize=9)
+    return [per_frame, _save(figure, axes, out / f"keypoint_curve-{_slug(sequence)}-e{budget}.png")]
 
 
 def _per_frame(path: Path, results, methods, field: str, ylabel: str, title: str) -> Path:

@@ -6,22 +6,26 @@ budget) row, each statistic is then averaged over seeds, and its spread is the
 standard deviation across seeds (population, ``ddof=0``). Rows are sorted by
 sequence (in the order of the results), budget, then the order the methods were asked for.
 
-Confidence and comparisons (:mod:`~hand_fit_env.benchmarks.stats`): each row's *score*
-is the per-seed mean joint-angle error (degrees), or the mean matching error ``E`` for a
-sequence without ground truth (``score_metric`` says which). ``score_ci95`` is the
-half-width of the 95 % Student-t confidence interval of its mean across seeds (NaN for
-one seed); ``joint_angle_error_deg_mean_ci95`` and ``matching_error_mean_ci95`` the same for those
-two statistics. Every method is compared with a reference method (``--reference``,
-default ``psopf``) on the seeds both ran for the same sequence and budget: the paired
-differences ``score(method) - score(reference)`` give ``vs_reference_mean`` (negative:
-better than the reference), its 95 % t interval ``vs_reference_ci95``, the exact
-two-sided Wilcoxon signed-rank p-value ``vs_reference_p``, and ``vs_reference_better``
-(seeds on which the method scored lower) of ``vs_reference_seeds``. They are NaN for the
-reference itself and where it did not run.
+Where the sequence has keypoints (:mod:`hand_fit_env.keypoints`), the same for the 3-D keypoint
+errors in mm: ``keypoint_error_mm_mean`` (over frames and keypoints), ``tip_error_mm_mean`` and
+``<finger>_tip_error_mm_mean``, ``keypoint_error_mm_max``, and ``within_mm``, the fraction of frames whose
+worst keypoint is within 0, 1, ..., 80 mm (mean over seeds; in ``summary.json``).
+
+Confidence and comparisons (:mod:`~hand_fit_env.benchmarks.stats`): each row's *score* is one named
+metric for every row (``score_metric``, one of :data:`METRICS`; by default the per-seed mean
+joint-angle error in degrees), NaN where a sequence lacks it, so degrees are never averaged with
+millimetres or ``E``. ``score_ci95`` is the half-width of the 95 % Student-t confidence interval of
+its mean across seeds (NaN for one seed); ``<statistic>_ci95`` the same for the mean joint-angle,
+matching and keypoint errors. Every method is compared with a reference method (``--reference``,
+default ``psopf``) on the seeds both ran for the same sequence and budget: the paired differences
+``score(method) - score(reference)`` give ``vs_reference_mean`` (negative: better than the
+reference), its 95 % t interval ``vs_reference_ci95``, the exact two-sided Wilcoxon signed-rank
+p-value ``vs_reference_p``, and ``vs_reference_better`` (seeds on which the method scored lower) of
+``vs_reference_seeds``. They are NaN for the reference itself and where it did not run.
 
 The leaderboard (:func:`leaderboard`) ranks the methods per (sequence, budget) by mean
 score, lowest first, ties sharing their average rank, and orders them by their mean rank
-over the sequences they ran.
+over the sequences they ran (a sequence without the metric is not ranked).
 
 Per-joint-group errors show where a method fails. For each job whose sequence has
 ground truth, and each group of :meth:`HandModel.dof_groups
@@ -52,12 +56,29 @@ import numpy as np
 from hand_fit_env.benchmarks.jobs import BenchJob
 from hand_fit_env.benchmarks.stats import average_ranks, t_halfwidth, wilcoxon_signed_rank
 from hand_fit_env.files import write_atomic
+from hand_fit_env.keypoints import TIP_NAMES
 
 #: the paper's Table 1 (degrees): mean, std, max of the joint-angle error at 1800 evaluations per frame
 PAPER_TABLE_1 = {"pf": (13.83, 10.77, 38.49), "pso": (5.30, 4.02, 13.98), "psopf": (2.29, 1.66, 5.93)}
 TIMING_FIELDS = ("seconds_per_frame",)
+#: row fields that hold a list (in summary.json only)
+CURVE_FIELDS = ("within_mm",)
 
-_STATS = ("joint_angle_error_deg_mean", "joint_angle_error_deg_std", "joint_angle_error_deg_max", "matching_error_mean")
+_STATS = ("joint_angle_error_deg_mean", "joint_angle_error_deg_std", "joint_angle_error_deg_max", "matching_error_mean",
+          "keypoint_error_mm_mean", "tip_error_mm_mean", "keypoint_error_mm_max",
+          *(f"{tip}_error_mm_mean" for tip in TIP_NAMES))
+#: the statistics with a 95 % interval across seeds
+_WITH_INTERVAL = ("joint_angle_error_deg_mean", "matching_error_mean", "keypoint_error_mm_mean", "tip_error_mm_mean")
+
+#: what the leaderboard can rank by (one metric for every sequence; never degrees with mm or E): the
+#: summary statistic -> (label, unit, digits)
+METRICS = {
+    "joint_angle_error_deg_mean": ("mean joint-angle error", "deg", 2),
+    "keypoint_error_mm_mean": ("mean keypoint error", "mm", 1),
+    "tip_error_mm_mean": ("mean fingertip error", "mm", 1),
+    "matching_error_mean": ("mean matching error E", "", 3),
+}
+DEFAULT_METRIC = "joint_angle_error_deg_mean"
 
 
 #: headings of the known joint groups in the second ``summary.md`` table
@@ -100,11 +121,14 @@ DEFAULT_REFERENCE = "psopf"
 
 def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str],
                  ground_truth: Mapping[str, np.ndarray | None] | None = None,
-                 model: Any = None, reference: str | None = DEFAULT_REFERENCE) -> list[dict[str, Any]]:
+                 model: Any = None, reference: str | None = DEFAULT_REFERENCE,
+                 metric: str = DEFAULT_METRIC) -> list[dict[str, Any]]:
     """One row per (sequence, method, budget) from ``(job, TrackResult)`` pairs.
 
     Args:
         reference: the method every other is compared with, seed by seed (``None``: no comparison).
+        metric: the row's ``score`` (one of :data:`METRICS`), which the comparison and the leaderboard
+            use; NaN (not ranked) where a sequence lacks it (no ground truth, no keypoints).
         ground_truth: sequence name (as in ``job.sequence``) -> ``(T, D)`` ground-truth poses in
             mm and degrees, or ``None``; a sequence not in it has none. Without ground truth the
             group columns are NaN.
@@ -132,20 +156,9 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
             "evaluations_per_frame": budget,
             "seeds": len(members), "frames": members[0][1].num_frames,
         }
-        for stat in _STATS:
-            values = np.array([s.get(stat, np.nan) for s in summaries], dtype=np.float64)
-            row[stat] = float(np.mean(values))
-            row[f"{stat}_spread"] = float(np.std(values))
-            if stat in ("joint_angle_error_deg_mean", "matching_error_mean"):
-                row[f"{stat}_ci95"] = t_halfwidth(values)
-        joint = np.array([s.get("joint_angle_error_deg_mean", np.nan) for s in summaries], dtype=np.float64)
-        metric = "joint_angle_error_deg_mean" if not np.any(np.isnan(joint)) else "matching_error_mean"
-        scores = joint if metric == "joint_angle_error_deg_mean" else np.array(
-            [s.get("matching_error_mean", np.nan) for s in summaries], dtype=np.float64)
-        row["score_metric"] = metric
-        row["score"] = float(np.mean(scores))
-        row["score_ci95"] = t_halfwidth(scores)
+        scores = _statistics(row, summaries, metric)
         row["_per_seed"] = dict(zip([job.seed for job, _ in members], scores.tolist(), strict=True))
+        row["within_mm"] = _curve([r for _, r in members])
         used = np.concatenate([r.evaluations for _, r in members])
         row["evaluations_used_per_frame"] = float(np.mean(used))
         row["evaluations_total"] = int(np.sum(used))
@@ -165,6 +178,32 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
     for row in rows:
         del row["_per_seed"]
     return rows
+
+
+def _statistics(row: dict[str, Any], summaries: list[dict[str, float]], metric: str) -> np.ndarray:
+    """Each of :data:`_STATS` into ``row`` (mean over seeds, spread, interval) and the score; returns the
+    per-seed scores."""
+    if metric not in METRICS:
+        raise ValueError(f"metric must be one of {', '.join(METRICS)}, got {metric!r}")
+    for stat in _STATS:
+        values = np.array([s.get(stat, np.nan) for s in summaries], dtype=np.float64)
+        row[stat] = float(np.mean(values))
+        row[f"{stat}_spread"] = float(np.std(values))
+        if stat in _WITH_INTERVAL:
+            row[f"{stat}_ci95"] = t_halfwidth(values)
+    scores = np.array([s.get(metric, np.nan) for s in summaries], dtype=np.float64)
+    row["score_metric"] = metric
+    row["score"] = float(np.mean(scores))
+    row["score_ci95"] = t_halfwidth(scores)
+    return scores
+
+
+def _curve(results: list[Any]) -> list[float] | None:
+    """The fraction of frames whose worst keypoint is within each of ``CURVE_THRESHOLDS_MM``, mean over the
+    seeds (``None`` where a seed has no keypoints)."""
+    if any(r.keypoint_errors_mm is None for r in results):
+        return None
+    return [float(v) for v in np.mean([r.fraction_within_mm() for r in results], axis=0)]
 
 
 def _compare_with_reference(rows: list[dict[str, Any]], reference: str | None) -> None:
@@ -229,9 +268,8 @@ def leaderboard_markdown(rows: list[dict[str, Any]]) -> str:
     if not board:
         return ""
     sequences = list(dict.fromkeys(r["sequence"] for r in rows))
-    metrics = {r["score_metric"] for r in rows}
-    unit = ("mean joint-angle error (deg)" if metrics == {"joint_angle_error_deg_mean"} else "mean matching error E"
-            if metrics == {"matching_error_mean"} else "mean joint-angle error (deg), or mean E without ground truth")
+    label, unit, digits = METRICS[rows[0]["score_metric"]]
+    unit = f"{label} ({unit})" if unit else label
     parts = []
     for budget in dict.fromkeys(e["evaluations_per_frame"] for e in board):
         lines = [
@@ -243,7 +281,7 @@ def leaderboard_markdown(rows: list[dict[str, Any]]) -> str:
         ]
         entries = [e for e in board if e["evaluations_per_frame"] == budget]
         for place, e in enumerate(entries, start=1):
-            cells = ["-" if np.isnan(e[f"rank:{s}"]) else f"{e[f'rank:{s}']:g} ({e[f'score:{s}']:.2f})"
+            cells = ["-" if np.isnan(e[f"rank:{s}"]) else f"{e[f'rank:{s}']:g} ({e[f'score:{s}']:.{digits}f})"
                      for s in sequences]
             lines.append(f"| {place} | {e['method']} | {e['mean_rank']:.2f} | " + " | ".join(cells) + " |")
         parts.append("\n".join(lines))
@@ -252,8 +290,9 @@ def leaderboard_markdown(rows: list[dict[str, Any]]) -> str:
 
 def csv_text(rows: list[dict[str, Any]]) -> str:
     buffer = io.StringIO()
-    if rows:
-        writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
+    if rows:  # one scalar per cell: the keypoint curves (lists) are in summary.json
+        fields = [k for k in rows[0] if k not in CURVE_FIELDS]
+        writer = csv.DictWriter(buffer, fieldnames=fields, lineterminator="\n", extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
     return buffer.getvalue()
@@ -279,7 +318,7 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         if np.isnan(r["vs_reference_mean"]):
             versus, p_value, better = "-", "-", "-"
         else:
-            digits = 2 if r["score_metric"] == "joint_angle_error_deg_mean" else 3
+            digits = METRICS[r["score_metric"]][2]
             versus = _ci(r["vs_reference_mean"], r["vs_reference_ci95"], digits, signed=True)
             p_value = f"{r['vs_reference_p']:.3g}"
             better = f"{r['vs_reference_better']}/{r['vs_reference_seeds']}"
@@ -289,17 +328,46 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             f"{mean} | {' | '.join(spread)} | {energy} | {versus} | {p_value} | {better} | "
             f"{r['seconds_per_frame']:.2f} | {paper_text} |"
         )
+    label, unit, _ = METRICS[rows[0]["score_metric"]] if rows else METRICS[DEFAULT_METRIC]
     notes = [f"Confidence intervals: Student t across seeds. vs {reference}: paired difference of the per-seed "
-             "mean joint error (mean E without ground truth), negative is better; p: exact two-sided Wilcoxon "
+             f"{label}{f' ({unit})' if unit else ''}, negative is better; p: exact two-sided Wilcoxon "
              "signed-rank test on the same seeds."] if reference else []
     parts = ["\n".join(lines + [""] + notes) if notes else "\n".join(lines)]
-    groups = group_markdown(rows)
-    if groups:
-        parts.append(groups)
+    for table in (keypoint_markdown(rows), group_markdown(rows)):
+        if table:
+            parts.append(table)
     board = leaderboard_markdown(rows)
     if board and len({r["sequence"] for r in rows}) > 1:
         parts.append(board)
     return "\n\n".join(parts)
+
+
+def keypoint_markdown(rows: list[dict[str, Any]]) -> str:
+    """The keypoint table, in mm (the field's units): per row the mean 3-D error over frames and keypoints
+    with its 95 % interval, the fingertips' mean, each fingertip, the worst keypoint of the worst frame,
+    and the fraction of frames whose worst keypoint is within 10, 20 and 40 mm; empty without keypoints."""
+    keyed = [r for r in rows if not np.isnan(r.get("keypoint_error_mm_mean", np.nan))]
+    if not keyed:
+        return ""
+    tips = [t for t in TIP_NAMES if any(not np.isnan(r.get(f"{t}_error_mm_mean", np.nan)) for r in keyed)]
+    lines = [
+        "Keypoints (mm, camera frame): mean 3-D error over frames and keypoints [95 % CI across seeds], the "
+        "fingertips, the worst keypoint of the worst frame; frames whose worst keypoint is within x mm.",
+        "",
+        "| sequence | method | evaluations/frame | seeds | keypoints (mm) [95 % CI] | tips (mm) | "
+        + " | ".join(t.replace("_", " ") for t in tips) + " | max (mm) | <= 10 mm | <= 20 mm | <= 40 mm |",
+        "| --- " * (10 + len(tips)) + "|",
+    ]
+    for r in keyed:
+        curve = r["within_mm"] or [float("nan")] * 81
+        cells = [_ci(r["keypoint_error_mm_mean"], r["keypoint_error_mm_mean_ci95"], 1),
+                 _pm(r["tip_error_mm_mean"], r["tip_error_mm_mean_spread"], 1, r["seeds"]),
+                 *(_pm(r[f"{t}_error_mm_mean"], r[f"{t}_error_mm_mean_spread"], 1, r["seeds"]) for t in tips),
+                 _pm(r["keypoint_error_mm_max"], r["keypoint_error_mm_max_spread"], 1, r["seeds"]),
+                 *(f"{100 * curve[x]:.0f} %" for x in (10, 20, 40))]
+        lines.append(f"| {r['sequence']} | {r['method']} | {r['evaluations_per_frame']} | {r['seeds']} | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def group_markdown(rows: list[dict[str, Any]]) -> str:

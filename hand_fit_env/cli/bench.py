@@ -34,7 +34,10 @@ EPILOG = ("The defaults run 9 jobs (pf, pso, psopf x 3 seeds) of 150 frames at 1
 def add_bench(command) -> None:
     parser = command("bench", run_bench, help="compare search methods over seeds and budgets; Table 1, summaries, "
                                              "plots",
-                     description=library.__doc__.split("\n\n")[0].replace("``", ""), epilog=EPILOG)
+                     description="Search methods side by side on one objective and budget: every (sequence, "
+                                 "method, evaluations per frame, seed) is a deterministic job whose result file "
+                                 "in --out/jobs is reused when the same command runs again; then Table 1 "
+                                 "statistics, the leaderboard and plots.", epilog=EPILOG)
     add = parser.add_argument
     add("--list", nargs="?", const="all", choices=("all", "ng"), default=None,
         help="list the registered optimizers (with plugins) and exit; '--list ng' lists every nevergrad optimizer "
@@ -59,6 +62,9 @@ def add_bench(command) -> None:
     add("--reference", default=None,
         help="method every other is compared with, seed by seed, in the summary (default: psopf when it is among "
              "--methods, else no comparison)")
+    add("--rank-by", default=report.DEFAULT_METRIC, choices=tuple(report.METRICS),
+        help="the one metric the comparison with --reference and the leaderboard use (a sequence without it is "
+             "not ranked): joint angles (deg), keypoints or fingertips (mm), or E")
     add("--out", default="results", help="folder for per-job files, summaries and plots")
     add("--no-plots", action="store_true", help="skip the PNG plots (no matplotlib needed)")
     add("--quiet", action="store_true", help="print nothing but warnings and errors")
@@ -94,7 +100,7 @@ def _plan(parser: argparse.ArgumentParser, args: argparse.Namespace) -> library.
             args.methods.split(","), args.sequence.split(","), seeds=args.seeds,
             evaluations_per_frame=args.evaluations_per_frame, env=env_settings(args, "paper-synthetic"),
             frames=args.frames, params=method_params(args.method_param), out=args.out, reference=args.reference,
-            plots=not args.no_plots)
+            plots=not args.no_plots, metric=args.rank_by)
     except (ValueError, ImportError) as exc:
         parser.error(str(exc))
 

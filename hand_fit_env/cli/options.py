@@ -16,6 +16,7 @@ from typing import Any
 from hand_fit_env.camera import Camera
 from hand_fit_env.render import BACKENDS
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
+from hand_fit_env.shape import HandShape
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -105,6 +106,16 @@ def parse_band(text: str) -> float | str | None:
 def parse_margin(text: str) -> int | None:
     """An integer >= 1, or ``"none"`` (render the full frame)."""
     return None if text.lower() == "none" else positive_int(text)
+
+
+def parse_shape(text: str) -> HandShape | None:
+    """A hand-shape JSON file (:class:`~hand_fit_env.shape.HandShape`), read now; ``none``: the model as drawn."""
+    if text.lower() == "none":
+        return None
+    try:
+        return HandShape.load(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def parse_int_list(text: str) -> list[int]:
@@ -199,6 +210,9 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
              "allowed) (default: no mask)")
     add("--model", dest="model_path", default=d.model_path, metavar="MJCF",
         help="an MJCF hand with the bundled hand's joints (default: the bundled assets/hand.xml)")
+    add("--shape", type=parse_shape, default=d.shape, metavar="FILE",
+        help="the hand's shape, a JSON file as hand-fit calibrate writes (docs/environment.md, 'Hand shape') "
+             "(default: the model as drawn)")
     add("--out-of-bounds", default=d.out_of_bounds, choices=("reject", "clip"),
         help="poses outside the joint limits are rejected (an error) or clipped")
     for name, help_text in (("lambda_d", "weight of the depth term Ed (eq. 1)"),
@@ -214,7 +228,8 @@ def env_settings(args: argparse.Namespace, sequence: Any) -> EnvSettings:
     The tessellation applies to egl only (the ray-tracing backends draw exact primitives); a mask file is
     made absolute, so a run folder's ``run.json`` works from any folder."""
     return EnvSettings(
-        sequence=sequence, camera=Camera().scaled(args.scale), model_path=args.model_path, backend=args.backend,
+        sequence=sequence, camera=Camera().scaled(args.scale), model_path=args.model_path, shape=args.shape,
+        backend=args.backend,
         tessellation=args.tessellation if args.backend == "egl" else None, threads=args.threads,
         eval_workers=args.eval_workers, roi_margin_px=args.roi_margin_px, segment_band_mm=args.segment_band_mm,
         max_depth_mm=args.max_depth_mm, depth_scale=args.depth_scale,

@@ -123,7 +123,7 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error(str(exc))
     optimizer = make_optimizer(parser, args.method, params)
     try:
-        sequence = settings.load_sequence(HandModel(settings.model_path))
+        sequence = settings.load_sequence(HandModel(settings.model_path, settings.shape))
     except MaskError as exc:
         parser.error(f"--mask {args.mask}: {exc}")
     except (ValueError, OSError) as exc:

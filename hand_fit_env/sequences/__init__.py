@@ -16,7 +16,16 @@ from hand_fit_env.sequences.recorded import (
     save_nyu_folder,
     save_png_folder,
 )
-from hand_fit_env.sequences.suite import SUITE, SUITE_ENTRIES, largest_steps, suite_sequence
+from hand_fit_env.sequences.suite import (
+    SEQUENCE_GROUPS,
+    SHAPE_SUITE,
+    SUITE,
+    SUITE_ENTRIES,
+    is_suite_name,
+    largest_steps,
+    population_shape,
+    suite_sequence,
+)
 from hand_fit_env.sequences.synthetic import (
     PAPER_FRAMES_PER_SEGMENT,
     SyntheticSequence,
@@ -35,7 +44,7 @@ def split_encoding(name: str) -> tuple[str | None, str]:
 def absolute_sequence_name(name: str) -> str:
     """``name`` as :func:`make_sequence` reads it from any folder: a suite name unchanged, a recording's
     path made absolute (keeping an ``nyu:``/``mm16:`` prefix)."""
-    if name in SUITE:
+    if is_suite_name(name):
         return name
     encoding, path = split_encoding(name)
     return f"{encoding}:{Path(path).resolve()}" if encoding else str(Path(path).resolve())
@@ -70,7 +79,11 @@ __all__ = [
     "apply_mask",
     "absolute_sequence_name",
     "split_encoding",
+    "SEQUENCE_GROUPS",
+    "SHAPE_SUITE",
     "SUITE",
+    "is_suite_name",
+    "population_shape",
     "SUITE_ENTRIES",
     "largest_steps",
     "suite_sequence",

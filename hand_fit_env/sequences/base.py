@@ -9,6 +9,7 @@ import numpy as np
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.checks import float_array, real_array
+from hand_fit_env.keypoints import keypoint_indices
 
 DrawPose = Callable[[np.ndarray], np.ndarray]
 """Renders one pose ``(D,)`` (mm, degrees) to a depth frame ``(H, W)`` float32 mm."""
@@ -48,6 +49,9 @@ class DepthSequence:
         name: shown in results.
         masks: optional ``(T, H, W)`` bool, a user's segmentation: pixels outside the
             mask are no data (0) in :meth:`observed_depth`.
+        keypoints: optional ``(T, K, 3)`` ground-truth keypoints in mm in the camera frame (x right,
+            y down, z forward), named by ``keypoint_names`` (any subset of
+            :data:`~hand_fit_env.keypoints.KEYPOINT_NAMES`, in any order).
 
     ``files`` lists the frame files for sequences read from disk (else ``None``), so
     errors and results can name them.
@@ -60,6 +64,8 @@ class DepthSequence:
         ground_truth: np.ndarray | None = None,
         name: str = "depth-sequence",
         masks: np.ndarray | None = None,
+        keypoints: np.ndarray | None = None,
+        keypoint_names: tuple[str, ...] | list[str] | None = None,
     ) -> None:
         frames = real_array("frames", frames)
         if frames.ndim != 3 or frames.shape[0] == 0:
@@ -82,6 +88,7 @@ class DepthSequence:
                 raise ValueError(f"masks must be (T, H, W) = {frames.shape} bool, got {masks.dtype} {masks.shape}")
             masks = masks.astype(bool)
             frames = np.where(masks, frames, np.float32(0))
+        self.keypoints, self.keypoint_names = _checked_keypoints(keypoints, keypoint_names, frames.shape[0])
         self.frames = frames
         self.masks = masks
         self.camera = camera
@@ -94,3 +101,19 @@ class DepthSequence:
 
     def observed_depth(self, t: int, draw: DrawPose | None = None) -> np.ndarray:
         return self.frames[t]
+
+
+def _checked_keypoints(keypoints: object, names: object, frames: int) -> tuple[np.ndarray | None, tuple[str, ...]]:
+    """``(T, K, 3)`` float64 keypoints and their ``K`` names, checked; ``(None, ())`` without keypoints."""
+    if keypoints is None:
+        if names:
+            raise ValueError("keypoint_names were given without keypoints")
+        return None, ()
+    points = float_array("keypoints", keypoints, "(T, K, 3)")
+    names = tuple(str(n) for n in (names or ()))
+    if points.shape[0] != frames or points.shape[2] != 3 or points.shape[1] != len(names):
+        raise ValueError(f"keypoints must be (T, K, 3) mm with T = {frames} frames and K = {len(names)} names, "
+                         f"got shape {points.shape}")
+    keypoint_indices(names)  # known names, none twice
+    return points, names
+

@@ -44,4 +44,5 @@ def apply_mask(sequence: object, path: str | Path) -> DepthSequence:
     allowed = mask.astype(bool)
     if sequence.masks is not None:
         allowed = allowed & sequence.masks
-    return DepthSequence(frames, sequence.camera, sequence.ground_truth, sequence.name, masks=allowed)
+    return DepthSequence(frames, sequence.camera, sequence.ground_truth, sequence.name, masks=allowed,
+                         keypoints=sequence.keypoints, keypoint_names=sequence.keypoint_names)

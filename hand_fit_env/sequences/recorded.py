@@ -27,6 +27,10 @@ Beside the frames (in the folder, or next to the ``.npy``/``.npz`` file):
   Without it: the format's camera (NYU), else the Kinect v1 intrinsics scaled to the
   frame size (640 x 480, 320 x 240, ...; other sizes need the file).
 - ``poses.npy``: optional ground truth ``(T, D)`` in mm and degrees.
+- ``keypoints.npy`` and ``keypoints.json``: optional ground-truth keypoints ``(T, K, 3)`` in mm in the
+  camera frame (x right, y down, z forward) and ``{"names": [...]}``, their ``K`` names, any subset of
+  :data:`~hand_fit_env.keypoints.KEYPOINT_NAMES` (an ``.npz`` may hold ``keypoints`` itself, named by
+  the JSON file beside it).
 
 Every problem with the files is a :class:`SequenceFileError` (a ``ValueError``) that names the
 file; a bad ``depth_scale`` argument is a plain ``ValueError``.
@@ -43,6 +47,7 @@ import cv2
 import numpy as np
 
 from hand_fit_env.camera import Camera
+from hand_fit_env.keypoints import keypoint_indices
 from hand_fit_env.sequences.base import DepthSequence
 
 #: the NYU hand pose dataset's depth camera (Tompson et al. 2014), 640 x 480
@@ -213,6 +218,33 @@ def _load_ground_truth(path: Path, frames: int) -> np.ndarray | None:
     return poses
 
 
+def _load_keypoints(folder: Path, frames: int, stored: np.ndarray | None = None
+                    ) -> tuple[np.ndarray | None, tuple[str, ...] | None]:
+    """``keypoints.npy`` (or ``stored``, from an ``.npz``) and the names in ``keypoints.json``, checked."""
+    array_path, names_path = folder / "keypoints.npy", folder / "keypoints.json"
+    if stored is None and not array_path.exists():
+        if names_path.exists():
+            raise SequenceFileError(f"{names_path}: names without keypoints.npy beside them")
+        return None, None
+    try:
+        points = stored if stored is not None else np.load(array_path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise SequenceFileError(f"{array_path}: not a readable .npy file ({exc})") from None
+    try:
+        names = json.loads(names_path.read_text())["names"]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise SequenceFileError(f"{names_path}: keypoints need their names, a JSON object {{\"names\": [...]}} "
+                                f"({type(exc).__name__}: {exc})") from None
+    if np.ndim(points) != 3 or np.shape(points)[0] != frames or np.shape(points)[1:] != (len(names), 3):
+        raise SequenceFileError(f"{array_path}: keypoints must be (T, K, 3) mm with T = {frames} frames and "
+                                f"K = {len(names)} names (keypoints.json), got shape {np.shape(points)}")
+    try:
+        keypoint_indices(names)
+    except ValueError as exc:
+        raise SequenceFileError(f"{names_path}: {exc}") from None
+    return np.asarray(points), tuple(names)
+
+
 def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name: str | None,
                  depth_scale: float | None = None) -> DepthSequence:
     intrinsics = _read_intrinsics(folder)
@@ -236,7 +268,9 @@ def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name
     source = folder / "intrinsics.json" if intrinsics is not None else folder
     cam = _camera_from(intrinsics, source, stack.shape[1:], NYU_CAMERA if encoding == "nyu" else None, camera)
     truth = _load_ground_truth(folder / "poses.npy", len(files))
-    sequence = DepthSequence(stack, cam, ground_truth=truth, name=name or folder.name)
+    keypoints, names = _load_keypoints(folder, len(files))
+    sequence = DepthSequence(stack, cam, ground_truth=truth, name=name or folder.name, keypoints=keypoints,
+                             keypoint_names=names)
     sequence.files = [str(p) for p in files]
     return sequence
 
@@ -277,8 +311,10 @@ def _load_numpy(path: Path, camera: Camera | None, name: str | None,
     if truth is None:
         truth = _load_ground_truth(path.parent / "poses.npy", depth.shape[0])
     masks = data.get("masks")
+    keypoints, names = _load_keypoints(path.parent, depth.shape[0], data.get("keypoints"))
     try:
-        return DepthSequence(frames, cam, ground_truth=truth, masks=masks, name=name or path.stem)
+        return DepthSequence(frames, cam, ground_truth=truth, masks=masks, name=name or path.stem,
+                             keypoints=keypoints, keypoint_names=names)
     except (TypeError, ValueError) as exc:
         raise SequenceFileError(f"{path}: {exc}") from None
 
@@ -299,6 +335,15 @@ def _write_side_files(folder: Path, sequence: DepthSequence, encoding: str) -> N
          "encoding": encoding}, indent=1))
     if sequence.ground_truth is not None:
         np.save(folder / "poses.npy", sequence.ground_truth)
+    _write_keypoints(folder, sequence, with_array=True)
+
+
+def _write_keypoints(folder: Path, sequence: DepthSequence, with_array: bool) -> None:
+    if sequence.keypoints is None:
+        return
+    if with_array:
+        np.save(folder / "keypoints.npy", sequence.keypoints)
+    (folder / "keypoints.json").write_text(json.dumps({"names": list(sequence.keypoint_names)}) + "\n")
 
 
 def _write_png(path: Path, image: np.ndarray) -> None:
@@ -330,7 +375,8 @@ def save_nyu_folder(sequence: DepthSequence, folder: str | Path) -> Path:
 
 
 def save_npz(sequence: DepthSequence, path: str | Path) -> Path:
-    """Write ``depth``, ``intrinsics`` ``[fx, fy, cx, cy]`` and, where present, ``poses`` and ``masks``."""
+    """Write ``depth``, ``intrinsics`` ``[fx, fy, cx, cy]`` and, where present, ``poses``, ``masks`` and
+    ``keypoints`` (their names go to ``keypoints.json`` beside the file)."""
     path = Path(path)
     c = sequence.camera
     arrays: dict[str, np.ndarray] = {"depth": sequence.frames, "intrinsics": np.array([c.fx, c.fy, c.cx, c.cy])}
@@ -338,5 +384,8 @@ def save_npz(sequence: DepthSequence, path: str | Path) -> Path:
         arrays["poses"] = sequence.ground_truth
     if sequence.masks is not None:
         arrays["masks"] = sequence.masks
+    if sequence.keypoints is not None:
+        arrays["keypoints"] = sequence.keypoints
     np.savez(path, **arrays)
+    _write_keypoints(path.parent, sequence, with_array=False)
     return path

@@ -20,6 +20,13 @@ and over the translation DOF (millimetres). Each name with ``-noisy`` appended i
 same ground truth with the default :class:`~hand_fit_env.noise.SensorNoise` (Kinect v1),
 seeded by the environment's ``reset(seed=...)``. All sequences are deterministic and
 within the bundled hand's joint limits; they are written for the bundled hand's DOF names.
+
+**Shape mismatch.** Every suite motion also exists drawn by another hand: ``<motion>@shape<k>`` (and
+``<motion>@shape<k>-noisy``) is the motion drawn at :func:`population_shape` ``k`` of a seeded population
+of hand shapes of the bundled hand (segment lengths and finger widths within +-15 %, the palm within
++-10 %, the thumb's base within +-5 mm), while the tracker keeps its own shape. There ``E = 0`` is out of
+reach, as with a real hand. :data:`SHAPE_SUITE` (``--sequence shapes``) is one motion per member:
+``k`` drives motion ``k mod 4`` of the suite, each clean and noisy.
 """
 
 from __future__ import annotations
@@ -29,11 +36,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hand_fit_env.checks import integer
 from hand_fit_env.model import HandModel
 from hand_fit_env.noise import SensorNoise
 from hand_fit_env.sequences.synthetic import PAPER_FRAMES_PER_SEGMENT, SyntheticSequence, paper_key_poses
+from hand_fit_env.shape import HandShape
 
 NOISY_SUFFIX = "-noisy"
+SHAPE_INFIX = "@shape"
+#: members of the shape population in :data:`SHAPE_SUITE`, and its seed
+POPULATION_SIZE = 5
+POPULATION_SEED = 20261215
 
 
 def _posed(model: HandModel, **values: float) -> np.ndarray:
@@ -87,10 +100,15 @@ class SuiteEntry:
     largest_step_deg: float
     largest_step_mm: float
 
-    def sequence(self, model: HandModel, noise: SensorNoise | None = None) -> SyntheticSequence:
+    def sequence(self, model: HandModel, noise: SensorNoise | None = None, member: int | None = None
+                 ) -> SyntheticSequence:
+        """The motion for ``model``'s DOF; with ``noise``, the noisy variant; with ``member``, drawn at
+        :func:`population_shape` ``member``."""
         poses = SyntheticSequence.from_key_poses(self.key_poses(model), self.frames_per_segment).ground_truth
-        name = self.name if noise is None else self.name + NOISY_SUFFIX
-        return SyntheticSequence(poses.copy(), name=name, noise=noise)
+        name = self.name + ("" if member is None else f"{SHAPE_INFIX}{member}")
+        name += "" if noise is None else NOISY_SUFFIX
+        shape = None if member is None else population_shape(member)
+        return SyntheticSequence(poses.copy(), name=name, noise=noise, shape=shape)
 
 
 SUITE_ENTRIES = (
@@ -103,18 +121,56 @@ SUITE_ENTRIES = (
                "a fist closing with the thumb crossing in front of the tilted, curled fingers", 2.1, 0.4),
 )
 
-#: every named synthetic sequence: each suite entry, then its noisy variant
+#: the suite: each entry, then its noisy variant
 SUITE = tuple(name for entry in SUITE_ENTRIES for name in (entry.name, entry.name + NOISY_SUFFIX))
+
+#: the shape-mismatch suite: member k of the population drives motion k mod 4, clean then noisy
+SHAPE_SUITE = tuple(name for k in range(POPULATION_SIZE)
+                    for base in (f"{SUITE_ENTRIES[k % len(SUITE_ENTRIES)].name}{SHAPE_INFIX}{k}",)
+                    for name in (base, base + NOISY_SUFFIX))
+
+#: names that stand for several sequences (``hand-fit bench --sequence suite``)
+SEQUENCE_GROUPS = {"suite": SUITE, "shapes": SHAPE_SUITE}
+
+
+def population_shape(member: int) -> HandShape:
+    """Member ``member`` (an integer >= 0) of the seeded population of hand shapes: per hand a size
+    ``U(0.92, 1.08)``; each segment's length that size times ``1 + N(0, 0.04)``, clipped to +-15 %; each
+    finger's width ``U(0.85, 1.15)``; the palm's length, width and thickness ``U(0.9, 1.1)``; the thumb's
+    base ``U(-5, 5)`` mm per axis. Deterministic: ``default_rng([POPULATION_SEED, member])``."""
+    member = integer("member", member, minimum=0)
+    rng = np.random.default_rng([POPULATION_SEED, member])
+    size = rng.uniform(0.92, 1.08)
+    lengths = np.clip(size * (1.0 + rng.normal(0.0, 0.04, (5, 3))), 0.85, 1.15)
+    widths = rng.uniform(0.85, 1.15, 5)
+    palm = rng.uniform(0.9, 1.1, 3)
+    return HandShape(lengths, widths, palm[0], palm[1], palm[2], rng.uniform(-5.0, 5.0, 3))
+
+
+def _parse(name: str) -> tuple[SuiteEntry, bool, int | None] | None:
+    """``(entry, noisy, member)`` of a suite name, or ``None``."""
+    noisy = name.endswith(NOISY_SUFFIX)
+    base = name[: -len(NOISY_SUFFIX)] if noisy else name
+    motion, infix, member = base.partition(SHAPE_INFIX)
+    if infix and not (member.isdigit() and str(int(member)) == member):
+        return None
+    entry = next((e for e in SUITE_ENTRIES if e.name == motion), None)
+    return None if entry is None else (entry, noisy, int(member) if infix else None)
+
+
+def is_suite_name(name: str) -> bool:
+    """True for a name of :data:`SUITE` or ``<motion>@shape<k>`` (with or without ``-noisy``)."""
+    return _parse(name) is not None
 
 
 def suite_sequence(name: str, model: HandModel) -> SyntheticSequence | None:
-    """The suite's sequence ``name`` for ``model``, or ``None`` if ``name`` is not in :data:`SUITE`."""
-    noisy = name.endswith(NOISY_SUFFIX)
-    base = name[: -len(NOISY_SUFFIX)] if noisy else name
-    for entry in SUITE_ENTRIES:
-        if entry.name == base:
-            return entry.sequence(model, SensorNoise() if noisy else None)
-    return None
+    """The suite's sequence ``name`` for ``model`` (:data:`SUITE`, or any ``<motion>@shape<k>`` with or
+    without ``-noisy``), or ``None`` if ``name`` is none of them."""
+    parsed = _parse(name)
+    if parsed is None:
+        return None
+    entry, noisy, member = parsed
+    return entry.sequence(model, SensorNoise() if noisy else None, member)
 
 
 def largest_steps(poses: np.ndarray, model: HandModel) -> tuple[float, float]:

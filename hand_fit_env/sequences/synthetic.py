@@ -8,6 +8,7 @@ from hand_fit_env.model import HandModel
 from hand_fit_env.noise import SensorNoise
 from hand_fit_env.render.base import DepthRenderer
 from hand_fit_env.sequences.base import DepthSequence, DrawPose
+from hand_fit_env.shape import HandShape, resolve_shape
 
 PAPER_FRAMES_PER_SEGMENT = 50
 
@@ -90,15 +91,18 @@ class SyntheticSequence:
         name: shown in results.
         noise: a :class:`~hand_fit_env.noise.SensorNoise` the environment applies to
             each drawn frame, seeded by ``reset(seed=...)``; ``None`` for clean frames.
+        shape: a :class:`~hand_fit_env.shape.HandShape` the frames are drawn at, which may differ from
+            the tracker's (a shape mismatch: ``E = 0`` is then out of reach); ``None``: the environment's.
 
     Frames are rendered on demand with the environment's ``draw`` (one render per
-    frame), so the observed depth comes from the same model, camera and renderer
-    as the hypotheses.
+    frame), so the observed depth comes from the same camera and renderer as the
+    hypotheses, and from the same model unless ``shape`` says otherwise.
     """
 
     camera = None
 
-    def __init__(self, poses: np.ndarray, name: str = "synthetic", noise: SensorNoise | None = None) -> None:
+    def __init__(self, poses: np.ndarray, name: str = "synthetic", noise: SensorNoise | None = None,
+                 shape: HandShape | None = None) -> None:
         poses = np.asarray(poses, dtype=np.float64)
         if poses.ndim != 2 or poses.shape[0] == 0:
             raise ValueError(f"poses must be a non-empty (T, D) array, got shape {poses.shape}")
@@ -110,6 +114,8 @@ class SyntheticSequence:
         if noise is not None and not isinstance(noise, SensorNoise):
             raise TypeError(f"noise must be a hand_fit_env.noise.SensorNoise or None, got {type(noise).__name__}")
         self.noise = noise
+        #: the shape the frames are drawn at (``None``: the environment's own hand, so ``E = 0`` is reachable)
+        self.shape = resolve_shape(shape)
 
     @classmethod
     def from_key_poses(
@@ -133,6 +139,13 @@ class SyntheticSequence:
         return draw(self.ground_truth[t])
 
     def render(self, renderer: DepthRenderer) -> DepthSequence:
-        """All frames rendered at full frame as an in-memory :class:`DepthSequence` ``(T, H, W)``
-        (clean: the noise, if any, is the environment's to apply per seed)."""
-        return DepthSequence(renderer.render(self.ground_truth), renderer.camera, self.ground_truth, self.name)
+        """All frames rendered at full frame as an in-memory :class:`DepthSequence` ``(T, H, W)``, with the
+        ground truth's keypoints on the renderer's hand (clean: the noise, if any, is the environment's to
+        apply per seed). ``renderer`` draws this sequence's ``shape`` if it has one."""
+        model = renderer.model
+        try:
+            names, keypoints = model.keypoint_names, model.keypoints(self.ground_truth)
+        except ValueError:  # a hand without the bundled hand's names has no keypoints
+            names, keypoints = None, None
+        return DepthSequence(renderer.render(self.ground_truth), renderer.camera, self.ground_truth, self.name,
+                             keypoints=keypoints, keypoint_names=names)
