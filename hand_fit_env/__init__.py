@@ -20,6 +20,7 @@ import sys
 if "mujoco" not in sys.modules:
     os.environ.setdefault("MUJOCO_GL", "egl")
 
+from hand_fit_env.calibration import CalibrationResult, calibrate  # noqa: E402
 from hand_fit_env.camera import Camera, RegionOfInterest  # noqa: E402
 from hand_fit_env.env import HandFitEnv  # noqa: E402
 from hand_fit_env.evaluation import FrameEvaluator  # noqa: E402
@@ -37,6 +38,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "CLI_DEFAULTS",
+    "CalibrationResult",
     "ENV_ID",
     "EnvSettings",
     "Camera",
@@ -54,6 +56,7 @@ __all__ = [
     "FrameSequence",
     "SyntheticSequence",
     "bundled_model_path",
+    "calibrate",
     "likelihood",
     "make_renderer",
     "make_sequence",

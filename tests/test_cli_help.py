@@ -13,7 +13,7 @@ from helpers import help_options, help_text
 
 from hand_fit_env.cli import build_parser
 
-COMMANDS = ("demo", "track", "show", "bench", "speed")
+COMMANDS = ("demo", "track", "show", "bench", "calibrate", "speed")
 #: arguments a command needs besides its options (to read its defaults with parse_args)
 REQUIRED = {"show": ["run"]}
 #: options that take a value but do nothing unless given, so have no default to state

@@ -1,4 +1,5 @@
-"""The ``hand-fit`` command: ``demo``, ``track``, ``show``, ``bench`` and ``speed`` (also ``python -m hand_fit_env``).
+"""The ``hand-fit`` command: ``demo``, ``track``, ``show``, ``bench``, ``calibrate`` and ``speed`` (also
+``python -m hand_fit_env``).
 
 Each subcommand lives in its own module and only parses, calls the library, and turns its errors into
 ``parser.error`` messages. Messages go through :mod:`logging` (the ``hand_fit_env`` and ``optimizers``
@@ -12,7 +13,7 @@ import argparse
 import os
 import sys
 
-from hand_fit_env.cli import bench, speed, track
+from hand_fit_env.cli import bench, calibrate, speed, track
 from hand_fit_env.cli.messages import messages_to_stderr
 from hand_fit_env.cli.options import HelpFormatter
 
@@ -32,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_demo(command, track_parser)
     track.add_show(command)
     bench.add_bench(command)
+    calibrate.add_calibrate(command)
     speed.add_speed(command)
     return parser
 

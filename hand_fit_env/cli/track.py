@@ -26,7 +26,8 @@ from hand_fit_env.sequences import MaskError, absolute_sequence_name
 
 logger = logging.getLogger(__name__)
 
-SEQUENCE_HELP = ("a suite name (paper-synthetic, fast-motion, wrist-turn, crossing-fingers, each also with -noisy), "
+SEQUENCE_HELP = ("a suite name (paper-synthetic, fast-motion, wrist-turn, crossing-fingers, each also with -noisy, "
+                 "and as <name>@shape<k> drawn by member k of the shape population), "
                  "a PNG folder, a .npy/.npz file, or nyu:FOLDER")
 
 
