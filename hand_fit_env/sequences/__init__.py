@@ -6,6 +6,7 @@ from pathlib import Path
 
 from hand_fit_env.model import HandModel
 from hand_fit_env.sequences.base import DepthSequence, FrameSequence
+from hand_fit_env.sequences.foreign import FOREIGN_SEQUENCES, foreign_hand_sequence, is_foreign_name
 from hand_fit_env.sequences.mask import MaskError, apply_mask
 from hand_fit_env.sequences.recorded import (
     ENCODINGS,
@@ -44,7 +45,7 @@ def split_encoding(name: str) -> tuple[str | None, str]:
 def absolute_sequence_name(name: str) -> str:
     """``name`` as :func:`make_sequence` reads it from any folder: a suite name unchanged, a recording's
     path made absolute (keeping an ``nyu:``/``mm16:`` prefix)."""
-    if is_suite_name(name):
+    if is_suite_name(name) or is_foreign_name(name):
         return name
     encoding, path = split_encoding(name)
     return f"{encoding}:{Path(path).resolve()}" if encoding else str(Path(path).resolve())
@@ -62,21 +63,25 @@ def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = No
     (default: the recording's ``intrinsics.json`` value, else 1).
     """
     named = suite_sequence(name, model)
+    if named is None and is_foreign_name(name):  # another project's hand (hand_fit_env.sequences.foreign)
+        named = foreign_hand_sequence(name)
     if named is not None:
         if depth_scale is not None:
             raise ValueError(f"depth_scale applies to recordings, not to the synthetic sequence {name!r}")
         return named
     encoding, path = split_encoding(name)
     if encoding is None and not Path(path).exists():
-        raise ValueError(f"unknown sequence {name!r}: not one of {', '.join(SUITE)} and no such file or "
-                         "folder")
+        raise ValueError(f"unknown sequence {name!r}: not one of {', '.join(SUITE + FOREIGN_SEQUENCES)} (or "
+                         "<name>@shape<k>) and no such file or folder")
     return load_recording(path, encoding=encoding, depth_scale=depth_scale)
 
 
 __all__ = [
     "ENCODINGS",
+    "FOREIGN_SEQUENCES",
     "MaskError",
     "apply_mask",
+    "foreign_hand_sequence",
     "absolute_sequence_name",
     "split_encoding",
     "SEQUENCE_GROUPS",

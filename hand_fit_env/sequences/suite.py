@@ -39,6 +39,7 @@ import numpy as np
 from hand_fit_env.checks import integer
 from hand_fit_env.model import HandModel
 from hand_fit_env.noise import SensorNoise
+from hand_fit_env.sequences.foreign import FOREIGN_SEQUENCES
 from hand_fit_env.sequences.synthetic import PAPER_FRAMES_PER_SEGMENT, SyntheticSequence, paper_key_poses
 from hand_fit_env.shape import HandShape
 
@@ -130,7 +131,7 @@ SHAPE_SUITE = tuple(name for k in range(POPULATION_SIZE)
                     for name in (base, base + NOISY_SUFFIX))
 
 #: names that stand for several sequences (``hand-fit bench --sequence suite``)
-SEQUENCE_GROUPS = {"suite": SUITE, "shapes": SHAPE_SUITE}
+SEQUENCE_GROUPS = {"suite": SUITE, "shapes": SHAPE_SUITE, "foreign": FOREIGN_SEQUENCES}
 
 
 def population_shape(member: int) -> HandShape:
