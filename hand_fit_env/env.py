@@ -124,10 +124,12 @@ class HandFitEnv(gym.Env, EzPickle):
         requested = options.get("initial_pose")
         initial = (self._observations.initial_pose(self._observed, self.model) if requested is None
                    else self._check_pose(requested, "options['initial_pose']"))
+        source = "option" if requested is not None else (
+            "ground_truth" if self.sequence.ground_truth is not None else "centroid")
         self._previous = initial
         self._ready_evaluator().set_frame(self._observed, self._previous)
         self._needs_reset = False
-        return self._observation(), self._get_info(initial_pose=initial.copy())
+        return self._observation(), self._get_info(initial_pose=initial.copy(), initial_pose_source=source)
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         self._check_running()
@@ -199,6 +201,12 @@ class HandFitEnv(gym.Env, EzPickle):
     def likelihood(self, poses: np.ndarray) -> np.ndarray:
         """Eq. (2) ``exp(-lambda_e E)`` ``(N,)`` of ``poses`` ``(N, D)``; counted like :meth:`evaluate`."""
         return likelihood(self.evaluate(poses), self.weights.lambda_e)
+
+    @property
+    def shrunk_frames(self) -> list[int]:
+        """Frames whose segmented hand covered less than half of the previous frame's area (a hole or a shadow
+        may have cut it; each is also logged as a warning), among the frames observed so far."""
+        return list(self._observations.shrunk_frames)
 
     @property
     def keypoint_names(self) -> tuple[str, ...]:

@@ -93,21 +93,25 @@ class TrackResult:
         ground truth ``joint_angle_error_deg_mean`` / ``_std`` / ``_max`` (degrees); and where there are
         keypoints, in mm: ``keypoint_error_mm_mean`` (over frames and keypoints), ``keypoint_error_mm_max``
         (the worst keypoint of the worst frame), ``tip_error_mm_mean`` (the five fingertips) and
-        ``<finger>_tip_error_mm_mean`` per fingertip.
+        ``<finger>_tip_error_mm_mean`` per fingertip. The first frame, which a recording starts from a
+        guess, also alone: ``first_frame_matching_error``, ``first_frame_joint_angle_error_deg``,
+        ``first_frame_keypoint_error_mm``.
         """
         out = {
             "matching_error_mean": float(np.mean(self.matching_error)),
             "evaluations_mean": float(np.mean(self.evaluations)),
+            "first_frame_matching_error": float(self.matching_error[0]),
         }
         if self.wall_time_s is not None:
             out["wall_time_s_mean"] = float(np.mean(self.wall_time_s))
         if self.joint_angle_error_deg is not None:
             j = self.joint_angle_error_deg
             out.update(joint_angle_error_deg_mean=float(np.mean(j)), joint_angle_error_deg_std=float(np.std(j)),
-                       joint_angle_error_deg_max=float(np.max(j)))
+                       joint_angle_error_deg_max=float(np.max(j)), first_frame_joint_angle_error_deg=float(j[0]))
         if self.keypoint_errors_mm is not None:
             errors = self.keypoint_errors_mm
-            out.update(keypoint_error_mm_mean=float(np.mean(errors)), keypoint_error_mm_max=float(np.max(errors)))
+            out.update(keypoint_error_mm_mean=float(np.mean(errors)), keypoint_error_mm_max=float(np.max(errors)),
+                       first_frame_keypoint_error_mm=float(np.mean(errors[0])))
             tips = [i for i, name in enumerate(self.keypoint_names) if name.endswith("_tip")]
             if tips:
                 out["tip_error_mm_mean"] = float(np.mean(errors[:, tips]))

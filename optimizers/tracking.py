@@ -29,6 +29,15 @@ Progress = Callable[[int, int], None]
 
 #: log a frame's line every this many frames (and the last frame)
 LOG_EVERY = 10
+#: a first frame without a known pose (a recording: the environment starts at the rest pose at the depth
+#: centroid) gets a coarse search of one frame's budget, then this many rounds of the method's own search
+FIRST_FRAME_ROUNDS = 2
+#: the coarse search's grid: rotations about the camera's axis, about the other two, depth offsets of the
+#: palm behind the visible surface's centroid, finger flexion (deg, mm)
+COARSE_ROLL_DEG = tuple(range(-90, 91, 15))
+COARSE_TILT_DEG = (-30.0, 0.0, 30.0)
+COARSE_DEPTH_MM = (0.0, 20.0)
+COARSE_FLEXION_DEG = (0.0, 40.0)
 
 
 def track(
@@ -46,7 +55,13 @@ def track(
     max_episode_steps=8)``, ends it as it ends any Gymnasium episode).
 
     Each frame gets exactly ``evaluations_per_frame`` matching-error evaluations at
-    most: the loop stops asking when the budget is spent or ``frame_done()`` says so. An
+    most: the loop stops asking when the budget is spent or ``frame_done()`` says so. The one
+    exception is a first frame whose pose nothing tells (``info["initial_pose_source"] == "centroid"``:
+    a recording without ground truth, where the environment starts at the rest pose at the depth
+    centroid): :func:`coarse_initial_pose` first scores a grid of rotations, depths and finger
+    flexions (at most one frame's budget) and the method starts from the best, then searches that
+    frame :data:`FIRST_FRAME_ROUNDS` times over (``evaluations[0]`` says what it spent; every
+    method gets the same). An
     ``ask()`` may return fewer hypotheses than are left; one that returns more raises
     :class:`OptimizerError` and nothing of it is scored (batches are never silently
     truncated). The environment is reset with ``seed`` and the optimizer gets
@@ -78,11 +93,20 @@ def track(
     score = _scorer(env)
     _, info = env.reset(seed=seed)
     frames = _frame_count(env, max_frames)
-    optimizer.start(space, np.asarray(info["initial_pose"], np.float64), budget, np.random.default_rng(seed))
+    started = time.perf_counter()
+    initial, spent_before = np.asarray(info["initial_pose"], np.float64), 0
+    if info.get("initial_pose_source") == "centroid":  # a recording: search the first frame more widely
+        initial, spent_before = coarse_initial_pose(score, space, initial, budget)
+    optimizer.start(space, initial, budget, np.random.default_rng(seed))
     record = _Frames()
     for t in range(frames):
-        started = time.perf_counter()
+        if t > 0:
+            started = time.perf_counter()
         pose, spent = _search_frame(optimizer, score, space, budget)
+        for _ in range(FIRST_FRAME_ROUNDS - 1 if spent_before else 0):  # the first frame's further rounds
+            more_pose, more = _search_frame(optimizer, score, space, budget)
+            pose, spent = more_pose, spent + more
+        spent, spent_before = spent + spent_before, 0
         _, _, terminated, truncated, step_info = env.step(pose)
         record.add(pose, step_info, spent, time.perf_counter() - started)
         if progress is not None:
@@ -92,6 +116,45 @@ def track(
         if terminated or truncated:
             break
     return record.result(optimizer, env, seed, budget, space)
+
+
+def coarse_grid(space: SearchSpace, pose: np.ndarray) -> np.ndarray:
+    """``(G, D)`` hypotheses around ``pose`` (the rest pose at the depth centroid): every combination of the
+    :data:`COARSE_ROLL_DEG` / :data:`COARSE_TILT_DEG` rotations (``global_rz``, ``global_rx``, ``global_ry``),
+    :data:`COARSE_DEPTH_MM` offsets of ``global_tz`` and all fingers at each :data:`COARSE_FLEXION_DEG`, in
+    bounds; just ``pose`` where the space lacks those DOF names."""
+    names = space.dof_names
+    needed = ("global_rx", "global_ry", "global_rz", "global_tz")
+    if not all(n in names for n in needed):
+        return pose[None].copy()
+    rx, ry, rz, tz = (names.index(n) for n in needed)
+    flexion = [i for i, n in enumerate(names) if n.endswith("_flex")]
+    grid = []
+    for roll in COARSE_ROLL_DEG:
+        for tilt_x in COARSE_TILT_DEG:
+            for tilt_y in COARSE_TILT_DEG:
+                for depth in COARSE_DEPTH_MM:
+                    for flex in COARSE_FLEXION_DEG:
+                        p = pose.copy()
+                        p[rz] += roll
+                        p[rx] += tilt_x
+                        p[ry] += tilt_y
+                        p[tz] += depth
+                        p[flexion] = flex
+                        grid.append(p)
+    return np.clip(np.asarray(grid), space.lower, space.upper)
+
+
+def coarse_initial_pose(score: Callable[[np.ndarray], np.ndarray], space: SearchSpace, pose: np.ndarray,
+                        budget: int) -> tuple[np.ndarray, int]:
+    """The best of ``pose`` and at most ``budget - 1`` hypotheses of :func:`coarse_grid` (evenly
+    subsampled), scored by ``score``; returns it and the evaluations spent."""
+    grid = coarse_grid(space, pose)
+    if grid.shape[0] > budget - 1:
+        grid = grid[np.linspace(0, grid.shape[0] - 1, max(budget - 1, 0)).round().astype(np.int64)]
+    candidates = np.vstack([pose[None], grid])
+    errors = np.asarray(score(candidates), dtype=np.float64)
+    return candidates[int(np.argmin(errors))].copy(), int(candidates.shape[0])
 
 
 # ------------------------------------------------------------------------------------ argument checks

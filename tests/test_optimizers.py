@@ -396,8 +396,11 @@ def test_summary_has_table_1_statistics():
     assert s["matching_error_mean"] == pytest.approx(result.matching_error.mean())
     assert s["wall_time_s_mean"] == pytest.approx(result.wall_time_s.mean())
     assert s["evaluations_mean"] == 120
+    assert s["first_frame_matching_error"] == result.matching_error[0]
+    assert s["first_frame_joint_angle_error_deg"] == j[0]
     assert set(s) == {"matching_error_mean", "evaluations_mean", "wall_time_s_mean", "joint_angle_error_deg_mean",
-                      "joint_angle_error_deg_std", "joint_angle_error_deg_max"}
+                      "joint_angle_error_deg_std", "joint_angle_error_deg_max", "first_frame_matching_error",
+                      "first_frame_joint_angle_error_deg"}
     assert result.evaluations_per_frame == 120  # the budget, an attribute
 
 

@@ -65,7 +65,8 @@ TIMING_FIELDS = ("seconds_per_frame",)
 CURVE_FIELDS = ("within_mm",)
 
 _STATS = ("joint_angle_error_deg_mean", "joint_angle_error_deg_std", "joint_angle_error_deg_max", "matching_error_mean",
-          "keypoint_error_mm_mean", "tip_error_mm_mean", "keypoint_error_mm_max",
+          "keypoint_error_mm_mean", "tip_error_mm_mean", "keypoint_error_mm_max", "first_frame_matching_error",
+          "first_frame_joint_angle_error_deg", "first_frame_keypoint_error_mm",
           *(f"{tip}_error_mm_mean" for tip in TIP_NAMES))
 #: the statistics with a 95 % interval across seeds
 _WITH_INTERVAL = ("joint_angle_error_deg_mean", "matching_error_mean", "keypoint_error_mm_mean", "tip_error_mm_mean")
