@@ -68,3 +68,26 @@ def test_the_command_writes_a_shape_file_that_track_reads(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["calibrate", "--out", str(tmp_path / "shape.txt")])
     assert "a shape file is JSON" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_bench_calibrate_adds_calibrated_rows_and_reuses_the_shape(tmp_path, capsys):
+    argv = ["bench", "--methods", "pso", "--sequence", "fast-motion@shape1", "--seeds", "1", "--frames", "2",
+            "--evaluations-per-frame", "60", "--backend", "raycast", "--threads", "1", "--scale", "0.25",
+            "--calibrate", "--no-plots", "--quiet", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    shape_file = tmp_path / "calibration" / "fast-motion_shape1.json"
+    shape = HandShape.load(shape_file)
+    jobs = sorted(p.name for p in (tmp_path / "jobs").glob("*.npz"))
+    assert jobs == ["fast-motion_shape1__calibrated__pso__e60__seed0.npz", "fast-motion_shape1__pso__e60__seed0.npz"]
+    import json
+
+    rows = json.loads((tmp_path / "summary.json").read_text())["rows"]
+    assert [r["sequence"] for r in rows] == ["fast-motion@shape1", "fast-motion@shape1 [calibrated]"]
+    import optimizers
+
+    meta = optimizers.TrackResult.load_meta(tmp_path / "jobs" / jobs[0])["bench_job"]
+    assert meta["variant"] == "calibrated" and HandShape.from_json(meta["shape"]) == shape
+    before = shape_file.stat().st_mtime_ns
+    assert main(argv) == 0  # a rerun reuses the shape and the jobs
+    assert shape_file.stat().st_mtime_ns == before

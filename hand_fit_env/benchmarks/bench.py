@@ -21,6 +21,7 @@ again skips them, so an interrupted bench resumes where it stopped. :func:`summa
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import platform
@@ -39,14 +40,19 @@ import numpy as np
 import optimizers
 from hand_fit_env.benchmarks import report
 from hand_fit_env.benchmarks.executors import Runner
-from hand_fit_env.benchmarks.jobs import BenchJob, finished, load_result, run_job, write_output
+from hand_fit_env.benchmarks.jobs import BenchJob, finished, load_result, run_job, sequence_stem, write_output
+from hand_fit_env.calibration import calibrate
 from hand_fit_env.checks import integer
 from hand_fit_env.env_config import check_settings
 from hand_fit_env.model import HandModel
 from hand_fit_env.sequences.suite import SEQUENCE_GROUPS
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
+from hand_fit_env.shape import HandShape
 
 logger = logging.getLogger(__name__)
+
+CALIBRATION_FOLDER = "calibration"
+CALIBRATED = "calibrated"
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,8 @@ class BenchPlan:
         reference: the method others are compared with in the summary, or ``None``.
         plots: whether :func:`summarise` draws the plots.
         metric: what the comparison and the leaderboard rank by (:data:`~hand_fit_env.benchmarks.report.METRICS`).
+        calibrate: whether every job also runs at the shape :func:`~hand_fit_env.calibration.calibrate` finds on
+            its sequence (the ``"calibrated"`` variant, rows of their own).
     """
 
     jobs: list[BenchJob]
@@ -75,6 +83,22 @@ class BenchPlan:
     reference: str | None
     plots: bool
     metric: str = report.DEFAULT_METRIC
+    calibrate: bool = False
+
+    def calibration_path(self, sequence: str) -> Path:
+        """Where the shape calibrated on ``sequence`` is kept (``out/calibration/<sequence>.json``)."""
+        return self.out / CALIBRATION_FOLDER / f"{sequence_stem(sequence)}.json"
+
+    def all_jobs(self) -> list[BenchJob]:
+        """:attr:`jobs`, then, with :attr:`calibrate`, each again at its sequence's calibrated shape, for the
+        sequences calibrated so far (:func:`run` calibrates the others first)."""
+        calibrated = []
+        if self.calibrate:
+            shapes = {name: HandShape.load(self.calibration_path(name)) for name in self.sequences
+                      if self.calibration_path(name).exists()}
+            calibrated = [dataclasses.replace(job, env=job.env.replace(shape=shapes[job.sequence]),
+                                              variant=CALIBRATED) for job in self.jobs if job.sequence in shapes]
+        return self.jobs + calibrated
 
     def pending(self) -> list[BenchJob]:
         """The jobs without a finished result file in :attr:`out`.
@@ -82,7 +106,7 @@ class BenchPlan:
         Raises:
             StaleResultError: a result file there was made with other settings.
         """
-        return [job for job in self.jobs if not finished(self.out, job)]
+        return [job for job in self.all_jobs() if not finished(self.out, job)]
 
 
 @dataclass
@@ -98,7 +122,7 @@ class BenchOutcome:
 def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",), *, seeds: int = 3,
          evaluations_per_frame: Sequence[int] = (1800,), env: EnvSettings = CLI_DEFAULTS, frames: int | None = None,
          params: dict[str, Any] | None = None, out: str | os.PathLike[str] = "results", reference: str | None = None,
-         plots: bool = True, metric: str = report.DEFAULT_METRIC) -> BenchPlan:
+         plots: bool = True, metric: str = report.DEFAULT_METRIC, calibrate: bool = False) -> BenchPlan:
     """Check everything that can fail before work starts and list the jobs.
 
     Args:
@@ -116,6 +140,9 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
         plots: whether :func:`summarise` draws PNG plots (needs matplotlib).
         metric: what the comparison and the leaderboard rank by, one of
             :data:`~hand_fit_env.benchmarks.report.METRICS` (one metric for every sequence).
+        calibrate: also run every job at the shape calibrated on its sequence (:func:`run` calibrates each
+            sequence once, seed 0, with :func:`~hand_fit_env.calibration.calibrate`'s defaults, and keeps the
+            shape in ``out/calibration/``).
 
     Raises:
         ValueError: with a message that says what was wrong and what was expected.
@@ -146,7 +173,8 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     reference = reference or (report.DEFAULT_REFERENCE if report.DEFAULT_REFERENCE in methods else None)
     jobs = [BenchJob(m, seed, b, envs[name], frames, params)
             for name in names for b in budgets for seed in range(seeds) for m in methods]
-    return BenchPlan(jobs, lengths, folder, methods, names, seeds, budgets, env, reference, plots, metric)
+    return BenchPlan(jobs, lengths, folder, methods, names, seeds, budgets, env, reference, plots, metric,
+                     bool(calibrate))
 
 
 def _check_methods(methods: Sequence[str], reference: str | None) -> list[str]:
@@ -251,14 +279,20 @@ def run(plan: BenchPlan, runner: Runner) -> BenchOutcome:
     frame progress goes to the runner's ``frame_progress``, and one line per job, the first job's estimate
     of the time left and each failure to this module's logger (INFO, ERROR).
 
+    With ``plan.calibrate``, each sequence without a calibrated shape in ``out/calibration/`` is calibrated
+    first, in this process.
+
     Raises:
         KeyboardInterrupt: Ctrl-C; the jobs finished until then are saved.
         StaleResultError: a result file in ``out`` was made with other settings.
     """
+    if plan.calibrate:
+        calibrate_sequences(plan)
     pending = plan.pending()
     frames_to_run = sum(plan.frames[job.sequence] for job in pending)
     evaluations = sum(plan.frames[job.sequence] * job.evaluations_per_frame for job in pending)
-    logger.info(f"{len(plan.jobs)} jobs: {len(plan.jobs) - len(pending)} already finished in {plan.out}, "
+    total = len(plan.all_jobs())
+    logger.info(f"{total} jobs: {total - len(pending)} already finished in {plan.out}, "
                 f"{len(pending)} to run ({frames_to_run:,} frames, {evaluations:,} evaluations) on "
                 f"{runner.description}")
     started = time.perf_counter()
@@ -266,6 +300,25 @@ def run(plan: BenchPlan, runner: Runner) -> BenchOutcome:
     with interrupts.watching():
         failures = _run_pending(runner, pending, plan, interrupts)
     return BenchOutcome(len(pending), runner.description, time.perf_counter() - started, failures)
+
+
+def calibrate_sequences(plan: BenchPlan) -> dict[str, HandShape]:
+    """The calibrated shape of each of the plan's sequences: read from ``out/calibration/`` where it is,
+    else calibrated now (seed 0) and written there."""
+    shapes = {}
+    for name in plan.sequences:
+        path = plan.calibration_path(name)
+        if path.exists():
+            shapes[name] = HandShape.load(path)
+            continue
+        settings = next(job.env for job in plan.jobs if job.sequence == name)
+        result = calibrate(settings, seed=0)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shapes[name] = result.shape
+        result.shape.save(path)
+        logger.info(f"calibrated {name}: summed E {result.error_before:.3f} -> {result.error_after:.3f} in "
+                    f"{result.seconds:.1f} s ({path})")
+    return shapes
 
 
 def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, interrupts: _Interrupts):
@@ -279,8 +332,7 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
             raise KeyboardInterrupt
         while queue and len(in_flight) < runner.capacity:
             job = queue.pop(0)
-            runnable = BenchJob(job.method, job.seed, job.evaluations_per_frame, threads_per_job(job.env, runner),
-                                job.frames, job.params)
+            runnable = dataclasses.replace(job, env=threads_per_job(job.env, runner))
             in_flight[runner.executor.submit(run_job, runnable, runner.progress)] = job
         finished_now, _ = wait(list(in_flight), timeout=0.25, return_when=FIRST_COMPLETED)
         runner.poll()
@@ -323,7 +375,7 @@ def _duration(seconds: float) -> str:
 def summarise(plan: BenchPlan, outcome: BenchOutcome | None = None) -> tuple[list[dict[str, Any]], list[Path]]:
     """Read every finished job of ``plan`` and write the summaries (and plots, where the plan says);
     returns the summary rows and the files written. ``outcome``: the last :func:`run`, for the header."""
-    results = [(job, load_result(plan.out, job)) for job in plan.jobs]
+    results = [(job, load_result(plan.out, job)) for job in plan.all_jobs()]
     model = HandModel(plan.env.model_path, plan.env.shape)
     envs = {job.sequence: job.env for job in plan.jobs}
     truths = {name: envs[name].load_sequence(model).ground_truth for name in plan.sequences}
@@ -350,6 +402,7 @@ def _header(plan: BenchPlan, outcome: BenchOutcome | None) -> dict[str, Any]:
         "backend": env.backend,
         "reference": plan.reference,
         "metric": plan.metric,
+        "calibrated": plan.calibrate,
         "tessellation": ("x".join(map(str, env.tessellation)) if env.tessellation
                          else "default" if env.backend == "egl" else "none (exact primitives)"),
         "threads_per_job": env.threads,

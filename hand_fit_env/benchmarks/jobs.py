@@ -41,7 +41,8 @@ class BenchJob:
     """One tracking run: ``method`` (with ``params``, its keyword arguments: ``optimizers.make(method,
     **params)``, JSON values; ``hand-fit bench --method-param``) at ``evaluations_per_frame`` with ``seed``
     on the environment ``env`` (whose ``sequence`` is a name: a suite name or a recording's path).
-    ``frames=None`` tracks the whole sequence."""
+    ``frames=None`` tracks the whole sequence. ``variant`` ``"calibrated"``: ``env.shape`` is the shape
+    :func:`~hand_fit_env.calibration.calibrate` found on the sequence (its own rows in the summary)."""
 
     method: str
     seed: int
@@ -49,6 +50,12 @@ class BenchJob:
     env: EnvSettings
     frames: int | None = None
     params: dict[str, Any] = field(default_factory=dict, hash=False)
+    variant: str = ""
+
+    @property
+    def label(self) -> str:
+        """The sequence as the summary's rows name it: ``"<sequence> [calibrated]"`` for that variant."""
+        return f"{self.sequence} [{self.variant}]" if self.variant else self.sequence
 
     @property
     def sequence(self) -> str:
@@ -61,7 +68,8 @@ class BenchJob:
         letters, digits, ``_ . -`` become ``_`` (``ng:NGOpt`` -> ``ng_NGOpt``). Two names that differ
         only there share a file, and :func:`finished` then refuses the other's settings."""
         method, budget = _portable(self.method), self.evaluations_per_frame
-        return f"{sequence_stem(self.sequence)}__{method}__e{budget}__seed{self.seed}"
+        variant = f"__{self.variant}" if self.variant else ""
+        return f"{sequence_stem(self.sequence)}{variant}__{method}__e{budget}__seed{self.seed}"
 
     def config(self) -> dict[str, Any]:
         """The job's identity, JSON-friendly: a finished job is reused only when these are equal. The
@@ -71,6 +79,8 @@ class BenchJob:
                   "frames": self.frames, **self.env.identity()}
         if self.params:  # absent, as in files written before jobs had parameters
             config["params"] = self.params
+        if self.variant:
+            config["variant"] = self.variant
         return config
 
 

@@ -66,8 +66,8 @@ def write_plots(out: Path, results: Sequence[tuple[BenchJob, Any]], rows: list[d
     """Write every plot that the finished jobs support into ``out``; returns the paths."""
     check_available()
     written = []
-    for sequence in sorted({job.sequence for job, _ in results}):
-        mine = [(j, r) for j, r in results if j.sequence == sequence]
+    for sequence in sorted({job.label for job, _ in results}):
+        mine = [(j, r) for j, r in results if j.label == sequence]
         budgets = sorted({j.evaluations_per_frame for j, _ in mine})
         has_truth = all(r.joint_angle_error_deg is not None for _, r in mine)
         for budget in budgets:

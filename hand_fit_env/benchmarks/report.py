@@ -124,7 +124,8 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
                  ground_truth: Mapping[str, np.ndarray | None] | None = None,
                  model: Any = None, reference: str | None = DEFAULT_REFERENCE,
                  metric: str = DEFAULT_METRIC) -> list[dict[str, Any]]:
-    """One row per (sequence, method, budget) from ``(job, TrackResult)`` pairs.
+    """One row per (sequence, method, budget) from ``(job, TrackResult)`` pairs; a calibrated variant of a
+    sequence (:attr:`BenchJob.label <hand_fit_env.benchmarks.jobs.BenchJob.label>`) is a sequence of its own.
 
     Args:
         reference: the method every other is compared with, seed by seed (``None``: no comparison).
@@ -144,9 +145,9 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
     ground_truth = ground_truth or {}
     groups: dict[tuple[str, int, str], list[tuple[BenchJob, Any]]] = {}
     for job, result in results:
-        groups.setdefault((job.sequence, job.evaluations_per_frame, job.method), []).append((job, result))
+        groups.setdefault((job.label, job.evaluations_per_frame, job.method), []).append((job, result))
     order = {m: i for i, m in enumerate(methods)}
-    sequence_order = {s: i for i, s in enumerate(dict.fromkeys(job.sequence for job, _ in results))}
+    sequence_order = {s: i for i, s in enumerate(dict.fromkeys(job.label for job, _ in results))}
     rows = []
     for (sequence, budget, method), members in sorted(
             groups.items(), key=lambda kv: (sequence_order[kv[0][0]], kv[0][1], order.get(kv[0][2], 0))):
@@ -169,7 +170,8 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
             if list(result.dof_names) != list(model.dof_names):
                 raise ValueError(f"job {job.key} was tracked with DOF {list(result.dof_names)}, not the model's "
                                  f"{list(model.dof_names)}; pass the model it was tracked with")
-        per_job = [job_group_errors(r, ground_truth.get(sequence), columns) for _, r in members]
+        truth = ground_truth.get(members[0][0].sequence)
+        per_job = [job_group_errors(r, truth, columns) for _, r in members]
         for column in columns:
             values = np.array([errors[column] for errors in per_job], dtype=np.float64)
             row[column] = float(np.mean(values))

@@ -62,6 +62,9 @@ def add_bench(command) -> None:
     add("--reference", default=None,
         help="method every other is compared with, seed by seed, in the summary (default: psopf when it is among "
              "--methods, else no comparison)")
+    add("--calibrate", action="store_true",
+        help="also run every job at the hand shape calibrated on its sequence (hand-fit calibrate's defaults, seed "
+             "0; kept in --out/calibration/): rows '<sequence> [calibrated]' beside the default shape's")
     add("--rank-by", default=report.DEFAULT_METRIC, choices=tuple(report.METRICS),
         help="the one metric the comparison with --reference and the leaderboard use (a sequence without it is "
              "not ranked): joint angles (deg), keypoints or fingertips (mm), or E")
@@ -100,7 +103,7 @@ def _plan(parser: argparse.ArgumentParser, args: argparse.Namespace) -> library.
             args.methods.split(","), args.sequence.split(","), seeds=args.seeds,
             evaluations_per_frame=args.evaluations_per_frame, env=env_settings(args, "paper-synthetic"),
             frames=args.frames, params=method_params(args.method_param), out=args.out, reference=args.reference,
-            plots=not args.no_plots, metric=args.rank_by)
+            plots=not args.no_plots, metric=args.rank_by, calibrate=args.calibrate)
     except (ValueError, ImportError) as exc:
         parser.error(str(exc))
 
@@ -133,7 +136,8 @@ def _bars(args: argparse.Namespace, the_plan: library.BenchPlan, pending) -> _Ba
     if args.quiet or not sys.stderr.isatty():
         return None
     try:
-        return _Bars(len(the_plan.jobs), len(the_plan.jobs) - len(pending),
+        total = len(the_plan.all_jobs())
+        return _Bars(total, total - len(pending),
                      sum(the_plan.frames[job.sequence] for job in pending))
     except ImportError:
         return None
@@ -147,6 +151,8 @@ def run_bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             parser.error(str(exc))
         return 0
     the_plan = _plan(parser, args)
+    if the_plan.calibrate:  # first, so that the progress bars count the calibrated jobs too
+        library.calibrate_sequences(the_plan)
     try:
         pending = the_plan.pending()
     except StaleResultError as exc:
@@ -159,8 +165,9 @@ def run_bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     except ExecutorError as exc:
         parser.error(str(exc))
     except KeyboardInterrupt:
-        saved = len(the_plan.jobs) - len(the_plan.pending())
-        print(f"\ninterrupted: {saved} of {len(the_plan.jobs)} jobs are saved in {the_plan.out}/jobs; rerun the same "
+        total = len(the_plan.all_jobs())
+        saved = total - len(the_plan.pending())
+        print(f"\ninterrupted: {saved} of {total} jobs are saved in {the_plan.out}/jobs; rerun the same "
               "command to finish the rest", file=sys.stderr)
         return 130
     finally:
@@ -169,8 +176,8 @@ def run_bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     for job, exc in outcome.failures:
         logger.error(f"job {job.key} failed: {type(exc).__name__}: {exc}")
     if outcome.failures:
-        logger.error(f"{len(outcome.failures)} of {len(the_plan.jobs)} jobs failed; no summary written. Fix the cause "
-                     "and rerun: finished jobs are kept.")
+        logger.error(f"{len(outcome.failures)} of {len(the_plan.all_jobs())} jobs failed; no summary written. Fix the "
+                     "cause and rerun: finished jobs are kept.")
         return 1
     rows, written = library.summarise(the_plan, outcome)
     if not args.quiet:
