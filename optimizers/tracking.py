@@ -32,11 +32,12 @@ LOG_EVERY = 10
 #: a first frame without a known pose (a recording: the environment starts at the rest pose at the depth
 #: centroid) gets a coarse search of one frame's budget, then this many rounds of the method's own search
 FIRST_FRAME_ROUNDS = 2
-#: the coarse search's grid: rotations about the camera's axis, about the other two, depth offsets of the
-#: palm behind the visible surface's centroid, finger flexion (deg, mm)
-COARSE_ROLL_DEG = tuple(range(-90, 91, 15))
-COARSE_TILT_DEG = (-30.0, 0.0, 30.0)
+#: the coarse search, in two stages: the palm's place (offsets from the depth centroid, mm), then its
+#: rotation about the camera's axis and the other two, and the fingers' flexion (deg)
+COARSE_SHIFT_MM = (-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0)
 COARSE_DEPTH_MM = (0.0, 20.0)
+COARSE_ROLL_DEG = tuple(float(v) for v in range(-90, 91, 15))
+COARSE_TILT_DEG = (-30.0, 0.0, 30.0)
 COARSE_FLEXION_DEG = (0.0, 40.0)
 
 
@@ -118,43 +119,52 @@ def track(
     return record.result(optimizer, env, seed, budget, space)
 
 
-def coarse_grid(space: SearchSpace, pose: np.ndarray) -> np.ndarray:
-    """``(G, D)`` hypotheses around ``pose`` (the rest pose at the depth centroid): every combination of the
-    :data:`COARSE_ROLL_DEG` / :data:`COARSE_TILT_DEG` rotations (``global_rz``, ``global_rx``, ``global_ry``),
-    :data:`COARSE_DEPTH_MM` offsets of ``global_tz`` and all fingers at each :data:`COARSE_FLEXION_DEG`, in
-    bounds; just ``pose`` where the space lacks those DOF names."""
+def _grid(pose: np.ndarray, axes: list[tuple[list[int], tuple[float, ...], bool]]) -> np.ndarray:
+    """Every combination of the values on ``axes`` (DOF indices, values, added to ``pose`` or set), from ``pose``."""
+    grid = [pose.copy()]
+    for indices, values, add in axes:
+        grid = [np.where(np.isin(np.arange(pose.shape[0]), indices), (p if add else 0.0) + v, p)
+                for p in grid for v in values]
+    return np.asarray(grid)
+
+
+def coarse_grids(space: SearchSpace, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The two stages' hypotheses around ``pose`` (the rest pose at the depth centroid), in bounds: ``(G1, D)``
+    the palm moved by :data:`COARSE_SHIFT_MM` across and :data:`COARSE_DEPTH_MM` deeper; ``(G2, D)`` (from
+    ``pose``: the caller moves it to the first stage's best) every :data:`COARSE_ROLL_DEG` x :data:`COARSE_TILT_DEG`
+    x :data:`COARSE_TILT_DEG` rotation (``global_rz, rx, ry``) with all fingers at each :data:`COARSE_FLEXION_DEG`.
+    ``None`` where the space lacks those DOF names."""
     names = space.dof_names
-    needed = ("global_rx", "global_ry", "global_rz", "global_tz")
+    needed = ("global_tx", "global_ty", "global_tz", "global_rx", "global_ry", "global_rz")
     if not all(n in names for n in needed):
-        return pose[None].copy()
-    rx, ry, rz, tz = (names.index(n) for n in needed)
+        return None
+    tx, ty, tz, rx, ry, rz = (names.index(n) for n in needed)
     flexion = [i for i, n in enumerate(names) if n.endswith("_flex")]
-    grid = []
-    for roll in COARSE_ROLL_DEG:
-        for tilt_x in COARSE_TILT_DEG:
-            for tilt_y in COARSE_TILT_DEG:
-                for depth in COARSE_DEPTH_MM:
-                    for flex in COARSE_FLEXION_DEG:
-                        p = pose.copy()
-                        p[rz] += roll
-                        p[rx] += tilt_x
-                        p[ry] += tilt_y
-                        p[tz] += depth
-                        p[flexion] = flex
-                        grid.append(p)
-    return np.clip(np.asarray(grid), space.lower, space.upper)
+    place = _grid(pose, [([tx], COARSE_SHIFT_MM, True), ([ty], COARSE_SHIFT_MM, True), ([tz], COARSE_DEPTH_MM, True)])
+    turn = _grid(pose, [([rz], COARSE_ROLL_DEG, True), ([rx], COARSE_TILT_DEG, True), ([ry], COARSE_TILT_DEG, True),
+                        (flexion, COARSE_FLEXION_DEG, False)])
+    return np.clip(place, space.lower, space.upper), np.clip(turn, space.lower, space.upper)
 
 
 def coarse_initial_pose(score: Callable[[np.ndarray], np.ndarray], space: SearchSpace, pose: np.ndarray,
                         budget: int) -> tuple[np.ndarray, int]:
-    """The best of ``pose`` and at most ``budget - 1`` hypotheses of :func:`coarse_grid` (evenly
-    subsampled), scored by ``score``; returns it and the evaluations spent."""
-    grid = coarse_grid(space, pose)
-    if grid.shape[0] > budget - 1:
-        grid = grid[np.linspace(0, grid.shape[0] - 1, max(budget - 1, 0)).round().astype(np.int64)]
-    candidates = np.vstack([pose[None], grid])
-    errors = np.asarray(score(candidates), dtype=np.float64)
-    return candidates[int(np.argmin(errors))].copy(), int(candidates.shape[0])
+    """The best pose of the two stages of :func:`coarse_grids` (the second from the first's best; each evenly
+    subsampled where larger, so that each stage scores at most ``budget // 2`` poses, the best so far
+    included), scored by ``score``; returns it and the evaluations spent (at most ``budget``)."""
+    grids = coarse_grids(space, pose)
+    if grids is None or budget < 4:
+        return pose.copy(), 0
+    best, spent = pose.copy(), 0
+    for stage, grid in enumerate(grids):
+        if stage == 1:  # the rotations and flexion about the best place
+            grid = grid + (best - pose)
+            grid = np.clip(grid, space.lower, space.upper)
+        if grid.shape[0] > budget // 2 - 1:  # with the best so far, each stage scores at most budget // 2
+            grid = grid[np.linspace(0, grid.shape[0] - 1, budget // 2 - 1).round().astype(np.int64)]
+        candidates = np.vstack([best[None], grid])
+        errors = np.asarray(score(candidates), dtype=np.float64)
+        best, spent = candidates[int(np.argmin(errors))].copy(), spent + candidates.shape[0]
+    return best, spent
 
 
 # ------------------------------------------------------------------------------------ argument checks

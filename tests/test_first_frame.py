@@ -11,7 +11,7 @@ import optimizers
 from hand_fit_env import HandModel
 from hand_fit_env.render import EGLDepthRenderer
 from hand_fit_env.sequences import DepthSequence
-from optimizers.tracking import FIRST_FRAME_ROUNDS, coarse_grid
+from optimizers.tracking import FIRST_FRAME_ROUNDS, coarse_grids
 
 
 @pytest.fixture(scope="module")
@@ -25,11 +25,15 @@ def rolled_recording():
     return DepthSequence(frames, SMALL, None, "rolled"), pose
 
 
-def test_the_grid_covers_rolls_tilts_depths_and_flexion(hand):
-    grid = coarse_grid(optimizers.SearchSpace.of(hand), hand.rest_pose)
-    assert grid.shape == (13 * 3 * 3 * 2 * 2, hand.dim)
-    assert set(np.unique(grid[:, hand.index("global_rz")])) == set(range(-90, 91, 15))
-    assert np.all(grid >= hand.lower) and np.all(grid <= hand.upper)
+def test_the_grids_cover_places_then_rolls_tilts_and_flexion(hand):
+    place, turn = coarse_grids(optimizers.SearchSpace.of(hand), hand.rest_pose)
+    assert place.shape == (7 * 7 * 2, hand.dim) and turn.shape == (13 * 3 * 3 * 2, hand.dim)
+    assert set(np.unique(place[:, hand.index("global_tx")] - hand.rest_pose[hand.index("global_tx")])) == \
+        set(range(-30, 31, 10))
+    assert set(np.unique(turn[:, hand.index("global_rz")])) == set(range(-90, 91, 15))
+    assert set(np.unique(turn[:, hand.index("index_pip_flex")])) == {0.0, 40.0}
+    for grid in (place, turn):
+        assert np.all(grid >= hand.lower) and np.all(grid <= hand.upper)
 
 
 def test_a_recording_starts_from_the_grids_best_and_spends_more_on_frame_0(rolled_recording):
@@ -42,8 +46,9 @@ def test_a_recording_starts_from_the_grids_best_and_spends_more_on_frame_0(rolle
     finally:
         env.close()
     hand = HandModel()
-    grid_size = min(len(coarse_grid(optimizers.SearchSpace.of(hand), hand.rest_pose)), 300 - 1) + 1
-    assert result.evaluations.tolist() == [FIRST_FRAME_ROUNDS * 300 + grid_size, 300, 300]
+    place, turn = coarse_grids(optimizers.SearchSpace.of(hand), hand.rest_pose)
+    spent = min(len(place), 149) + 1 + min(len(turn), 149) + 1  # each stage at most 300 // 2, its best included
+    assert result.evaluations.tolist() == [FIRST_FRAME_ROUNDS * 300 + spent, 300, 300]
     roll = result.estimates[0, hand.index("global_rz")]
     assert abs(roll - 60.0) < 10.0, roll  # the rest pose at the centroid has roll 0: 60 degrees off
 
