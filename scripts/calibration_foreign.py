@@ -1,0 +1,32 @@
+"""``python scripts/calibration_foreign.py shadow-hand,shadow-hand-noisy``: another project's hand (shadow-hand):
+keypoint and fingertip errors of psopf-refine, 1800 evaluations/frame, ray caster, 320x240, default shape vs
+calibrated (calibration seed 0, tracking seeds 1-3)."""
+import json
+import sys
+import time
+
+import optimizers
+from hand_fit_env import CLI_DEFAULTS
+from hand_fit_env.calibration import calibrate
+
+for name in sys.argv[1].split(","):
+    base = CLI_DEFAULTS.replace(sequence=name, backend="raycast", tessellation=None, camera=None)
+    t0 = time.perf_counter()
+    cal = calibrate(base, seed=0)
+    row = {"sequence": name, "calibration_s": round(cal.seconds, 1), "E_before": round(cal.error_before, 2),
+           "E_after": round(cal.error_after, 2), "shape": cal.shape.to_json()}
+    for label, shape in (("default", None), ("calibrated", cal.shape)):
+        tips, kps, first = [], [], []
+        for seed in (1, 2, 3):
+            env = base.replace(shape=shape).make_env()
+            try:
+                s = optimizers.track(env, optimizers.make("psopf-refine"), 1800, seed=seed).summary()
+            finally:
+                env.close()
+            tips.append(s["tip_error_mm_mean"])
+            kps.append(s["keypoint_error_mm_mean"])
+            first.append(s["first_frame_keypoint_error_mm"])
+        row[f"tip_mm_{label}"] = [round(v, 2) for v in tips]
+        row[f"keypoint_mm_{label}"] = [round(v, 2) for v in kps]
+        row[f"first_frame_keypoint_mm_{label}"] = [round(v, 2) for v in first]
+    print(json.dumps(row), flush=True)
