@@ -55,23 +55,22 @@ def _bounded_int(text: str, minimum: int) -> int:
 
 def positive_float(text: str) -> float:
     """A finite number > 0 (argparse type)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
+    return _bounded_float(text, inclusive=False)
 
 
 def non_negative_float(text: str) -> float:
     """A finite number >= 0 (argparse type)."""
+    return _bounded_float(text, inclusive=True)
+
+
+def _bounded_float(text: str, inclusive: bool) -> float:
+    bound = ">= 0" if inclusive else "> 0"
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not 0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a number {bound}, got {text!r}") from None
+    if not (0 <= value if inclusive else 0 < value) or value == float("inf") or value != value:
+        raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
     return value
 
 
