@@ -136,7 +136,7 @@ def test_local_processes_and_dask_give_byte_identical_jobs(serial_run, tmp_path)
 @pytest.mark.slow
 def test_an_interrupted_bench_resumes_where_it_stopped(serial_run, tmp_path):
     out = tmp_path / "killed"
-    command = [sys.executable, "-m", "hand_fit_env.cli", "bench", *TINY, "--out", str(out), "--no-plots"]
+    command = [sys.executable, "-m", "hand_fit_env", "bench", *TINY, "--out", str(out), "--no-plots"]
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
     process = subprocess.Popen(command, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120

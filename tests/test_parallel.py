@@ -1,4 +1,4 @@
-"""workers=N: one batch scored across processes gives the single-process errors."""
+"""eval_workers=N: one batch scored across processes gives the single-process errors."""
 
 import multiprocessing
 import pickle
@@ -21,7 +21,7 @@ def batch(hand, truth, rng):
 def test_two_workers_give_the_single_process_errors(rng):
     terms, fallbacks = {}, {}
     for workers in (1, 2):
-        env = gym.make("HandFit-v0", camera=SMALL, tessellation=(12, 6), workers=workers)
+        env = gym.make("HandFit-v0", camera=SMALL, tessellation=(12, 6), eval_workers=workers)
         _, info = env.reset(seed=0)
         hand = env.unwrapped
         poses = batch(hand, info["initial_pose"], np.random.default_rng(3))
@@ -40,9 +40,9 @@ def test_two_workers_give_the_single_process_errors(rng):
 
 def test_workers_stop_on_close_and_bad_values_are_refused():
     before = set(multiprocessing.active_children())
-    env = gym.make("HandFit-v0", camera=SMALL, workers=2)
+    env = gym.make("HandFit-v0", camera=SMALL, eval_workers=2)
     env.reset(seed=0)
-    processes = set(multiprocessing.active_children()) - before  # workers=2: this process and one more
+    processes = set(multiprocessing.active_children()) - before  # eval_workers=2: this process and one more
     assert len(processes) == 1 and all(p.is_alive() for p in processes)
     clone = pickle.loads(pickle.dumps(env))  # a pickled env makes its own workers on first use
     assert set(multiprocessing.active_children()) - before == processes
@@ -53,5 +53,5 @@ def test_workers_stop_on_close_and_bad_values_are_refused():
     clone.close()
     assert not set(multiprocessing.active_children()) - before
     for bad in (0, 1.5, True):
-        with pytest.raises(ValueError, match="workers"):
-            gym.make("HandFit-v0", camera=SMALL, workers=bad)
+        with pytest.raises(ValueError, match="eval_workers"):
+            gym.make("HandFit-v0", camera=SMALL, eval_workers=bad)
