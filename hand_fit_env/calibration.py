@@ -34,9 +34,8 @@ import numpy as np
 
 import optimizers
 from hand_fit_env.checks import integer
-from hand_fit_env.evaluation import FrameEvaluator
+from hand_fit_env.evaluation import FrameEvaluator, frame_evaluator
 from hand_fit_env.model import HandModel
-from hand_fit_env.render import make_renderer
 from hand_fit_env.settings import EnvSettings
 from hand_fit_env.shape import FINGERS, HandShape
 
@@ -94,10 +93,7 @@ class _FrameSet:
         self.evaluations = 0
 
     def evaluator(self, shape: HandShape) -> FrameEvaluator:
-        s = self.settings
-        model = HandModel(s.model_path, shape)
-        renderer = make_renderer(model, self.camera, s.backend, s.tessellation, s.threads)
-        return FrameEvaluator(renderer, s.weights, s.roi_margin_px)
+        return frame_evaluator(HandModel(self.settings.model_path, shape), self.camera, self.settings)
 
     def profile(self, shape: HandShape, poses: np.ndarray) -> tuple[float, np.ndarray]:
         """The summed E of the frames at ``shape`` after a local search of each pose from ``poses`` ``(K, D)``,
@@ -173,7 +169,8 @@ def calibrate(settings: EnvSettings, frames: int = DEFAULT_FRAMES, *, span: int 
 
 def _initial_poses(settings: EnvSettings, frames: int, span: int, budget: int, seed: int):
     """The chosen frames, the poses tracked there and the frames' observed depth."""
-    env = settings.make_env()
+    sequence = settings.load_sequence(HandModel(settings.model_path, settings.shape))
+    env = settings.for_sequence(sequence).make_env(sequence)  # a recording keeps its own camera
     try:
         base = env.unwrapped
         last = min(span, base.num_frames) - 1

@@ -219,6 +219,8 @@ class HandFitEnv(gym.Env, EzPickle):
         self._check_open()
         if self.config.true_keypoints is None:
             raise ValueError(f"sequence {self.sequence.name!r} has no keypoints")
+        if isinstance(t, bool) or int(t) != t or not 0 <= t < len(self.sequence):
+            raise IndexError(f"frame {t!r} is not in 0..{len(self.sequence) - 1}")
         estimate = self.model.keypoints(pose)[0, self._keypoint_index]
         return np.linalg.norm(estimate - self.config.true_keypoints[int(t)], axis=-1)
 

@@ -7,22 +7,26 @@ recording brings, the segmentation band of ``"auto"``). :meth:`EnvConfig.make_ev
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.checks import integer, positive_number
-from hand_fit_env.evaluation import Evaluator, FrameEvaluator
+from hand_fit_env.evaluation import Evaluator, frame_evaluator
+from hand_fit_env.keypoints import KeypointReader
 from hand_fit_env.model import OUT_OF_BOUNDS_POLICIES, HandModel
 from hand_fit_env.objective import ObjectiveWeights
 from hand_fit_env.observation import resolve_segment_band
 from hand_fit_env.parallel import ParallelEvaluator
-from hand_fit_env.render import check_renderer_options, make_renderer
+from hand_fit_env.render import check_renderer_options
 from hand_fit_env.sequences import FrameSequence
 from hand_fit_env.settings import EnvSettings
 
 RENDER_MODES = ("rgb_array",)
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,8 @@ class EnvConfig:
         if own_camera is not None and camera is not None and camera != own_camera:
             raise ValueError(f"camera={camera} differs from the sequence's own camera {own_camera}")
         band = resolve_segment_band(settings.segment_band_mm, recorded=own_camera is not None)
-        draw_model = model.with_shape(getattr(frames, "shape", None) or model.shape)
+        drawn_at = getattr(frames, "shape", None)  # a synthetic sequence's own hand; None: the tracker's
+        draw_model = model if drawn_at is None else model.with_shape(drawn_at)
         names, keypoints = _true_keypoints(frames, draw_model)
         return cls(settings=settings, model=model, sequence=frames, camera=own_camera or camera or Camera(),
                    weights=weights, segment_band_mm=band, draw_model=draw_model, keypoint_names=names,
@@ -86,8 +91,7 @@ class EnvConfig:
         if s.eval_workers > 1:
             evaluator: Evaluator = ParallelEvaluator(self.model, self.camera, s)
         else:
-            renderer = make_renderer(self.model, self.camera, s.backend, s.tessellation, s.threads)
-            evaluator = FrameEvaluator(renderer, self.weights, s.roi_margin_px)
+            evaluator = frame_evaluator(self.model, self.camera, s)
         try:
             if observed_mm is not None:
                 evaluator.set_frame(observed_mm, previous_estimate)
@@ -102,14 +106,18 @@ def make_drawer(config: EnvConfig) -> Evaluator | None:
     where the environment's evaluator draws them (no shape mismatch)."""
     if config.draw_model is config.model:
         return None
-    s = config.settings
-    renderer = make_renderer(config.draw_model, config.camera, s.backend, s.tessellation, s.threads)
-    return FrameEvaluator(renderer, config.weights, s.roi_margin_px)
+    return frame_evaluator(config.draw_model, config.camera, config.settings)
 
 
 def _true_keypoints(sequence: FrameSequence, draw_model: HandModel) -> tuple[tuple[str, ...], np.ndarray | None]:
     known = getattr(sequence, "keypoints", None)
     if known is not None:
+        try:
+            KeypointReader(draw_model.mj_model)
+        except ValueError as exc:  # the hand cannot say where its keypoints are: the errors cannot be scored
+            logger.warning(f"sequence {sequence.name!r} has keypoints but the model has none ({exc}); keypoint "
+                           "errors are not reported")
+            return (), None
         return tuple(sequence.keypoint_names), np.asarray(known, dtype=np.float64)
     if sequence.ground_truth is not None and sequence.camera is None:  # synthetic: posed on the drawing hand
         try:
@@ -133,3 +141,5 @@ def check_settings(s: EnvSettings) -> None:
     integer("eval_workers", s.eval_workers)
     integer("roi_margin_px", s.roi_margin_px, allow_none=True)
     check_renderer_options(s.backend, s.tessellation, s.threads)
+    s.weights  # noqa: B018  (ObjectiveWeights checks the constants)
+    resolve_segment_band(s.segment_band_mm, recorded=True)

@@ -27,9 +27,10 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from hand_fit_env.camera import RegionOfInterest
+from hand_fit_env.camera import Camera, RegionOfInterest
 from hand_fit_env.checks import integer
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine, pixel_sums
+from hand_fit_env.render import make_renderer
 from hand_fit_env.render.base import DepthRenderer, FusedDepthRenderer
 
 DEFAULT_ROI_MARGIN_PX = 16  # pixels around the observed hand's bounding box
@@ -72,6 +73,13 @@ def _leaves_region(rendered: np.ndarray, region: RegionOfInterest, shape: tuple[
     if region.x1 < width:
         leaves |= sil[:, :, -1].any(axis=1)
     return leaves
+
+
+def frame_evaluator(model, camera: Camera, settings) -> FrameEvaluator:
+    """A :class:`FrameEvaluator` for ``model`` seen by ``camera``, scoring as ``settings`` (an
+    :class:`~hand_fit_env.settings.EnvSettings`) say: backend, tessellation, threads, weights, margin."""
+    renderer = make_renderer(model, camera, settings.backend, settings.tessellation, settings.threads)
+    return FrameEvaluator(renderer, settings.weights, settings.roi_margin_px)
 
 
 class FrameEvaluator:

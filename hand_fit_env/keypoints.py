@@ -2,7 +2,7 @@
 finger joints and the fingertips, the 21 points the field scores (NYU, MSRA, ICVL, HANDS2017 use this layout
 or a subset), read off the compiled model.
 
-- ``wrist``: the middle of the palm box's proximal edge (the palm's +y face);
+- ``wrist``: the centre of the palm box's proximal face (its +y face, towards the forearm);
 - ``<finger>_<joint>``: the joint's centre, the origin of the segment body it moves (thumb: ``tm``,
   ``mcp``, ``ip``; the other fingers: ``mcp``, ``pip``, ``dip``);
 - ``<finger>_tip``: the far end of the distal capsule's surface, on its axis.

@@ -91,7 +91,7 @@ class HandModel:
         except ValueError as exc:
             raise ValueError(f"could not load the MJCF hand {str(self.path)!r}: {exc}") from exc
         self._keypoints: KeypointReader | None = None
-        self._shaped: dict[HandShape, HandModel] = {}
+        self._shaped: dict[HandShape | None, HandModel] = {}
         m = self.mj_model
         if m.njnt == 0:
             raise ValueError(f"{self.path}: the model has no joints; expected an articulated hand")
@@ -233,9 +233,7 @@ class HandModel:
         shape = resolve_shape(shape)
         if shape == self.shape:
             return self
-        if shape is None:
-            return HandModel(self.path)
-        if shape not in self._shaped:
+        if shape not in self._shaped:  # None: the model as drawn
             self._shaped[shape] = HandModel(self.path, shape)
         return self._shaped[shape]
 

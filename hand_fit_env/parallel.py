@@ -23,10 +23,9 @@ import numpy as np
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.checks import integer
-from hand_fit_env.evaluation import FrameEvaluator
+from hand_fit_env.evaluation import frame_evaluator
 from hand_fit_env.model import HandModel
 from hand_fit_env.objective import ErrorTerms, PixelSums, combine
-from hand_fit_env.render import make_renderer
 from hand_fit_env.settings import EnvSettings
 
 
@@ -34,9 +33,7 @@ def _serve(connection, camera: Camera, settings: EnvSettings) -> None:
     """A worker: build an evaluator, then answer ("frame", ...), ("sums", poses), ("close",)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
-        model = HandModel(settings.model_path, settings.shape)
-        renderer = make_renderer(model, camera, settings.backend, settings.tessellation, settings.threads)
-        evaluator = FrameEvaluator(renderer, settings.weights, settings.roi_margin_px)
+        evaluator = frame_evaluator(HandModel(settings.model_path, settings.shape), camera, settings)
     except Exception as exc:  # report why, then stop
         connection.send(("error", f"{type(exc).__name__}: {exc}"))
         return
@@ -55,7 +52,7 @@ def _serve(connection, camera: Camera, settings: EnvSettings) -> None:
             except Exception as exc:
                 connection.send(("error", f"{type(exc).__name__}: {exc}"))
     finally:
-        renderer.close()
+        evaluator.close()
 
 
 class ParallelEvaluator:
@@ -76,8 +73,7 @@ class ParallelEvaluator:
             raise ValueError("evaluation workers cannot be started from a daemonic process (e.g. an AsyncVectorEnv "
                              "worker); use eval_workers=1 there")
         self.weights = settings.weights
-        self.local = FrameEvaluator(make_renderer(model, camera, settings.backend, settings.tessellation,
-                                                  settings.threads), self.weights, settings.roi_margin_px)
+        self.local = frame_evaluator(model, camera, settings)
         self._remote_full_frame_renders = 0
         self._workers: list[tuple[Any, Any]] = []
         # the workers score against frames sent to them: they need the scoring settings, not the sequence

@@ -17,6 +17,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from hand_fit_env.camera import Camera
+from hand_fit_env.checks import integer
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
 from hand_fit_env.objective import ObjectiveWeights
 from hand_fit_env.shape import HandShape, resolve_shape
@@ -24,7 +25,8 @@ from hand_fit_env.shape import HandShape, resolve_shape
 #: settings that change the speed or how a run is watched, never its numbers (left out of a job's identity)
 RESULT_NEUTRAL = ("threads", "render_mode")
 
-#: the keys a bench job's identity always had, kept so that result files stay byte-identical
+#: the keys a bench job's identity always had, kept so that result files of suite sequences stay
+#: byte-identical (a recording's ``scale`` is now ``None``: it keeps its own camera)
 _IDENTITY_ALWAYS = ("sequence", "scale", "tessellation", "backend")
 
 
@@ -88,11 +90,12 @@ class EnvSettings:
     def __post_init__(self) -> None:
         if self.tessellation is not None:
             try:
-                tessellation = tuple(int(v) for v in self.tessellation)
+                tessellation = tuple(integer("tessellation", v, whole_floats=True) for v in self.tessellation)
             except (TypeError, ValueError):
                 tessellation = None
             if tessellation is None or len(tessellation) != 2:
-                raise ValueError(f"tessellation must be (slices, stacks) or None, got {self.tessellation!r}")
+                raise ValueError(f"tessellation must be (slices, stacks), two integers >= 1, or None, got "
+                                 f"{self.tessellation!r}")
             object.__setattr__(self, "tessellation", tessellation)
         if self.model_path is not None:
             object.__setattr__(self, "model_path", str(self.model_path))
@@ -152,7 +155,8 @@ class EnvSettings:
     def identity(self, defaults: EnvSettings | None = None) -> dict[str, Any]:
         """What can change results, JSON-friendly: :data:`_IDENTITY_ALWAYS` (as bench jobs always stored
         them) and every other setting that differs from ``defaults`` (default :data:`CLI_DEFAULTS`),
-        except :data:`RESULT_NEUTRAL`. Two runs with equal identities give the same numbers."""
+        except :data:`RESULT_NEUTRAL`. Two runs with equal identities give the same numbers (``eval_workers``
+        is in it: with EGL the split across processes can move depth by the renderer's tile rounding)."""
         mine, theirs = self.to_json(), (defaults or CLI_DEFAULTS).replace(sequence=self.sequence).to_json()
         return {k: v for k, v in mine.items()
                 if k not in RESULT_NEUTRAL and (k in _IDENTITY_ALWAYS or v != theirs.get(k))}

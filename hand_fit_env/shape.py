@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import float_array
+from hand_fit_env.checks import float_array, number
 from hand_fit_env.files import write_atomic
 
 FINGERS = ("thumb", "index", "middle", "ring", "little")
@@ -158,12 +158,15 @@ class HandShape:
         _known("lengths", data.get("lengths", {}), FINGERS)
         _known("widths", data.get("widths", {}), FINGERS)
         for i, finger in enumerate(FINGERS):
-            lengths[i] = data.get("lengths", {}).get(finger, lengths[i])
-            widths[i] = data.get("widths", {}).get(finger, 1.0)
+            if finger in data.get("lengths", {}):
+                lengths[i] = _entries(f"lengths.{finger}", data["lengths"][finger], 3)
+            if finger in data.get("widths", {}):
+                widths[i] = number(f"widths.{finger}", data["widths"][finger])
         palm = data.get("palm", {})
         _known("palm", palm, ("length", "width", "thickness"))
-        return cls(lengths, widths, palm.get("length", 1.0), palm.get("width", 1.0), palm.get("thickness", 1.0),
-                   np.asarray(data.get("thumb_base_mm", [0.0, 0.0, 0.0]), dtype=np.float64))
+        scales = [number(f"palm.{k}", palm[k]) if k in palm else 1.0 for k in ("length", "width", "thickness")]
+        thumb = _entries("thumb_base_mm", data["thumb_base_mm"], 3) if "thumb_base_mm" in data else np.zeros(3)
+        return cls(lengths, widths, *scales, thumb)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> HandShape:
@@ -181,6 +184,13 @@ class HandShape:
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the JSON form to ``path`` (atomically)."""
         return write_atomic(path, json.dumps(self.to_json(), indent=1) + "\n")
+
+
+def _entries(name: str, value: Any, count: int) -> np.ndarray:
+    """``value`` as ``count`` finite numbers (a JSON list); ``ValueError`` naming ``name`` otherwise."""
+    if not isinstance(value, (list, tuple)) or len(value) != count:
+        raise ValueError(f"{name} must be a list of {count} numbers, got {value!r}")
+    return np.array([number(f"{name}[{k}]", v) for k, v in enumerate(value)])
 
 
 def _known(what: str, data: Any, keys: tuple[str, ...]) -> None:

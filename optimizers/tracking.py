@@ -87,7 +87,8 @@ def track(
     Returns:
         A :class:`~optimizers.results.TrackResult` of ``T`` frames: estimates ``(T, D)`` (mm, degrees),
         ``matching_error`` ``(T,)``, ``joint_angle_error_deg`` ``(T,)`` (``None`` without ground truth),
-        ``evaluations`` ``(T,)`` and ``wall_time_s`` ``(T,)`` (seconds).
+        ``evaluations`` ``(T,)``, ``wall_time_s`` ``(T,)`` (seconds), and where the sequence has keypoints
+        ``keypoint_errors_mm`` ``(T, K)`` with ``keypoint_names``.
     """
     budget, max_frames = _checked_arguments(optimizer, evaluations_per_frame, progress, seed, max_frames)
     space = _search_space(env)
@@ -104,9 +105,9 @@ def track(
         if t > 0:
             started = time.perf_counter()
         pose, spent = _search_frame(optimizer, score, space, budget)
-        for _ in range(FIRST_FRAME_ROUNDS - 1 if spent_before else 0):  # the first frame's further rounds
-            more_pose, more = _search_frame(optimizer, score, space, budget)
-            pose, spent = more_pose, spent + more
+        if spent_before:  # the first frame's further rounds; the best estimate of them is committed
+            pose, more = _more_rounds(optimizer, score, space, budget, pose)
+            spent += more
         spent, spent_before = spent + spent_before, 0
         _, _, terminated, truncated, step_info = env.step(pose)
         record.add(pose, step_info, spent, time.perf_counter() - started)
@@ -126,6 +127,19 @@ def _grid(pose: np.ndarray, axes: list[tuple[list[int], tuple[float, ...], bool]
         grid = [np.where(np.isin(np.arange(pose.shape[0]), indices), (p if add else 0.0) + v, p)
                 for p in grid for v in values]
     return np.asarray(grid)
+
+
+def _more_rounds(optimizer: Optimizer, score: Callable[[np.ndarray], np.ndarray], space: SearchSpace, budget: int,
+                 pose: np.ndarray) -> tuple[np.ndarray, int]:
+    """:data:`FIRST_FRAME_ROUNDS` - 1 more searches of the same frame; the round estimate that scores lowest
+    (each estimate scored once more) and the evaluations spent."""
+    estimates, spent = [pose], 0
+    for _ in range(FIRST_FRAME_ROUNDS - 1):
+        again, more = _search_frame(optimizer, score, space, budget)
+        estimates.append(again)
+        spent += more
+    errors = np.asarray(score(np.stack(estimates)), dtype=np.float64)
+    return estimates[int(np.argmin(errors))], spent + len(estimates)
 
 
 def coarse_grids(space: SearchSpace, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:

@@ -47,7 +47,7 @@ def test_a_recording_starts_from_the_grids_best_and_spends_more_on_frame_0(rolle
         env.close()
     hand = HandModel()
     place, turn = coarse_grids(optimizers.SearchSpace.of(hand), hand.rest_pose)
-    spent = min(len(place), 149) + 1 + min(len(turn), 149) + 1  # each stage at most 300 // 2, its best included
+    spent = min(len(place), 149) + 1 + min(len(turn), 149) + 1 + FIRST_FRAME_ROUNDS  # + the rounds scored again
     assert result.evaluations.tolist() == [FIRST_FRAME_ROUNDS * 300 + spent, 300, 300]
     roll = result.estimates[0, hand.index("global_rz")]
     assert abs(roll - 60.0) < 10.0, roll  # the rest pose at the centroid has roll 0: 60 degrees off

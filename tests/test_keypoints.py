@@ -171,6 +171,10 @@ def test_recordings_carry_keypoints_through_their_files(recording_with_keypoints
     for loaded in (load_recording(folder), load_recording(npz)):
         np.testing.assert_array_equal(loaded.keypoints, seq.keypoints)
         assert loaded.keypoint_names == ("wrist", "index_tip", "thumb_tip")
+    # a second .npz in the same folder, without keypoints, is its own recording
+    plain = DepthSequence(seq.frames, seq.camera, None, "plain")
+    assert load_recording(save_npz(plain, tmp_path / "npz" / "plain.npz")).keypoints is None
+    assert load_recording(npz).keypoint_names == ("wrist", "index_tip", "thumb_tip")
 
 
 def test_bad_keypoint_files_name_the_file(recording_with_keypoints, tmp_path):
@@ -184,6 +188,9 @@ def test_bad_keypoint_files_name_the_file(recording_with_keypoints, tmp_path):
     np.save(folder / "keypoints.npy", np.zeros((2, 3, 3)))
     (folder / "keypoints.json").write_text(json.dumps({"names": ["wrist", "index_tip", "thumb_tip"]}))
     with pytest.raises(SequenceFileError, match=r"must be \(T, K, 3\) mm with T = 3 frames"):
+        load_recording(folder)
+    (folder / "keypoints.json").write_text(json.dumps({"names": "wrist"}))
+    with pytest.raises(SequenceFileError, match="keypoint names must be a list of strings"):
         load_recording(folder)
 
 

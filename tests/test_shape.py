@@ -67,7 +67,10 @@ def test_vector_and_json_round_trip_and_bounds(tmp_path):
     ({"thumb_base_mm": [0, 0, 20]}, r"thumb_base_mm must lie within \+-15.0 mm"),
     ({"fingers": {}}, r"unknown keys \['fingers'\]"),
     ({"lengths": {"pinky": [1, 1, 1]}}, r"lengths: unknown keys \['pinky'\]"),
-    ({"widths": {"index": float("nan")}}, r"NaN or infinite"),
+    ({"widths": {"index": float("nan")}}, r"widths.index must be a finite number, got nan"),
+    ({"widths": {"index": True}}, r"widths.index must be a finite number, got True"),
+    ({"lengths": {"index": 1.1}}, r"lengths.index must be a list of 3 numbers, got 1.1"),
+    ({"thumb_base_mm": [1, 2]}, r"thumb_base_mm must be a list of 3 numbers"),
 ])
 def test_bad_shapes_are_refused_naming_what_is_wrong(data, message, tmp_path):
     with pytest.raises(ValueError, match=message):
@@ -166,10 +169,11 @@ def test_gym_make_takes_a_shape_or_its_file_and_scores_on_it(tmp_path):
         assert envs[0].unwrapped.model.shape == shape and envs[1].unwrapped.settings.shape == shape
         assert envs[2].unwrapped.model.shape is None
         frames = [env.reset(seed=0)[0]["depth"] for env in envs]
-        # the synthetic frames are drawn by the env's own hand, whose truth scores 0 on them
-        assert np.array_equal(frames[0], frames[1]) and silhouette_iou(frames[0], frames[2]) < 0.95
+        # the suite's frames are drawn by the bundled hand whatever the tracker's shape: the data stay the data
+        assert np.array_equal(frames[0], frames[1]) and np.array_equal(frames[0], frames[2])
         truth = envs[0].unwrapped.sequence.ground_truth[0]
-        assert [env.unwrapped.evaluate(truth[None])[0] for env in envs] == [0.0, 0.0, 0.0]
+        errors = [env.unwrapped.evaluate(truth[None])[0] for env in envs]
+        assert errors[0] == errors[1] > 0.5 and errors[2] == 0.0
     finally:
         for env in envs:
             env.close()

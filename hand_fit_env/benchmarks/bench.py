@@ -22,6 +22,8 @@ again skips them, so an interrupted bench resumes where it stopped. :func:`summa
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import logging
 import os
 import platform
@@ -40,11 +42,21 @@ import numpy as np
 import optimizers
 from hand_fit_env.benchmarks import report
 from hand_fit_env.benchmarks.executors import Runner
-from hand_fit_env.benchmarks.jobs import BenchJob, finished, load_result, run_job, sequence_stem, write_output
+from hand_fit_env.benchmarks.jobs import (
+    BenchJob,
+    StaleResultError,
+    finished,
+    load_result,
+    run_job,
+    sequence_stem,
+    write_output,
+)
 from hand_fit_env.calibration import calibrate
 from hand_fit_env.checks import integer
 from hand_fit_env.env_config import check_settings
+from hand_fit_env.files import write_atomic
 from hand_fit_env.model import HandModel
+from hand_fit_env.sequences import is_foreign_name, is_suite_name
 from hand_fit_env.sequences.suite import SEQUENCE_GROUPS
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 from hand_fit_env.shape import HandShape
@@ -86,15 +98,20 @@ class BenchPlan:
     calibrate: bool = False
 
     def calibration_path(self, sequence: str) -> Path:
-        """Where the shape calibrated on ``sequence`` is kept (``out/calibration/<sequence>.json``)."""
-        return self.out / CALIBRATION_FOLDER / f"{sequence_stem(sequence)}.json"
+        """Where the shape calibrated on ``sequence`` is kept: ``out/calibration/<sequence>.json`` for a suite
+        name, with a digest of the whole path for a recording (two folders of one name stay apart); the
+        settings it was calibrated with are beside it (``.settings.json``)."""
+        stem = sequence_stem(sequence)
+        if not is_suite_name(sequence) and not is_foreign_name(sequence):
+            stem += "-" + hashlib.sha256(sequence.encode()).hexdigest()[:10]
+        return self.out / CALIBRATION_FOLDER / f"{stem}.json"
 
     def all_jobs(self) -> list[BenchJob]:
         """:attr:`jobs`, then, with :attr:`calibrate`, each again at its sequence's calibrated shape, for the
         sequences calibrated so far (:func:`run` calibrates the others first)."""
         calibrated = []
         if self.calibrate:
-            shapes = {name: HandShape.load(self.calibration_path(name)) for name in self.sequences
+            shapes = {name: _load_calibration(self, name) for name in self.sequences
                       if self.calibration_path(name).exists()}
             calibrated = [dataclasses.replace(job, env=job.env.replace(shape=shapes[job.sequence]),
                                               variant=CALIBRATED) for job in self.jobs if job.sequence in shapes]
@@ -309,16 +326,40 @@ def calibrate_sequences(plan: BenchPlan) -> dict[str, HandShape]:
     for name in plan.sequences:
         path = plan.calibration_path(name)
         if path.exists():
-            shapes[name] = HandShape.load(path)
+            shapes[name] = _load_calibration(plan, name)
             continue
-        settings = next(job.env for job in plan.jobs if job.sequence == name)
+        settings = _job_settings(plan, name)
         result = calibrate(settings, seed=0)
         path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(_calibration_settings_path(path), json.dumps(settings.identity(), indent=1, sort_keys=True))
         shapes[name] = result.shape
         result.shape.save(path)
         logger.info(f"calibrated {name}: summed E {result.error_before:.3f} -> {result.error_after:.3f} in "
                     f"{result.seconds:.1f} s ({path})")
     return shapes
+
+
+def _job_settings(plan: BenchPlan, sequence: str) -> EnvSettings:
+    return next(job.env for job in plan.jobs if job.sequence == sequence)
+
+
+def _calibration_settings_path(path: Path) -> Path:
+    return path.with_suffix(".settings.json")
+
+
+def _load_calibration(plan: BenchPlan, sequence: str) -> HandShape:
+    """The shape kept for ``sequence``; :class:`StaleResultError` where it was calibrated with other settings."""
+    path = plan.calibration_path(sequence)
+    try:
+        then = json.loads(_calibration_settings_path(path).read_text())
+        shape = HandShape.load(path)
+    except (OSError, ValueError) as exc:
+        raise StaleResultError(f"{path}: not a readable calibration ({exc}); delete it to calibrate again") from exc
+    now = json.loads(json.dumps(_job_settings(plan, sequence).identity(), sort_keys=True))
+    if then != now:
+        raise StaleResultError(f"{path} was calibrated with other settings; use another --out folder or delete "
+                               "the calibration folder")
+    return shape
 
 
 def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, interrupts: _Interrupts):

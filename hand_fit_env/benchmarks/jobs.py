@@ -30,6 +30,7 @@ import numpy as np
 
 import optimizers
 from hand_fit_env.files import write_atomic
+from hand_fit_env.sequences import is_foreign_name, is_suite_name
 from hand_fit_env.settings import EnvSettings
 from optimizers.results import TrackResult
 
@@ -162,12 +163,18 @@ def finished(out: Path, job: BenchJob) -> bool:
         raise StaleResultError(f"{path} is not a readable result file ({exc}); delete it to rerun that job") from exc
     then, now = dict(meta.get("bench_job") or {}), job.config()
     then.setdefault("backend", "egl")  # files written before the backend was a setting were all EGL
+    if now.get("scale") is None and then.get("scale") is not None and not _is_named(now.get("sequence", "")):
+        then["scale"] = None  # a recording keeps its own camera; files written before stored the unused --scale
     if then != now:
         changed = ", ".join(f"{k}={then.get(k)!r} there, {now.get(k)!r} now"
                             for k in sorted(set(then) | set(now)) if then.get(k) != now.get(k))
         raise StaleResultError(f"{path} was made with other settings ({changed}); "
                                "use another --out folder or the same settings")
     return True
+
+
+def _is_named(sequence: str) -> bool:
+    return is_suite_name(sequence) or is_foreign_name(sequence)
 
 
 def load_result(out: Path, job: BenchJob):

@@ -11,7 +11,6 @@ import optimizers
 from hand_fit_env.benchmarks import bench as library
 from hand_fit_env.benchmarks import report
 from hand_fit_env.benchmarks.executors import ExecutorError, open_runner
-from hand_fit_env.benchmarks.jobs import StaleResultError
 from hand_fit_env.cli.messages import through_tqdm
 from hand_fit_env.cli.options import (
     add_env_options,
@@ -63,8 +62,9 @@ def add_bench(command) -> None:
         help="method every other is compared with, seed by seed, in the summary (default: psopf when it is among "
              "--methods, else no comparison)")
     add("--calibrate", action="store_true",
-        help="also run every job at the hand shape calibrated on its sequence (hand-fit calibrate's defaults, seed "
-             "0; kept in --out/calibration/): rows '<sequence> [calibrated]' beside the default shape's")
+        help="also run every job at the hand shape calibrated on its sequence (hand-fit calibrate's defaults but on "
+             "this bench's backend, seed 0; kept in --out/calibration/): rows '<sequence> [calibrated]' beside the "
+             "default shape's")
     add("--rank-by", default=report.DEFAULT_METRIC, choices=tuple(report.METRICS),
         help="the one metric the comparison with --reference and the leaderboard use (a sequence without it is "
              "not ranked): joint angles (deg), keypoints or fingertips (mm), or E")
@@ -151,12 +151,16 @@ def run_bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             parser.error(str(exc))
         return 0
     the_plan = _plan(parser, args)
-    if the_plan.calibrate:  # first, so that the progress bars count the calibrated jobs too
-        library.calibrate_sequences(the_plan)
     try:
+        if the_plan.calibrate:  # first, so that the progress bars count the calibrated jobs too
+            library.calibrate_sequences(the_plan)
         pending = the_plan.pending()
-    except StaleResultError as exc:
+    except (ValueError, OSError) as exc:  # StaleResultError is a ValueError
         parser.error(str(exc))
+    except KeyboardInterrupt:
+        print("\ninterrupted while calibrating; the shapes calibrated so far are kept in "
+              f"{the_plan.out}/calibration", file=sys.stderr)
+        return 130
     bars = _bars(args, the_plan, pending)
     try:
         with through_tqdm(bars is not None), open_runner(args.jobs, args.scheduler, args.dask_local,

@@ -55,7 +55,7 @@ def run_calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     except MaskError as exc:
         parser.error(f"--mask {args.mask}: {exc}")
     except (ValueError, OSError) as exc:
-        parser.error(f"--sequence {args.sequence}: {exc}")
+        parser.error(str(exc))
     try:
         result.shape.save(out)
     except OSError as exc:

@@ -224,10 +224,11 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
 
 def env_settings(args: argparse.Namespace, sequence: Any) -> EnvSettings:
     """The :class:`~hand_fit_env.settings.EnvSettings` of :func:`add_env_options`' options and ``sequence``.
-    The tessellation applies to egl only (the ray-tracing backends draw exact primitives); a mask file is
-    made absolute, so a run folder's ``run.json`` works from any folder."""
+    The tessellation applies to egl only (the ray-tracing backends draw exact primitives); a mask file and a
+    model are made absolute, so a run folder's ``run.json`` works from any folder."""
     return EnvSettings(
-        sequence=sequence, camera=Camera().scaled(args.scale), model_path=args.model_path, shape=args.shape,
+        sequence=sequence, camera=Camera().scaled(args.scale),
+        model_path=str(Path(args.model_path).resolve()) if args.model_path else None, shape=args.shape,
         backend=args.backend,
         tessellation=args.tessellation if args.backend == "egl" else None, threads=args.threads,
         eval_workers=args.eval_workers, roi_margin_px=args.roi_margin_px, segment_band_mm=args.segment_band_mm,

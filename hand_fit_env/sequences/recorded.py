@@ -27,10 +27,10 @@ Beside the frames (in the folder, or next to the ``.npy``/``.npz`` file):
   Without it: the format's camera (NYU), else the Kinect v1 intrinsics scaled to the
   frame size (640 x 480, 320 x 240, ...; other sizes need the file).
 - ``poses.npy``: optional ground truth ``(T, D)`` in mm and degrees.
-- ``keypoints.npy`` and ``keypoints.json``: optional ground-truth keypoints ``(T, K, 3)`` in mm in the
-  camera frame (x right, y down, z forward) and ``{"names": [...]}``, their ``K`` names, any subset of
-  :data:`~hand_fit_env.keypoints.KEYPOINT_NAMES` (an ``.npz`` may hold ``keypoints`` itself, named by
-  the JSON file beside it).
+- ``keypoints.npy`` and ``keypoints.json`` (in a PNG folder): optional ground-truth keypoints ``(T, K, 3)``
+  in mm in the camera frame (x right, y down, z forward) and ``{"names": [...]}``, their ``K`` names, any
+  subset of :data:`~hand_fit_env.keypoints.KEYPOINT_NAMES`; an ``.npz`` holds them itself, as
+  ``keypoints`` and ``keypoint_names`` (several ``.npz`` files may share a folder).
 
 Every problem with the files is a :class:`SequenceFileError` (a ``ValueError``) that names the
 file; a bad ``depth_scale`` argument is a plain ``ValueError``.
@@ -218,16 +218,15 @@ def _load_ground_truth(path: Path, frames: int) -> np.ndarray | None:
     return poses
 
 
-def _load_keypoints(folder: Path, frames: int, stored: np.ndarray | None = None
-                    ) -> tuple[np.ndarray | None, tuple[str, ...] | None]:
-    """``keypoints.npy`` (or ``stored``, from an ``.npz``) and the names in ``keypoints.json``, checked."""
+def _load_keypoints(folder: Path, frames: int) -> tuple[np.ndarray | None, tuple[str, ...] | None]:
+    """A PNG folder's ``keypoints.npy`` and the names in its ``keypoints.json``, checked."""
     array_path, names_path = folder / "keypoints.npy", folder / "keypoints.json"
-    if stored is None and not array_path.exists():
+    if not array_path.exists():
         if names_path.exists():
             raise SequenceFileError(f"{names_path}: names without keypoints.npy beside them")
         return None, None
     try:
-        points = stored if stored is not None else np.load(array_path, allow_pickle=False)
+        points = np.load(array_path, allow_pickle=False)
     except (OSError, ValueError) as exc:
         raise SequenceFileError(f"{array_path}: not a readable .npy file ({exc})") from None
     try:
@@ -235,14 +234,20 @@ def _load_keypoints(folder: Path, frames: int, stored: np.ndarray | None = None
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
         raise SequenceFileError(f"{names_path}: keypoints need their names, a JSON object {{\"names\": [...]}} "
                                 f"({type(exc).__name__}: {exc})") from None
-    if np.ndim(points) != 3 or np.shape(points)[0] != frames or np.shape(points)[1:] != (len(names), 3):
-        raise SequenceFileError(f"{array_path}: keypoints must be (T, K, 3) mm with T = {frames} frames and "
-                                f"K = {len(names)} names (keypoints.json), got shape {np.shape(points)}")
-    try:
-        keypoint_indices(names)
-    except ValueError as exc:
-        raise SequenceFileError(f"{names_path}: {exc}") from None
+    _check_keypoints(points, names, frames, array_path, names_path)
     return np.asarray(points), tuple(names)
+
+
+def _check_keypoints(points: np.ndarray, names: Any, frames: int, array_source: Path, names_source: Path) -> None:
+    if not isinstance(names, (list, tuple, np.ndarray)) or not all(isinstance(n, (str, np.str_)) for n in names):
+        raise SequenceFileError(f"{names_source}: keypoint names must be a list of strings, got {names!r}")
+    if np.ndim(points) != 3 or np.shape(points)[0] != frames or np.shape(points)[1:] != (len(names), 3):
+        raise SequenceFileError(f"{array_source}: keypoints must be (T, K, 3) mm with T = {frames} frames and "
+                                f"K = {len(names)} names, got shape {np.shape(points)}")
+    try:
+        keypoint_indices([str(n) for n in names])
+    except ValueError as exc:
+        raise SequenceFileError(f"{names_source}: {exc}") from None
 
 
 def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name: str | None,
@@ -311,7 +316,12 @@ def _load_numpy(path: Path, camera: Camera | None, name: str | None,
     if truth is None:
         truth = _load_ground_truth(path.parent / "poses.npy", depth.shape[0])
     masks = data.get("masks")
-    keypoints, names = _load_keypoints(path.parent, depth.shape[0], data.get("keypoints"))
+    keypoints, names = data.get("keypoints"), data.get("keypoint_names")
+    if (keypoints is None) != (names is None):
+        raise SequenceFileError(f"{path}: keypoints and keypoint_names come together; found only one")
+    if keypoints is not None:
+        _check_keypoints(keypoints, list(names), depth.shape[0], path, path)
+        names = tuple(str(n) for n in names)
     try:
         return DepthSequence(frames, cam, ground_truth=truth, masks=masks, name=name or path.stem,
                              keypoints=keypoints, keypoint_names=names)
@@ -335,15 +345,9 @@ def _write_side_files(folder: Path, sequence: DepthSequence, encoding: str) -> N
          "encoding": encoding}, indent=1))
     if sequence.ground_truth is not None:
         np.save(folder / "poses.npy", sequence.ground_truth)
-    _write_keypoints(folder, sequence, with_array=True)
-
-
-def _write_keypoints(folder: Path, sequence: DepthSequence, with_array: bool) -> None:
-    if sequence.keypoints is None:
-        return
-    if with_array:
+    if sequence.keypoints is not None:
         np.save(folder / "keypoints.npy", sequence.keypoints)
-    (folder / "keypoints.json").write_text(json.dumps({"names": list(sequence.keypoint_names)}) + "\n")
+        (folder / "keypoints.json").write_text(json.dumps({"names": list(sequence.keypoint_names)}) + "\n")
 
 
 def _write_png(path: Path, image: np.ndarray) -> None:
@@ -375,8 +379,8 @@ def save_nyu_folder(sequence: DepthSequence, folder: str | Path) -> Path:
 
 
 def save_npz(sequence: DepthSequence, path: str | Path) -> Path:
-    """Write ``depth``, ``intrinsics`` ``[fx, fy, cx, cy]`` and, where present, ``poses``, ``masks`` and
-    ``keypoints`` (their names go to ``keypoints.json`` beside the file)."""
+    """Write ``depth``, ``intrinsics`` ``[fx, fy, cx, cy]`` and, where present, ``poses``, ``masks``,
+    ``keypoints`` and ``keypoint_names``."""
     path = Path(path)
     c = sequence.camera
     arrays: dict[str, np.ndarray] = {"depth": sequence.frames, "intrinsics": np.array([c.fx, c.fy, c.cx, c.cy])}
@@ -386,6 +390,6 @@ def save_npz(sequence: DepthSequence, path: str | Path) -> Path:
         arrays["masks"] = sequence.masks
     if sequence.keypoints is not None:
         arrays["keypoints"] = sequence.keypoints
+        arrays["keypoint_names"] = np.array(sequence.keypoint_names)
     np.savez(path, **arrays)
-    _write_keypoints(path.parent, sequence, with_array=False)
     return path

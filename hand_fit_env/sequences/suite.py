@@ -108,7 +108,7 @@ class SuiteEntry:
         poses = SyntheticSequence.from_key_poses(self.key_poses(model), self.frames_per_segment).ground_truth
         name = self.name + ("" if member is None else f"{SHAPE_INFIX}{member}")
         name += "" if noise is None else NOISY_SUFFIX
-        shape = None if member is None else population_shape(member)
+        shape = HandShape() if member is None else population_shape(member)  # the data do not follow the tracker
         return SyntheticSequence(poses.copy(), name=name, noise=noise, shape=shape)
 
 

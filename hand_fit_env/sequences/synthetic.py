@@ -91,8 +91,9 @@ class SyntheticSequence:
         name: shown in results.
         noise: a :class:`~hand_fit_env.noise.SensorNoise` the environment applies to
             each drawn frame, seeded by ``reset(seed=...)``; ``None`` for clean frames.
-        shape: a :class:`~hand_fit_env.shape.HandShape` the frames are drawn at, which may differ from
-            the tracker's (a shape mismatch: ``E = 0`` is then out of reach); ``None``: the environment's.
+        shape: a :class:`~hand_fit_env.shape.HandShape` (or its file) the frames are drawn at, whatever the
+            tracker's shape (a mismatch puts ``E = 0`` out of reach); ``None``: the environment's own hand.
+            The suite's sequences are drawn by the bundled hand (``HandShape()``) or a population member.
 
     Frames are rendered on demand with the environment's ``draw`` (one render per
     frame), so the observed depth comes from the same camera and renderer as the
@@ -114,8 +115,9 @@ class SyntheticSequence:
         if noise is not None and not isinstance(noise, SensorNoise):
             raise TypeError(f"noise must be a hand_fit_env.noise.SensorNoise or None, got {type(noise).__name__}")
         self.noise = noise
-        #: the shape the frames are drawn at (``None``: the environment's own hand, so ``E = 0`` is reachable)
-        self.shape = resolve_shape(shape)
+        #: the shape the frames are drawn at: ``HandShape()`` is the bundled hand as drawn, whatever shape the
+        #: tracker has; ``None``: the environment's own hand, so ``E = 0`` is reachable
+        self.shape = None if shape is None else (resolve_shape(shape) or HandShape())
 
     @classmethod
     def from_key_poses(
@@ -143,6 +145,9 @@ class SyntheticSequence:
         ground truth's keypoints on the renderer's hand (clean: the noise, if any, is the environment's to
         apply per seed). ``renderer`` draws this sequence's ``shape`` if it has one."""
         model = renderer.model
+        if self.shape is not None and model.shape != resolve_shape(self.shape):
+            raise ValueError(f"sequence {self.name!r} is drawn at its own shape; render it with a renderer of "
+                             "HandModel(shape=sequence.shape)")
         try:
             names, keypoints = model.keypoint_names, model.keypoints(self.ground_truth)
         except ValueError:  # a hand without the bundled hand's names has no keypoints
