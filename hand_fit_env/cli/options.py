@@ -174,12 +174,17 @@ def _shown(value: Any) -> str:
     return "none" if value is None else str(value)
 
 
+def default_scale(defaults: EnvSettings = CLI_DEFAULTS) -> float:
+    """The ``--scale`` of ``defaults``' camera (1.0: the Kinect camera itself, or none)."""
+    return defaults.camera.width / Camera().width if defaults.camera is not None else 1.0
+
+
 def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI_DEFAULTS,
                     threads_help: str = "threads per evaluation process (default: all cores)") -> None:
     """Add the environment options (every :class:`~hand_fit_env.settings.EnvSettings` field but
     ``sequence`` and ``render_mode``) to ``parser``, in a group of their own, with ``defaults``."""
     d = defaults
-    scale = d.camera.width / Camera().width if d.camera is not None else 1.0
+    scale = default_scale(d)
     group = parser.add_argument_group("environment (as gym.make('HandFit-v0', ...) takes it)")
     add = group.add_argument
     add("--scale", type=parse_scale, default=scale,

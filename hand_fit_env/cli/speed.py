@@ -10,6 +10,7 @@ import platform
 from hand_fit_env.benchmarks import speed as speed_benchmark
 from hand_fit_env.camera import Camera
 from hand_fit_env.cli.options import (
+    default_scale,
     non_negative_float,
     parse_scale,
     parse_tessellation,
@@ -27,8 +28,9 @@ def add_speed(command) -> None:
     add("--batch", type=positive_int, default=512, help="hypotheses per evaluate() call")
     add("--repeats", type=positive_int, default=5, help="interleaved repetitions; medians are reported")
     add("--naive-poses", type=positive_int, default=64, help="hypotheses the naive loop scores per repetition")
-    add("--scale", type=parse_scale, default=0.5, help="image scale of the 640x480 Kinect camera (0.5: 320x240)")
-    add("--tessellation", type=parse_tessellation, default=(12, 6),
+    add("--scale", type=parse_scale, default=default_scale(), help="image scale of the 640x480 Kinect camera "
+        "(0.5: 320x240)")
+    add("--tessellation", type=parse_tessellation, default=CLI_DEFAULTS.tessellation,
         help="egl's primitive meshes SLICESxSTACKS, or 'default' (28x16); the naive reference always uses the "
              "model's own (default: 12x6)")
     add("--min-seconds", type=non_negative_float, default=0.25,

@@ -11,6 +11,7 @@ import numpy as np
 from hand_fit_env.cli.options import (
     add_env_options,
     add_method_param_option,
+    default_scale,
     env_settings,
     method_params,
     non_negative_int,
@@ -23,6 +24,7 @@ from hand_fit_env.model import HandModel
 from hand_fit_env.render import BACKENDS
 from hand_fit_env.runs import default_strip_frames, show_run, write_run
 from hand_fit_env.sequences import MaskError, absolute_sequence_name
+from hand_fit_env.settings import CLI_DEFAULTS
 
 logger = logging.getLogger(__name__)
 
@@ -60,8 +62,9 @@ def add_demo(command, track: argparse.ArgumentParser) -> None:
     demo.add_argument("--method", default="psopf", help="optimizer name (see hand-fit bench --list)")
     demo.add_argument("--evaluations-per-frame", type=positive_int, default=1800,
                       help="matching-error evaluations per frame (the search budget)")
-    demo.add_argument("--scale", type=parse_scale, default=0.5, help="image scale of the 640x480 Kinect camera")
-    demo.add_argument("--backend", default="egl", choices=BACKENDS,
+    demo.add_argument("--scale", type=parse_scale, default=default_scale(), help="image scale of the 640x480 Kinect "
+                      "camera")
+    demo.add_argument("--backend", default=CLI_DEFAULTS.backend, choices=BACKENDS,
                       help="renderer: egl (the reference) or raycast (much faster on a CPU)")
     demo.add_argument("--quiet", action="store_true", help="print nothing but the summary, warnings and errors")
     demo.set_defaults(track_parser=track)
