@@ -20,6 +20,7 @@ from hand_fit_env.camera import Camera
 from hand_fit_env.checks import integer
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
 from hand_fit_env.objective import ObjectiveWeights
+from hand_fit_env.sequences import apply_mask, make_sequence
 from hand_fit_env.shape import HandShape, resolve_shape
 
 #: settings that change the speed or how a run is watched, never its numbers (left out of a job's identity)
@@ -163,11 +164,8 @@ class EnvSettings:
 
     # ------------------------------------------------------------------ building
     def load_sequence(self, model: Any) -> Any:
-        """The sequence these settings name, for ``model`` (a :class:`~hand_fit_env.model.HandModel`, whose
-        shape the suite's sequences are drawn at unless they name their own), read
-        with ``depth_scale`` and restricted to ``mask``; a sequence object as it is (masked where asked)."""
-        from hand_fit_env.sequences import apply_mask, make_sequence
-
+        """The sequence these settings name, for ``model``'s DOF (a :class:`~hand_fit_env.model.HandModel`),
+        read with ``depth_scale`` and restricted to ``mask``; a sequence object as it is (masked where asked)."""
         if isinstance(self.sequence, str):
             sequence = make_sequence(self.sequence, model, depth_scale=self.depth_scale)
         elif self.depth_scale is not None:
