@@ -82,6 +82,8 @@ class BenchPlan:
         metric: what the comparison and the leaderboard rank by (:data:`~hand_fit_env.benchmarks.report.METRICS`).
         calibrate: whether every job also runs at the shape :func:`~hand_fit_env.calibration.calibrate` finds on
             its sequence (the ``"calibrated"`` variant, rows of their own).
+        truths: each sequence's ground-truth poses ``(T, D)`` (``None`` without), read once by :func:`plan`
+            for the summary's per-group errors.
     """
 
     jobs: list[BenchJob]
@@ -96,6 +98,7 @@ class BenchPlan:
     plots: bool
     metric: str = report.DEFAULT_METRIC
     calibrate: bool = False
+    truths: dict[str, np.ndarray | None] = field(default_factory=dict, compare=False, repr=False)
 
     def calibration_path(self, sequence: str) -> Path:
         """Where the shape calibrated on ``sequence`` is kept: ``out/calibration/<sequence>.json`` for a suite
@@ -178,9 +181,9 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     if not names:
         raise ValueError("sequences: none given")
     model = HandModel(env.model_path, env.shape)
-    envs, lengths = {}, {}
+    envs, lengths, truths = {}, {}, {}
     for name in names:
-        envs[name], lengths[name] = _sequence_env(env.replace(sequence=name), model, frames)
+        envs[name], lengths[name], truths[name] = _sequence_env(env.replace(sequence=name), model, frames)
     _check_budgets(methods, budgets, params, model)
     folder = _writable_folder(out)
     if plots:
@@ -191,7 +194,7 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     jobs = [BenchJob(m, seed, b, envs[name], frames, params)
             for name in names for b in budgets for seed in range(seeds) for m in methods]
     return BenchPlan(jobs, lengths, folder, methods, names, seeds, budgets, env, reference, plots, metric,
-                     bool(calibrate))
+                     bool(calibrate), truths)
 
 
 def _check_methods(methods: Sequence[str], reference: str | None) -> list[str]:
@@ -207,9 +210,9 @@ def _check_methods(methods: Sequence[str], reference: str | None) -> list[str]:
     return methods
 
 
-def _sequence_env(settings: EnvSettings, model: HandModel, frames: int | None) -> tuple[EnvSettings, int]:
+def _sequence_env(settings: EnvSettings, model: HandModel, frames: int | None):
     """The settings of the jobs on ``settings``' sequence (without a camera where the sequence brings its
-    own) and the frames they track; ``ValueError`` naming the sequence."""
+    own), the frames they track and its ground truth (``None`` without); ``ValueError`` naming the sequence."""
     name = settings.sequence
     try:
         sequence = settings.load_sequence(model)
@@ -220,7 +223,7 @@ def _sequence_env(settings: EnvSettings, model: HandModel, frames: int | None) -
         raise ValueError(f"sequence {name}: the sequence has no frames")
     if frames is not None and frames > length:
         raise ValueError(f"frames {frames}: sequence {name} has only {length} frames")
-    return settings.for_sequence(sequence), frames or length
+    return settings.for_sequence(sequence), frames or length, sequence.ground_truth
 
 
 def _check_budgets(methods: list[str], budgets: list[int], params: dict[str, Any], model: HandModel) -> None:
@@ -418,9 +421,7 @@ def summarise(plan: BenchPlan, outcome: BenchOutcome | None = None) -> tuple[lis
     returns the summary rows and the files written. ``outcome``: the last :func:`run`, for the header."""
     results = [(job, load_result(plan.out, job)) for job in plan.all_jobs()]
     model = HandModel(plan.env.model_path, plan.env.shape)
-    envs = {job.sequence: job.env for job in plan.jobs}
-    truths = {name: envs[name].load_sequence(model).ground_truth for name in plan.sequences}
-    rows = report.summary_rows(results, plan.methods, ground_truth=truths, model=model, reference=plan.reference,
+    rows = report.summary_rows(results, plan.methods, ground_truth=plan.truths, model=model, reference=plan.reference,
                                metric=plan.metric)
     written = report.write_summary(plan.out, rows, _header(plan, outcome))
     if plan.plots:
