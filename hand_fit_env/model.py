@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+from decimal import Decimal
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -82,10 +83,11 @@ class HandModel:
         #: the shape applied (``None``: the model as drawn)
         self.shape = resolve_shape(shape)
         try:
+            spec = mujoco.MjSpec.from_file(str(self.path))
+            written_ranges = _written_ranges(spec)
             if self.shape is None:
                 self.mj_model = mujoco.MjModel.from_xml_path(str(self.path))
             else:
-                spec = mujoco.MjSpec.from_file(str(self.path))
                 apply_shape(spec, self.shape)
                 self.mj_model = spec.compile()
         except ValueError as exc:
@@ -119,9 +121,9 @@ class HandModel:
             body = m.jnt_bodyid[j]
             offset[j] = 1000.0 * float(np.dot(m.body_pos[body], m.jnt_axis[j]))
         self._offset = offset
-        rng = np.asarray(m.jnt_range, dtype=np.float64)
-        self.lower = self._scale * rng[:, 0] + self._offset
-        self.upper = self._scale * rng[:, 1] + self._offset
+        # the bounds as the MJCF writes them (degrees or mm, no radian round trip): rounding one step inside
+        # the written value would make a wrapper's exact bound (RescaleAction's +-1) an out-of-bounds pose
+        self.lower, self.upper = _pose_bounds(m, self.dof_names, written_ranges, self._scale, self._offset)
         root_body = m.jnt_bodyid[0]
         is_global = np.asarray(m.jnt_bodyid == root_body)
         self.global_dofs = np.flatnonzero(is_global)
@@ -179,26 +181,40 @@ class HandModel:
             raise ValueError(f"{name} contain NaN or infinite values (in DOF {names})")
         return arr
 
+    @property
+    def bound_tolerance(self) -> np.ndarray:
+        """``(D,)`` float64: how far outside ``[lower, upper]`` a pose may lie and still count as on the bound
+        (:meth:`check_poses` sets it to the bound): float32 rounding, 2 float32 epsilons of the DOF's
+        largest of ``|lower|``, ``|upper|`` and ``upper - lower``, so a float32 copy of a bound and a
+        float32 policy's rescaled action of +-1 are accepted."""
+        size = np.maximum(np.maximum(np.abs(self.lower), np.abs(self.upper)), self.upper - self.lower)
+        return 2.0 * float(np.finfo(np.float32).eps) * size
+
     def out_of_bounds(self, poses: np.ndarray) -> np.ndarray:
-        """``(N,)`` bool: which poses leave ``[lower, upper]`` in any DOF."""
+        """``(N,)`` bool: which poses leave ``[lower, upper]`` in any DOF by more than
+        :attr:`bound_tolerance`."""
         poses = np.atleast_2d(poses)
-        return np.any((poses < self.lower) | (poses > self.upper), axis=1)
+        tolerance = self.bound_tolerance
+        return np.any((poses < self.lower - tolerance) | (poses > self.upper + tolerance), axis=1)
 
     def check_poses(self, poses: object, *, name: str = "poses", out_of_bounds: str = "reject") -> np.ndarray:
         """:meth:`validate_poses`, then the bounds policy: ``"reject"`` raises ``ValueError`` naming the
-        first DOF outside ``[lower, upper]``, ``"clip"`` clips into them. Returns ``(N, D)`` float64."""
+        first DOF outside ``[lower, upper]``, ``"clip"`` clips into them. A value within
+        :attr:`bound_tolerance` of a bound is that bound's float rounding and is set to it under either
+        policy. Returns ``(N, D)`` float64."""
         if out_of_bounds not in OUT_OF_BOUNDS_POLICIES:
             raise ValueError(f"out_of_bounds must be one of {OUT_OF_BOUNDS_POLICIES}, got {out_of_bounds!r}")
         batch = self.validate_poses(poses, name=name)
         outside = self.out_of_bounds(batch)
-        if not outside.any():
+        if not outside.any() or out_of_bounds == "clip":
+            if np.any((batch < self.lower) | (batch > self.upper)):
+                batch = np.clip(batch, self.lower, self.upper)
             return batch
-        if out_of_bounds == "clip":
-            return np.clip(batch, self.lower, self.upper)
         row = batch[int(np.argmax(outside))]
-        bad = np.flatnonzero((row < self.lower) | (row > self.upper))
-        detail = ", ".join(f"{self.dof_names[i]}={row[i]:g} not in [{self.lower[i]:g}, {self.upper[i]:g}]"
-                           for i in bad[:4])
+        tolerance = self.bound_tolerance
+        bad = np.flatnonzero((row < self.lower - tolerance) | (row > self.upper + tolerance))
+        detail = ", ".join(f"{self.dof_names[i]}={float(row[i])!r} not in [{float(self.lower[i])!r}, "
+                           f"{float(self.upper[i])!r}]" for i in bad[:4])
         raise ValueError(f"{name}: {int(outside.sum())} pose(s) outside the joint limits ({detail}); "
                          "keep poses within action_space or create the env with out_of_bounds='clip'")
 
@@ -300,3 +316,32 @@ class HandModel:
                 indices.setflags(write=False)
                 groups[name] = indices
         return groups
+
+
+def _written_ranges(spec: mujoco.MjSpec) -> dict[str, np.ndarray]:
+    """Each named joint's ``(2,)`` range as the MJCF writes it, converted to pose units: degrees for hinges
+    (from radians only where the compiler's angle is radian), ``1000 * metres`` for slides rounded once
+    from the written decimal (so ``0.35`` gives exactly 350 mm)."""
+    ranges = {}
+    for joint in spec.joints:
+        low, high = (float(v) for v in joint.range)
+        if joint.type == mujoco.mjtJoint.mjJNT_SLIDE:
+            ranges[joint.name] = np.array([float(Decimal(repr(v)) * 1000) for v in (low, high)])
+        else:
+            ranges[joint.name] = np.array([low, high]) if spec.compiler.degree else np.degrees([low, high])
+    return ranges
+
+
+def _pose_bounds(m: mujoco.MjModel, names: tuple[str, ...], written: dict[str, np.ndarray], scale: np.ndarray,
+                 offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(lower, upper)`` ``(D,)`` in pose units: the written range of each joint (plus a slide's body offset)
+    where it agrees with the compiled one to 1e-9, else the compiled range converted (a range that only a
+    default class or autolimits gives)."""
+    compiled = scale[:, None] * np.asarray(m.jnt_range, dtype=np.float64) + offset[:, None]
+    bounds = compiled.copy()
+    for j, name in enumerate(names):
+        if name in written:
+            exact = written[name] + offset[j]
+            if np.allclose(exact, compiled[j], rtol=1e-9, atol=1e-9):
+                bounds[j] = exact
+    return bounds[:, 0].copy(), bounds[:, 1].copy()

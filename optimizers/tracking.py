@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from hand_fit_env.checks import integer
+from optimizers.actions import ActionChain
 from optimizers.protocol import Optimizer, OptimizerError, SearchSpace
 from optimizers.results import TrackResult
 
@@ -68,12 +69,14 @@ def track(
     truncated). The environment is reset with ``seed`` and the optimizer gets
     ``np.random.default_rng(seed)``; the run is deterministic for a seed.
 
-    Hypotheses are scored as ``env.step`` would commit them: the search space is
-    ``env.action_space`` (the outermost one), and every ``gymnasium.ActionWrapper`` around
-    the environment transforms each hypothesis before the unwrapped environment scores it,
-    as it transforms the committed pose; the estimate is committed through ``env.step``,
-    so every wrapper (``TimeLimit`` included) sees it. ``TrackResult.estimates`` are the
-    optimizer's poses, before any action wrapper.
+    Hypotheses are scored as ``env.step`` would commit them: the search space is the hand model's
+    pose box (the unwrapped env's ``action_space``, mm and degrees, whatever wraps it); each hypothesis
+    is turned into the outermost action by undoing the action wrappers that change the action space
+    (``RescaleAction``; ``ClipAction`` and wrappers that keep the space pass it as it is; any other is a
+    ``ValueError`` before the first frame), then every ``gymnasium.ActionWrapper`` transforms it before
+    the unwrapped environment scores it, as it transforms the committed action. The estimate is
+    committed through ``env.step``, so every wrapper (``TimeLimit`` included) sees it.
+    ``TrackResult.estimates`` are the optimizer's poses in the model's units.
 
     Args:
         evaluations_per_frame: the budget of each frame, an integer >= 1.
@@ -91,8 +94,8 @@ def track(
         ``keypoint_errors_mm`` ``(T, K)`` with ``keypoint_names``.
     """
     budget, max_frames = _checked_arguments(optimizer, evaluations_per_frame, progress, seed, max_frames)
-    space = _search_space(env)
-    score = _scorer(env)
+    space, actions = _search_space(env), ActionChain(env)
+    score = actions.score
     _, info = env.reset(seed=seed)
     frames = _frame_count(env, max_frames)
     started = time.perf_counter()
@@ -109,7 +112,7 @@ def track(
             pose, more = _more_rounds(optimizer, score, space, budget, pose)
             spent += more
         spent, spent_before = spent + spent_before, 0
-        _, _, terminated, truncated, step_info = env.step(pose)
+        _, _, terminated, truncated, step_info = env.step(actions.to_actions(pose[None, :])[0])
         record.add(pose, step_info, spent, time.perf_counter() - started)
         if progress is not None:
             progress(t + 1, frames)
@@ -200,9 +203,10 @@ def _checked_arguments(optimizer: object, evaluations_per_frame: object, progres
 
 
 def _search_space(env: Any) -> SearchSpace:
-    """The box of ``env.action_space`` (the outermost one) with the hand model's DOF names and finger DOF."""
-    model = env.unwrapped.model
-    return SearchSpace(env.action_space.low, env.action_space.high, tuple(model.dof_names), model.finger_dofs)
+    """The hand model's pose box (the unwrapped env's ``action_space``, mm and degrees) with its DOF names
+    and finger DOF."""
+    model, box = env.unwrapped.model, env.unwrapped.action_space
+    return SearchSpace(box.low, box.high, tuple(model.dof_names), model.finger_dofs)
 
 
 def _frame_count(env: Any, max_frames: int | None) -> int:
@@ -217,33 +221,6 @@ def _frame_count(env: Any, max_frames: int | None) -> int:
 
 
 # ------------------------------------------------------------------------------------- one frame's search
-def _scorer(env: Any) -> Callable[[np.ndarray], np.ndarray]:
-    """``score(poses (k, D)) -> (k,)`` errors of what ``env.step`` would commit for each pose: every
-    Gymnasium ``ActionWrapper`` around the environment transforms each pose (outermost first), as it
-    transforms the action of ``step``, then the unwrapped environment evaluates them."""
-    import gymnasium as gym
-
-    transforms = []
-    layer = env
-    while isinstance(layer, gym.Wrapper):
-        if isinstance(layer, gym.ActionWrapper):
-            transforms.append(layer.action)
-        layer = layer.env
-    evaluate = env.unwrapped.evaluate
-    if not transforms:
-        return evaluate
-
-    def score(poses: np.ndarray) -> np.ndarray:
-        committed = []
-        for pose in poses:
-            for transform in transforms:
-                pose = transform(pose)
-            committed.append(np.asarray(pose, dtype=np.float64))
-        return evaluate(np.stack(committed))
-
-    return score
-
-
 def _search_frame(optimizer: Optimizer, score: Callable[[np.ndarray], np.ndarray], space: SearchSpace,
                   budget: int) -> tuple[np.ndarray, int]:
     """One frame's ask/tell search within ``budget``: the checked estimate ``(D,)`` and the evaluations spent."""

@@ -161,7 +161,7 @@ def test_out_of_bound_actions_are_rejected_by_default_and_clipped_on_request(han
     e = HandFitEnv(short_sequence(hand), camera=SMALL)
     try:
         e.reset()
-        with pytest.raises(ValueError, match=r"index_pip_flex=150 not in \[0, 110\].*out_of_bounds='clip'"):
+        with pytest.raises(ValueError, match=r"index_pip_flex=150\.0 not in \[0\.0, 110\.0\].*out_of_bounds='clip'"):
             e.step(bent)
     finally:
         e.close()

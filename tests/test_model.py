@@ -99,3 +99,24 @@ def test_joint_angle_error(hand):
     b[hand.index("ring_pip_flex")] += 20.0
     b[0] += 100.0  # translation does not count
     assert hand.joint_angle_error_deg(b, a) == pytest.approx(1.0)
+
+
+def test_joint_limits_are_the_values_the_mjcf_writes_exactly(hand):
+    import re
+
+    written = {}
+    for name, low, high in re.findall(r'<joint name="(\w+)"[^>]*range="(\S+) (\S+)"', bundled_model_path().read_text()):
+        scale = 1000.0 if name.startswith("global_t") else 1.0
+        written[name] = (float(low) * scale, float(high) * scale)
+    written["global_tz"] = (written["global_tz"][0] + 600.0, written["global_tz"][1] + 600.0)  # the palm's z
+    for i, name in enumerate(hand.dof_names):
+        assert (hand.lower[i], hand.upper[i]) == written[name], name  # ==: not one rounding step inside
+
+
+def test_a_float32_copy_of_a_bound_is_accepted_and_set_to_the_bound(hand):
+    for bound in (hand.lower, hand.upper):
+        as_float32 = bound.astype(np.float32).astype(np.float64)
+        np.testing.assert_array_equal(hand.check_pose(as_float32), bound)
+    nudged = hand.upper + 1e-3  # beyond float rounding: still refused, with digits enough to see why
+    with pytest.raises(ValueError, match=r"global_tx=300\.001 not in \[-300\.0, 300\.0\]"):
+        hand.check_pose(nudged)

@@ -438,3 +438,48 @@ def test_track_scores_hypotheses_as_step_commits_them_through_action_wrappers():
         assert min(recorder.told) > 0.1  # the shift is seen: the unshifted ground truth would score ~0
     finally:
         wrapped.close()
+
+
+@pytest.mark.parametrize("name", ["pf", "pso", "psopf", "psopf-refine"])
+@pytest.mark.parametrize("wrapper", ["ClipAction", "RescaleAction"])
+def test_track_searches_the_model_space_under_clip_and_rescale_action(name, wrapper):
+    from helpers import SMALL
+
+    def make():
+        return gym.make("HandFit-v0", backend="raycast", threads=1, camera=SMALL)
+
+    plain = optimizers.track(make(), optimizers.make(name), evaluations_per_frame=120, seed=0, max_frames=2)
+    env = make()
+    wrapped = (gym.wrappers.ClipAction(env) if wrapper == "ClipAction"
+               else gym.wrappers.RescaleAction(env, -1.0, 1.0))
+    try:
+        result = optimizers.track(wrapped, optimizers.make(name), evaluations_per_frame=120, seed=0, max_frames=2)
+    finally:
+        wrapped.close()
+    np.testing.assert_allclose(result.estimates, plain.estimates, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.matching_error, plain.matching_error, rtol=0, atol=1e-6)
+
+
+def test_rescale_action_takes_its_exact_bounds():
+    from helpers import SMALL
+
+    env = gym.wrappers.RescaleAction(gym.make("HandFit-v0", backend="raycast", threads=1, camera=SMALL), -1.0, 1.0)
+    try:
+        env.reset(seed=0)
+        for action in (np.ones(26), -np.ones(26), np.ones(26, dtype=np.float32)):
+            env.step(action)
+    finally:
+        env.close()
+
+
+def test_track_refuses_an_action_wrapper_it_cannot_undo():
+    from helpers import SMALL
+
+    env = gym.make("HandFit-v0", backend="raycast", threads=1, camera=SMALL)
+    box = gym.spaces.Box(-1.0, 1.0, shape=env.action_space.shape, dtype=np.float64)
+    wrapped = gym.wrappers.TransformAction(env, lambda a: a, box)
+    try:
+        with pytest.raises(ValueError, match="cannot search through TransformAction"):
+            optimizers.track(wrapped, optimizers.make("pf"), evaluations_per_frame=10, seed=0, max_frames=1)
+    finally:
+        wrapped.close()
