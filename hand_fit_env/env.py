@@ -113,22 +113,32 @@ class HandFitEnv(gym.Env, EzPickle):
         do not depend on the seed.
         """
         self._check_open()
-        super().reset(seed=seed)
-        self._noise_seed = int(self.np_random.integers(2**63))
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"reset options must be a dict such as {{'initial_pose': pose}}, got "
+                            f"{type(options).__name__}")
         options = dict(options or {})
         unknown = set(options) - {"initial_pose"}
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}; supported: ['initial_pose']")
-        self._t, self._frame_evaluations, self._total_evaluations = 0, 0, 0
-        self._observed = self._load_frame(0)
         requested = options.get("initial_pose")
-        initial = (self._observations.initial_pose(self._observed, self.model) if requested is None
-                   else self._check_pose(requested, "options['initial_pose']"))
-        source = "option" if requested is not None else (
+        checked = None if requested is None else self._check_pose(requested, "options['initial_pose']")
+        # everything that can fail runs before the episode state changes; a failure restores the generator
+        before = (self._np_random, self._np_random_seed, self._noise_seed)
+        try:
+            super().reset(seed=seed)
+            self._noise_seed = int(self.np_random.integers(2**63))
+            observed = self._load_frame(0)
+            initial = self._observations.initial_pose(observed, self.model) if checked is None else checked
+            self._ready_evaluator().set_frame(observed, initial)
+        except BaseException:
+            self._np_random, self._np_random_seed, self._noise_seed = before
+            if self._evaluator is not None and self._observed is not None:
+                self._evaluator.set_frame(self._observed, self._previous)
+            raise
+        source = "option" if checked is not None else (
             "ground_truth" if self.sequence.ground_truth is not None else "centroid")
-        self._previous = initial
-        self._ready_evaluator().set_frame(self._observed, self._previous)
-        self._needs_reset = False
+        self._t, self._frame_evaluations, self._total_evaluations = 0, 0, 0
+        self._observed, self._previous, self._needs_reset = observed, initial, False
         return self._observation(), self._get_info(initial_pose=initial.copy(), initial_pose_source=source)
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
@@ -151,6 +161,8 @@ class HandFitEnv(gym.Env, EzPickle):
             self._t += 1
             self._observed = self._load_frame(self._t)
             self._evaluator.set_frame(self._observed, self._previous)
+            info["next_frame"] = self._t
+            info["next_observed_pixels"] = int(np.count_nonzero(self._observed))
         return self._observation(), -float(terms.E[0]), terminated, False, info
 
     def render(self) -> np.ndarray | None:
@@ -240,7 +252,8 @@ class HandFitEnv(gym.Env, EzPickle):
 
     # ----------------------------------------------------------------- helpers
     def _get_info(self, **extra: Any) -> dict[str, Any]:
-        """The ``info`` of ``reset`` and ``step``: frame, evaluations, observed hand pixels, and ``extra``."""
+        """The ``info`` of ``reset`` and ``step``: the frame observed now (in ``step``, before it advances:
+        the frame scored), its evaluations and hand pixels, and ``extra``."""
         return {"frame": self._t, **extra, "evaluations": self.evaluations,
                 "observed_pixels": int(np.count_nonzero(self._observed))}
 

@@ -276,3 +276,38 @@ def test_a_camera_that_is_not_a_camera_is_a_type_error_naming_camera():
     with pytest.raises(TypeError) as exc:
         gym.make("HandFit-v0", camera="kinect")
     assert "hand_fit_env.Camera" in str(exc.value) and "'kinect'" in str(exc.value)
+
+
+@pytest.mark.parametrize("bad_options", [{"seed_offset": 1}, {"initial_pose": np.full(26, np.nan)}, ["initial_pose"]])
+def test_a_reset_that_raises_leaves_the_env_as_it_was(bad_options):
+    def env_at_frame_2():
+        e = gym.make("HandFit-v0", sequence="paper-synthetic-noisy", camera=SMALL, backend="raycast", threads=1)
+        e.reset(seed=5)
+        for _ in range(2):
+            e.step(e.unwrapped.sequence.ground_truth[e.unwrapped.frame_index])
+        return e
+
+    undisturbed, disturbed = env_at_frame_2(), env_at_frame_2()
+    try:
+        with pytest.raises((ValueError, TypeError)):
+            disturbed.reset(seed=99, options=bad_options)
+        pose = disturbed.unwrapped.sequence.ground_truth[2] + 1.0
+        assert disturbed.unwrapped.frame_index == 2 and disturbed.unwrapped.evaluations["total"] == 0
+        np.testing.assert_array_equal(disturbed.unwrapped.evaluate(pose[None]), undisturbed.unwrapped.evaluate(pose[None]))
+        for _ in range(2):  # the frames after it: the same noise, the same frame for evaluate and step
+            a, b = undisturbed.step(pose), disturbed.step(pose)
+            np.testing.assert_array_equal(a[0]["depth"], b[0]["depth"])
+            assert a[1] == b[1] and a[4]["frame"] == b[4]["frame"]
+        assert disturbed.reset()[1]["frame"] == 0  # still resettable
+    finally:
+        undisturbed.close()
+        disturbed.close()
+
+
+def test_step_info_says_which_frame_each_key_is_about(env):
+    obs, info = env.reset(seed=0)
+    assert info["frame"] == 0 and info["observed_pixels"] == np.count_nonzero(obs["depth"])
+    scored = obs["depth"]
+    obs, _, _, _, info = env.step(env.unwrapped.sequence.ground_truth[0])
+    assert info["frame"] == 0 and info["observed_pixels"] == np.count_nonzero(scored)
+    assert info["next_frame"] == 1 and info["next_observed_pixels"] == np.count_nonzero(obs["depth"])
