@@ -13,7 +13,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from hand_fit_env.checks import positive_number
+from hand_fit_env.checks import integer, number, positive_number
+
+#: the fields of view (degrees, per image axis) :meth:`Camera.check_plausible` accepts
+FIELD_OF_VIEW_DEG = (1.0, 178.0)
 
 
 @dataclass(frozen=True)
@@ -59,15 +62,29 @@ class Camera:
 
     def __post_init__(self) -> None:
         for name in ("fx", "fy", "cx", "cy"):
-            value = getattr(self, name)
-            if not np.isfinite(value):
-                raise ValueError(f"camera {name} must be finite, got {value}")
+            object.__setattr__(self, name, number(f"camera {name} (pixels)", getattr(self, name)))
         if self.fx <= 0 or self.fy <= 0:
             raise ValueError(f"camera focal lengths must be > 0 pixels, got fx={self.fx}, fy={self.fy}")
-        if int(self.width) != self.width or int(self.height) != self.height:
-            raise ValueError(f"camera width/height must be integers, got {self.width} x {self.height}")
-        if self.width < 1 or self.height < 1:
-            raise ValueError(f"camera image must be at least 1 x 1, got {self.width} x {self.height}")
+        for name in ("width", "height"):
+            object.__setattr__(self, name, integer(f"camera {name} (pixels)", getattr(self, name), whole_floats=True))
+
+    def check_plausible(self) -> None:
+        """``ValueError`` unless these are a depth camera's intrinsics: the principal point inside the image
+        (``-0.5 <= cx <= width - 0.5``, likewise ``cy``) and a field of view of 1 to 178 degrees on each axis.
+        Checked where intrinsics come in (``gym.make(camera=)``, a recording's ``intrinsics.json``), not on
+        :meth:`crop`'s cameras, whose principal point may lie outside the crop."""
+        for name, centre, size in (("cx", self.cx, self.width), ("cy", self.cy, self.height)):
+            if not -0.5 <= centre <= size - 0.5:
+                raise ValueError(f"camera {name}={centre:g} px lies outside the {self.width} x {self.height} image; "
+                                 f"expected -0.5 <= {name} <= {size - 0.5:g} (the principal point, about the "
+                                 "image centre)")
+        for name, focal, size in (("fx", self.fx, self.width), ("fy", self.fy, self.height)):
+            fov = float(np.degrees(2.0 * np.arctan(size / (2.0 * focal))))
+            if not FIELD_OF_VIEW_DEG[0] <= fov <= FIELD_OF_VIEW_DEG[1]:
+                low, high = (size / (2.0 * np.tan(np.radians(v) / 2.0)) for v in reversed(FIELD_OF_VIEW_DEG))
+                raise ValueError(f"camera {name}={focal:g} px gives a field of view of {fov:.3g} degrees over "
+                                 f"{size} px; expected {FIELD_OF_VIEW_DEG[0]:g} to {FIELD_OF_VIEW_DEG[1]:g} degrees "
+                                 f"({name} from {low:.3g} to {high:.3g} px; the Kinect v1's is 575.8 at 640 x 480)")
 
     @property
     def shape(self) -> tuple[int, int]:

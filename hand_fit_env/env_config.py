@@ -137,6 +137,8 @@ def check_settings(s: EnvSettings) -> None:
     if s.camera is not None and not isinstance(s.camera, Camera):
         raise TypeError(f"camera must be a hand_fit_env.Camera (e.g. Camera() for the Kinect v1 at 640x480, "
                         f"Camera().scaled(0.5) for 320x240) or None, got {s.camera!r}")
+    if s.camera is not None:
+        s.camera.check_plausible()
     positive_number("max_depth_mm", s.max_depth_mm)
     integer("eval_workers", s.eval_workers)
     integer("roi_margin_px", s.roi_margin_px, allow_none=True)

@@ -293,7 +293,8 @@ def test_a_reset_that_raises_leaves_the_env_as_it_was(bad_options):
             disturbed.reset(seed=99, options=bad_options)
         pose = disturbed.unwrapped.sequence.ground_truth[2] + 1.0
         assert disturbed.unwrapped.frame_index == 2 and disturbed.unwrapped.evaluations["total"] == 0
-        np.testing.assert_array_equal(disturbed.unwrapped.evaluate(pose[None]), undisturbed.unwrapped.evaluate(pose[None]))
+        np.testing.assert_array_equal(disturbed.unwrapped.evaluate(pose[None]),
+                                      undisturbed.unwrapped.evaluate(pose[None]))
         for _ in range(2):  # the frames after it: the same noise, the same frame for evaluate and step
             a, b = undisturbed.step(pose), disturbed.step(pose)
             np.testing.assert_array_equal(a[0]["depth"], b[0]["depth"])

@@ -10,6 +10,7 @@ from helpers import SMALL
 
 import optimizers
 from hand_fit_env import Camera, DepthSequence, SyntheticSequence
+from hand_fit_env.camera import RegionOfInterest
 from hand_fit_env.cli import main
 from hand_fit_env.segmentation import segment_depth_band
 from hand_fit_env.sequences import (
@@ -106,6 +107,18 @@ def write(path, image):
      "poses.npy: ground truth must be (T, D) with T = 1"),
     (lambda d: (write(d / "a.png", np.ones((120, 160), np.uint16)), (d / "intrinsics.json").write_text("{oops")),
      "intrinsics.json: not readable JSON"),
+    (lambda d: (write(d / "a.png", np.ones((120, 160), np.uint16)), (d / "intrinsics.json").write_text(
+        json.dumps({"fx": 140, "fy": 140, "cx": 79.5}))), "intrinsics miss ['cy', 'width', 'height']; give all"),
+] + [
+    (lambda d, bad=bad: (write(d / "a.png", np.ones((120, 160), np.uint16)), (d / "intrinsics.json").write_text(
+        json.dumps({"fx": 140.0, "fy": 140.0, "cx": 79.5, "cy": 59.5, "width": 160, "height": 120} | bad))), message)
+    for bad, message in [
+        ({"cx": -1e6}, "cx=-1e+06 px lies outside the 160 x 120 image"),
+        ({"cx": 100, "cy": -300}, "cy=-300 px lies outside"),
+        ({"fx": 1e12}, "fx=1e+12 px gives a field of view of"),
+        ({"fx": True}, "camera fx (pixels) must be a finite number, got True"),
+        ({"width": 160.7}, "camera width (pixels) must be an integer >= 1, got 160.7"),
+    ]
 ])
 def test_bad_folders_say_which_file_and_what_is_wrong(tmp_path, setup, message):
     setup(tmp_path)
@@ -122,6 +135,10 @@ def test_bad_numpy_files_and_paths(tmp_path):
     (tmp_path / "cut.npy").write_bytes(b"\x93NUMPY garbage")
     with pytest.raises(SequenceFileError, match="cut.npy: not a readable NumPy file"):
         load_recording(tmp_path / "cut.npy")
+    np.savez(tmp_path / "whole.npz", depth=np.full((2, 120, 160), 600.0))
+    (tmp_path / "truncated.npz").write_bytes((tmp_path / "whole.npz").read_bytes()[:-300])
+    with pytest.raises(SequenceFileError, match="truncated.npz: not a readable NumPy file, truncated or damaged"):
+        load_recording(tmp_path / "truncated.npz")
     np.save(tmp_path / "neg.npy", np.full((2, 120, 160), -5.0))
     with pytest.raises(SequenceFileError, match="neg.npy: frames must be finite depth values >= 0"):
         load_recording(tmp_path / "neg.npy")
@@ -215,3 +232,17 @@ def test_track_writes_a_run_and_show_redraws_it(saved, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["show", str(tmp_path)])
     assert "not a run folder" in capsys.readouterr().err
+
+
+def test_intrinsics_json_may_hold_only_the_depth_scale(tmp_path):
+    write(tmp_path / "a.png", np.full((120, 160), 60, np.uint16))
+    (tmp_path / "intrinsics.json").write_text(json.dumps({"depth_scale": 10.0}))  # centimetres, default camera
+    sequence = load_recording(tmp_path)
+    assert sequence.camera == Camera().scaled(0.25) and sequence.frames.max() == 600.0
+
+
+@pytest.mark.parametrize("camera", [Camera(cx=-1e6), Camera(fx=1e12, fy=1e12), Camera().scaled(0.5).crop(
+    RegionOfInterest(0, 0, 100, 100))])
+def test_gym_make_refuses_implausible_intrinsics(camera):
+    with pytest.raises(ValueError, match="lies outside|field of view"):
+        gym.make("HandFit-v0", camera=camera)

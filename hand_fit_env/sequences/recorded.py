@@ -22,9 +22,10 @@ Formats:
 
 Beside the frames (in the folder, or next to the ``.npy``/``.npz`` file):
 
-- ``intrinsics.json``: ``{"fx", "fy", "cx", "cy", "width", "height"}`` and optional
-  ``"depth_scale"`` (mm per stored unit) and ``"encoding"`` (``"mm16"`` or ``"nyu"``).
-  Without it: the format's camera (NYU), else the Kinect v1 intrinsics scaled to the
+- ``intrinsics.json``: ``{"fx", "fy", "cx", "cy", "width", "height"}`` (all or none) and optional
+  ``"depth_scale"`` (mm per stored unit) and ``"encoding"`` (``"mm16"`` or ``"nyu"``); the intrinsics
+  must be plausible (:meth:`~hand_fit_env.camera.Camera.check_plausible`). Without them: the format's
+  camera (NYU), else the Kinect v1 intrinsics scaled to the
   frame size (640 x 480, 320 x 240, ...; other sizes need the file).
 - ``poses.npy``: optional ground truth ``(T, D)`` in mm and degrees.
 - ``keypoints.npy`` and ``keypoints.json`` (in a PNG folder): optional ground-truth keypoints ``(T, K, 3)``
@@ -40,6 +41,8 @@ from __future__ import annotations
 
 import json
 import re
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +56,8 @@ from hand_fit_env.sequences.base import DepthSequence
 #: the NYU hand pose dataset's depth camera (Tompson et al. 2014), 640 x 480
 NYU_CAMERA = Camera(fx=588.036865, fy=587.075073, cx=320.0, cy=240.0, width=640, height=480)
 ENCODINGS = ("mm16", "nyu")
+#: the keys of ``intrinsics.json`` that give the camera (all of them or none)
+CAMERA_KEYS = ("fx", "fy", "cx", "cy", "width", "height")
 #: float depth (after ``depth_scale``) with most valid values below this many mm is refused as metres-like
 MIN_PLAUSIBLE_MM = 10.0
 
@@ -113,13 +118,13 @@ def _camera_from(intrinsics: dict[str, Any] | None, source: Path, shape: tuple[i
     if override is not None:
         camera = override
         origin = "the camera passed in"
-    elif intrinsics is not None:
-        missing = [k for k in ("fx", "fy", "cx", "cy", "width", "height") if k not in intrinsics]
+    elif intrinsics is not None and any(k in intrinsics for k in CAMERA_KEYS):
+        missing = [k for k in CAMERA_KEYS if k not in intrinsics]
         if missing:
-            raise SequenceFileError(f"{source}: intrinsics miss {missing}")
+            raise SequenceFileError(f"{source}: intrinsics miss {missing}; give all of {list(CAMERA_KEYS)} "
+                                    "or none (then the default camera for the frames' size)")
         try:
-            camera = Camera(*(float(intrinsics[k]) for k in ("fx", "fy", "cx", "cy")),
-                            width=int(intrinsics["width"]), height=int(intrinsics["height"]))
+            camera = Camera(**{k: intrinsics[k] for k in CAMERA_KEYS})
         except (TypeError, ValueError) as exc:
             raise SequenceFileError(f"{source}: bad intrinsics ({exc})") from None
         origin = str(source)
@@ -140,6 +145,11 @@ def _camera_from(intrinsics: dict[str, Any] | None, source: Path, shape: tuple[i
             f"{source}: frames are {width} x {height} but {origin} is {camera.width} x {camera.height}; "
             "give intrinsics.json (fx, fy, cx, cy, width, height) that match the frames"
         )
+    if origin == str(source):
+        try:
+            camera.check_plausible()
+        except ValueError as exc:
+            raise SequenceFileError(f"{source}: bad intrinsics ({exc})") from None
     return camera
 
 
@@ -211,7 +221,7 @@ def _load_ground_truth(path: Path, frames: int) -> np.ndarray | None:
         return None
     try:
         poses = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError) as exc:
         raise SequenceFileError(f"{path}: not a readable .npy file ({exc})") from None
     if poses.ndim != 2 or poses.shape[0] != frames:
         raise SequenceFileError(f"{path}: ground truth must be (T, D) with T = {frames} frames, got {poses.shape}")
@@ -227,7 +237,7 @@ def _load_keypoints(folder: Path, frames: int) -> tuple[np.ndarray | None, tuple
         return None, None
     try:
         points = np.load(array_path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError) as exc:
         raise SequenceFileError(f"{array_path}: not a readable .npy file ({exc})") from None
     try:
         names = json.loads(names_path.read_text())["names"]
@@ -288,8 +298,9 @@ def _load_numpy(path: Path, camera: Camera | None, name: str | None,
         else:
             with np.load(path, allow_pickle=False) as npz:
                 data = {k: npz[k] for k in npz.files}
-    except (OSError, ValueError, EOFError) as exc:
-        raise SequenceFileError(f"{path}: not a readable NumPy file ({exc})") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        raise SequenceFileError(f"{path}: not a readable NumPy file, truncated or damaged? ({type(exc).__name__}: "
+                                f"{exc}); write it again (np.savez or save_recording)") from None
     if "depth" not in data:
         raise SequenceFileError(f"{path}: an .npz sequence needs a 'depth' array (T, H, W); found {sorted(data)}")
     depth = data["depth"]
