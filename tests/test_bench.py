@@ -117,10 +117,78 @@ def test_results_from_other_settings_are_not_reused(serial_run, tmp_path, capsys
               "--out", str(out)])
     err = capsys.readouterr().err
     assert "other settings" in err and "tessellation" in err
-    (out / "jobs" / "paper-synthetic__pso__e60__seed0.npz").write_bytes(b"truncated")
-    with pytest.raises(SystemExit):
-        bench(out)
-    assert "not a readable result file" in capsys.readouterr().err
+
+
+def damage_an_array(path: Path) -> None:
+    """Flip one byte inside the estimates array of a saved result (its zip member then fails its CRC)."""
+    data = bytearray(path.read_bytes())
+    data[data.index(b"estimates.npy") + 200] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("damage", ["truncated", "inside an array", "timing"])
+def test_a_damaged_job_file_is_set_aside_and_the_job_run_again(serial_run, tmp_path, capsys, damage):
+    out = tmp_path / "damaged"
+    (out / "jobs").mkdir(parents=True)
+    for name, data in job_files(serial_run).items():
+        (out / "jobs" / name).write_bytes(data)
+        timing = name.replace(".npz", ".timing.json")
+        (out / "jobs" / timing).write_bytes((serial_run / "jobs" / timing).read_bytes())
+    stem = "paper-synthetic__pso__e60__seed0"
+    bad = out / "jobs" / (f"{stem}.timing.json" if damage == "timing" else f"{stem}.npz")
+    if damage == "truncated":
+        bad.write_bytes(bad.read_bytes()[:-100])
+    elif damage == "inside an array":
+        damage_an_array(bad)
+    else:
+        bad.write_text('{"wall_time_s": [0.1, ')
+    capsys.readouterr()
+    assert bench(out, "--no-plots") == 0
+    err = capsys.readouterr().err
+    assert f"{bad} cannot be read" in err and f"kept as {bad.name}.corrupt" in err and "7 already finished" in err
+    assert bad.with_name(bad.name + ".corrupt").exists()
+    assert job_files(out) == job_files(serial_run)
+    assert deterministic_rows(out) == deterministic_rows(serial_run)
+
+
+def save_recording_of(path: Path, shift_deg: float = 0.0) -> Path:
+    """Two frames of paper-synthetic at 160 x 120 saved as a PNG folder, its fingers bent by ``shift_deg``."""
+    import gymnasium as gym
+
+    from hand_fit_env import DepthSequence
+    from hand_fit_env.sequences import save_png_folder
+
+    small = Camera().scaled(0.25)
+    env = gym.make("HandFit-v0", camera=small, backend="raycast", threads=1)
+    try:
+        truth = env.unwrapped.sequence.ground_truth[:2].copy()
+        truth[:, 8] += shift_deg
+        frames = np.round(np.stack([env.unwrapped.render_pose(p) for p in truth]))
+    finally:
+        env.close()
+    return save_png_folder(DepthSequence(frames, small, truth, name=path.name), path)
+
+
+def test_recordings_of_one_folder_name_keep_their_own_jobs_and_a_changed_one_runs_again(tmp_path, capsys):
+    first, second = save_recording_of(tmp_path / "a" / "rec1"), save_recording_of(tmp_path / "b" / "rec1", 25.0)
+    out = tmp_path / "out"
+
+    def run(*sequences: Path) -> dict[str, float]:
+        assert main(["bench", "--methods", "pso", "--seeds", "1", "--evaluations-per-frame", "60", "--backend",
+                     "raycast", "--no-plots", "--out", str(out), "--sequence", ",".join(map(str, sequences))]) == 0
+        rows = json.loads((out / "summary.json").read_text())["rows"]
+        return {r["sequence"]: r["joint_angle_error_deg_mean"] for r in rows}
+
+    alone = run(first)[str(first)]
+    both = run(first, second)
+    assert len(list((out / "jobs").glob("rec1-*.npz"))) == 2
+    assert both[str(first)] == alone and both[str(second)] != alone  # each scored on its own data
+    capsys.readouterr()
+    save_recording_of(first, 10.0)  # changed in place: its job runs again, the other's is reused
+    again = run(first, second)
+    err = capsys.readouterr().err
+    assert "2 jobs: 1 already finished" in err and "the sequence changed" in err
+    assert again[str(second)] == both[str(second)] and again[str(first)] != alone
 
 
 @pytest.mark.slow

@@ -22,7 +22,6 @@ again skips them, so an interrupted bench resumes where it stopped. :func:`summa
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import logging
 import os
@@ -47,7 +46,9 @@ from hand_fit_env.benchmarks.jobs import (
     StaleResultError,
     finished,
     load_result,
+    method_digest,
     run_job,
+    sequence_digest,
     sequence_stem,
     write_output,
 )
@@ -56,7 +57,6 @@ from hand_fit_env.checks import integer
 from hand_fit_env.env_config import check_settings
 from hand_fit_env.files import write_atomic
 from hand_fit_env.model import HandModel
-from hand_fit_env.sequences import is_foreign_name, is_suite_name
 from hand_fit_env.sequences.suite import SEQUENCE_GROUPS
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 from hand_fit_env.shape import HandShape
@@ -104,10 +104,7 @@ class BenchPlan:
         """Where the shape calibrated on ``sequence`` is kept: ``out/calibration/<sequence>.json`` for a suite
         name, with a digest of the whole path for a recording (two folders of one name stay apart); the
         settings it was calibrated with are beside it (``.settings.json``)."""
-        stem = sequence_stem(sequence)
-        if not is_suite_name(sequence) and not is_foreign_name(sequence):
-            stem += "-" + hashlib.sha256(sequence.encode()).hexdigest()[:10]
-        return self.out / CALIBRATION_FOLDER / f"{stem}.json"
+        return self.out / CALIBRATION_FOLDER / f"{sequence_stem(sequence)}.json"
 
     def all_jobs(self) -> list[BenchJob]:
         """:attr:`jobs`, then, with :attr:`calibrate`, each again at its sequence's calibrated shape, for the
@@ -181,17 +178,19 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     if not names:
         raise ValueError("sequences: none given")
     model = HandModel(env.model_path, env.shape)
-    envs, lengths, truths = {}, {}, {}
+    envs, lengths, truths, data = {}, {}, {}, {}
     for name in names:
-        envs[name], lengths[name], truths[name] = _sequence_env(env.replace(sequence=name), model, frames)
+        envs[name], lengths[name], truths[name], data[name] = _sequence_env(env.replace(sequence=name), model,
+                                                                            frames)
     _check_budgets(methods, budgets, params, model)
+    code = {m: method_digest(m, params) for m in methods}
     folder = _writable_folder(out)
     if plots:
         from hand_fit_env.benchmarks.plots import check_available
 
         check_available()
     reference = reference or (report.DEFAULT_REFERENCE if report.DEFAULT_REFERENCE in methods else None)
-    jobs = [BenchJob(m, seed, b, envs[name], frames, params)
+    jobs = [BenchJob(m, seed, b, envs[name], frames, params, content={"sequence": data[name], "method": code[m]})
             for name in names for b in budgets for seed in range(seeds) for m in methods]
     return BenchPlan(jobs, lengths, folder, methods, names, seeds, budgets, env, reference, plots, metric,
                      bool(calibrate), truths)
@@ -212,7 +211,8 @@ def _check_methods(methods: Sequence[str], reference: str | None) -> list[str]:
 
 def _sequence_env(settings: EnvSettings, model: HandModel, frames: int | None):
     """The settings of the jobs on ``settings``' sequence (without a camera where the sequence brings its
-    own), the frames they track and its ground truth (``None`` without); ``ValueError`` naming the sequence."""
+    own), the frames they track, its ground truth (``None`` without) and :func:`sequence_digest`;
+    ``ValueError`` naming the sequence."""
     name = settings.sequence
     try:
         sequence = settings.load_sequence(model)
@@ -223,7 +223,7 @@ def _sequence_env(settings: EnvSettings, model: HandModel, frames: int | None):
         raise ValueError(f"sequence {name}: the sequence has no frames")
     if frames is not None and frames > length:
         raise ValueError(f"frames {frames}: sequence {name} has only {length} frames")
-    return settings.for_sequence(sequence), frames or length, sequence.ground_truth
+    return settings.for_sequence(sequence), frames or length, sequence.ground_truth, sequence_digest(sequence)
 
 
 def _check_budgets(methods: list[str], budgets: list[int], params: dict[str, Any], model: HandModel) -> None:

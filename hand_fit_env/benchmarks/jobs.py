@@ -16,14 +16,19 @@ job counts as finished exactly when its ``.npz`` exists.
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import json
+import logging
 import os
 import platform
 import re
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -35,6 +40,7 @@ from hand_fit_env.settings import EnvSettings
 from optimizers.results import TrackResult
 
 JOBS_FOLDER = "jobs"
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -52,6 +58,9 @@ class BenchJob:
     frames: int | None = None
     params: dict[str, Any] = field(default_factory=dict, hash=False)
     variant: str = ""
+    #: digests of what the job reads beyond its settings (``"sequence"``: :func:`sequence_digest`,
+    #: ``"method"``: :func:`method_digest`), filled by :func:`~hand_fit_env.benchmarks.bench.plan`
+    content: dict[str, str] = field(default_factory=dict, hash=False, compare=False)
 
     @property
     def label(self) -> str:
@@ -66,8 +75,9 @@ class BenchJob:
     @property
     def key(self) -> str:
         """File-name stem per (sequence, method, budget, seed), portable: characters other than
-        letters, digits, ``_ . -`` become ``_`` (``ng:NGOpt`` -> ``ng_NGOpt``). Two names that differ
-        only there share a file, and :func:`finished` then refuses the other's settings."""
+        letters, digits, ``_ . -`` become ``_`` (``ng:NGOpt`` -> ``ng_NGOpt``); a recording's part is its
+        name and a digest of its whole path (:func:`sequence_stem`). Two method names that differ only in
+        those characters share a file, and :func:`finished` then refuses the other's settings."""
         method, budget = _portable(self.method), self.evaluations_per_frame
         variant = f"__{self.variant}" if self.variant else ""
         return f"{sequence_stem(self.sequence)}{variant}__{method}__e{budget}__seed{self.seed}"
@@ -82,13 +92,62 @@ class BenchJob:
             config["params"] = self.params
         if self.variant:
             config["variant"] = self.variant
+        if self.content:
+            config["content"] = dict(self.content)
         return config
 
 
 def sequence_stem(sequence: str) -> str:
-    """A sequence's part of file names: a recording's folder or file name, a suite name as it is, with
-    characters other than letters, digits, ``_ . -`` made ``_``."""
-    return _portable(Path(sequence).name or sequence)
+    """A sequence's part of file names: a suite name as it is; a recording's folder or file name and the
+    first 10 hex digits of the SHA-256 of its path as given (``rec1-3f2a...``: two folders of one name
+    stay apart); characters other than letters, digits, ``_ . -`` made ``_``."""
+    if is_suite_name(sequence) or is_foreign_name(sequence):
+        return _portable(sequence)
+    return f"{_portable(Path(sequence).name or sequence)}-{hashlib.sha256(sequence.encode()).hexdigest()[:10]}"
+
+
+def sequence_digest(sequence: Any) -> str:
+    """16 hex digits of SHA-256 over what a loaded sequence holds: frames (a recording's, after its depth
+    scale and mask), ground truth, keypoints, camera, masks, a synthetic sequence's noise model and shape.
+    A recording changed in place gets another digest, so its finished jobs are run again."""
+    digest = hashlib.sha256(type(sequence).__name__.encode())
+    for name in ("frames", "ground_truth", "keypoints", "masks"):
+        value = getattr(sequence, name, None)
+        if value is not None:
+            array = np.ascontiguousarray(value)
+            digest.update(f"{name}{array.dtype}{array.shape}".encode())
+            digest.update(array.tobytes())
+    for name in ("camera", "noise", "shape", "keypoint_names"):
+        digest.update(f"{name}={getattr(sequence, name, None)!r}".encode())
+    return digest.hexdigest()[:16]
+
+
+def method_digest(method: str, params: dict[str, Any]) -> str:
+    """16 hex digits of SHA-256 over the source of the modules that define ``optimizers.make(method, **params)``'s
+    class and its bases (and the project modules they take names from), and the ``__version__`` of each
+    library module the optimizer holds (pycma, nevergrad). Code changed since a job ran gives another digest."""
+    optimizer = optimizers.make(method, **params)
+    modules: dict[str, ModuleType] = {}
+    for cls in type(optimizer).__mro__:
+        module = sys.modules.get(cls.__module__)
+        if module is None or cls.__module__ in ("builtins", "abc", "typing"):
+            continue
+        modules[module.__name__] = module
+        package = module.__name__.split(".")[0]
+        for value in vars(module).values():  # the helpers it imports from its own package
+            home = sys.modules.get(getattr(value, "__module__", "") or "")
+            if home is not None and home.__name__.split(".")[0] == package:
+                modules[home.__name__] = home
+    digest = hashlib.sha256()
+    for name in sorted(modules):
+        try:
+            digest.update(inspect.getsource(modules[name]).encode())
+        except (OSError, TypeError):  # no source on disk: the name alone
+            digest.update(name.encode())
+    for value in vars(optimizer).values():
+        if isinstance(value, ModuleType):
+            digest.update(f"{value.__name__}={getattr(value, '__version__', '?')}".encode())
+    return digest.hexdigest()[:16]
 
 
 def _portable(text: str) -> str:
@@ -149,19 +208,25 @@ class StaleResultError(ValueError):
 
 
 def finished(out: Path, job: BenchJob) -> bool:
-    """True if ``job``'s result file exists with the same settings.
+    """True if ``job``'s result file exists, reads whole, and was made with the same settings and content.
+
+    A result whose content digests (:attr:`BenchJob.content`: the sequence's data, the method's code) differ
+    from the job's, or that has none (written before jobs recorded them), is not finished: the job runs
+    again and its files are replaced (a warning says why). A result file or timing file that cannot be read
+    whole (a damaged archive, bad JSON) is renamed ``<name>.corrupt`` (kept to look at) and the job runs
+    again.
 
     Raises:
-        StaleResultError: the file exists but was made with other settings, or cannot be read.
+        StaleResultError: the file was made with other settings (another ``--out`` is wanted).
     """
     path = result_path(out, job)
     if not path.exists():
         return False
-    try:
-        meta = TrackResult.load_meta(path)
-    except Exception as exc:  # a truncated or foreign file: say which, never overwrite it silently
-        raise StaleResultError(f"{path} is not a readable result file ({exc}); delete it to rerun that job") from exc
+    meta = _readable_meta(path, timing_path(out, job))
+    if meta is None:
+        return False
     then, now = dict(meta.get("bench_job") or {}), job.config()
+    then_content, now_content = then.pop("content", None), now.pop("content", None)
     then.setdefault("backend", "egl")  # files written before the backend was a setting were all EGL
     if now.get("scale") is None and then.get("scale") is not None and not _is_named(now.get("sequence", "")):
         then["scale"] = None  # a recording keeps its own camera; files written before stored the unused --scale
@@ -170,7 +235,37 @@ def finished(out: Path, job: BenchJob) -> bool:
                             for k in sorted(set(then) | set(now)) if then.get(k) != now.get(k))
         raise StaleResultError(f"{path} was made with other settings ({changed}); "
                                "use another --out folder or the same settings")
+    if now_content and then_content != now_content:
+        what = ("it was written before jobs recorded their content" if not then_content else
+                " and ".join(f"the {k} changed" for k in sorted(now_content) if then_content.get(k) != now_content[k]))
+        logger.warning(f"running {job.key} again: {what} since {path} was written")
+        return False
     return True
+
+
+def _readable_meta(path: Path, timing: Path) -> dict[str, Any] | None:
+    """The metadata of the result at ``path`` after reading every array (checking each member's CRC) and the
+    timing file; ``None`` where one cannot be read: then both files are renamed ``.corrupt`` (kept to look
+    at, the job runs again) and a warning names the damaged one."""
+    try:
+        TrackResult.load(path)
+        meta = TrackResult.load_meta(path)
+    except Exception as exc:  # damaged: keep it aside, never overwrite it unseen
+        return _set_aside(path, exc, (path, timing))
+    if timing.exists():
+        try:
+            float(json.loads(timing.read_text())["wall_time_s"][0])
+        except Exception as exc:
+            return _set_aside(timing, exc, (path, timing))
+    return meta
+
+
+def _set_aside(damaged: Path, exc: Exception, files: tuple[Path, ...]) -> None:
+    for file in files:
+        if file.exists():
+            os.replace(file, file.with_name(file.name + ".corrupt"))
+    logger.warning(f"{damaged} cannot be read ({type(exc).__name__}: {exc}); kept as {damaged.name}.corrupt, "
+                   "running the job again")
 
 
 def _is_named(sequence: str) -> bool:
