@@ -165,3 +165,25 @@ def test_a_bench_on_a_recording_without_ground_truth_writes_nulls(tmp_path, hand
     assert all(row[c] is None and row[f"{c}_spread"] is None for c in COLUMNS.values())
     assert row["matching_error_mean"] is not None
     assert "| - | - | - | - | - | - | - |" in (out / "summary.md").read_text()
+
+
+def test_the_leaderboard_never_averages_degrees_with_matching_errors(tmp_path, hand):
+    pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
+    from hand_fit_env import Camera, DepthSequence
+    from hand_fit_env.render import make_renderer
+    from hand_fit_env.sequences import save_npz
+
+    camera = Camera().scaled(0.25)
+    with make_renderer(hand, camera, backend="raycast", threads=1) as renderer:
+        depth = renderer.render(make_sequence("paper-synthetic", hand).ground_truth[:2])
+    path = save_npz(DepthSequence(depth, camera), tmp_path / "rec.npz")  # no ground truth
+    out = tmp_path / "out"
+    assert main(["bench", "--methods", "pso,psopf", "--seeds", "1", "--evaluations-per-frame", "60", "--frames", "2",
+                 "--sequence", f"paper-synthetic,{path}", "--scale", "0.25", "--backend", "raycast", "--threads", "1",
+                 "--out", str(out), "--quiet", "--no-plots"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    degrees = {r["method"]: r["joint_angle_error_deg_mean"] for r in summary["rows"]
+               if r["sequence"] == "paper-synthetic"}
+    for entry in summary["leaderboard"]:
+        assert entry["sequences"] == 1 and entry["mean_score"] == pytest.approx(degrees[entry["method"]])
+        assert entry[f"rank:{path}"] is None  # not ranked: it has no degrees to rank by

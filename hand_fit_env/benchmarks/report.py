@@ -215,7 +215,9 @@ def _compare_with_reference(rows: list[dict[str, Any]], reference: str | None) -
     for row in rows:
         row["reference"] = reference
         ref = by_key.get((row["sequence"], row["evaluations_per_frame"], reference))
-        seeds = sorted(set(row["_per_seed"]) & set(ref["_per_seed"])) if ref is not None else []
+        seeds = [] if ref is None else sorted(  # seeds both have a score on (none without the metric)
+            s for s in set(row["_per_seed"]) & set(ref["_per_seed"])
+            if np.isfinite(row["_per_seed"][s]) and np.isfinite(ref["_per_seed"][s]))
         if ref is None or row is ref or not seeds or ref["score_metric"] != row["score_metric"]:
             row.update(vs_reference_seeds=len(seeds) if row is not ref else 0, vs_reference_mean=float("nan"),
                        vs_reference_ci95=float("nan"), vs_reference_p=float("nan"), vs_reference_better=0)
