@@ -35,6 +35,7 @@ from optimizers.psopf import ImprovedPSOPF
 from optimizers.refined import RefinedPSOPF
 from optimizers.registry import (
     ENTRY_POINT_GROUP,
+    PluginLoadError,
     available,
     describe,
     families,
@@ -46,7 +47,7 @@ from optimizers.registry import (
     unregister,
 )
 from optimizers.results import TrackResult
-from optimizers.tracking import track
+from optimizers.tracking import check_budget, track
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())  # a library's logger: the application shows it
 
@@ -83,10 +84,12 @@ __all__ = [
     "Optimizer",
     "OptimizerError",
     "ParticleFilter",
+    "PluginLoadError",
     "RefinedPSOPF",
     "SearchSpace",
     "TrackResult",
     "available",
+    "check_budget",
     "describe",
     "families",
     "is_known",

@@ -47,10 +47,23 @@ class OptimizerSpec:
     origin: str = "registered"
 
     def load(self) -> OptimizerFactory:
-        """The factory, imported first where it is an entry point's ``"module:object"``."""
+        """The factory, imported first where it is an entry point's ``"module:object"``.
+
+        Raises:
+            PluginLoadError: the entry point cannot be imported (any error its module raises, named).
+        """
         if isinstance(self.factory, str):
-            return metadata.EntryPoint(name=self.name, value=self.factory, group=ENTRY_POINT_GROUP).load()
+            try:
+                return metadata.EntryPoint(name=self.name, value=self.factory, group=ENTRY_POINT_GROUP).load()
+            except Exception as exc:  # a plugin's import may raise anything: say whose and what
+                raise PluginLoadError(f"optimizer {self.name!r} from {self.origin} could not be loaded: "
+                                      f"{type(exc).__name__}: {exc}; reinstall or fix that package, or remove "
+                                      "it to hide the name") from exc
         return self.factory
+
+
+class PluginLoadError(ImportError):
+    """An entry-point optimizer whose module or object cannot be imported."""
 
 
 @dataclass(frozen=True)

@@ -185,6 +185,24 @@ def coarse_initial_pose(score: Callable[[np.ndarray], np.ndarray], space: Search
 
 
 # ------------------------------------------------------------------------------------ argument checks
+def check_budget(make: Callable[[], Optimizer], space: SearchSpace, budget: int,
+                 initial: np.ndarray | None = None) -> None:
+    """``ValueError`` unless a fresh optimizer from ``make()`` can search one frame of ``budget`` evaluations:
+    it is started at ``initial`` (default: the middle of ``space``) and asked once (an error in ``start``
+    or ``ask``, or more hypotheses than the budget, is the message). Checks before any rendering."""
+    optimizer = make()
+    pose = (space.lower + space.upper) / 2.0 if initial is None else np.asarray(initial, dtype=np.float64)
+    try:
+        optimizer.start(space, pose, budget, np.random.default_rng(0))
+        optimizer.begin_frame()
+        asked = np.asarray(optimizer.ask())
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{optimizer.name} cannot run at {budget} evaluations per frame: {exc}") from exc
+    if asked.ndim != 2 or asked.shape[0] > budget:
+        raise ValueError(f"{optimizer.name} asks for {asked.shape[0] if asked.ndim else asked.size} hypotheses at "
+                         f"once, more than the budget of {budget} evaluations per frame")
+
+
 def _checked_arguments(optimizer: object, evaluations_per_frame: object, progress: object, seed: object,
                        max_frames: object) -> tuple[int, int | None]:
     """``(budget, max_frames)`` as ints, or the ``ValueError`` / ``TypeError`` naming the bad argument."""

@@ -292,7 +292,10 @@ def test_bench_runs_on_a_recorded_sequence(tmp_path, hand, renderer):
                  str(path), "--out", str(out), "--quiet", "--no-plots"]) == 0
     rows = json.loads((out / "summary.json").read_text())["rows"]
     assert rows[0]["sequence"] == str(path) and rows[0]["frames"] == 2 and rows[0]["joint_angle_error_deg_mean"] >= 0
-    assert (out / "jobs" / "rec.npz__pso__e60__seed0.npz").exists()
+    from hand_fit_env.benchmarks.jobs import sequence_stem
+
+    assert (out / "jobs" / f"{sequence_stem(str(path))}__pso__e60__seed0.npz").exists()
+    assert sequence_stem(str(path)).startswith("rec.npz-")
 
 
 def test_raycast_jobs_record_their_backend_and_refuse_other_settings(tmp_path):

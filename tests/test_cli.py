@@ -143,3 +143,58 @@ def test_track_with_the_raycast_backend_records_it(tmp_path):
     assert (settings["backend"], settings["threads"], settings["tessellation"]) == ("raycast", 1, None)
     with pytest.raises(SystemExit):
         main(["track", "--backend", "egl", "--threads", "2", "--frames", "1", "--out", str(tmp_path / "x")])
+
+
+# ------------------------------------------------------------------------------ errors without a traceback
+@pytest.mark.parametrize(("args", "message"), [
+    (["track", "--method", "psopf", "--evaluations-per-frame", "30"],
+     "--evaluations-per-frame 30: psopf cannot run at 30 evaluations per frame: a budget of 30"),
+    (["demo", "--method", "psopf", "--evaluations-per-frame", "30"], "psopf cannot run at 30 evaluations per frame"),
+    (["track", "--method", "cma", "--evaluations-per-frame", "1"], "cma needs at least 2 evaluations per frame"),
+    (["bench", "--methods", "psopf", "--evaluations-per-frame", "30"], "method psopf cannot run at 30 evaluations"),
+])
+def test_a_budget_below_one_iteration_is_a_usage_error(args, message, tmp_path, capsys):
+    if "cma" in args:
+        pytest.importorskip("cma", reason="the [baselines] extra is part of [dev]")
+    with pytest.raises(SystemExit) as exc:
+        main([*args, "--out", str(tmp_path / "out"), "--backend", "raycast"])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["track", "bench"])
+def test_a_plugin_that_cannot_be_loaded_is_named_without_a_traceback(command, tmp_path, monkeypatch, capsys):
+    from helpers import install_fake_plugin
+
+    install_fake_plugin(tmp_path, monkeypatch, "broken_plugin", "import no_such_module_anywhere\n",
+                        "broken-es = broken_plugin:make")
+    option = "--method" if command == "track" else "--methods"
+    with pytest.raises(SystemExit) as exc:
+        main([command, option, "broken-es", "--out", str(tmp_path / "out"), "--backend", "raycast"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "Traceback" not in err
+    assert "optimizer 'broken-es' from plugin " in err and "could not be loaded" in err
+    assert "ModuleNotFoundError: No module named 'no_such_module_anywhere'" in err
+
+
+@needs_raycast
+@pytest.mark.parametrize("command", ["track", "bench"])
+def test_a_full_disk_while_writing_results_is_one_line_naming_the_folder(command, tmp_path, monkeypatch, capsys):
+    import errno
+    from types import SimpleNamespace
+
+    def full(*args, dir=None, **kwargs):  # every result file is written through hand_fit_env.files
+        raise OSError(errno.ENOSPC, "No space left on device", str(dir))
+
+    monkeypatch.setattr("hand_fit_env.files.tempfile", SimpleNamespace(mkstemp=full))
+    out = tmp_path / "out"
+    args = ["--frames", "1", "--scale", "0.25", "--backend", "raycast", "--threads", "1", "--out", str(out)]
+    if command == "track":
+        args = ["track", "--method", "pso", "--evaluations-per-frame", "60", "--no-video", *args]
+    else:
+        args = ["bench", "--methods", "pso", "--seeds", "1", "--evaluations-per-frame", "60", "--no-plots", *args]
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    err = capsys.readouterr().err
+    assert exc.value.code == 1 and "Traceback" not in err
+    assert "could not write" in err and str(out) in err and "No space left on device" in err

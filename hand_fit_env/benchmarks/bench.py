@@ -30,7 +30,7 @@ import signal
 import threading
 import time
 from collections.abc import Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, wait
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Future, wait
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -227,26 +227,21 @@ def _sequence_env(settings: EnvSettings, model: HandModel, frames: int | None):
 
 
 def _check_budgets(methods: list[str], budgets: list[int], params: dict[str, Any], model: HandModel) -> None:
-    """Each method must be made with ``params`` and run at each budget: make it and ask once."""
-    rng = np.random.default_rng(0)
+    """Each method must be made with ``params`` and run at each budget (:func:`optimizers.check_budget`)."""
     with_params = f" with parameters {params}" if params else ""
+    space = optimizers.SearchSpace.of(model)
     for method in methods:
+        try:
+            optimizers.make(method, **params)
+        except ImportError as exc:
+            raise ValueError(f"method {method}: {exc}") from exc
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"method {method}{with_params}: {exc}") from exc
         for budget in budgets:
             try:
-                optimizer = optimizers.make(method, **params)
-            except ImportError as exc:
-                raise ValueError(f"method {method}: {exc}") from exc
-            except (ValueError, TypeError) as exc:
-                raise ValueError(f"method {method}{with_params}: {exc}") from exc
-            try:
-                optimizer.start(optimizers.SearchSpace.of(model), model.rest_pose, budget, rng)
-                optimizer.begin_frame()
-                asked = np.asarray(optimizer.ask())
-            except (ValueError, TypeError) as exc:
-                raise ValueError(f"method {method} cannot run at {budget} evaluations per frame: {exc}") from exc
-            if asked.ndim != 2 or asked.shape[0] > budget:
-                raise ValueError(f"method {method} asks for {asked.shape[0]} hypotheses at once, more than the "
-                                 f"budget of {budget} evaluations per frame")
+                optimizers.check_budget(lambda m=method: optimizers.make(m, **params), space, budget, model.rest_pose)
+            except ValueError as exc:
+                raise ValueError(f"method {exc}") from exc
 
 
 def _writable_folder(out: str | os.PathLike[str]) -> Path:
@@ -262,9 +257,14 @@ def _writable_folder(out: str | os.PathLike[str]) -> Path:
 
 
 # ----------------------------------------------------------------------------- running
+#: the signals that stop a bench as Ctrl-C does (SIGTERM: ``kill``, a batch system; SIGHUP: the terminal closed)
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
+
+
 class _Interrupts:
-    """Remembers a Ctrl-C (SIGINT) even where library code turns the KeyboardInterrupt into another
-    error (ctypes does), so a job that failed that way counts as interrupted, not as failed."""
+    """Remembers a Ctrl-C (SIGINT), SIGTERM or SIGHUP, each raised as ``KeyboardInterrupt``, even where library
+    code turns the KeyboardInterrupt into another error (ctypes does), so a job that failed that way counts
+    as interrupted, not as failed."""
 
     def __init__(self) -> None:
         self.seen = False
@@ -279,11 +279,12 @@ class _Interrupts:
             self.seen = True
             signal.default_int_handler(signum, frame)
 
-        previous = signal.signal(signal.SIGINT, handler)
+        previous = {signum: signal.signal(signum, handler) for signum in STOP_SIGNALS}
         try:
             yield self
         finally:
-            signal.signal(signal.SIGINT, previous)
+            for signum, action in previous.items():
+                signal.signal(signum, action)
 
 
 def threads_per_job(env: EnvSettings, runner: Runner) -> EnvSettings:
@@ -370,6 +371,7 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
     queue = list(pending)
     in_flight: dict[Future, BenchJob] = {}
     failures: list[tuple[BenchJob, BaseException]] = []
+    retried: set[str] = set()  # jobs already run again once after their worker died
     estimated = False
     while queue or in_flight:
         if interrupts.seen:
@@ -380,10 +382,14 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
             in_flight[runner.executor.submit(run_job, runnable, runner.progress)] = job
         finished_now, _ = wait(list(in_flight), timeout=0.25, return_when=FIRST_COMPLETED)
         runner.poll()
+        lost: list[BenchJob] = []
         for future in finished_now:
             job = in_flight.pop(future)
             try:
                 output = future.result()
+            except BrokenExecutor:  # a worker process died: this job and every other in its pool are lost
+                lost.append(job)
+                continue
             except Exception as exc:
                 if interrupts.seen:
                     raise KeyboardInterrupt from exc
@@ -403,7 +409,26 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
                 logger.info(f"first job: {sum(walls):.0f} s ({per_frame:.2f} s/frame); about {_duration(seconds)} "
                             f"left for {len(left)} jobs, {runner.capacity} at a time (jobs of other methods or "
                             "budgets may run faster or slower)")
+        if lost:
+            if interrupts.seen:
+                raise KeyboardInterrupt
+            _retry_lost(runner, lost + [in_flight.pop(f) for f in list(in_flight)], queue, retried, failures)
     return failures
+
+
+def _retry_lost(runner: Runner, lost: list[BenchJob], queue: list[BenchJob], retried: set[str],
+                failures: list[tuple[BenchJob, BaseException]]) -> None:
+    """After a worker process died, the jobs of its pool (``lost``) run again once, first, on a fresh pool
+    (:meth:`Runner.renew`); a job lost a second time is a failure."""
+    again = [job for job in lost if job.key not in retried]
+    for job in lost:
+        if job.key in retried:
+            failures.append((job, BrokenExecutor("its worker process died twice")))
+            logger.error(f"job {job.key} failed: its worker process died twice")
+    retried.update(job.key for job in again)
+    queue[:0] = again
+    logger.warning(f"a worker process died; running its {len(again)} lost jobs again on a fresh pool (once)")
+    runner.renew()
 
 
 def _duration(seconds: float) -> str:

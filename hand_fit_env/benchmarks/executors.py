@@ -13,16 +13,23 @@ that :meth:`Runner.poll` empties for local processes; Dask jobs report when they
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
+import os
 import queue as queue_module
-from collections.abc import Iterator
+import threading
+import time
+from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import partial
+from multiprocessing.managers import SyncManager
 from typing import Any
 
 from hand_fit_env.benchmarks.jobs import FrameProgress
+
+logger = logging.getLogger(__name__)
 
 
 class ExecutorError(RuntimeError):
@@ -63,9 +70,22 @@ class Runner:
     description: str
     queue: Any = None
     frame_progress: FrameProgress | None = None
+    fresh: Callable[[], Executor] | None = None
+    health: Callable[[], None] | None = None
+
+    def renew(self) -> None:
+        """Replace a broken executor (a local pool whose worker died) by a fresh one; ``ExecutorError``
+        where this runner cannot (only local process pools break that way)."""
+        if self.fresh is None:
+            raise ExecutorError(f"{self.description} cannot be renewed")
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        self.executor = self.fresh()
 
     def poll(self) -> None:
-        """Hand the frame reports that worker processes queued to ``frame_progress``."""
+        """Hand the frame reports that worker processes queued to ``frame_progress``; check the workers
+        (a Dask cluster without workers says so)."""
+        if self.health is not None:
+            self.health()
         if self.queue is None or self.frame_progress is None:
             return
         while True:
@@ -102,20 +122,48 @@ def open_runner(jobs: int = 1, scheduler: str | None = None, dask_local: int | N
         yield Runner(InlineExecutor(), 1, frame_progress, "this process")
         return
     context = multiprocessing.get_context("spawn")
-    with context.Manager() if frame_progress is not None else _nothing() as manager:
+    with _manager(context) if frame_progress is not None else _nothing() as manager:
         reports = manager.Queue() if manager is not None else None
         progress = partial(_put, reports) if reports is not None else None
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context)
+
+        def fresh() -> ProcessPoolExecutor:
+            return ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=exit_with_parent,
+                                       initargs=(os.getpid(),))
+
+        runner = Runner(fresh(), jobs, progress, f"{jobs} local processes", reports, frame_progress, fresh)
         try:
-            yield Runner(pool, jobs, progress, f"{jobs} local processes", reports, frame_progress)
+            yield runner
         except BaseException:
             # interrupted or failed: stop the running jobs now rather than wait for them
             # (their results would be lost anyway); finished jobs are already on disk
-            for process in list(getattr(pool, "_processes", {}).values()):
+            for process in list(getattr(runner.executor, "_processes", {}).values()):
                 process.terminate()
             raise
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            runner.executor.shutdown(wait=True, cancel_futures=True)
+
+
+def exit_with_parent(parent: int, every_s: float = 0.5) -> None:
+    """In a worker process: a daemon thread that ends the process (exit status 1) once its parent ``parent``
+    (a pid) is gone, so a bench killed with SIGKILL leaves no pool worker or Manager behind."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(every_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+@contextmanager
+def _manager(context: Any) -> Iterator[SyncManager]:
+    """A started ``SyncManager`` (for the progress queue) that exits with this process."""
+    manager = SyncManager(ctx=context)
+    manager.start(initializer=exit_with_parent, initargs=(os.getpid(),))
+    try:
+        yield manager
+    finally:
+        manager.shutdown()
 
 
 @contextmanager
@@ -148,7 +196,36 @@ def _dask_runner(scheduler: str | None, dask_local: int | None) -> Iterator[Runn
             threads = sum(client.nthreads().values())
             if threads < 1:
                 raise ExecutorError(f"the {where} has no workers")
-            yield Runner(client.get_executor(pure=False), threads, None, where)
+            yield Runner(client.get_executor(pure=False), threads, None, where,
+                         health=_WorkerWatch(client, where, scheduler))
     finally:
         if cluster is not None:
             cluster.close()
+
+
+class _WorkerWatch:
+    """Called from :meth:`Runner.poll`: warns when the Dask cluster has no worker left (its jobs then wait
+    for one; Dask reruns them on the next worker that connects), again every ``repeat_s``, and says when
+    workers are back."""
+
+    def __init__(self, client: Any, where: str, scheduler: str | None, every_s: float = 2.0,
+                 repeat_s: float = 60.0) -> None:
+        self._client, self._where, self._scheduler = client, where, scheduler
+        self._every_s, self._repeat_s = every_s, repeat_s
+        self._checked = self._warned = 0.0
+        self._missing = False
+
+    def __call__(self) -> None:
+        now = time.monotonic()
+        if now - self._checked < self._every_s:
+            return
+        self._checked = now
+        workers = len(self._client.nthreads())
+        if workers == 0 and now - self._warned >= self._repeat_s:
+            start = f" (start one: dask worker {self._scheduler})" if self._scheduler else ""
+            logger.warning(f"no Dask worker is connected to the {self._where}; the jobs wait for one{start}. "
+                           "Ctrl-C stops the bench; finished jobs are kept")
+            self._warned, self._missing = now, True
+        elif workers and self._missing:
+            logger.info(f"{workers} Dask worker(s) connected again; the jobs go on")
+            self._missing, self._warned = False, 0.0

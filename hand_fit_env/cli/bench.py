@@ -168,6 +168,8 @@ def run_bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             outcome = library.run(the_plan, runner)
     except ExecutorError as exc:
         parser.error(str(exc))
+    except OSError as exc:  # a full disk while writing a job's files
+        _cannot_write(parser, the_plan, exc)
     except KeyboardInterrupt:
         total = len(the_plan.all_jobs())
         saved = total - len(the_plan.pending())
@@ -183,8 +185,18 @@ def run_bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         logger.error(f"{len(outcome.failures)} of {len(the_plan.all_jobs())} jobs failed; no summary written. Fix the "
                      "cause and rerun: finished jobs are kept.")
         return 1
-    rows, written = library.summarise(the_plan, outcome)
+    try:
+        rows, written = library.summarise(the_plan, outcome)
+    except OSError as exc:
+        _cannot_write(parser, the_plan, exc)
     if not args.quiet:
         print(report.markdown(rows))
     logger.info(f"wrote {', '.join(str(p) for p in written)}")
     return 0
+
+
+def _cannot_write(parser: argparse.ArgumentParser, the_plan, exc: OSError) -> None:
+    """Exit 1 with what could not be written and why; the jobs finished until then are on disk."""
+    where = f" ({exc.filename})" if exc.filename else ""
+    parser.exit(1, f"{parser.prog}: error: could not write to {the_plan.out}{where}: {exc.strerror or exc}; the jobs "
+                   "finished until then are kept, rerun the same command once the cause is fixed\n")

@@ -134,6 +134,12 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error(f"--sequence {args.sequence}: {exc}")
     settings = settings.for_sequence(sequence)
     frames, strip = _frames_to_track(parser, args, sequence)
+    model = HandModel(settings.model_path, settings.shape)
+    try:
+        optimizers.check_budget(lambda: make_optimizer(parser, args.method, params), optimizers.SearchSpace.of(model),
+                                args.evaluations_per_frame, model.rest_pose)
+    except ValueError as exc:
+        parser.error(f"--evaluations-per-frame {args.evaluations_per_frame}: {exc}")
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -154,6 +160,9 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         pixels = [int(np.count_nonzero(base.observed_frame(t))) for t in range(result.num_frames)]
         written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,
                             observed_pixels=pixels)
+    except OSError as exc:  # a full disk, a folder gone: the run is lost, say where and why
+        parser.exit(1, f"{parser.prog}: error: could not write the run to {out}: {exc.strerror or exc}"
+                       f"{f' ({exc.filename})' if exc.filename else ''}\n")
     finally:
         env.close()
     print(", ".join(f"{k} = {v:.3f}" for k, v in result.summary().items()))
