@@ -381,3 +381,115 @@ def test_bench_job_files_of_a_family_method_have_no_colon(tmp_path, capsys):
                      "paper-synthetic__ng_OnePlusOne__e60__seed0.timing.json"]
     assert not any(":" in name for name in names)
     assert "1 jobs: 0 already finished" in err and "first job:" not in err  # nothing left to estimate
+
+
+# ------------------------------------------------------------------- signals and dying workers (Linux /proc)
+LONG = ["bench", "--methods", "pso", "--seeds", "4", "--frames", "60", "--scale", "0.5", "--evaluations-per-frame",
+        "1800", "--backend", "raycast", "--threads", "1", "--jobs", "2", "--no-plots"]
+
+
+def children_of(pid: int) -> list[int]:
+    """The live descendants of ``pid`` (from /proc)."""
+    kids = []
+    for entry in Path("/proc").iterdir():
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if fields[1] == str(pid) and fields[0] != "Z":
+            kids.append(int(entry.name))
+    return kids + [grandchild for kid in kids for grandchild in children_of(kid)]
+
+
+def alive(pid: int) -> bool:
+    try:
+        return (Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]) != "Z"
+    except OSError:
+        return False
+
+
+def start_long_bench(out: Path) -> tuple[subprocess.Popen, list[int]]:
+    """A 2-process bench in its own process, once its pool workers run; returns it and its descendants."""
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
+    process = subprocess.Popen([sys.executable, "-m", "hand_fit_env", *LONG, "--out", str(out)], env=env, cwd=ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while len(children_of(process.pid)) < 3 and time.monotonic() < deadline:  # 2 workers, the resource tracker
+        time.sleep(0.1)
+    time.sleep(2.0)  # the workers are tracking
+    return process, children_of(process.pid)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
+@pytest.mark.parametrize("stop", ["SIGTERM", "SIGHUP", "SIGKILL"])
+def test_a_stopped_bench_leaves_no_process_behind(tmp_path, stop):
+    process, children = start_long_bench(tmp_path / "out")
+    assert len(children) >= 3
+    process.send_signal(getattr(signal, stop))
+    _, err = process.communicate(timeout=60)
+    if stop != "SIGKILL":  # like Ctrl-C: the finished jobs are kept, the message says how to go on
+        assert process.returncode == 130 and "rerun the same command" in err, err
+    deadline = time.monotonic() + 10
+    while any(alive(pid) for pid in children) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [pid for pid in children if alive(pid)]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
+def test_the_progress_manager_exits_with_a_killed_parent(tmp_path):
+    script = ("import time\n"
+              "from hand_fit_env.benchmarks.executors import open_runner\n"
+              "with open_runner(2, frame_progress=lambda *a: None) as runner:\n"
+              "    futures = [runner.executor.submit(time.sleep, 60) for _ in range(2)]\n"
+              "    time.sleep(60)\n")
+    process = subprocess.Popen([sys.executable, "-c", script], cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    deadline = time.monotonic() + 30
+    while len(children_of(process.pid)) < 4 and time.monotonic() < deadline:  # Manager, tracker, 2 workers
+        time.sleep(0.1)
+    children = children_of(process.pid)
+    assert len(children) >= 4
+    process.kill()
+    process.wait(timeout=10)
+    deadline = time.monotonic() + 10
+    while any(alive(pid) for pid in children) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [pid for pid in children if alive(pid)]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
+def test_jobs_of_a_worker_that_died_run_again_on_a_fresh_pool(tmp_path):
+    out = tmp_path / "out"
+    process, children = start_long_bench(out)
+    workers = [pid for pid in children if "spawn_main" in Path(f"/proc/{pid}/cmdline").read_text()]
+    os.kill(workers[0], signal.SIGKILL)
+    _, err = process.communicate(timeout=300)
+    assert process.returncode == 0, err
+    assert "a worker process died; running its" in err and "lost jobs again on a fresh pool" in err
+    assert len(job_files(out)) == 4 and "BrokenProcessPool" not in err
+
+
+def test_a_dask_cluster_without_workers_says_so_and_when_they_are_back(caplog, monkeypatch):
+    from hand_fit_env.benchmarks import executors
+
+    class Client:
+        workers: dict = {}
+
+        def nthreads(self):
+            return self.workers
+
+    clock = iter(float(t) for t in range(0, 1000, 5))
+    monkeypatch.setattr(executors.time, "monotonic", lambda: next(clock))
+    client = Client()
+    watch = executors._WorkerWatch(client, "Dask scheduler tcp://h:8786", "tcp://h:8786", every_s=1, repeat_s=60)
+    with caplog.at_level("INFO", logger="hand_fit_env.benchmarks.executors"):
+        watch()  # t = 0: no worker
+        watch()  # t = 5: said already, not again within repeat_s
+        client.workers = {"w1": 1}
+        watch()
+    messages = [r.getMessage() for r in caplog.records]
+    assert len(messages) == 2
+    assert "no Dask worker is connected to the Dask scheduler tcp://h:8786" in messages[0]
+    assert "dask worker tcp://h:8786" in messages[0] and "worker(s) connected again" in messages[1]

@@ -212,7 +212,7 @@ class _WorkerWatch:
                  repeat_s: float = 60.0) -> None:
         self._client, self._where, self._scheduler = client, where, scheduler
         self._every_s, self._repeat_s = every_s, repeat_s
-        self._checked = self._warned = 0.0
+        self._checked = self._warned = -float("inf")
         self._missing = False
 
     def __call__(self) -> None:
@@ -228,4 +228,4 @@ class _WorkerWatch:
             self._warned, self._missing = now, True
         elif workers and self._missing:
             logger.info(f"{workers} Dask worker(s) connected again; the jobs go on")
-            self._missing, self._warned = False, 0.0
+            self._missing, self._warned = False, -float("inf")
