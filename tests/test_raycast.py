@@ -717,15 +717,14 @@ def test_a_closed_renderer_raises(hand):
 
 # ------------------------------------------------------------------------------- 15. forked children
 @pytest.mark.slow
-def test_a_forked_child_needs_one_thread_and_then_renders_the_same(tmp_path):
+def test_a_forked_child_renders_the_same_on_one_thread_and_says_so_once(tmp_path):
     if not hasattr(os, "fork"):
         pytest.skip("no os.fork on this platform")
     done = run_script("""
-        import json, os, sys
+        import json, logging, os, sys
         import numba
         import numpy as np
         from hand_fit_env import Camera, HandModel
-        from hand_fit_env.render import RendererError
         from hand_fit_env.render.raycast import RaycastDepthRenderer
         hand, small = HandModel(), Camera().scaled(0.25)
         poses = np.clip(hand.rest_pose + np.random.default_rng(3).normal(0, 5, (6, hand.dim)), hand.lower, hand.upper)
@@ -736,22 +735,19 @@ def test_a_forked_child_needs_one_thread_and_then_renders_the_same(tmp_path):
         pid = os.fork()
         if pid == 0:
             os.close(read)
+            warnings = []
+            handler = logging.Handler()
+            handler.emit = lambda record: warnings.append(record.getMessage())
+            logging.getLogger("hand_fit_env").addHandler(handler)
             report = {}
-            if layer == "omp":  # elsewhere a parallel launch in the child is not tried (it may hang)
-                for name, renderer in (("new", lambda: RaycastDepthRenderer(hand, small, threads=2)),
-                                       ("inherited", lambda: parent)):
-                    try:
-                        renderer().render(poses)
-                        report[name] = "no error"
-                    except RendererError as exc:
-                        report[name] = "RendererError: " + str(exc)
-                    except BaseException as exc:
-                        report[name] = repr(exc)
-            try:
-                report["same"] = bool(np.array_equal(RaycastDepthRenderer(hand, small, threads=1).render(poses),
-                                                     image))
-            except BaseException as exc:
-                report["same"] = repr(exc)
+            for name, renderer in (("new", lambda: RaycastDepthRenderer(hand, small, threads=2)),
+                                   ("inherited", lambda: parent), ("one thread", lambda: RaycastDepthRenderer(
+                                       hand, small, threads=1))):
+                try:
+                    report[name] = bool(np.array_equal(renderer().render(poses), image))
+                except BaseException as exc:
+                    report[name] = repr(exc)
+            report["warnings"] = warnings
             os.write(write, json.dumps(report).encode())
             os._exit(0)
         os.close(write)
@@ -763,10 +759,30 @@ def test_a_forked_child_needs_one_thread_and_then_renders_the_same(tmp_path):
     result = json.loads(done.stdout.strip().splitlines()[-1])
     assert result["status"] == 0, result
     child = result["child"]
-    assert child["same"] is True, child
-    if result["layer"] == "omp":
-        for name in ("new", "inherited"):
-            assert child[name].startswith("RendererError") and "threads=1" in child[name], child
+    assert child["new"] is True and child["inherited"] is True and child["one thread"] is True, child
+    if result["layer"] == "omp":  # said once, with the reason and the way to keep threads
+        assert len(child["warnings"]) == 1 and "forked" in child["warnings"][0], child
+        assert "rendering on 1 thread here instead of 2" in child["warnings"][0] and "spawn" in child["warnings"][0]
+
+
+@pytest.mark.slow
+def test_an_async_vector_env_forked_after_raycast_threads_ran_just_works():
+    kwargs = {"sequence": "paper-synthetic-noisy", "camera": Camera().scaled(0.25), "backend": "raycast",
+              "threads": 2}
+    single = gym.make("HandFit-v0", **kwargs)
+    try:
+        single.reset(seed=0)
+        truth = single.unwrapped.sequence.ground_truth
+        expected = [single.step(truth[t] + 1.0)[1] for t in range(2)]  # parallel kernels ran in this process
+    finally:
+        single.close()
+    vector = gym.make_vec("HandFit-v0", num_envs=2, vectorization_mode="async", **kwargs)  # fork on Linux
+    try:
+        vector.reset(seed=0)
+        rewards = [vector.step(np.stack([truth[t] + 1.0] * 2))[1] for t in range(2)]
+    finally:
+        vector.close()
+    np.testing.assert_allclose([r[0] for r in rewards], expected, rtol=1e-12)
 
 
 # ------------------------------------------------------------------------------- 16. the kernels' constants

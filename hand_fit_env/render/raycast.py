@@ -28,6 +28,7 @@ them.
 from __future__ import annotations
 
 import copy
+import logging
 import os
 import threading
 from dataclasses import dataclass
@@ -62,6 +63,22 @@ _DRAWN_GROUPS = range(3)  # mjvOption's default geomgroup: groups 0, 1, 2 on
 _LAUNCH_LOCK = threading.Lock()
 # Where the first parallel launch happened: GNU OpenMP aborts a forked child that launches again.
 _PARALLEL_PID: int | None = None
+# The forked process that was told it renders on one thread (once per process).
+_FORK_WARNED_PID: int | None = None
+logger = logging.getLogger(__name__)
+
+
+def _warn_serial_in_fork(threads: int) -> None:
+    """Say once per process that a forked child runs the raycast kernels on one thread."""
+    global _FORK_WARNED_PID
+    if _FORK_WARNED_PID == os.getpid():
+        return
+    _FORK_WARNED_PID = os.getpid()
+    logger.warning(
+        f"raycast: this process was forked after its parent ran multi-threaded kernels on numba's GNU OpenMP "
+        f"layer, which cannot run in a forked child; rendering on 1 thread here instead of {threads} (the same "
+        "results). For threads in each process start them with 'spawn' (gym.make_vec(..., vectorization_mode="
+        "'async', vector_kwargs={'context': 'spawn'})) or install tbb (numba's fork-safe layer)")
 
 
 def _kernels():
@@ -263,12 +280,9 @@ class RaycastDepthRenderer:
         import numba
 
         if _PARALLEL_PID is not None and _PARALLEL_PID != os.getpid() and numba.threading_layer() == "omp":
-            raise RendererError(
-                "this process was forked from one that had already run multi-threaded raycast kernels on numba's "
-                "GNU OpenMP layer, which cannot run in such a child. Use threads=1 in forked processes, start "
-                "them with the 'spawn' method (in a script whose top-level code is under "
-                "`if __name__ == \"__main__\":`, since spawned workers import the main module again), or install "
-                "tbb (numba then uses its fork-safe layer)")
+            _warn_serial_in_fork(self._threads)
+            serial(*args)  # the same results on one thread; GNU OpenMP cannot start in a forked child
+            return
         with _LAUNCH_LOCK:
             previous = numba.get_num_threads()
             numba.set_num_threads(self._threads)
