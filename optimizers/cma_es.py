@@ -82,7 +82,7 @@ class CMAES(LibrarySearch):
         super().begin_frame()
         options = {
             "CMA_stds": self._sigma, "bounds": [self._lower, self._upper], "popsize": self._popsize,
-            "randn": lambda count, dim: self._rng.standard_normal((count, dim)),
+            "randn": _StandardNormal(self._rng),
             "seed": float("nan"),  # never reseed NumPy's global generator
             "verbose": -9, "verb_log": 0, "verb_disp": 0,
         } | self.options
@@ -101,3 +101,15 @@ class CMAES(LibrarySearch):
             with self._serial():
                 self._es.tell(list(self._asked), errors.tolist())
         self._spent(errors)
+
+
+class _StandardNormal:
+    """pycma's ``randn(count, dim)`` from the optimizer's generator: a class, not a lambda, so that an
+    optimizer pickled mid-frame takes its evolution strategy along (the generator is shared with it in
+    the same pickle)."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def __call__(self, count: int, dim: int) -> np.ndarray:
+        return self.rng.standard_normal((count, dim))

@@ -3,8 +3,10 @@ and what the library adapters share (:class:`LibrarySearch`)."""
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Sequence
 from contextlib import AbstractContextManager
+from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
 
@@ -106,6 +108,16 @@ class LibrarySearch(Optimizer):
 
     sigma: Any = None
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Picklable mid-frame: the library modules held (pycma, nevergrad) travel by name and are imported
+        again by :meth:`__setstate__`; the library's own search state pickles as the library defines."""
+        return {name: _ModuleName(value.__name__) if isinstance(value, ModuleType) else value
+                for name, value in self.__dict__.items()}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update({name: importlib.import_module(value.name) if isinstance(value, _ModuleName) else value
+                              for name, value in state.items()})
+
     def _label(self) -> str:
         """The method's name in messages."""
         return self.name
@@ -135,6 +147,13 @@ class LibrarySearch(Optimizer):
 
     def estimate(self) -> np.ndarray:
         return self._estimate.pose.copy()
+
+
+@dataclass(frozen=True)
+class _ModuleName:
+    """A module in a pickled :class:`LibrarySearch`, by its import name."""
+
+    name: str
 
 
 class BestOfFrame:
@@ -175,6 +194,12 @@ class SerialBLAS:
             self._controller = None
         else:
             self._controller = ThreadpoolController()
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {}  # the controller holds library handles; a copy finds them again in its own process
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__()
 
     def __call__(self) -> AbstractContextManager:
         import contextlib

@@ -621,3 +621,30 @@ def test_bench_runs_the_baselines(tmp_path):
     rows = json.loads((tmp_path / "summary.json").read_text())["rows"]
     assert sorted(r["method"] for r in rows) == ["cma", "ng:OnePlusOne"]
     assert all(r["evaluations_used_per_frame"] == 60 for r in rows)
+
+
+@pytest.mark.parametrize("name", ALL_METHODS + ["pf", "pso", "psopf", "psopf-refine"])
+def test_an_optimizer_pickled_mid_frame_continues_identically(name):
+    import pickle
+
+    from hand_fit_env import HandModel
+
+    hand = HandModel()
+    space = SearchSpace.of(hand)
+
+    def score(poses):
+        return np.sum((poses - hand.rest_pose - 2.0) ** 2, axis=1)
+
+    optimizer = optimizers.make(name)
+    optimizer.start(space, hand.rest_pose, 400, np.random.default_rng(0))
+    optimizer.begin_frame()
+    optimizer.tell(score(optimizer.ask()))
+    copy = pickle.loads(pickle.dumps(optimizer))
+    for _ in range(3):
+        if optimizer.frame_done():
+            break
+        asked, asked_copy = optimizer.ask(), copy.ask()
+        np.testing.assert_array_equal(asked_copy, asked)
+        optimizer.tell(score(asked))
+        copy.tell(score(asked_copy))
+    np.testing.assert_array_equal(copy.estimate(), optimizer.estimate())
