@@ -91,6 +91,8 @@ COLUMN_TITLES = (("observed depth", "(+ estimate contour)"), ("estimate",), ("ov
 OVERLAY_LEGEND = (((230, 0, 0), "observed only"), ((0, 230, 0), "estimate only"), ((230, 230, 0), "both"))
 NO_HAND_RANGE_MM = (200.0, 1200.0)
 """The depth range of a view that has no valid pixel at all (only the colour bar shows it)."""
+NO_HAND_TEXT, NO_HAND_COLOUR = "no hand seen", (255, 80, 80)
+"""Written across the observed panel of a row whose observed frame has no hand pixel."""
 _BAR_TOP, _BAR_HEIGHT = 44, 12
 _HEADER_BG, _GAP_GREY, _WHITE = (32, 32, 32), (80, 80, 80), (255, 255, 255)
 _FONT, _FONT_SCALE = cv2.FONT_HERSHEY_SIMPLEX, 0.45
@@ -317,6 +319,9 @@ def draw_row(observed_mm: np.ndarray, rendered_mm: np.ndarray, view: View, label
     if label:
         cv2.putText(first, label, (5, 17), _FONT, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
         cv2.putText(first, label, (5, 17), _FONT, 0.5, _WHITE, 1, cv2.LINE_AA)
+    if not np.any(np.asarray(observed_mm) > 0):  # say it, rather than leave a black panel unexplained
+        _text(first, NO_HAND_TEXT, first.shape[1] // 2, first.shape[0] // 2, first.shape[1] - 10, centre=True,
+              colour=NO_HAND_COLOUR)
     gap = np.empty((observed.shape[0], GAP_PX, 3), np.uint8)
     gap[:] = _GAP_GREY
     return np.concatenate([panels[0], gap, panels[1], gap, panels[2]], axis=1)

@@ -5,14 +5,15 @@ region of interest (the observed hand's bounding box plus a margin) and falls
 back to the full image for any hypothesis whose rendering reaches the region's
 border (or draws nothing there), so the returned errors equal full-frame errors:
 the bundled hand is one connected body, so a projection that leaves the region
-must cross its border. The only difference from full-frame rendering is float
-rounding of the depth (well under 0.01 mm, checked in ``tests/test_evaluation.py``).
+must cross its border. The only difference from full-frame rendering is the EGL
+renderer's tile rounding (depth within about 0.005 mm, now and then a silhouette
+one edge pixel apart; :mod:`hand_fit_env.render.egl`).
 
 Synthetic frames are drawn with :meth:`FrameEvaluator.draw_observation`, through
 the same region path and the first tile of the buffer, so the ground truth scored
 alone (or first in a batch) reproduces its frame bit for bit (``Ed = Es = 0``
-exactly); elsewhere in a batch it scores ``Es = 0`` and ``Ed`` below 0.01 mm (the
-renderer's tile rounding, see :mod:`hand_fit_env.render.egl`).
+exactly); elsewhere in a batch it scores ``Es`` and ``Ed`` within the renderer's tile
+rounding (see :mod:`hand_fit_env.render.egl`).
 
 A renderer with a fused path (:class:`~hand_fit_env.render.FusedDepthRenderer`, the
 ray caster) computes exact full-frame pixel sums itself, casting rays only where the

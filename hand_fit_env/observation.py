@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numpy as np
 
 from hand_fit_env.camera import Camera
-from hand_fit_env.segmentation import blob_area_m2, segment_depth_band
+from hand_fit_env.segmentation import blob_area_m2, no_hand_reason, segment_depth_band
 from hand_fit_env.sequences import FrameSequence
 
 logger = logging.getLogger(__name__)
@@ -59,6 +59,7 @@ class Observations:
         self._areas: dict[tuple[int | None, int], tuple[float, int]] = {}  # (noise seed, t) -> (m^2, px)
         self._checked: set[tuple[int | None, int]] = set()
         self._shrunk: set[int] = set()
+        self._no_hand: set[int] = set()  # frames already reported without a hand
 
     def initial_pose(self, observed_mm: np.ndarray, model) -> np.ndarray:
         """The pose an episode starts from: frame 0's ground truth where known, else
@@ -94,9 +95,14 @@ class Observations:
         """
         depth = self._depth(t, draw, noise_seed)
         if self.segment_band_mm is None:
-            return np.where((depth > 0) & (depth <= self.max_depth_mm), depth, 0.0).astype(np.float32)
-        hand = self._segmented(depth)
-        self._check_shrunk(t, hand, draw, noise_seed)
+            hand = np.where((depth > 0) & (depth <= self.max_depth_mm), depth, 0.0).astype(np.float32)
+        else:
+            hand = self._segmented(depth)
+            self._check_shrunk(t, hand, draw, noise_seed)
+        if not hand.any() and t not in self._no_hand:  # once per frame, with the likely cause
+            self._no_hand.add(t)
+            logger.warning("frame %d: no hand seen: %s", t, no_hand_reason(
+                depth, self.segment_band_mm, self.max_depth_mm, (self.camera.fx, self.camera.fy)))
         return hand
 
     def _depth(self, t: int, draw: Callable[[np.ndarray], np.ndarray], noise_seed: int | None) -> np.ndarray:

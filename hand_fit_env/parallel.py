@@ -9,7 +9,7 @@ worker returns its part's pixel sums (six numbers per hypothesis), and the error
 combined here. Poses travel, images do not.
 
 Errors equal the single-process errors up to the renderer's tile rounding (EGL: a
-hypothesis lands in another buffer tile, depth within 0.01 mm; the same pixels), and
+hypothesis lands in another buffer tile; :mod:`hand_fit_env.render.egl` gives the bounds), and
 are deterministic for a given number of workers.
 """
 

@@ -181,6 +181,10 @@ def show_run(run: Path, out: Path | None = None, strip_frames: Sequence[int] | N
         raise FileNotFoundError(f"{run} is not a run folder: no {RUN_FILE} (made by hand-fit track)")
     settings = json.loads(settings_path.read_text())
     result = TrackResult.load(run / "estimates.npz")
+    sequence = settings.get("sequence")
+    if isinstance(sequence, str) and Path(sequence).is_absolute() and not Path(sequence).exists():
+        raise FileNotFoundError(f"{run}: the run's recording {sequence} is not there any more (moved or deleted?); "
+                                f"put it back there, or edit \"sequence\" in {settings_path} to where it is now")
     env = EnvSettings.from_json(settings).make_env()
     try:
         env.reset(seed=settings.get("seed"))  # noisy sequences draw their frames from the seed

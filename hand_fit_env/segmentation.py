@@ -148,6 +148,46 @@ def segment_depth_band(
     return out
 
 
+#: the median depth (mm) below which a frame's depth is taken to be in other units (a Kinect sees from 400 mm)
+IMPLAUSIBLY_NEAR_MM = 150.0
+
+
+def no_hand_reason(depth_mm: np.ndarray, band_mm: float | None, max_depth_mm: float,
+                   focal_px: tuple[float, float], mask: np.ndarray | None = None) -> str:
+    """Why :func:`segment_depth_band` (or, with ``band_mm=None``, the depth limit alone) found no hand in
+    ``depth_mm`` ``(H, W)`` mm: no data at all, every pixel beyond ``max_depth_mm``, depth too near to be in
+    millimetres, or the nearest object in the band too large or too much on the image border to be a hand
+    (a wall, a desk, a body within the band). One sentence with the option that changes it."""
+    depth = np.asarray(depth_mm, dtype=np.float32)
+    data = np.isfinite(depth) & (depth > 0)
+    if mask is not None:
+        data &= np.asarray(mask, dtype=bool)
+    if not data.any():
+        return "the frame holds no depth data" + (" inside the mask" if mask is not None else "")
+    valid = data & (depth <= max_depth_mm)
+    if not valid.any():
+        return (f"all {int(data.sum())} depth pixels lie beyond max_depth_mm = {max_depth_mm:g} (the nearest at "
+                f"{float(depth[data].min()):.0f} mm): depth in other units (--depth-scale), or a far hand "
+                "(--max-depth-mm)?")
+    median = float(np.median(depth[valid]))
+    if median < IMPLAUSIBLY_NEAR_MM:
+        return (f"the depth is {median:.0f} mm in the median, nearer than a depth camera sees: depth in "
+                "centimetres (--depth-scale 10) or other units?")
+    if band_mm is None:
+        return "no depth pixel is left"
+    near = float(np.partition(depth[valid], min(20, int(valid.sum())) - 1)[min(20, int(valid.sum())) - 1])
+    band = valid & (depth <= near + band_mm)
+    pieces = _Pieces.of(depth, band)
+    k = int(np.argmax(pieces.pixels[1:])) + 1
+    area = pieces.z2[k] / (focal_px[0] * focal_px[1]) / 1e6
+    height, width = depth.shape
+    border = pieces.border[k] / max(2 * (height + width) - 4, 1)
+    return (f"the largest object within segment_band_mm = {band_mm:g} behind the nearest depth ({near:.0f} mm) "
+            f"covers {area:.3f} m^2 (a hand: at most {MAX_HAND_AREA_M2:g}) and {100 * border:.0f} % of the image "
+            f"border (a hand: at most {100 * MAX_HAND_BORDER_FRACTION:.0f} %): a wall, desk or body within the "
+            "band? (a smaller --segment-band-mm, or --mask)")
+
+
 def blob_area_m2(depth_mm: np.ndarray, blob: np.ndarray, focal_px: float | tuple[float, float]) -> float:
     """The metric area (m^2) of the pixels ``blob`` of ``depth_mm`` seen as surfaces facing the camera."""
     fx, fy = _focal_pair(focal_px)

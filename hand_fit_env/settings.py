@@ -13,6 +13,7 @@ The field defaults are ``gym.make``'s; the command line's differ on purpose in t
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -100,6 +101,8 @@ class EnvSettings:
             object.__setattr__(self, "tessellation", tessellation)
         if self.model_path is not None:
             object.__setattr__(self, "model_path", str(self.model_path))
+        if isinstance(self.sequence, os.PathLike):  # a recording as a pathlib.Path
+            object.__setattr__(self, "sequence", os.fspath(self.sequence))
         object.__setattr__(self, "shape", resolve_shape(self.shape))
 
     @classmethod

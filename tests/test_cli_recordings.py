@@ -171,3 +171,59 @@ def test_depth_in_metres_needs_depth_scale_1000(paper_frames, recording, tmp_pat
                  "--out", str(reference)]) == 0
     assert observed_pixels(scaled) == observed_pixels(reference)  # the same frames in mm
     assert min(observed_pixels(scaled)) > 500
+
+
+# ------------------------------------------------------------------- options that do not apply, moved files
+def test_options_that_do_not_apply_are_refused_not_dropped(recording, tmp_path, capsys):
+    out = ["--frames", "1", "--no-video", "--quiet", "--out", str(tmp_path / "run")]
+    for args, message in (
+        (["--sequence", str(recording), "--scale", "0.25"], "--scale 0.25: rec keeps its own camera (160x120)"),
+        (["--tessellation", "12x6"], "--tessellation 12x6 applies to --backend egl only"),
+    ):
+        with pytest.raises(SystemExit) as exc:
+            main(["track", *FAST, *args, *out])
+        assert exc.value.code == 2 and message in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["bench", "--methods", "pso", "--evaluations-per-frame", "60", "--backend", "raycast", "--sequence",
+              str(recording), "--scale", "0.25", "--out", str(tmp_path / "bench")])
+    assert "keep their own camera; --scale applies to synthetic sequences" in capsys.readouterr().err
+    assert main(["track", *FAST, "--sequence", str(recording), *out]) == 0  # without them it runs
+
+
+def test_show_says_where_the_moved_recording_was(recording, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["track", *FAST, "--sequence", str(recording), "--frames", "1", "--no-video", "--quiet", "--out",
+                 str(run)]) == 0
+    recording.rename(recording.with_name("moved.npz"))
+    with pytest.raises(SystemExit):
+        main(["show", str(run), "--no-video"])
+    err = capsys.readouterr().err
+    assert f"the run's recording {recording} is not there any more" in err and "run.json" in err
+
+
+def test_a_mistyped_sequence_gets_a_suggestion(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["track", *FAST, "--sequence", "paper-synthtic", "--out", str(tmp_path / "run")])
+    assert "did you mean 'paper-synthetic'?" in capsys.readouterr().err
+
+
+def test_gym_make_takes_a_recording_as_a_path(recording):
+    import gymnasium as gym
+
+    env = gym.make("HandFit-v0", sequence=recording, backend="raycast", threads=1)  # a pathlib.Path
+    try:
+        assert env.unwrapped.sequence.name == "rec" and env.unwrapped.settings.sequence == str(recording)
+    finally:
+        env.close()
+
+
+def test_a_method_param_given_as_its_default_reuses_the_jobs(tmp_path, capsys):
+    bench = ["bench", "--methods", "pso", "--seeds", "1", "--frames", "1", "--scale", "0.25", "--evaluations-per-frame",
+             "60", "--backend", "raycast", "--threads", "1", "--no-plots", "--out", str(tmp_path / "out")]
+    assert main(bench) == 0
+    capsys.readouterr()
+    assert main([*bench, "--method-param", "particles=60"]) == 0  # pso's default
+    assert "1 already finished" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([*bench, "--method-param", "particles=30"])
+    assert "params.particles=60 there, 30 now" in capsys.readouterr().err

@@ -146,7 +146,12 @@ def test_no_hand_at_all_draws_the_full_frame():
     width, height = view.panel_size
     assert (width, height) == (40 * 8, 30 * 8)
     assert picture.shape == (HEADER_HEIGHT + 2 * height + GAP_PX, 3 * width + 2 * GAP_PX, 3)
-    assert (picture[HEADER_HEIGHT + 30:HEADER_HEIGHT + height, :width] == 0).all()  # black below the label
+    observed = picture[HEADER_HEIGHT + 30:HEADER_HEIGHT + height, :width]
+    said = np.all(observed == drawing.NO_HAND_COLOUR, axis=-1)
+    assert said.any() and (observed[~said].max(axis=-1) < 255).all()  # "no hand seen" on black, nothing else
+    hand = frame((10, 20, 10, 30, 600.0))
+    seen = draw_rows([(hand, hand, "frame 0")])
+    assert not np.all(seen == drawing.NO_HAND_COLOUR, axis=-1).any()
 
 
 def test_bad_input_is_refused():

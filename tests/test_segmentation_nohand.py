@@ -190,3 +190,27 @@ def test_track_lists_the_wall_frame(rec_gap, tmp_path, capsys):
     column = rows[0].split(",").index("observed_pixels")
     pixels = [int(row.split(",")[column]) for row in rows[1:]]
     assert pixels[1] == 0 and pixels[0] > 0 and pixels[2] > 0
+
+
+@pytest.mark.parametrize(("fill", "settings", "cause"), [
+    (lambda d: d.fill(900.0), {}, "largest object within segment_band_mm = 150 behind the nearest depth (900 mm)"),
+    (lambda d: d.__setitem__(hand_patch(2500.0), 2500.0), {}, "lie beyond max_depth_mm = 2000 (the nearest at 2500"),
+    (lambda d: d.fill(60.0), {}, "depth is 60 mm in the median"),  # a wall at 600 mm written in centimetres
+    (lambda d: None, {}, "the frame holds no depth data"),
+    (lambda d: d.__setitem__(hand_patch(2500.0), 2500.0), {"segment_band_mm": None}, "beyond max_depth_mm = 2000"),
+])
+def test_a_frame_without_a_hand_is_logged_once_with_its_likely_cause(fill, settings, cause, caplog):
+    depth = np.zeros((2, QVGA.height, QVGA.width), np.float32)
+    depth[0][hand_patch(600.0)] = 600.0
+    fill(depth[1])
+    env = gym.make("HandFit-v0", sequence=DepthSequence(depth, QVGA, name="odd"), backend="raycast", threads=1,
+                   **settings)
+    try:
+        with caplog.at_level("WARNING", logger="hand_fit_env"):
+            env.reset(seed=0)
+            env.unwrapped.step(env.unwrapped.previous_estimate)
+            env.unwrapped.observed_frame(1)  # asked again: not said again
+    finally:
+        env.close()
+    said = [r.getMessage() for r in caplog.records if "no hand seen" in r.getMessage()]
+    assert len(said) == 1 and said[0].startswith("frame 1: no hand seen: ") and cause in said[0], said

@@ -106,6 +106,10 @@ class BenchPlan:
         settings it was calibrated with are beside it (``.settings.json``)."""
         return self.out / CALIBRATION_FOLDER / f"{sequence_stem(sequence)}.json"
 
+    def job_env(self, sequence: str) -> EnvSettings:
+        """The environment of ``sequence``'s jobs (``camera`` ``None`` where the sequence brings its own)."""
+        return next(job.env for job in self.jobs if job.sequence == sequence)
+
     def all_jobs(self) -> list[BenchJob]:
         """:attr:`jobs`, then, with :attr:`calibrate`, each again at its sequence's calibrated shape, for the
         sequences calibrated so far (:func:`run` calibrates the others first)."""
@@ -332,7 +336,7 @@ def calibrate_sequences(plan: BenchPlan) -> dict[str, HandShape]:
         if path.exists():
             shapes[name] = _load_calibration(plan, name)
             continue
-        settings = _job_settings(plan, name)
+        settings = plan.job_env(name)
         result = calibrate(settings, seed=0)
         path.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(_calibration_settings_path(path), json.dumps(settings.identity(), indent=1, sort_keys=True))
@@ -341,10 +345,6 @@ def calibrate_sequences(plan: BenchPlan) -> dict[str, HandShape]:
         logger.info(f"calibrated {name}: summed E {result.error_before:.3f} -> {result.error_after:.3f} in "
                     f"{result.seconds:.1f} s ({path})")
     return shapes
-
-
-def _job_settings(plan: BenchPlan, sequence: str) -> EnvSettings:
-    return next(job.env for job in plan.jobs if job.sequence == sequence)
 
 
 def _calibration_settings_path(path: Path) -> Path:
@@ -359,7 +359,7 @@ def _load_calibration(plan: BenchPlan, sequence: str) -> HandShape:
         shape = HandShape.load(path)
     except (OSError, ValueError) as exc:
         raise StaleResultError(f"{path}: not a readable calibration ({exc}); delete it to calibrate again") from exc
-    now = json.loads(json.dumps(_job_settings(plan, sequence).identity(), sort_keys=True))
+    now = json.loads(json.dumps(plan.job_env(sequence).identity(), sort_keys=True))
     if then != now:
         raise StaleResultError(f"{path} was calibrated with other settings; use another --out folder or delete "
                                "the calibration folder")

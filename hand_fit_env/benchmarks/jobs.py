@@ -227,11 +227,13 @@ def finished(out: Path, job: BenchJob) -> bool:
         return False
     then, now = dict(meta.get("bench_job") or {}), job.config()
     then_content, now_content = then.pop("content", None), now.pop("content", None)
+    for config in (then, now):  # parameters given as their defaults are the same method
+        config["params"] = _effective_params(config.get("method"), config.get("params") or {})
     then.setdefault("backend", "egl")  # files written before the backend was a setting were all EGL
     if now.get("scale") is None and then.get("scale") is not None and not _is_named(now.get("sequence", "")):
         then["scale"] = None  # a recording keeps its own camera; files written before stored the unused --scale
     if then != now:
-        changed = ", ".join(f"{k}={then.get(k)!r} there, {now.get(k)!r} now"
+        changed = ", ".join(_difference(k, then.get(k), now.get(k))
                             for k in sorted(set(then) | set(now)) if then.get(k) != now.get(k))
         raise StaleResultError(f"{path} was made with other settings ({changed}); "
                                "use another --out folder or the same settings")
@@ -241,6 +243,23 @@ def finished(out: Path, job: BenchJob) -> bool:
         logger.warning(f"running {job.key} again: {what} since {path} was written")
         return False
     return True
+
+
+def _difference(key: str, then: Any, now: Any) -> str:
+    """``key=A there, B now``; for two dicts only the entries that differ (``params.particles=60 there, ...``)."""
+    if isinstance(then, dict) and isinstance(now, dict):
+        return ", ".join(_difference(f"{key}.{k}", then.get(k), now.get(k))
+                         for k in sorted(set(then) | set(now)) if then.get(k) != now.get(k))
+    return f"{key}={then!r} there, {now!r} now"
+
+
+def _effective_params(method: Any, params: dict[str, Any]) -> Any:
+    """``method``'s full parameters (:meth:`Optimizer.params`, defaults included) when made with ``params``,
+    JSON-normalised; ``params`` as they are where the method cannot be made so."""
+    try:
+        return json.loads(json.dumps(optimizers.make(method, **params).params(), sort_keys=True))
+    except Exception:  # an old file's method or parameters that no longer exist: compare them as written
+        return params
 
 
 def _readable_meta(path: Path, timing: Path) -> dict[str, Any] | None:

@@ -16,6 +16,7 @@ from hand_fit_env.cli.options import (
     add_env_options,
     add_method_param_option,
     env_settings,
+    given,
     method_params,
     parse_int_list,
     positive_int,
@@ -99,13 +100,21 @@ def describe_optimizers(which: str = "all") -> str:
 
 def _plan(parser: argparse.ArgumentParser, args: argparse.Namespace) -> library.BenchPlan:
     try:
-        return library.plan(
+        the_plan = library.plan(
             args.methods.split(","), args.sequence.split(","), seeds=args.seeds,
             evaluations_per_frame=args.evaluations_per_frame, env=env_settings(args, "paper-synthetic"),
             frames=args.frames, params=method_params(args.method_param), out=args.out, reference=args.reference,
             plots=not args.no_plots, metric=args.rank_by, calibrate=args.calibrate)
     except (ValueError, ImportError) as exc:
         parser.error(str(exc))
+    own = [name for name in the_plan.sequences if the_plan.job_env(name).camera is None]
+    if given(args.scale) and own:  # recordings keep their own camera
+        if len(own) == len(the_plan.sequences):
+            parser.error(f"--scale {args.scale}: {', '.join(own)} keep their own camera; --scale applies to "
+                         "synthetic sequences, leave it out")
+        logger.warning(f"--scale {args.scale} applies to the synthetic sequences; {', '.join(own)} keep their own "
+                       "camera")
+    return the_plan
 
 
 class _Bars:

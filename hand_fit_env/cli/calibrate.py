@@ -8,9 +8,10 @@ import logging
 from pathlib import Path
 
 from hand_fit_env.calibration import DEFAULT_FRAMES, DEFAULT_SPAN, DEFAULT_SWEEPS, calibrate
-from hand_fit_env.cli.options import add_env_options, env_settings, non_negative_int, positive_int
+from hand_fit_env.cli.options import add_env_options, check_scale_applies, env_settings, non_negative_int, positive_int
 from hand_fit_env.cli.track import SEQUENCE_HELP
 from hand_fit_env.env_config import check_settings
+from hand_fit_env.model import HandModel
 from hand_fit_env.sequences import MaskError, absolute_sequence_name
 from hand_fit_env.settings import CLI_DEFAULTS
 
@@ -44,7 +45,10 @@ def run_calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     try:
         settings = env_settings(args, absolute_sequence_name(args.sequence))
         check_settings(settings)
-    except ValueError as exc:
+        check_scale_applies(args, settings.load_sequence(HandModel(settings.model_path, settings.shape)))
+    except MaskError as exc:
+        parser.error(f"--mask {args.mask}: {exc}")
+    except (ValueError, OSError) as exc:
         parser.error(str(exc))
     out = Path(args.out)
     if out.suffix != ".json":

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -174,6 +175,28 @@ def _shown(value: Any) -> str:
     return "none" if value is None else str(value)
 
 
+@dataclass(frozen=True)
+class Default:
+    """An option's default, told apart from the same value given on the command line (:func:`given`), so
+    that an option that does not apply (``--tessellation`` with raycast, ``--scale`` with a recording) is
+    refused when given rather than dropped unseen. ``--help`` shows the value."""
+
+    value: Any
+
+    def __str__(self) -> str:
+        return _shown(self.value)
+
+
+def given(value: Any) -> bool:
+    """Whether an option's value came from the command line (not its :class:`Default`)."""
+    return not isinstance(value, Default)
+
+
+def value_of(value: Any) -> Any:
+    """An option's value, its :class:`Default` unwrapped."""
+    return value.value if isinstance(value, Default) else value
+
+
 def default_scale(defaults: EnvSettings = CLI_DEFAULTS) -> float:
     """The ``--scale`` of ``defaults``' camera (1.0: the Kinect camera itself, or none)."""
     return defaults.camera.width / Camera().width if defaults.camera is not None else 1.0
@@ -187,14 +210,14 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
     scale = default_scale(d)
     group = parser.add_argument_group("environment (as gym.make('HandFit-v0', ...) takes it)")
     add = group.add_argument
-    add("--scale", type=parse_scale, default=scale,
+    add("--scale", type=parse_scale, default=Default(scale),
         help="image scale of the 640x480 Kinect camera for synthetic sequences (recordings keep their own camera)")
     add("--backend", default=d.backend, choices=BACKENDS,
         help="renderer: egl (MuJoCo's OpenGL renderer, the reference), warp (the [warp] extra) or raycast "
              "(analytic ray casting, the [raycast] extra; much the fastest on a CPU)")
-    add("--tessellation", type=parse_tessellation, default=d.tessellation,
-        help=f"egl only: primitive meshes SLICESxSTACKS, or 'default' for MuJoCo's 28x16 "
-             f"(default: {_shown(d.tessellation)})")
+    add("--tessellation", type=parse_tessellation, default=Default(d.tessellation),
+        help=f"egl only (refused with the ray-tracing backends): primitive meshes SLICESxSTACKS, or 'default' for "
+             f"MuJoCo's 28x16 (default: {_shown(d.tessellation)})")
     add("--threads", type=positive_int, default=d.threads, help=f"raycast only: {threads_help}")
     add("--eval-workers", type=positive_int, default=d.eval_workers,
         help="processes that score each batch, each with its own renderer")
@@ -229,15 +252,27 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
 
 def env_settings(args: argparse.Namespace, sequence: Any) -> EnvSettings:
     """The :class:`~hand_fit_env.settings.EnvSettings` of :func:`add_env_options`' options and ``sequence``.
-    The tessellation applies to egl only (the ray-tracing backends draw exact primitives); a mask file and a
-    model are made absolute, so a run folder's ``run.json`` works from any folder."""
+    The tessellation applies to egl only (the ray-tracing backends draw exact primitives: a ``--tessellation``
+    given with them is a ``ValueError``); a mask file and a model are made absolute, so a run folder's
+    ``run.json`` works from any folder."""
+    if args.backend != "egl" and given(args.tessellation):
+        raise ValueError(f"--tessellation {_shown(args.tessellation)} applies to --backend egl only; {args.backend} "
+                         "traces exact primitives (leave --tessellation out)")
     return EnvSettings(
-        sequence=sequence, camera=Camera().scaled(args.scale),
+        sequence=sequence, camera=Camera().scaled(value_of(args.scale)),
         model_path=str(Path(args.model_path).resolve()) if args.model_path else None, shape=args.shape,
         backend=args.backend,
-        tessellation=args.tessellation if args.backend == "egl" else None, threads=args.threads,
+        tessellation=value_of(args.tessellation) if args.backend == "egl" else None, threads=args.threads,
         eval_workers=args.eval_workers, roi_margin_px=args.roi_margin_px, segment_band_mm=args.segment_band_mm,
         max_depth_mm=args.max_depth_mm, depth_scale=args.depth_scale,
         mask=str(Path(args.mask).resolve()) if args.mask else None, out_of_bounds=args.out_of_bounds,
         lambda_d=args.lambda_d, lambda_s=args.lambda_s, lambda_m=args.lambda_m,
         depth_clamp_mm=args.depth_clamp_mm, lambda_e=args.lambda_e)
+
+
+def check_scale_applies(args: argparse.Namespace, sequence: Any) -> None:
+    """``ValueError`` where ``--scale`` was given for a recording, which keeps its own camera."""
+    camera = getattr(sequence, "camera", None)
+    if camera is not None and given(args.scale):
+        raise ValueError(f"--scale {args.scale}: {getattr(sequence, 'name', 'the recording')} keeps its own camera "
+                         f"({camera.width}x{camera.height}); --scale applies to synthetic sequences, leave it out")

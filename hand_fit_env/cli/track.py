@@ -11,6 +11,7 @@ import numpy as np
 from hand_fit_env.cli.options import (
     add_env_options,
     add_method_param_option,
+    check_scale_applies,
     default_scale,
     env_settings,
     method_params,
@@ -132,6 +133,10 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error(f"--mask {args.mask}: {exc}")
     except (ValueError, OSError) as exc:
         parser.error(f"--sequence {args.sequence}: {exc}")
+    try:
+        check_scale_applies(args, sequence)
+    except ValueError as exc:
+        parser.error(str(exc))
     settings = settings.for_sequence(sequence)
     frames, strip = _frames_to_track(parser, args, sequence)
     model = HandModel(settings.model_path, settings.shape)

@@ -7,8 +7,9 @@ interest is just another frustum: its pixels are the full image's pixels there.
 
 Precision: the rasteriser's float arithmetic depends on where in the buffer a
 tile lies, so the same pose drawn in two tiles (or in a region and in the full
-frame) gives identical silhouettes and depth equal to within about 0.005 mm
-(bounded at 0.01 mm by ``tests/test_render.py``), not bit for bit.
+frame) gives depth equal to within about 0.005 mm and, for about 1 % of poses, a
+silhouette one edge pixel apart, not bit for bit (measured by
+``scripts/egl_tile_rounding.py``, bounds in docs/backends.md).
 """
 
 from __future__ import annotations

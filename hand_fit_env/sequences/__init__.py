@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 from pathlib import Path
 
 from hand_fit_env.model import HandModel
@@ -71,8 +72,10 @@ def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = No
         return named
     encoding, path = split_encoding(name)
     if encoding is None and not Path(path).exists():
+        close = difflib.get_close_matches(Path(name).name, SUITE + FOREIGN_SEQUENCES, n=1, cutoff=0.75)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ValueError(f"unknown sequence {name!r}: not one of {', '.join(SUITE + FOREIGN_SEQUENCES)} (or "
-                         "<name>@shape<k>) and no such file or folder")
+                         f"<name>@shape<k>) and no such file or folder{hint}")
     return load_recording(path, encoding=encoding, depth_scale=depth_scale)
 
 
