@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -15,6 +16,7 @@ import pytest
 from helpers import install_fake_plugin
 
 import optimizers
+from hand_fit_env.benchmarks.jobs import BenchJob
 from hand_fit_env.benchmarks.report import TIMING_FIELDS
 from hand_fit_env.camera import Camera
 from hand_fit_env.cli import main
@@ -351,7 +353,7 @@ def test_bench_log_without_a_terminal_plan_estimate_and_file_modes(tmp_path, cap
     plan = [i for i, line in enumerate(err) if line.startswith("2 jobs: 0 already finished in ")]
     assert len(plan) == 1 and "2 to run (4 frames, 240 evaluations)" in err[plan[0]], err
     assert plan[0] < min(err.index(line) for line in done)
-    estimate = [line for line in err if line.startswith("first job:")]
+    estimate = [line for line in err if line.startswith("about ") and " left for " in line]
     assert len(estimate) == 1 and "left for 1 jobs" in estimate[0], err
     assert err.index(estimate[0]) > err.index(done[0])
 
@@ -366,7 +368,7 @@ def test_bench_log_without_a_terminal_plan_estimate_and_file_modes(tmp_path, cap
                  "--frames", "2", "--evaluations-per-frame", "60", "--no-plots", "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "2 jobs: 2 already finished" in err and "0 to run (0 frames, 0 evaluations)" in err
-    assert "first job:" not in err and "done " not in err
+    assert " left for " not in err and "done " not in err
 
 
 def test_bench_job_files_of_a_family_method_have_no_colon(tmp_path, capsys):
@@ -380,7 +382,7 @@ def test_bench_job_files_of_a_family_method_have_no_colon(tmp_path, capsys):
     assert names == ["paper-synthetic__ng_OnePlusOne__e60__seed0.npz",
                      "paper-synthetic__ng_OnePlusOne__e60__seed0.timing.json"]
     assert not any(":" in name for name in names)
-    assert "1 jobs: 0 already finished" in err and "first job:" not in err  # nothing left to estimate
+    assert "1 jobs: 0 already finished" in err and " left for " not in err  # nothing left to estimate
 
 
 # ------------------------------------------------------------------- signals and dying workers (Linux /proc)
@@ -493,3 +495,46 @@ def test_a_dask_cluster_without_workers_says_so_and_when_they_are_back(caplog, m
     assert len(messages) == 2
     assert "no Dask worker is connected to the Dask scheduler tcp://h:8786" in messages[0]
     assert "dask worker tcp://h:8786" in messages[0] and "worker(s) connected again" in messages[1]
+
+
+def test_the_time_left_counts_each_method_at_its_own_speed_and_an_untimed_one_at_the_slowest(caplog):
+    from hand_fit_env.benchmarks.bench import _log_time_left
+    from hand_fit_env.benchmarks.executors import InlineExecutor, Runner
+
+    env = CLI_DEFAULTS.replace(sequence="paper-synthetic")
+    plan = SimpleNamespace(frames={"paper-synthetic": 100})
+    left = [BenchJob("pso", 1, 60, env), BenchJob("ng:NGOpt", 0, 60, env), BenchJob("ng:NGOpt", 1, 60, env)]
+    runner = Runner(InlineExecutor(), 2, None, "2 local processes")
+    with caplog.at_level("INFO", logger="hand_fit_env.benchmarks.bench"):
+        _log_time_left(plan, runner, left, {("pso", 60): 0.1})  # NGOpt not timed: counted at pso's 0.1 s
+        _log_time_left(plan, runner, left[1:], {("pso", 60): 0.1, ("ng:NGOpt", 60): 1.2})
+    first, second = (r.getMessage() for r in caplog.records)
+    assert first.startswith("about 15 s left for 3 jobs, 2 at a time")
+    assert "counted at the slowest: ng:NGOpt@60" in first
+    assert second.startswith("about 2 min left for 2 jobs") and "not yet timed" not in second  # 2 x 100 x 1.2 / 2
+
+
+def test_each_method_keeps_its_colour_and_plot_titles_name_the_backend(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    from matplotlib.axes import Axes
+
+    from hand_fit_env.benchmarks import plots
+
+    assert plots.method_colour("psopf") == plots.METHOD_COLOURS["psopf"]
+    assert len(set(plots.METHOD_COLOURS.values())) == len(plots.METHOD_COLOURS)
+    assert plots.method_colour("my-es") == plots.method_colour("my-es")  # by name, not by plotting order
+    titles, colours = [], {}
+    original_plot = Axes.plot
+    monkeypatch.setattr(Axes, "set_title", lambda self, text, **kw: titles.append(text))
+
+    def plot(self, *args, label=None, color=None, **kwargs):
+        colours[str(label).split(" (")[0]] = color
+        return original_plot(self, *args, label=label, color=color, **kwargs)
+
+    monkeypatch.setattr(Axes, "plot", plot)
+    out = tmp_path / "out"
+    assert main(["bench", "--methods", "psopf,pso", "--seeds", "1", "--frames", "2", "--scale", "0.25",
+                 "--evaluations-per-frame", "60", "--backend", "raycast", "--threads", "1", "--quiet",
+                 "--out", str(out)]) == 0
+    assert titles and all(title.startswith("paper-synthetic (raycast)") for title in titles), titles
+    assert colours["psopf"] == plots.METHOD_COLOURS["psopf"] and colours["pso"] == plots.METHOD_COLOURS["pso"]

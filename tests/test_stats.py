@@ -149,7 +149,7 @@ def test_markdown_shows_the_interval_comparison_and_leaderboard(tiny_rows):
     cells = [c.strip() for c in ours.strip("|").split("|")]
     half = 4.3026527 * np.std([1.0, 2.5, 2.0], ddof=1) / math.sqrt(3)
     mean = 5.5 / 3
-    assert cells[5] == f"{mean:.2f} [{mean - half:.2f}, {mean + half:.2f}]"
+    assert cells[5] == f"{mean:.2f} [{max(mean - half, 0.0):.2f}, {mean + half:.2f}]"  # an error: from 0
     assert cells[9].startswith("-1.17 [") and cells[10] == "0.25" and cells[11] == "3/3"
     assert "Leaderboard at 60 evaluations/frame" in md
     board_lines = [line for line in md.splitlines() if line.startswith("| 1 | psopf |")]
@@ -171,3 +171,9 @@ def test_summary_json_holds_the_leaderboard(tiny_rows, tmp_path):
     assert saved["rows"][0]["vs_reference_mean"] is None  # NaN as null
     assert (tmp_path / "leaderboard.csv").read_text().splitlines()[0].startswith(
         "evaluations_per_frame,method,mean_rank,sequences,mean_score")
+
+
+def test_an_error_interval_is_shown_from_zero_a_difference_s_is_not():
+    assert report._ci(0.5, 2.0) == "0.50 [0.00, 2.50]"  # two seeds: t = 12.7 makes wide intervals
+    assert report._ci(-0.5, 2.0, signed=True) == "-0.50 [-2.50, +1.50]"
+    assert report._ci(3.0, 1.0) == "3.00 [2.00, 4.00]"

@@ -372,7 +372,7 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
     in_flight: dict[Future, BenchJob] = {}
     failures: list[tuple[BenchJob, BaseException]] = []
     retried: set[str] = set()  # jobs already run again once after their worker died
-    estimated = False
+    timed: dict[tuple[str, int], float] = {}  # seconds per frame of the first finished job per (method, budget)
     while queue or in_flight:
         if interrupts.seen:
             raise KeyboardInterrupt
@@ -402,18 +402,30 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
             if runner.frame_progress is not None:
                 runner.frame_progress(job.key, len(walls), len(walls))
             logger.info(f"done {job.key}: {per_frame:.2f} s/frame")
-            left = queue + list(in_flight.values())
-            if not estimated and left:
-                estimated = True
-                seconds = per_frame * sum(plan.frames[j.sequence] for j in left) / runner.capacity
-                logger.info(f"first job: {sum(walls):.0f} s ({per_frame:.2f} s/frame); about {_duration(seconds)} "
-                            f"left for {len(left)} jobs, {runner.capacity} at a time (jobs of other methods or "
-                            "budgets may run faster or slower)")
+            if (job.method, job.evaluations_per_frame) not in timed:
+                timed[job.method, job.evaluations_per_frame] = per_frame
+                _log_time_left(plan, runner, queue + list(in_flight.values()), timed)
         if lost:
             if interrupts.seen:
                 raise KeyboardInterrupt
             _retry_lost(runner, lost + [in_flight.pop(f) for f in list(in_flight)], queue, retried, failures)
     return failures
+
+
+def _log_time_left(plan: BenchPlan, runner: Runner, left: list[BenchJob], timed: dict[tuple[str, int], float]) -> None:
+    """Log the time left, from each (method, budget)'s first finished job; one not yet timed counts at the
+    slowest seen so far (an estimate that grows rather than one that is 6 times short, as nevergrad's jobs
+    made the first-job estimate). Logged again when another (method, budget) is first timed."""
+    if not left:
+        return
+    slowest = max(timed.values())
+    seconds = sum(plan.frames[j.sequence] * timed.get((j.method, j.evaluations_per_frame), slowest)
+                  for j in left) / runner.capacity
+    untimed = sorted({f"{j.method}@{j.evaluations_per_frame}" for j in left
+                      if (j.method, j.evaluations_per_frame) not in timed})
+    guess = f"; not yet timed, counted at the slowest: {', '.join(untimed)}" if untimed else ""
+    logger.info(f"about {_duration(seconds)} left for {len(left)} jobs, {runner.capacity} at a time (from the first "
+                f"job of each method and budget{guess})")
 
 
 def _retry_lost(runner: Runner, lost: list[BenchJob], queue: list[BenchJob], retried: set[str],

@@ -18,6 +18,7 @@ global pyplot state or display is touched.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -61,6 +62,24 @@ def _slug(sequence: str) -> str:
     return sequence_stem(sequence)
 
 
+#: the colours (matplotlib's tab10) of the built-in methods, the same in every plot and run
+METHOD_COLOURS = {
+    "pf": "#7f7f7f", "pso": "#1f77b4", "psopf": "#ff7f0e", "psopf-sa": "#bcbd22", "psopf-pr": "#8c564b",
+    "psopf-plain": "#e377c2", "psopf-refine": "#2ca02c", "cma": "#d62728", "ng:NGOpt": "#9467bd",
+    "ng:TwoPointsDE": "#17becf",
+}
+_OTHER_COLOURS = ("#aec7e8", "#ffbb78", "#98df8a", "#ff9896", "#c5b0d5", "#c49c94", "#f7b6d2", "#c7c7c7",
+                  "#dbdb8d", "#9edae5", "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173")
+
+
+def method_colour(method: str) -> str:
+    """The colour of ``method`` in every plot: :data:`METHOD_COLOURS`, else one picked by a digest of its name
+    (stable across runs and whatever other methods are plotted)."""
+    if method in METHOD_COLOURS:
+        return METHOD_COLOURS[method]
+    return _OTHER_COLOURS[int(hashlib.sha256(method.encode()).hexdigest(), 16) % len(_OTHER_COLOURS)]
+
+
 def write_plots(out: Path, results: Sequence[tuple[BenchJob, Any]], rows: list[dict[str, Any]],
                 methods: Sequence[str]) -> list[Path]:
     """Write every plot that the finished jobs support into ``out``; returns the paths."""
@@ -69,30 +88,31 @@ def write_plots(out: Path, results: Sequence[tuple[BenchJob, Any]], rows: list[d
     for sequence in sorted({job.label for job, _ in results}):
         mine = [(j, r) for j, r in results if j.label == sequence]
         budgets = sorted({j.evaluations_per_frame for j, _ in mine})
+        titled = f"{sequence} ({', '.join(sorted({j.env.backend for j, _ in mine}))})"  # the renderer in every title
         has_truth = all(r.joint_angle_error_deg is not None for _, r in mine)
         for budget in budgets:
             at_budget = [(j, r) for j, r in mine if j.evaluations_per_frame == budget]
             written.append(_per_frame(out / f"matching_error-{_slug(sequence)}-e{budget}.png", at_budget, methods,
-                                      "matching_error", "matching error E", f"{sequence}, {budget} evaluations/frame"))
+                                      "matching_error", "matching error E", f"{titled}, {budget} evaluations/frame"))
             if has_truth:
                 written.append(_per_frame(out / f"joint_error-{_slug(sequence)}-e{budget}.png", at_budget, methods,
                                           "joint_angle_error_deg", "joint-angle error (deg)",
-                                          f"{sequence}, {budget} evaluations/frame"))
+                                          f"{titled}, {budget} evaluations/frame"))
             if all(r.keypoint_errors_mm is not None for _, r in at_budget):
-                written += _keypoint_plots(out, sequence, budget, at_budget, rows, methods)
+                written += _keypoint_plots(out, sequence, budget, at_budget, rows, methods, titled)
         stat = "joint_angle_error_deg_mean" if has_truth else "matching_error_mean"
         label = "mean joint-angle error (deg)" if has_truth else "mean matching error E"
         seq_rows = [r for r in rows if r["sequence"] == sequence]
         written.append(_bars(out / f"mean_error-{_slug(sequence)}.png", seq_rows, methods, budgets, stat, label,
-                             sequence))
+                             titled))
         if len(budgets) > 1:
             written.append(_sweep(out / f"budget_sweep-{_slug(sequence)}.png", seq_rows, methods, stat, label,
-                                  sequence))
+                                  titled))
     return written
 
 
-def _keypoint_plots(out: Path, sequence: str, budget: int, results, rows, methods) -> list[Path]:
-    title = f"{sequence}, {budget} evaluations/frame"
+def _keypoint_plots(out: Path, sequence: str, budget: int, results, rows, methods, titled: str) -> list[Path]:
+    title = f"{titled}, {budget} evaluations/frame"
     per_frame = _per_frame(out / f"keypoint_error-{_slug(sequence)}-e{budget}.png", results, methods,
                            "keypoint_error_mm", "mean keypoint error (mm)", title)
     figure = _figure()
@@ -102,7 +122,7 @@ def _keypoint_plots(out: Path, sequence: str, budget: int, results, rows, method
                     (sequence, budget, method)), None)
         if row is not None and row.get("within_mm"):
             axes.plot(CURVE_THRESHOLDS_MM, 100 * np.asarray(row["within_mm"]), label=f"{method} ({row['seeds']} "
-                      "seeds)", linewidth=1.2)
+                      "seeds)", linewidth=1.2, color=method_colour(method))
     axes.set_xlabel("worst keypoint error within x (mm)")
     axes.set_ylabel("frames (%)")
     axes.set_ylim(0, 100)
@@ -120,10 +140,10 @@ def _per_frame(path: Path, results, methods, field: str, ylabel: str, title: str
         length = min(len(s) for s in series)
         stack = np.stack([s[:length] for s in series])
         frames = np.arange(length)
-        line, = axes.plot(frames, stack.mean(axis=0), label=f"{method} ({len(series)} seeds)", linewidth=1.2)
+        colour = method_colour(method)
+        axes.plot(frames, stack.mean(axis=0), label=f"{method} ({len(series)} seeds)", linewidth=1.2, color=colour)
         if len(series) > 1:
-            axes.fill_between(frames, stack.min(axis=0), stack.max(axis=0), color=line.get_color(), alpha=0.2,
-                              linewidth=0)
+            axes.fill_between(frames, stack.min(axis=0), stack.max(axis=0), color=colour, alpha=0.2, linewidth=0)
     axes.set_xlabel("frame")
     axes.set_ylabel(ylabel)
     axes.set_title(title + " (line: mean over seeds, band: min-max)", fontsize=9)
@@ -162,7 +182,8 @@ def _sweep(path: Path, rows, methods, stat: str, ylabel: str, sequence: str) -> 
         if not mine:
             continue
         axes.errorbar([r["evaluations_per_frame"] for r in mine], [r[stat] for r in mine],
-                      yerr=[r[f"{stat}_spread"] for r in mine], marker="o", capsize=3, label=method)
+                      yerr=[r[f"{stat}_spread"] for r in mine], marker="o", capsize=3, label=method,
+                      color=method_colour(method))
     budgets = sorted({r["evaluations_per_frame"] for r in rows})
     axes.set_xscale("log")
     axes.set_xticks(budgets, [str(b) for b in budgets])

@@ -16,7 +16,9 @@ metric for every row (``score_metric``, one of :data:`METRICS`; by default the p
 joint-angle error in degrees), NaN where a sequence lacks it, so degrees are never averaged with
 millimetres or ``E``. ``score_ci95`` is the half-width of the 95 % Student-t confidence interval of
 its mean across seeds (NaN for one seed); ``<statistic>_ci95`` the same for the mean joint-angle,
-matching and keypoint errors. Every method is compared with a reference method (``--reference``,
+matching and keypoint errors. The Markdown tables show an error's interval from at least 0 (an error
+cannot be negative; with 2 seeds the t interval is wide: ``t = 12.7``). Every method is compared with a
+reference method (``--reference``,
 default ``psopf``) on the seeds both ran for the same sequence and budget: the paired differences
 ``score(method) - score(reference)`` give ``vs_reference_mean`` (negative: better than the
 reference), its 95 % t interval ``vs_reference_ci95``, the exact two-sided Wilcoxon signed-rank
@@ -406,13 +408,16 @@ def _pm(mean: float, spread: float, digits: int = 2, seeds: int | None = None) -
 
 
 def _ci(mean: float, halfwidth: float, digits: int = 2, signed: bool = False) -> str:
-    """``mean [low, high]``; ``mean [n/a]`` without an interval (one seed), ``-`` for NaN."""
+    """``mean [low, high]``; ``mean [n/a]`` without an interval (one seed), ``-`` for NaN. An error (not
+    ``signed``) cannot be negative, so its interval's low end is shown as at least 0 (the ``*_ci95``
+    half-widths in the files are the symmetric t interval's)."""
     if np.isnan(mean):
         return "-"
     sign = "+" if signed else ""
     if np.isnan(halfwidth):
         return f"{mean:{sign}.{digits}f} [n/a]"
-    return f"{mean:{sign}.{digits}f} [{mean - halfwidth:{sign}.{digits}f}, {mean + halfwidth:{sign}.{digits}f}]"
+    low = mean - halfwidth if signed else max(mean - halfwidth, 0.0)
+    return f"{mean:{sign}.{digits}f} [{low:{sign}.{digits}f}, {mean + halfwidth:{sign}.{digits}f}]"
 
 
 def write_summary(out: Path, rows: list[dict[str, Any]], header: dict[str, Any]) -> list[Path]:
