@@ -176,8 +176,9 @@ def shrinking_sequence(hand, scenes) -> DepthSequence:
 
 
 def warnings_of(caplog) -> list[str]:
+    """The shrunk-hand warnings (a frame with no hand at all is reported apart, as "no hand seen")."""
     return [r.getMessage() for r in caplog.records if r.name == "hand_fit_env.observation"
-            and r.levelno == logging.WARNING]
+            and r.levelno == logging.WARNING and "no hand seen" not in r.getMessage()]
 
 
 def test_a_frame_whose_hand_shrinks_below_half_is_named_once(hand, scenes, caplog):
@@ -190,6 +191,8 @@ def test_a_frame_whose_hand_shrinks_below_half_is_named_once(hand, scenes, caplo
     assert message.startswith("frame 2: the segmented hand covers ") and "of frame 1's area" in message
     assert f"({areas[2]} of {areas[1]} px" in message and "a hole or shadow may have cut it" in message
     assert observations.shrunk_frames == (2,)  # frame 4 has no hand: reported as such, not here
+    no_hand = [r.getMessage()[:22] for r in caplog.records if "no hand seen" in r.getMessage()]
+    assert no_hand == ["frame 4: no hand seen:"]
     observations.frame(2, None, None)
     assert len(warnings_of(caplog)) == 1  # asked again: not named again
 
