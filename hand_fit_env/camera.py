@@ -69,15 +69,16 @@ class Camera:
             object.__setattr__(self, name, integer(f"camera {name} (pixels)", getattr(self, name), whole_floats=True))
 
     def check_plausible(self) -> None:
-        """``ValueError`` unless these are a depth camera's intrinsics: the principal point inside the image
-        (``-0.5 <= cx <= width - 0.5``, likewise ``cy``) and a field of view of 1 to 178 degrees on each axis.
-        Checked where intrinsics come in (``gym.make(camera=)``, a recording's ``intrinsics.json``), not on
-        :meth:`crop`'s cameras, whose principal point may lie outside the crop."""
+        """``ValueError`` unless these are a depth camera's intrinsics: the principal point within the image
+        widened by half its size on each side (``-width / 2 <= cx <= 1.5 width``, likewise ``cy``: a sensor's is
+        near the centre, a modest crop moves it off-centre) and a field of view of 1 to 178 degrees on each
+        axis. Checked where intrinsics come in (``gym.make(camera=)``, a recording's ``intrinsics.json``), not
+        on :meth:`crop`'s cameras, whose principal point may lie anywhere."""
         for name, centre, size in (("cx", self.cx, self.width), ("cy", self.cy, self.height)):
-            if not -0.5 <= centre <= size - 0.5:
-                raise ValueError(f"camera {name}={centre:g} px lies outside the {self.width} x {self.height} image; "
-                                 f"expected -0.5 <= {name} <= {size - 0.5:g} (the principal point, about the "
-                                 "image centre)")
+            if not -size / 2 <= centre <= 1.5 * size:
+                raise ValueError(f"camera {name}={centre:g} px lies far outside the {self.width} x {self.height} "
+                                 f"image; expected {-size / 2:g} <= {name} <= {1.5 * size:g} (the principal point, "
+                                 "near the image centre)")
         for name, focal, size in (("fx", self.fx, self.width), ("fy", self.fy, self.height)):
             fov = float(np.degrees(2.0 * np.arctan(size / (2.0 * focal))))
             if not FIELD_OF_VIEW_DEG[0] <= fov <= FIELD_OF_VIEW_DEG[1]:

@@ -7,6 +7,7 @@ the bounds policy (:meth:`hand_fit_env.model.HandModel.check_poses`) live in the
 
 from __future__ import annotations
 
+import copy
 import logging
 from typing import Any
 
@@ -123,7 +124,8 @@ class HandFitEnv(gym.Env, EzPickle):
         requested = options.get("initial_pose")
         checked = None if requested is None else self._check_pose(requested, "options['initial_pose']")
         # everything that can fail runs before the episode state changes; a failure restores the generator
-        before = (self._np_random, self._np_random_seed, self._noise_seed)
+        # (a copy of its state: with seed=None reset() draws from the same Generator object)
+        before = (copy.deepcopy(self._np_random), self._np_random_seed, self._noise_seed)
         try:
             super().reset(seed=seed)
             self._noise_seed = int(self.np_random.integers(2**63))
@@ -132,8 +134,7 @@ class HandFitEnv(gym.Env, EzPickle):
             self._ready_evaluator().set_frame(observed, initial)
         except BaseException:
             self._np_random, self._np_random_seed, self._noise_seed = before
-            if self._evaluator is not None and self._observed is not None:
-                self._evaluator.set_frame(self._observed, self._previous)
+            self._restore_frame()
             raise
         source = "option" if checked is not None else (
             "ground_truth" if self.sequence.ground_truth is not None else "centroid")
@@ -275,6 +276,16 @@ class HandFitEnv(gym.Env, EzPickle):
                 self._drawer = make_drawer(self.config)
             drawer = self._drawer
         return self._observations.frame(t, drawer.draw_observation, self._noise_seed)
+
+    def _restore_frame(self) -> None:
+        """After a failed reset: the scorer back on the frame the episode was at (a failure here is logged, not
+        raised over the reset's own error)."""
+        if self._evaluator is None or self._observed is None:
+            return
+        try:
+            self._evaluator.set_frame(self._observed, self._previous)
+        except Exception:  # noqa: BLE001  (the reset's error is the one to show)
+            logger.exception("could not put the scorer back on frame %d after a failed reset()", self._t)
 
     def _check_pose(self, pose: object, name: str) -> np.ndarray:
         return self.model.check_pose(pose, name=name, out_of_bounds=self.out_of_bounds)

@@ -473,7 +473,7 @@ def test_jobs_of_a_worker_that_died_run_again_on_a_fresh_pool(tmp_path):
     assert len(job_files(out)) == 4 and "BrokenProcessPool" not in err
 
 
-def test_a_dask_cluster_without_workers_says_so_and_when_they_are_back(caplog, monkeypatch):
+def test_a_dask_cluster_without_workers_says_so_and_when_they_are_back(caplog):
     from hand_fit_env.benchmarks import executors
 
     class Client:
@@ -483,9 +483,9 @@ def test_a_dask_cluster_without_workers_says_so_and_when_they_are_back(caplog, m
             return self.workers
 
     clock = iter(float(t) for t in range(0, 1000, 5))
-    monkeypatch.setattr(executors.time, "monotonic", lambda: next(clock))
     client = Client()
-    watch = executors._WorkerWatch(client, "Dask scheduler tcp://h:8786", "tcp://h:8786", every_s=1, repeat_s=60)
+    watch = executors._WorkerWatch(client, "Dask scheduler tcp://h:8786", "tcp://h:8786", every_s=1, repeat_s=60,
+                                   clock=lambda: next(clock))
     with caplog.at_level("INFO", logger="hand_fit_env.benchmarks.executors"):
         watch()  # t = 0: no worker
         watch()  # t = 5: said already, not again within repeat_s
@@ -538,3 +538,24 @@ def test_each_method_keeps_its_colour_and_plot_titles_name_the_backend(tmp_path,
                  "--out", str(out)]) == 0
     assert titles and all(title.startswith("paper-synthetic (raycast)") for title in titles), titles
     assert colours["psopf"] == plots.METHOD_COLOURS["psopf"] and colours["pso"] == plots.METHOD_COLOURS["pso"]
+
+
+@pytest.mark.slow
+def test_a_job_that_kills_its_worker_fails_alone_and_the_others_finish(tmp_path, monkeypatch, capsys):
+    install_fake_plugin(tmp_path, monkeypatch, "deadly_plugin",
+                        "import os, signal\n"
+                        "from optimizers.pso import GaussianPSO\n"
+                        "class Deadly(GaussianPSO):\n"
+                        "    def tell(self, errors):\n"
+                        "        os.kill(os.getpid(), signal.SIGKILL)  # the worker process dies at once\n"
+                        "def make(**params):\n    return Deadly(**params)\n",
+                        "deadly = deadly_plugin:make")
+    out = tmp_path / "out"
+    assert main(["bench", "--methods", "pso,deadly", "--seeds", "2", "--frames", "2", "--scale", "0.25",
+                 "--evaluations-per-frame", "60", "--backend", "raycast", "--threads", "1", "--jobs", "2",
+                 "--no-plots", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "a worker process died; running its" in err and "one at a time (lost before)" in err
+    for seed in (0, 1):
+        assert f"job paper-synthetic__deadly__e60__seed{seed} failed: its worker process died while it ran alone" in err
+    assert sorted(job_files(out)) == ["paper-synthetic__pso__e60__seed0.npz", "paper-synthetic__pso__e60__seed1.npz"]

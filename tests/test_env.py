@@ -289,10 +289,12 @@ def test_a_reset_that_raises_leaves_the_env_as_it_was(bad_options):
 
     undisturbed, disturbed = env_at_frame_2(), env_at_frame_2()
     try:
+        for e in (undisturbed, disturbed):
+            e.unwrapped.evaluate(e.unwrapped.sequence.ground_truth[2][None])
         with pytest.raises((ValueError, TypeError)):
             disturbed.reset(seed=99, options=bad_options)
         pose = disturbed.unwrapped.sequence.ground_truth[2] + 1.0
-        assert disturbed.unwrapped.frame_index == 2 and disturbed.unwrapped.evaluations["total"] == 0
+        assert disturbed.unwrapped.frame_index == 2 and disturbed.unwrapped.evaluations["total"] == 1
         np.testing.assert_array_equal(disturbed.unwrapped.evaluate(pose[None]),
                                       undisturbed.unwrapped.evaluate(pose[None]))
         for _ in range(2):  # the frames after it: the same noise, the same frame for evaluate and step
@@ -312,3 +314,30 @@ def test_step_info_says_which_frame_each_key_is_about(env):
     obs, _, _, _, info = env.step(env.unwrapped.sequence.ground_truth[0])
     assert info["frame"] == 0 and info["observed_pixels"] == np.count_nonzero(scored)
     assert info["next_frame"] == 1 and info["next_observed_pixels"] == np.count_nonzero(obs["depth"])
+
+
+@pytest.mark.parametrize("seed", [None, 7])
+def test_a_reset_that_fails_reading_its_first_frame_restores_the_generator(seed, monkeypatch):
+    def make():
+        e = gym.make("HandFit-v0", sequence="paper-synthetic-noisy", camera=SMALL, backend="raycast", threads=1)
+        e.reset(seed=5)
+        e.step(e.unwrapped.sequence.ground_truth[0])
+        return e
+
+    undisturbed, disturbed = make(), make()
+    try:
+        def unreadable(t):
+            raise OSError("the recording went away")
+
+        with monkeypatch.context() as patch:
+            patch.setattr(disturbed.unwrapped, "_load_frame", unreadable)
+            with pytest.raises(OSError, match="went away"):
+                disturbed.reset(seed=seed)  # fails after the generator was drawn from
+        assert disturbed.unwrapped.frame_index == 1
+        np.testing.assert_array_equal(disturbed.unwrapped.evaluate(undisturbed.unwrapped.sequence.ground_truth[1][None]),
+                                      undisturbed.unwrapped.evaluate(undisturbed.unwrapped.sequence.ground_truth[1][None]))
+        a, b = undisturbed.reset(seed=None)[0], disturbed.reset(seed=None)[0]  # the same generator: the same noise
+        np.testing.assert_array_equal(a["depth"], b["depth"])
+    finally:
+        undisturbed.close()
+        disturbed.close()

@@ -113,8 +113,9 @@ def write(path, image):
     (lambda d, bad=bad: (write(d / "a.png", np.ones((120, 160), np.uint16)), (d / "intrinsics.json").write_text(
         json.dumps({"fx": 140.0, "fy": 140.0, "cx": 79.5, "cy": 59.5, "width": 160, "height": 120} | bad))), message)
     for bad, message in [
-        ({"cx": -1e6}, "cx=-1e+06 px lies outside the 160 x 120 image"),
-        ({"cx": 100, "cy": -300}, "cy=-300 px lies outside"),
+        ({"cx": -1e6}, "cx=-1e+06 px lies far outside the 160 x 120 image"),
+        ({"cx": 100, "cy": -300}, "cy=-300 px lies far outside"),
+        ({"fx": "oops"}, "camera fx (pixels) must be a finite number, got 'oops'"),
         ({"fx": 1e12}, "fx=1e+12 px gives a field of view of"),
         ({"fx": True}, "camera fx (pixels) must be a finite number, got True"),
         ({"width": 160.7}, "camera width (pixels) must be an integer >= 1, got 160.7"),
@@ -234,6 +235,13 @@ def test_track_writes_a_run_and_show_redraws_it(saved, tmp_path, capsys):
     assert "not a run folder" in capsys.readouterr().err
 
 
+def test_intrinsics_json_numbers_may_be_written_as_strings(tmp_path):
+    write(tmp_path / "a.png", np.full((120, 160), 600, np.uint16))
+    (tmp_path / "intrinsics.json").write_text(json.dumps({"fx": "143.95", "fy": "143.95", "cx": "79.5", "cy": 59.5,
+                                                          "width": "160", "height": 120}))
+    assert load_recording(tmp_path).camera == Camera().scaled(0.25)
+
+
 def test_intrinsics_json_may_hold_only_the_depth_scale(tmp_path):
     write(tmp_path / "a.png", np.full((120, 160), 60, np.uint16))
     (tmp_path / "intrinsics.json").write_text(json.dumps({"depth_scale": 10.0}))  # centimetres, default camera
@@ -244,5 +252,5 @@ def test_intrinsics_json_may_hold_only_the_depth_scale(tmp_path):
 @pytest.mark.parametrize("camera", [Camera(cx=-1e6), Camera(fx=1e12, fy=1e12), Camera().scaled(0.5).crop(
     RegionOfInterest(0, 0, 100, 100))])
 def test_gym_make_refuses_implausible_intrinsics(camera):
-    with pytest.raises(ValueError, match="lies outside|field of view"):
+    with pytest.raises(ValueError, match="lies far outside|field of view"):
         gym.make("HandFit-v0", camera=camera)

@@ -43,6 +43,7 @@ from hand_fit_env.benchmarks import report
 from hand_fit_env.benchmarks.executors import Runner
 from hand_fit_env.benchmarks.jobs import (
     BenchJob,
+    JobOutput,
     StaleResultError,
     finished,
     load_result,
@@ -57,6 +58,7 @@ from hand_fit_env.checks import integer
 from hand_fit_env.env_config import check_settings
 from hand_fit_env.files import write_atomic
 from hand_fit_env.model import HandModel
+from hand_fit_env.sequences import absolute_sequence_name
 from hand_fit_env.sequences.suite import SEQUENCE_GROUPS
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 from hand_fit_env.shape import HandShape
@@ -65,6 +67,8 @@ logger = logging.getLogger(__name__)
 
 CALIBRATION_FOLDER = "calibration"
 CALIBRATED = "calibrated"
+#: the key of a calibration's ``.settings.json`` that holds the digest of the sequence's data it was made on
+SEQUENCE_DIGEST_KEY = "sequence_digest"
 
 
 @dataclass(frozen=True)
@@ -106,6 +110,10 @@ class BenchPlan:
         settings it was calibrated with are beside it (``.settings.json``)."""
         return self.out / CALIBRATION_FOLDER / f"{sequence_stem(sequence)}.json"
 
+    def sequence_digest(self, sequence: str) -> str:
+        """:func:`~hand_fit_env.benchmarks.jobs.sequence_digest` of ``sequence``'s data, as its jobs carry it."""
+        return next(job.content.get("sequence", "") for job in self.jobs if job.sequence == sequence)
+
     def job_env(self, sequence: str) -> EnvSettings:
         """The environment of ``sequence``'s jobs (``camera`` ``None`` where the sequence brings its own)."""
         return next(job.env for job in self.jobs if job.sequence == sequence)
@@ -115,8 +123,9 @@ class BenchPlan:
         sequences calibrated so far (:func:`run` calibrates the others first)."""
         calibrated = []
         if self.calibrate:
-            shapes = {name: _load_calibration(self, name) for name in self.sequences
-                      if self.calibration_path(name).exists()}
+            kept = {name: _load_calibration(self, name) for name in self.sequences
+                    if self.calibration_path(name).exists()}
+            shapes = {name: shape for name, shape in kept.items() if shape is not None}
             calibrated = [dataclasses.replace(job, env=job.env.replace(shape=shapes[job.sequence]),
                                               variant=CALIBRATED) for job in self.jobs if job.sequence in shapes]
         return self.jobs + calibrated
@@ -178,7 +187,8 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     integer("frames", frames, allow_none=True, none_means="every frame")
     params = dict(params or {})
     check_settings(env)
-    names = list(dict.fromkeys(n for s in sequences for n in SEQUENCE_GROUPS.get(s, (s,))))
+    # a recording by its absolute path: its job files are keyed by it, the same from any folder
+    names = list(dict.fromkeys(absolute_sequence_name(n) for s in sequences for n in SEQUENCE_GROUPS.get(s, (s,))))
     if not names:
         raise ValueError("sequences: none given")
     model = HandModel(env.model_path, env.shape)
@@ -283,7 +293,9 @@ class _Interrupts:
             self.seen = True
             signal.default_int_handler(signum, frame)
 
-        previous = {signum: signal.signal(signum, handler) for signum in STOP_SIGNALS}
+        # a signal ignored on purpose (nohup's SIGHUP, a background job's SIGINT) stays ignored
+        previous = {signum: signal.signal(signum, handler) for signum in STOP_SIGNALS
+                    if signal.getsignal(signum) is not signal.SIG_IGN}
         try:
             yield self
         finally:
@@ -299,21 +311,24 @@ def threads_per_job(env: EnvSettings, runner: Runner) -> EnvSettings:
     return env.replace(threads=max(1, (os.cpu_count() or 1) // runner.capacity))
 
 
-def run(plan: BenchPlan, runner: Runner) -> BenchOutcome:
+def run(plan: BenchPlan, runner: Runner, pending: list[BenchJob] | None = None) -> BenchOutcome:
     """Run the plan's pending jobs on ``runner``, ``runner.capacity`` at a time, writing each as it finishes;
-    frame progress goes to the runner's ``frame_progress``, and one line per job, the first job's estimate
-    of the time left and each failure to this module's logger (INFO, ERROR).
+    frame progress goes to the runner's ``frame_progress``, and one line per job, the estimates of the time
+    left and each failure to this module's logger (INFO, ERROR).
 
     With ``plan.calibrate``, each sequence without a calibrated shape in ``out/calibration/`` is calibrated
-    first, in this process.
+    first, in this process. ``pending``: :meth:`BenchPlan.pending` where the caller has it already (each
+    call reads every finished file whole).
 
     Raises:
-        KeyboardInterrupt: Ctrl-C; the jobs finished until then are saved.
+        KeyboardInterrupt: Ctrl-C, SIGTERM or SIGHUP; the jobs finished until then are saved.
         StaleResultError: a result file in ``out`` was made with other settings.
+        ResultWriteError: a job's files could not be written (a full disk).
     """
     if plan.calibrate:
         calibrate_sequences(plan)
-    pending = plan.pending()
+    if pending is None:
+        pending = plan.pending()
     frames_to_run = sum(plan.frames[job.sequence] for job in pending)
     evaluations = sum(plan.frames[job.sequence] * job.evaluations_per_frame for job in pending)
     total = len(plan.all_jobs())
@@ -333,13 +348,15 @@ def calibrate_sequences(plan: BenchPlan) -> dict[str, HandShape]:
     shapes = {}
     for name in plan.sequences:
         path = plan.calibration_path(name)
-        if path.exists():
-            shapes[name] = _load_calibration(plan, name)
+        kept = _load_calibration(plan, name) if path.exists() else None
+        if kept is not None:
+            shapes[name] = kept
             continue
         settings = plan.job_env(name)
         result = calibrate(settings, seed=0)
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(_calibration_settings_path(path), json.dumps(settings.identity(), indent=1, sort_keys=True))
+        written = settings.identity() | {SEQUENCE_DIGEST_KEY: plan.sequence_digest(name)}
+        write_atomic(_calibration_settings_path(path), json.dumps(written, indent=1, sort_keys=True))
         shapes[name] = result.shape
         result.shape.save(path)
         logger.info(f"calibrated {name}: summed E {result.error_before:.3f} -> {result.error_after:.3f} in "
@@ -351,18 +368,27 @@ def _calibration_settings_path(path: Path) -> Path:
     return path.with_suffix(".settings.json")
 
 
-def _load_calibration(plan: BenchPlan, sequence: str) -> HandShape:
-    """The shape kept for ``sequence``; :class:`StaleResultError` where it was calibrated with other settings."""
+def _load_calibration(plan: BenchPlan, sequence: str) -> HandShape | None:
+    """The shape kept for ``sequence``; ``None`` (a warning says so) where the sequence's data changed since it
+    was calibrated, or the file predates the data's digest: then it is calibrated again.
+
+    Raises:
+        StaleResultError: it was calibrated with other settings, or cannot be read.
+    """
     path = plan.calibration_path(sequence)
     try:
         then = json.loads(_calibration_settings_path(path).read_text())
         shape = HandShape.load(path)
     except (OSError, ValueError) as exc:
         raise StaleResultError(f"{path}: not a readable calibration ({exc}); delete it to calibrate again") from exc
+    digest = then.pop(SEQUENCE_DIGEST_KEY, None)
     now = json.loads(json.dumps(plan.job_env(sequence).identity(), sort_keys=True))
     if then != now:
         raise StaleResultError(f"{path} was calibrated with other settings; use another --out folder or delete "
                                "the calibration folder")
+    if digest != plan.sequence_digest(sequence):
+        logger.warning(f"calibrating {sequence} again: its data changed since {path} was written")
+        return None
     return shape
 
 
@@ -371,16 +397,14 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
     queue = list(pending)
     in_flight: dict[Future, BenchJob] = {}
     failures: list[tuple[BenchJob, BaseException]] = []
-    retried: set[str] = set()  # jobs already run again once after their worker died
+    losses: dict[str, int] = {}  # how often each job's worker died under it
+    alone: set[str] = set()  # jobs lost twice: run one at a time, so the one that kills its worker is found
     timed: dict[tuple[str, int], float] = {}  # seconds per frame of the first finished job per (method, budget)
     while queue or in_flight:
         if interrupts.seen:
             raise KeyboardInterrupt
-        while queue and len(in_flight) < runner.capacity:
-            job = queue.pop(0)
-            runnable = dataclasses.replace(job, env=threads_per_job(job.env, runner))
-            in_flight[runner.executor.submit(run_job, runnable, runner.progress)] = job
-        finished_now, _ = wait(list(in_flight), timeout=0.25, return_when=FIRST_COMPLETED)
+        broken = _submit(runner, queue, in_flight, alone)
+        finished_now = [] if broken else wait(list(in_flight), timeout=0.25, return_when=FIRST_COMPLETED)[0]
         runner.poll()
         lost: list[BenchJob] = []
         for future in finished_now:
@@ -396,7 +420,7 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
                 failures.append((job, exc))
                 logger.error(f"job {job.key} failed: {type(exc).__name__}: {exc}")
                 continue
-            write_output(plan.out, output)
+            _write(plan, output)
             walls = output.timing["wall_time_s"]
             per_frame = sum(walls) / max(len(walls), 1)
             if runner.frame_progress is not None:
@@ -405,11 +429,44 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
             if (job.method, job.evaluations_per_frame) not in timed:
                 timed[job.method, job.evaluations_per_frame] = per_frame
                 _log_time_left(plan, runner, queue + list(in_flight.values()), timed)
-        if lost:
+        if lost or broken:
             if interrupts.seen:
                 raise KeyboardInterrupt
-            _retry_lost(runner, lost + [in_flight.pop(f) for f in list(in_flight)], queue, retried, failures)
+            _retry_lost(runner, lost + [in_flight.pop(f) for f in list(in_flight)], queue, losses, alone, failures)
     return failures
+
+
+def _submit(runner: Runner, queue: list[BenchJob], in_flight: dict[Future, BenchJob], alone: set[str]) -> bool:
+    """Submit queued jobs up to the runner's capacity (a job in ``alone`` only into an empty pool, and nothing
+    beside it); True where the pool turned out broken (the job stays queued)."""
+    while queue and len(in_flight) < runner.capacity:
+        if any(job.key in alone for job in in_flight.values()) or (queue[0].key in alone and in_flight):
+            return False
+        job = queue.pop(0)
+        try:
+            future = runner.executor.submit(run_job, dataclasses.replace(job, env=threads_per_job(job.env, runner)),
+                                            runner.progress)
+        except BrokenExecutor:  # its worker died just now, before the futures said so
+            queue.insert(0, job)
+            return True
+        in_flight[future] = job
+    return False
+
+
+def _write(plan: BenchPlan, output: JobOutput) -> None:
+    try:
+        write_output(plan.out, output)
+    except OSError as exc:
+        raise ResultWriteError(plan.out, exc) from exc
+
+
+class ResultWriteError(RuntimeError):
+    """A result file could not be written into the bench's ``out`` folder (a full disk, a folder gone)."""
+
+    def __init__(self, out: Path, cause: OSError) -> None:
+        where = f" ({cause.filename})" if cause.filename else ""
+        super().__init__(f"could not write to {out}{where}: {cause.strerror or cause}")
+        self.cause = cause
 
 
 def _log_time_left(plan: BenchPlan, runner: Runner, left: list[BenchJob], timed: dict[tuple[str, int], float]) -> None:
@@ -428,18 +485,24 @@ def _log_time_left(plan: BenchPlan, runner: Runner, left: list[BenchJob], timed:
                 f"job of each method and budget{guess})")
 
 
-def _retry_lost(runner: Runner, lost: list[BenchJob], queue: list[BenchJob], retried: set[str],
-                failures: list[tuple[BenchJob, BaseException]]) -> None:
-    """After a worker process died, the jobs of its pool (``lost``) run again once, first, on a fresh pool
-    (:meth:`Runner.renew`); a job lost a second time is a failure."""
-    again = [job for job in lost if job.key not in retried]
+def _retry_lost(runner: Runner, lost: list[BenchJob], queue: list[BenchJob], losses: dict[str, int],
+                alone: set[str], failures: list[tuple[BenchJob, BaseException]]) -> None:
+    """After a worker process died, the jobs of its pool (``lost``) run again, first, on a fresh pool
+    (:meth:`Runner.renew`). A job lost a second time runs again alone; one lost while it ran alone is the
+    one that kills its worker, a failure (the others are not blamed)."""
     for job in lost:
-        if job.key in retried:
-            failures.append((job, BrokenExecutor("its worker process died twice")))
-            logger.error(f"job {job.key} failed: its worker process died twice")
-    retried.update(job.key for job in again)
-    queue[:0] = again
-    logger.warning(f"a worker process died; running its {len(again)} lost jobs again on a fresh pool (once)")
+        losses[job.key] = losses.get(job.key, 0) + 1
+    if not lost:
+        logger.warning("a worker process died before its job started; starting a fresh pool")
+    elif len(lost) == 1 and lost[0].key in alone:
+        failures.append((lost[0], BrokenExecutor("its worker process died while it ran alone")))
+        logger.error(f"job {lost[0].key} failed: its worker process died while it ran alone (and twice before)")
+    else:
+        alone.update(job.key for job in lost if losses[job.key] >= 2)
+        queue[:0] = lost
+        again = [job for job in lost if job.key in alone]
+        one_at_a_time = f", {len(again)} of them one at a time (lost before)" if again else ""
+        logger.warning(f"a worker process died; running its {len(lost)} lost jobs again on a fresh pool{one_at_a_time}")
     runner.renew()
 
 
@@ -455,16 +518,23 @@ def _duration(seconds: float) -> str:
 # ----------------------------------------------------------------------------- summarising
 def summarise(plan: BenchPlan, outcome: BenchOutcome | None = None) -> tuple[list[dict[str, Any]], list[Path]]:
     """Read every finished job of ``plan`` and write the summaries (and plots, where the plan says);
-    returns the summary rows and the files written. ``outcome``: the last :func:`run`, for the header."""
+    returns the summary rows and the files written. ``outcome``: the last :func:`run`, for the header.
+
+    Raises:
+        ResultWriteError: a summary or plot could not be written.
+    """
     results = [(job, load_result(plan.out, job)) for job in plan.all_jobs()]
     model = HandModel(plan.env.model_path, plan.env.shape)
     rows = report.summary_rows(results, plan.methods, ground_truth=plan.truths, model=model, reference=plan.reference,
                                metric=plan.metric)
-    written = report.write_summary(plan.out, rows, _header(plan, outcome))
-    if plan.plots:
-        from hand_fit_env.benchmarks.plots import write_plots
+    try:
+        written = report.write_summary(plan.out, rows, _header(plan, outcome))
+        if plan.plots:
+            from hand_fit_env.benchmarks.plots import write_plots
 
-        written += write_plots(plan.out, results, rows, plan.methods)
+            written += write_plots(plan.out, results, rows, plan.methods)
+    except OSError as exc:
+        raise ResultWriteError(plan.out, exc) from exc
     return rows, written
 
 

@@ -62,6 +62,8 @@ class Runner:
         description: for logs, e.g. ``"2 local processes"``.
         queue: where worker processes put their frame reports (``None``: reported directly).
         frame_progress: the caller's callable that :meth:`poll` hands the queued reports to.
+        fresh: makes a new executor in place of a broken one (:meth:`renew`; local pools), or ``None``.
+        health: called by :meth:`poll` to check the workers (Dask: says when none is connected), or ``None``.
     """
 
     executor: Executor
@@ -209,18 +211,24 @@ class _WorkerWatch:
     workers are back."""
 
     def __init__(self, client: Any, where: str, scheduler: str | None, every_s: float = 2.0,
-                 repeat_s: float = 60.0) -> None:
+                 repeat_s: float = 60.0, clock: Callable[[], float] = time.monotonic) -> None:
         self._client, self._where, self._scheduler = client, where, scheduler
-        self._every_s, self._repeat_s = every_s, repeat_s
+        self._every_s, self._repeat_s, self._clock = every_s, repeat_s, clock
         self._checked = self._warned = -float("inf")
         self._missing = False
 
     def __call__(self) -> None:
-        now = time.monotonic()
+        now = self._clock()
         if now - self._checked < self._every_s:
             return
         self._checked = now
-        workers = len(self._client.nthreads())
+        try:
+            workers = len(self._client.nthreads())
+        except Exception as exc:  # noqa: BLE001  (the scheduler itself out of reach: say so, the futures decide)
+            if now - self._warned >= self._repeat_s:
+                logger.warning(f"cannot ask the {self._where} for its workers ({type(exc).__name__}: {exc})")
+                self._warned = now
+            return
         if workers == 0 and now - self._warned >= self._repeat_s:
             start = f" (start one: dask worker {self._scheduler})" if self._scheduler else ""
             logger.warning(f"no Dask worker is connected to the {self._where}; the jobs wait for one{start}. "

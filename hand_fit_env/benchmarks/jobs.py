@@ -10,8 +10,8 @@ writes them (workers need no shared file system). Per-job files:
   settings in its metadata under ``"bench_job"``;
 - ``jobs/<key>.timing.json``: wall time per frame, host, process.
 
-Both are written atomically (:func:`~hand_fit_env.files.write_atomic`), the timing first, so a
-job counts as finished exactly when its ``.npz`` exists.
+Both are written atomically (:func:`~hand_fit_env.files.write_atomic`), the timing first; a job
+counts as finished when its ``.npz`` exists, reads whole and matches the job (:func:`finished`).
 """
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ import os
 import platform
 import re
 import sys
+import zipfile
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
@@ -116,7 +118,7 @@ def sequence_digest(sequence: Any) -> str:
         if value is not None:
             array = np.ascontiguousarray(value)
             digest.update(f"{name}{array.dtype}{array.shape}".encode())
-            digest.update(array.tobytes())
+            digest.update(memoryview(array).cast("B"))  # no copy of a large recording
     for name in ("camera", "noise", "shape", "keypoint_names"):
         digest.update(f"{name}={getattr(sequence, name, None)!r}".encode())
     return digest.hexdigest()[:16]
@@ -124,8 +126,10 @@ def sequence_digest(sequence: Any) -> str:
 
 def method_digest(method: str, params: dict[str, Any]) -> str:
     """16 hex digits of SHA-256 over the source of the modules that define ``optimizers.make(method, **params)``'s
-    class and its bases (and the project modules they take names from), and the ``__version__`` of each
-    library module the optimizer holds (pycma, nevergrad). Code changed since a job ran gives another digest."""
+    class and its bases (and the modules of their own package they take names from), and the ``__version__``
+    of each library module the optimizer holds (pycma, nevergrad), as this process has them. A change to the
+    method's own code gives another digest; a change elsewhere (the tracking loop, the renderer) does not:
+    use a fresh ``--out`` after upgrading the package."""
     optimizer = optimizers.make(method, **params)
     modules: dict[str, ModuleType] = {}
     for cls in type(optimizer).__mro__:
@@ -237,9 +241,10 @@ def finished(out: Path, job: BenchJob) -> bool:
                             for k in sorted(set(then) | set(now)) if then.get(k) != now.get(k))
         raise StaleResultError(f"{path} was made with other settings ({changed}); "
                                "use another --out folder or the same settings")
-    if now_content and then_content != now_content:
-        what = ("it was written before jobs recorded their content" if not then_content else
-                " and ".join(f"the {k} changed" for k in sorted(now_content) if then_content.get(k) != now_content[k]))
+    changed = [k for k in sorted(now_content or {}) if (then_content or {}).get(k) != now_content[k]]
+    if changed:
+        what = (" and ".join(f"the {k} changed" for k in changed) if then_content
+                else "it was written before jobs recorded their content")
         logger.warning(f"running {job.key} again: {what} since {path} was written")
         return False
     return True
@@ -269,14 +274,18 @@ def _readable_meta(path: Path, timing: Path) -> dict[str, Any] | None:
     try:
         TrackResult.load(path)
         meta = TrackResult.load_meta(path)
-    except Exception as exc:  # damaged: keep it aside, never overwrite it unseen
+    except DAMAGED as exc:  # damaged: keep it aside, never overwrite it unseen (an OSError is not damage: raised)
         return _set_aside(path, exc, (path, timing))
     if timing.exists():
         try:
-            float(json.loads(timing.read_text())["wall_time_s"][0])
-        except Exception as exc:
+            [float(v) for v in json.loads(timing.read_text())["wall_time_s"]]
+        except DAMAGED as exc:
             return _set_aside(timing, exc, (path, timing))
     return meta
+
+
+#: what reading a damaged result or timing file raises (a truncated or altered archive, bad JSON, missing keys)
+DAMAGED = (zipfile.BadZipFile, zlib.error, EOFError, ValueError, KeyError, TypeError, IndexError)
 
 
 def _set_aside(damaged: Path, exc: Exception, files: tuple[Path, ...]) -> None:

@@ -11,6 +11,7 @@ import optimizers
 from hand_fit_env.benchmarks import bench as library
 from hand_fit_env.benchmarks import report
 from hand_fit_env.benchmarks.executors import ExecutorError, open_runner
+from hand_fit_env.benchmarks.jobs import result_path
 from hand_fit_env.cli.messages import through_tqdm
 from hand_fit_env.cli.options import (
     add_env_options,
@@ -174,14 +175,15 @@ def run_bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     try:
         with through_tqdm(bars is not None), open_runner(args.jobs, args.scheduler, args.dask_local,
                                                          frame_progress=bars) as runner:
-            outcome = library.run(the_plan, runner)
+            outcome = library.run(the_plan, runner, pending)
     except ExecutorError as exc:
         parser.error(str(exc))
-    except OSError as exc:  # a full disk while writing a job's files
-        _cannot_write(parser, the_plan, exc)
+    except library.ResultWriteError as exc:  # a full disk while writing a job's files
+        _cannot_write(parser, exc)
     except KeyboardInterrupt:
-        total = len(the_plan.all_jobs())
-        saved = total - len(the_plan.pending())
+        jobs = the_plan.all_jobs()
+        saved = sum(result_path(the_plan.out, job).exists() for job in jobs)
+        total = len(jobs)
         print(f"\ninterrupted: {saved} of {total} jobs are saved in {the_plan.out}/jobs; rerun the same "
               "command to finish the rest", file=sys.stderr)
         return 130
@@ -196,16 +198,15 @@ def run_bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         return 1
     try:
         rows, written = library.summarise(the_plan, outcome)
-    except OSError as exc:
-        _cannot_write(parser, the_plan, exc)
+    except library.ResultWriteError as exc:
+        _cannot_write(parser, exc)
     if not args.quiet:
         print(report.markdown(rows))
     logger.info(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
 
-def _cannot_write(parser: argparse.ArgumentParser, the_plan, exc: OSError) -> None:
+def _cannot_write(parser: argparse.ArgumentParser, exc: Exception) -> None:
     """Exit 1 with what could not be written and why; the jobs finished until then are on disk."""
-    where = f" ({exc.filename})" if exc.filename else ""
-    parser.exit(1, f"{parser.prog}: error: could not write to {the_plan.out}{where}: {exc.strerror or exc}; the jobs "
-                   "finished until then are kept, rerun the same command once the cause is fixed\n")
+    parser.exit(1, f"{parser.prog}: error: {exc}; the jobs finished until then are kept, rerun the same command "
+                   "once the cause is fixed\n")

@@ -112,6 +112,17 @@ def _read_intrinsics(folder: Path) -> dict[str, Any] | None:
     return data
 
 
+def _json_number(value: Any) -> Any:
+    """A number written as a string in ``intrinsics.json`` (``"575.8"``) as the number; anything else as it is
+    (the camera then refuses what is not a number)."""
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
 def _camera_from(intrinsics: dict[str, Any] | None, source: Path, shape: tuple[int, int], default: Camera | None,
                  override: Camera | None) -> Camera:
     height, width = shape
@@ -124,7 +135,7 @@ def _camera_from(intrinsics: dict[str, Any] | None, source: Path, shape: tuple[i
             raise SequenceFileError(f"{source}: intrinsics miss {missing}; give all of {list(CAMERA_KEYS)} "
                                     "or none (then the default camera for the frames' size)")
         try:
-            camera = Camera(**{k: intrinsics[k] for k in CAMERA_KEYS})
+            camera = Camera(**{k: _json_number(intrinsics[k]) for k in CAMERA_KEYS})
         except (TypeError, ValueError) as exc:
             raise SequenceFileError(f"{source}: bad intrinsics ({exc})") from None
         origin = str(source)
