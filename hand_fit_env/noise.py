@@ -16,8 +16,9 @@ Applied to a clean depth frame (mm, 0 = no data), in this order:
    ``hole_radius_px`` centred on random hand pixels are set to 0.
 
 Everything random comes from the ``rng`` passed in, so a frame's noise is fixed by
-its generator; :class:`~hand_fit_env.env.HandFitEnv` derives one per frame from the
-episode's seed.
+its generator, and switching one term off leaves the others' draws as they were (the edge
+dropout's numbers are drawn even at ``edge_dropout = 0``); :class:`~hand_fit_env.env.HandFitEnv`
+derives one per frame from the episode's seed.
 """
 
 from __future__ import annotations
@@ -70,10 +71,11 @@ class SensorNoise:
             noisy = fb / np.maximum(disparity, self.disparity_step_px)
         out[hand] = np.maximum(noisy, 1.0)
 
+        draws = rng.random(depth.shape)  # drawn even with edge_dropout = 0, so the holes stay the same draws
         if self.edge_dropout > 0:
             inner = cv2.erode(hand.astype(np.uint8), np.ones((3, 3), np.uint8), borderValue=0).astype(bool)
             edge = hand & ~inner
-            lost = edge & (rng.random(depth.shape) < self.edge_dropout)
+            lost = edge & (draws < self.edge_dropout)
             out[lost] = 0.0
         if self.holes_per_frame > 0 and hand.any():
             rows, cols = np.nonzero(hand)

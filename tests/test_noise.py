@@ -89,3 +89,19 @@ def test_noisy_paper_sequence_is_seeded_by_reset():
         np.testing.assert_array_equal(hand.observed_frame(0), other["depth"])  # the episode's own noise
     finally:
         env.close()
+
+
+def test_switching_edge_dropout_off_leaves_the_holes_where_they_were():
+    depth = np.zeros((60, 80), np.float32)
+    depth[10:50, 20:60] = 600.0
+    camera = Camera().scaled(0.125)
+    holes_only = SensorNoise(axial_sigma_mm=0, axial_sigma_growth_mm_per_m2=0, disparity_step_px=0,
+                             edge_dropout=0.0, holes_per_frame=3.0)
+    with_dropout = SensorNoise(axial_sigma_mm=0, axial_sigma_growth_mm_per_m2=0, disparity_step_px=0,
+                               edge_dropout=1.0, holes_per_frame=3.0)
+    a = holes_only.apply(depth, camera, np.random.default_rng(4))
+    b = with_dropout.apply(depth, camera, np.random.default_rng(4))
+    inner = np.zeros_like(depth, bool)
+    inner[11:49, 21:59] = True  # away from the edge that dropout empties
+    np.testing.assert_array_equal(a[inner] == 0, b[inner] == 0)
+    assert (a[inner] == 0).any()  # there are holes to compare
