@@ -6,7 +6,8 @@ Built in: ``"pf"`` (SIR particle filter), ``"pso"`` (Gaussian PSO tracker),
 ``"psopf-plain"`` (neither: plain PSOPF); and ours, beyond the paper,
 ``"psopf-refine"`` (:class:`RefinedPSOPF`: the improved PSOPF on part of each frame's budget,
 with two elite particles started at the previous estimate and at its constant-velocity
-extrapolation, then a per-DOF parabolic pattern search around the best pose with the rest).
+extrapolation, then a per-DOF parabolic pattern search around the best pose with the rest) and
+``"psopf-es"`` (:class:`ESRefinedPSOPF`: the same swarm, then a diagonal evolution strategy).
 General-purpose baselines from libraries (the ``[baselines]`` extra): ``"cma"`` (pycma's
 CMA-ES, :class:`CMAES`) and ``"ng:<name>"`` (any nevergrad optimizer,
 :class:`NevergradOptimizer`). Third-party optimizers subclass :class:`Optimizer` and are
@@ -33,6 +34,7 @@ from optimizers.protocol import Optimizer, OptimizerError, SearchSpace
 from optimizers.pso import GaussianPSO
 from optimizers.psopf import ImprovedPSOPF
 from optimizers.refined import RefinedPSOPF
+from optimizers.refined_es import ESRefinedPSOPF
 from optimizers.registry import (
     ENTRY_POINT_GROUP,
     PluginLoadError,
@@ -65,6 +67,8 @@ _BUILT_IN = (
     # ours, beyond the paper
     ("psopf-refine", RefinedPSOPF,
      "ours: improved PSOPF with two elite particles, then per-DOF parabolic pattern search"),
+    ("psopf-es", ESRefinedPSOPF,
+     "ours: improved PSOPF with two elite particles, then a diagonal evolution strategy (ranks, not fits)"),
     # general-purpose baselines (the [baselines] extra)
     ("cma", CMAES, "pycma's CMA-ES, restarted each frame at the previous estimate (the [baselines] extra)"),
 )
@@ -77,6 +81,7 @@ if "ng" not in families():
 
 __all__ = [
     "CMAES",
+    "ESRefinedPSOPF",
     "ENTRY_POINT_GROUP",
     "GaussianPSO",
     "ImprovedPSOPF",

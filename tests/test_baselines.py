@@ -623,7 +623,7 @@ def test_bench_runs_the_baselines(tmp_path):
     assert all(r["evaluations_used_per_frame"] == 60 for r in rows)
 
 
-@pytest.mark.parametrize("name", ALL_METHODS + ["pf", "pso", "psopf", "psopf-refine"])
+@pytest.mark.parametrize("name", ALL_METHODS + ["pf", "pso", "psopf", "psopf-refine", "psopf-es"])
 def test_an_optimizer_pickled_mid_frame_continues_identically(name):
     import pickle
 

@@ -83,3 +83,36 @@ def test_small_swarms_hold_what_elites_fit(particles):
     env = AnalyticEnv(frames=3)
     result = track(env, optimizers.make("psopf-refine", particles=particles), evaluations_per_frame=120, seed=0)
     assert np.all(result.evaluations == 120)
+
+
+# ----------------------------------------------------------------------------------------------- psopf-es
+def run_es(budget=600, seed=0, frames=4, **params):
+    env = AnalyticEnv(frames=frames)
+    result = track(env, optimizers.make("psopf-es", **params), evaluations_per_frame=budget, seed=seed)
+    return env, result
+
+
+@pytest.mark.parametrize("budget", [60, 61, 300, 317, 1800])
+def test_psopf_es_spends_exactly_the_budget_in_generations_of_popsize(budget):
+    env, result = run_es(budget=budget, frames=3)
+    assert np.all(result.evaluations == budget) and sum(len(p) for p in env.evaluated) == 3 * budget
+    if budget >= 300:
+        sizes = [len(p) for p in env.evaluated[: len(env.evaluated) // 3]]
+        swarm = int(budget * 0.5) // 60
+        assert sizes[:swarm] == [60] * swarm and set(sizes[swarm:-1]) == {16}  # whole generations, then the rest
+
+
+def test_psopf_es_is_deterministic_and_its_strategy_beats_the_swarm_alone():
+    (_, a), (_, b) = run_es(seed=3), run_es(seed=3)
+    np.testing.assert_array_equal(a.estimates, b.estimates)
+    _, swarm_only = run(budget=600, frames=6, swarm_share=1.0)
+    _, es = run_es(budget=600, frames=6)
+    assert es.matching_error.mean() < 0.5 * swarm_only.matching_error.mean()
+
+
+def test_psopf_es_refuses_bad_parameters():
+    from optimizers import ESRefinedPSOPF
+
+    for params in ({"popsize": 3}, {"es_step": 0.0}, {"swarm_share": 0.0}, {"iterations": 10}):
+        with pytest.raises(ValueError):
+            ESRefinedPSOPF(**params)

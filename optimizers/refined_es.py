@@ -1,0 +1,92 @@
+"""Ours, beyond the paper: the improved PSOPF with elites, then an evolution strategy around its best pose.
+
+:class:`~optimizers.refined.RefinedPSOPF`'s per-DOF parabolas fit three values each; sensor noise makes the
+matching error rugged at that scale, and on the noisy sequences the parabolic refinement gains almost nothing
+(docs/noise-diagnosis.md). :class:`ESRefinedPSOPF` keeps the swarm phase (the paper's improved PSOPF,
+section 4.3, with the two elite particles) and spends the rest of each frame's budget on a diagonal
+``(mu/mu_w, lambda)`` evolution strategy, which ranks a population instead of fitting values:
+
+- each generation samples ``popsize`` poses ``m + sigma * z`` (``z ~ N(0, I)``, per-DOF ``sigma``, clipped
+  into the bounds) around the mean ``m``, which starts at the swarm's best pose with ``sigma = es_step * Sigma``;
+- the better half, weighted by rank (``w_i ~ log(mu + 1/2) - log i``), moves the mean: ``m += sigma * sum w_i z_i``;
+- each DOF's ``sigma`` is multiplied by ``exp(0.3 (s_j - 1))``, ``s_j`` the weighted RMS of the selected
+  ``z`` in DOF ``j`` (selected steps wider than the samples widen the DOF, narrower ones narrow it), and every
+  ``sigma`` by ``exp(0.2 (|sum w_i z_i| sqrt(mu_eff / D) - 1))`` (a long mean step widens all), kept within
+  ``[0.01, 2] Sigma``;
+- a generation cut short by the budget only counts for the best pose.
+
+Every hypothesis is scored by the environment and counts against the budget. The estimate is the best pose
+scored in the frame.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hand_fit_env.checks import integer, positive_number
+from optimizers.common import check_told
+from optimizers.refined import RefinedPSOPF
+
+#: learning rates of the per-DOF and the global step adaptation (see the module docstring)
+DOF_STEP_RATE, GLOBAL_STEP_RATE = 0.3, 0.2
+#: the steps stay within these multiples of Sigma
+STEP_LIMITS = (0.01, 2.0)
+
+
+class ESRefinedPSOPF(RefinedPSOPF):
+    """Improved PSOPF with two elite particles, then a diagonal evolution strategy (ours, not the paper's).
+
+    Args:
+        popsize: poses per generation of the evolution strategy (>= 4; the better half recombines).
+        es_step: its steps start at ``es_step * Sigma`` per DOF.
+        swarm_share: fraction of the per-frame budget for the swarm (whole iterations of ``particles``).
+        **refined: as for :class:`~optimizers.refined.RefinedPSOPF` (elitism, velocity_elite, the paper's
+            parameters); its ``initial_step`` is not used.
+    """
+
+    def __init__(self, popsize: int = 16, es_step: float = 0.5, swarm_share: float = 0.5, **refined: Any) -> None:
+        super().__init__(swarm_share=swarm_share, **refined)
+        self.popsize = integer("popsize", popsize, 4)
+        self.es_step = positive_number("es_step", es_step)
+
+    def params(self) -> dict[str, Any]:
+        return super().params() | {"popsize": self.popsize, "es_step": self.es_step}
+
+    def ask(self) -> np.ndarray:
+        if not self._refining:
+            return super().ask()
+        count = min(self.popsize, self._left)
+        self._z = self._rng.standard_normal((count, self._lower.shape[0]))
+        self._asked = np.clip(self._mean + self._z * self._es_sigma, self._lower, self._upper)
+        return self._asked.copy()
+
+    def tell(self, errors: np.ndarray) -> None:
+        if not self._refining:
+            super().tell(errors)
+            if self._refining:  # the swarm's last iteration: the strategy starts at its best pose
+                self._mean = self._g.copy()
+                self._es_sigma = self.es_step * self._sigma
+            return
+        errors = check_told(errors, self._asked.shape[0])
+        self._left -= errors.shape[0]
+        best = int(np.argmin(errors))
+        if errors[best] < self._g_err:
+            self._g, self._g_err = self._asked[best].copy(), float(errors[best])
+        if errors.shape[0] == self.popsize:
+            self._recombine(errors)
+
+    def _recombine(self, errors: np.ndarray) -> None:
+        """The mean and the steps after one whole generation (module docstring)."""
+        mu = self.popsize // 2
+        chosen = np.argsort(errors, kind="stable")[:mu]
+        weights = np.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
+        weights /= weights.sum()
+        mu_eff = 1.0 / np.sum(weights**2)
+        step = weights @ self._z[chosen]
+        self._mean = np.clip(self._mean + self._es_sigma * step, self._lower, self._upper)
+        spread = np.sqrt(weights @ self._z[chosen] ** 2)
+        length = np.linalg.norm(step) * np.sqrt(mu_eff / step.shape[0])
+        self._es_sigma = self._es_sigma * np.exp(DOF_STEP_RATE * (spread - 1.0) + GLOBAL_STEP_RATE * (length - 1.0))
+        self._es_sigma = np.clip(self._es_sigma, STEP_LIMITS[0] * self._sigma, STEP_LIMITS[1] * self._sigma)
