@@ -1,19 +1,27 @@
-"""Ours, beyond the paper: the improved PSOPF with elites, then an evolution strategy around its best pose.
+"""Ours, beyond the paper: the improved PSOPF with elites, an evolution strategy, then a parabolic polish.
 
 :class:`~optimizers.refined.RefinedPSOPF`'s per-DOF parabolas fit three values each; sensor noise makes the
 matching error rugged at that scale, and on the noisy sequences the parabolic refinement gains almost nothing
-(docs/noise-diagnosis.md). :class:`ESRefinedPSOPF` keeps the swarm phase (the paper's improved PSOPF,
-section 4.3, with the two elite particles) and spends the rest of each frame's budget on a diagonal
-``(mu/mu_w, lambda)`` evolution strategy, which ranks a population instead of fitting values:
+(docs/noise-diagnosis.md). :class:`ESRefinedPSOPF` splits each frame's budget in three:
 
-- each generation samples ``popsize`` poses ``m + sigma * z`` (``z ~ N(0, I)``, per-DOF ``sigma``, clipped
-  into the bounds) around the mean ``m``, which starts at the swarm's best pose with ``sigma = es_step * Sigma``;
-- the better half, weighted by rank (``w_i ~ log(mu + 1/2) - log i``), moves the mean: ``m += sigma * sum w_i z_i``;
-- each DOF's ``sigma`` is multiplied by ``exp(0.3 (s_j - 1))``, ``s_j`` the weighted RMS of the selected
-  ``z`` in DOF ``j`` (selected steps wider than the samples widen the DOF, narrower ones narrow it), and every
-  ``sigma`` by ``exp(0.2 (|sum w_i z_i| sqrt(mu_eff / D) - 1))`` (a long mean step widens all), kept within
-  ``[0.01, 2] Sigma``;
-- a generation cut short by the budget only counts for the best pose.
+1. the swarm (``swarm_share``): the paper's improved PSOPF (section 4.3) with the two elite particles of
+   :class:`~optimizers.refined.RefinedPSOPF`;
+2. a diagonal ``(mu/mu_w, lambda)`` evolution strategy around the swarm's best pose, which ranks a
+   population instead of fitting values:
+
+   - each generation samples ``popsize`` poses ``m + sigma * z`` (``z ~ N(0, I)``, per-DOF ``sigma``, clipped
+     into the bounds) around the mean ``m``, which starts at the swarm's best pose with
+     ``sigma = es_step * Sigma``;
+   - the better half, weighted by rank (``w_i ~ log(mu + 1/2) - log i``), moves the mean:
+     ``m += sigma * sum w_i z_i``;
+   - each DOF's ``sigma`` is multiplied by ``exp(0.3 (s_j - 1))``, ``s_j`` the weighted RMS of the selected
+     ``z`` in DOF ``j`` (selected steps wider than the samples widen the DOF, narrower ones narrow it), and
+     every ``sigma`` by ``exp(0.2 (|sum w_i z_i| sqrt(mu_eff / D) - 1))`` (a long mean step widens all),
+     kept within ``[0.01, 2] Sigma``; a generation cut short only counts for the best pose;
+
+3. the last ``polish_share`` of the budget: :class:`~optimizers.refined.RefinedPSOPF`'s per-DOF parabolic
+   refinement from the best pose so far (steps from ``initial_step * Sigma``), which settles the fine
+   digits where the error is smooth (clean data), and where it is not, costs little.
 
 Every hypothesis is scored by the environment and counts against the budget. The estimate is the best pose
 scored in the frame.
@@ -25,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import integer, positive_number
+from hand_fit_env.checks import integer, number, positive_number
 from optimizers.common import check_told
 from optimizers.refined import RefinedPSOPF
 
@@ -42,19 +50,46 @@ class ESRefinedPSOPF(RefinedPSOPF):
         popsize: poses per generation of the evolution strategy (>= 4; the better half recombines).
         es_step: its steps start at ``es_step * Sigma`` per DOF.
         swarm_share: fraction of the per-frame budget for the swarm (whole iterations of ``particles``).
-        **refined: as for :class:`~optimizers.refined.RefinedPSOPF` (elitism, velocity_elite, the paper's
-            parameters); its ``initial_step`` is not used.
+        polish_share: fraction of the per-frame budget for the final parabolic refinement (0: none);
+            the evolution strategy gets what the swarm and the polish leave.
+        **refined: as for :class:`~optimizers.refined.RefinedPSOPF` (elitism, velocity_elite,
+            ``initial_step`` of the polish, the paper's parameters).
+
+    The defaults were chosen by trying (``swarm_share`` 1/3, 0.4, 1/2; ``es_step`` 0.25, 0.5; ``polish_share``
+    0, 0.15, 0.25, 1/3) on seeds 100 and 101 of the first 60 frames of paper-synthetic, wrist-turn,
+    fast-motion-noisy and wrist-turn-noisy, not on the seeds the benchmark reports (0 onwards).
     """
 
-    def __init__(self, popsize: int = 16, es_step: float = 0.5, swarm_share: float = 0.5, **refined: Any) -> None:
+    def __init__(self, popsize: int = 16, es_step: float = 0.5, swarm_share: float = 0.4, polish_share: float = 0.25,
+                 **refined: Any) -> None:
         super().__init__(swarm_share=swarm_share, **refined)
         self.popsize = integer("popsize", popsize, 4)
         self.es_step = positive_number("es_step", es_step)
+        self.polish_share = number("polish_share", polish_share, 0, 1, exclusive_maximum=True)
+        if self.swarm_share + self.polish_share > 1:
+            raise ValueError(f"swarm_share + polish_share must be at most 1, got {self.swarm_share} + "
+                             f"{self.polish_share}")
 
     def params(self) -> dict[str, Any]:
-        return super().params() | {"popsize": self.popsize, "es_step": self.es_step}
+        return super().params() | {"popsize": self.popsize, "es_step": self.es_step,
+                                   "polish_share": self.polish_share}
+
+    def begin_frame(self) -> None:
+        super().begin_frame()
+        self._polishing = False
+
+    def _start_polish(self) -> None:
+        """From the evolution strategy to the parabolic refinement once ``polish_share`` of the budget is left."""
+        if self._refining and not self._polishing and self._left <= int(self.polish_share * self._frame_budget()):
+            self._polishing = True
+            self._centre, self._centre_err = self._g.copy(), self._g_err
+            self._step = self.initial_step * self._sigma.copy()
+            self._probing = True
 
     def ask(self) -> np.ndarray:
+        self._start_polish()
+        if self._polishing:
+            return RefinedPSOPF.ask(self)
         if not self._refining:
             return super().ask()
         count = min(self.popsize, self._left)
@@ -63,6 +98,9 @@ class ESRefinedPSOPF(RefinedPSOPF):
         return self._asked.copy()
 
     def tell(self, errors: np.ndarray) -> None:
+        if self._polishing:
+            RefinedPSOPF.tell(self, errors)
+            return
         if not self._refining:
             super().tell(errors)
             if self._refining:  # the swarm's last iteration: the strategy starts at its best pose

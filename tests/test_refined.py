@@ -94,12 +94,14 @@ def run_es(budget=600, seed=0, frames=4, **params):
 
 @pytest.mark.parametrize("budget", [60, 61, 300, 317, 1800])
 def test_psopf_es_spends_exactly_the_budget_in_generations_of_popsize(budget):
-    env, result = run_es(budget=budget, frames=3)
+    env, result = run_es(budget=budget, frames=3, popsize=12)  # 12: not the polish's 2 x 8 probes
     assert np.all(result.evaluations == budget) and sum(len(p) for p in env.evaluated) == 3 * budget
     if budget >= 300:
         sizes = [len(p) for p in env.evaluated[: len(env.evaluated) // 3]]
-        swarm = int(budget * 0.5) // 60
-        assert sizes[:swarm] == [60] * swarm and set(sizes[swarm:-1]) == {16}  # whole generations, then the rest
+        swarm = int(budget * 0.4) // 60
+        strategy = sizes[swarm:sizes.index(2 * DIM, swarm)]
+        assert sizes[:swarm] == [60] * swarm and set(strategy) == {12}  # the swarm, whole generations, then
+        assert sum(sizes[swarm + len(strategy):]) <= int(0.25 * budget) + 12  # the polish: probes of every DOF
 
 
 def test_psopf_es_is_deterministic_and_its_strategy_beats_the_swarm_alone():
@@ -113,6 +115,13 @@ def test_psopf_es_is_deterministic_and_its_strategy_beats_the_swarm_alone():
 def test_psopf_es_refuses_bad_parameters():
     from optimizers import ESRefinedPSOPF
 
-    for params in ({"popsize": 3}, {"es_step": 0.0}, {"swarm_share": 0.0}, {"iterations": 10}):
+    for params in ({"popsize": 3}, {"es_step": 0.0}, {"swarm_share": 0.0}, {"iterations": 10}, {"polish_share": 1.0},
+                   {"swarm_share": 0.8, "polish_share": 0.3}):
         with pytest.raises(ValueError):
             ESRefinedPSOPF(**params)
+
+
+def test_psopf_es_polish_settles_a_smooth_error_closer_than_the_strategy_alone():
+    _, without = run_es(budget=600, frames=6, polish_share=0.0)
+    _, polished = run_es(budget=600, frames=6)
+    assert polished.matching_error.mean() < without.matching_error.mean()
