@@ -177,3 +177,15 @@ def test_an_error_interval_is_shown_from_zero_a_difference_s_is_not():
     assert report._ci(0.5, 2.0) == "0.50 [0.00, 2.50]"  # two seeds: t = 12.7 makes wide intervals
     assert report._ci(-0.5, 2.0, signed=True) == "-0.50 [-2.50, +1.50]"
     assert report._ci(3.0, 1.0) == "3.00 [2.00, 4.00]"
+
+
+def test_a_summary_says_which_objective_it_ranks_on():
+    from hand_fit_env.objective import ObjectiveWeights
+
+    assert report.objective_label(ObjectiveWeights()) == "paper"
+    assert report.objective_label(ObjectiveWeights(lambda_m=0.015)) == "variant: lambda_m=0.015 (paper 0.005)"
+    jobs = [(BenchJob(m, 0, 60, EnvSettings(sequence="seq", backend="raycast", lambda_m=0.015)),
+             _result("seq", m, 0, e)) for m, e in (("pso", 2.0), ("psopf", 1.0))]
+    rows = report.summary_rows(jobs, ["pso", "psopf"], reference="psopf")
+    assert {r["objective"] for r in rows} == {"variant: lambda_m=0.015 (paper 0.005)"}
+    assert "(objective: variant: lambda_m=0.015 (paper 0.005))" in report.markdown(rows)

@@ -47,6 +47,7 @@ the jobs' seeds. :data:`TIMING_FIELDS` names the fields that are not.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 from collections.abc import Mapping, Sequence
@@ -59,6 +60,7 @@ from hand_fit_env.benchmarks.jobs import BenchJob
 from hand_fit_env.benchmarks.stats import average_ranks, t_halfwidth, wilcoxon_signed_rank
 from hand_fit_env.files import write_atomic
 from hand_fit_env.keypoints import TIP_NAMES
+from hand_fit_env.objective import ObjectiveWeights
 
 #: the paper's Table 1 (degrees): mean, std, max of the joint-angle error at 1800 evaluations per frame
 PAPER_TABLE_1 = {"pf": (13.83, 10.77, 38.49), "pso": (5.30, 4.02, 13.98), "psopf": (2.29, 1.66, 5.93)}
@@ -122,6 +124,15 @@ def job_group_errors(result: Any, truth: np.ndarray | None, columns: Mapping[str
 DEFAULT_REFERENCE = "psopf"
 
 
+def objective_label(weights: ObjectiveWeights) -> str:
+    """``"paper"`` for the paper's constants (eq. 1-2), else ``"variant: lambda_m=0.015 (paper 0.005)"``
+    naming each constant that differs: results on two objectives are not comparable."""
+    paper = ObjectiveWeights()
+    changed = [f"{f.name}={getattr(weights, f.name):g} (paper {getattr(paper, f.name):g})"
+               for f in dataclasses.fields(paper) if getattr(weights, f.name) != getattr(paper, f.name)]
+    return "variant: " + ", ".join(changed) if changed else "paper"
+
+
 def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str],
                  ground_truth: Mapping[str, np.ndarray | None] | None = None,
                  model: Any = None, reference: str | None = DEFAULT_REFERENCE,
@@ -157,7 +168,7 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
         summaries = [r.summary() for _, r in members]
         row: dict[str, Any] = {
             "sequence": sequence, "method": method, "backend": members[0][0].env.backend,
-            "evaluations_per_frame": budget,
+            "objective": objective_label(members[0][0].env.weights), "evaluations_per_frame": budget,
             "seeds": len(members), "frames": members[0][1].num_frames,
         }
         scores = _statistics(row, summaries, metric)
@@ -280,7 +291,8 @@ def leaderboard_markdown(rows: list[dict[str, Any]]) -> str:
     parts = []
     for budget in dict.fromkeys(e["evaluations_per_frame"] for e in board):
         lines = [
-            f"Leaderboard at {budget} evaluations/frame: rank per sequence (score: {unit}, mean over seeds); "
+            f"Leaderboard at {budget} evaluations/frame (objective: {rows[0].get('objective', 'paper')}): rank per "
+            f"sequence (score: {unit}, mean over seeds); "
             "methods ordered by mean rank.",
             "",
             "| # | method | mean rank | " + " | ".join(sequences) + " |",
