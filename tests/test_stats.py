@@ -186,6 +186,6 @@ def test_a_summary_says_which_objective_it_ranks_on():
     assert report.objective_label(ObjectiveWeights(lambda_m=0.015)) == "variant: lambda_m=0.015 (paper 0.005)"
     jobs = [(BenchJob(m, 0, 60, EnvSettings(sequence="seq", backend="raycast", lambda_m=0.015)),
              _result("seq", m, 0, e)) for m, e in (("pso", 2.0), ("psopf", 1.0))]
-    rows = report.summary_rows(jobs, ["pso", "psopf"], reference="psopf")
+    rows = report.summary_rows(jobs, ["pso", "psopf"], model=MODEL, reference="psopf")
     assert {r["objective"] for r in rows} == {"variant: lambda_m=0.015 (paper 0.005)"}
     assert "(objective: variant: lambda_m=0.015 (paper 0.005))" in report.markdown(rows)
