@@ -188,4 +188,4 @@ def test_a_summary_says_which_objective_it_ranks_on():
              _result("seq", m, 0, e)) for m, e in (("pso", 2.0), ("psopf", 1.0))]
     rows = report.summary_rows(jobs, ["pso", "psopf"], model=MODEL, reference="psopf")
     assert {r["objective"] for r in rows} == {"variant: lambda_m=0.015 (paper 0.005)"}
-    assert "(objective: variant: lambda_m=0.015 (paper 0.005))" in report.markdown(rows)
+    assert "(objective: variant: lambda_m=0.015 (paper 0.005))" in report.leaderboard_markdown(rows)
