@@ -410,6 +410,14 @@ def alive(pid: int) -> bool:
         return False
 
 
+def alive_after(pids: list[int], seconds: float) -> list[int]:
+    """Those of ``pids`` still alive after waiting up to ``seconds`` for all of them to exit."""
+    deadline = time.monotonic() + seconds
+    while any(alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return [pid for pid in pids if alive(pid)]
+
+
 def start_long_bench(out: Path) -> tuple[subprocess.Popen, list[int]]:
     """A 2-process bench in its own process, once its pool workers run; returns it and its descendants."""
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
@@ -432,10 +440,7 @@ def test_a_stopped_bench_leaves_no_process_behind(tmp_path, stop):
     _, err = process.communicate(timeout=60)
     if stop != "SIGKILL":  # like Ctrl-C: the finished jobs are kept, the message says how to go on
         assert process.returncode == 130 and "rerun the same command" in err, err
-    deadline = time.monotonic() + 10
-    while any(alive(pid) for pid in children) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not [pid for pid in children if alive(pid)]
+    assert not alive_after(children, 10.0)
 
 
 @pytest.mark.slow
@@ -454,10 +459,7 @@ def test_the_progress_manager_exits_with_a_killed_parent(tmp_path):
     assert len(children) >= 4
     process.kill()
     process.wait(timeout=10)
-    deadline = time.monotonic() + 10
-    while any(alive(pid) for pid in children) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not [pid for pid in children if alive(pid)]
+    assert not alive_after(children, 10.0)
 
 
 @pytest.mark.slow
