@@ -7,7 +7,8 @@ Built in: ``"pf"`` (SIR particle filter), ``"pso"`` (Gaussian PSO tracker),
 ``"psopf-refine"`` (:class:`RefinedPSOPF`: the improved PSOPF on part of each frame's budget,
 with two elite particles started at the previous estimate and at its constant-velocity
 extrapolation, then a per-DOF parabolic pattern search around the best pose with the rest) and
-``"psopf-es"`` (:class:`ESRefinedPSOPF`: the same swarm, then a diagonal evolution strategy).
+``"psopf-es"`` (:class:`ESRefinedPSOPF`: the swarm on 40 % of the budget, then a diagonal evolution
+strategy, then the parabolic search on the last quarter).
 General-purpose baselines from libraries (the ``[baselines]`` extra): ``"cma"`` (pycma's
 CMA-ES, :class:`CMAES`) and ``"ng:<name>"`` (any nevergrad optimizer,
 :class:`NevergradOptimizer`). Third-party optimizers subclass :class:`Optimizer` and are
@@ -68,7 +69,7 @@ _BUILT_IN = (
     ("psopf-refine", RefinedPSOPF,
      "ours: improved PSOPF with two elite particles, then per-DOF parabolic pattern search"),
     ("psopf-es", ESRefinedPSOPF,
-     "ours: improved PSOPF with two elite particles, then a diagonal evolution strategy (ranks, not fits)"),
+     "ours: improved PSOPF with two elite particles, a diagonal evolution strategy, then a parabolic polish"),
     # general-purpose baselines (the [baselines] extra)
     ("cma", CMAES, "pycma's CMA-ES, restarted each frame at the previous estimate (the [baselines] extra)"),
 )

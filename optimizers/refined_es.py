@@ -17,9 +17,12 @@ matching error rugged at that scale, and on the noisy sequences the parabolic re
    - each DOF's ``sigma`` is multiplied by ``exp(0.3 (s_j - 1))``, ``s_j`` the weighted RMS of the selected
      ``z`` in DOF ``j`` (selected steps wider than the samples widen the DOF, narrower ones narrow it), and
      every ``sigma`` by ``exp(0.2 (|sum w_i z_i| sqrt(mu_eff / D) - 1))`` (a long mean step widens all),
-     kept within ``[0.01, 2] Sigma``; a generation cut short only counts for the best pose;
+     kept within ``[0.01, 2] Sigma``; a generation cut short only counts for the best pose. (Under neutral
+     selection ``s_j`` averages about 0.95 for ``mu = 8``, so a DOF that does not affect the ranking
+     narrows by about 1.5 % per generation; the rule was measured as it is);
 
-3. the last ``polish_share`` of the budget: :class:`~optimizers.refined.RefinedPSOPF`'s per-DOF parabolic
+3. about the last ``polish_share`` of the budget (it starts once that much is left, so up to ``popsize - 1``
+   evaluations fewer): :class:`~optimizers.refined.RefinedPSOPF`'s per-DOF parabolic
    refinement from the best pose so far (steps from ``initial_step * Sigma``), which settles the fine
    digits where the error is smooth (clean data), and where it is not, costs little.
 
@@ -44,7 +47,8 @@ STEP_LIMITS = (0.01, 2.0)
 
 
 class ESRefinedPSOPF(RefinedPSOPF):
-    """Improved PSOPF with two elite particles, then a diagonal evolution strategy (ours, not the paper's).
+    """Improved PSOPF with two elite particles, a diagonal evolution strategy, then RefinedPSOPF's parabolic
+    refinement as a polish (ours, not the paper's).
 
     Args:
         popsize: poses per generation of the evolution strategy (>= 4; the better half recombines).
@@ -57,13 +61,15 @@ class ESRefinedPSOPF(RefinedPSOPF):
 
     The defaults were chosen by trying (``swarm_share`` 1/3, 0.4, 1/2; ``es_step`` 0.25, 0.5; ``polish_share``
     0, 0.15, 0.25, 1/3) on seeds 100 and 101 of the first 60 frames of paper-synthetic, wrist-turn,
-    fast-motion-noisy and wrist-turn-noisy, not on the seeds the benchmark reports (0 onwards).
+    fast-motion-noisy and wrist-turn-noisy, not on the seeds the benchmark reports (0 onwards). Those frames
+    are the whole of wrist-turn (60) and fast-motion (51), whose motion does not depend on the seed: only
+    paper-synthetic(-noisy) past frame 60 and crossing-fingers(-noisy) took no part in the choice.
     """
 
     def __init__(self, popsize: int = 16, es_step: float = 0.5, swarm_share: float = 0.4, polish_share: float = 0.25,
                  **refined: Any) -> None:
         super().__init__(swarm_share=swarm_share, **refined)
-        self.popsize = integer("popsize", popsize, 4)
+        self.popsize = integer("popsize", popsize, 4, whole_floats=True)
         self.es_step = positive_number("es_step", es_step)
         self.polish_share = number("polish_share", polish_share, 0, 1, exclusive_maximum=True)
         if self.swarm_share + self.polish_share > 1:

@@ -440,7 +440,7 @@ def test_track_scores_hypotheses_as_step_commits_them_through_action_wrappers():
         wrapped.close()
 
 
-@pytest.mark.parametrize("name", ["pf", "pso", "psopf", "psopf-refine"])
+@pytest.mark.parametrize("name", ["pf", "pso", "psopf", "psopf-refine", "psopf-es"])
 @pytest.mark.parametrize("wrapper", ["ClipAction", "RescaleAction"])
 def test_track_searches_the_model_space_under_clip_and_rescale_action(name, wrapper):
     from helpers import SMALL

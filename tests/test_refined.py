@@ -101,15 +101,16 @@ def test_psopf_es_spends_exactly_the_budget_in_generations_of_popsize(budget):
         swarm = int(budget * 0.4) // 60
         strategy = sizes[swarm:sizes.index(2 * DIM, swarm)]
         assert sizes[:swarm] == [60] * swarm and set(strategy) == {12}  # the swarm, whole generations, then
-        assert sum(sizes[swarm + len(strategy):]) <= int(0.25 * budget) + 12  # the polish: probes of every DOF
+        polish = sum(sizes[swarm + len(strategy):])  # it starts once a quarter is left: up to 11 fewer
+        assert int(0.25 * budget) - 11 <= polish <= int(0.25 * budget)
 
 
 def test_psopf_es_is_deterministic_and_its_strategy_beats_the_swarm_alone():
     (_, a), (_, b) = run_es(seed=3), run_es(seed=3)
     np.testing.assert_array_equal(a.estimates, b.estimates)
-    _, swarm_only = run(budget=600, frames=6, swarm_share=1.0)
-    _, es = run_es(budget=600, frames=6)
-    assert es.matching_error.mean() < 0.5 * swarm_only.matching_error.mean()
+    _, es = run_es(budget=600, frames=6, polish_share=0.0)  # the strategy alone after the swarm, no polish
+    _, swarm_alone = run(budget=600, frames=6, swarm_share=1.0)
+    assert es.matching_error.mean() < 0.5 * swarm_alone.matching_error.mean()
 
 
 def test_psopf_es_refuses_bad_parameters():
@@ -125,3 +126,30 @@ def test_psopf_es_polish_settles_a_smooth_error_closer_than_the_strategy_alone()
     _, without = run_es(budget=600, frames=6, polish_share=0.0)
     _, polished = run_es(budget=600, frames=6)
     assert polished.matching_error.mean() < without.matching_error.mean()
+
+
+@pytest.mark.parametrize("asks_before", [1, 3, 6, 14])  # the swarm, the strategy, the strategy, the polish
+def test_psopf_es_pickled_in_any_phase_continues_identically(asks_before):
+    import pickle
+
+    from optimizers import SearchSpace
+
+    space = SearchSpace.box(np.full(DIM, -50.0), np.full(DIM, 50.0), finger_dofs=range(2, DIM))
+    target = np.linspace(-20.0, 20.0, DIM)
+
+    def score(poses):
+        return np.sum(((poses - target) / 10.0) ** 2, axis=1)
+
+    optimizer = optimizers.make("psopf-es")
+    optimizer.start(space, np.zeros(DIM), 300, np.random.default_rng(0))  # 2 swarm iterations, then 180
+    optimizer.begin_frame()
+    for _ in range(asks_before):
+        optimizer.tell(score(optimizer.ask()))
+    copy = pickle.loads(pickle.dumps(optimizer))
+    while not optimizer.frame_done():
+        asked, asked_copy = optimizer.ask(), copy.ask()
+        np.testing.assert_array_equal(asked_copy, asked)
+        optimizer.tell(score(asked))
+        copy.tell(score(asked_copy))
+    assert copy.frame_done()
+    np.testing.assert_array_equal(copy.estimate(), optimizer.estimate())

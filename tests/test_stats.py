@@ -189,3 +189,10 @@ def test_a_summary_says_which_objective_it_ranks_on():
     rows = report.summary_rows(jobs, ["pso", "psopf"], model=MODEL, reference="psopf")
     assert {r["objective"] for r in rows} == {"variant: lambda_m=0.015 (paper 0.005)"}
     assert "(objective: variant: lambda_m=0.015 (paper 0.005))" in report.leaderboard_markdown(rows)
+
+
+def test_results_on_two_objectives_are_not_summarised_together():
+    jobs = [(BenchJob("pso", 0, 60, EnvSettings(sequence="seq", backend="raycast", lambda_m=lm)),
+             _result("seq", "pso", 0, 2.0)) for lm in (0.005, 0.015)]
+    with pytest.raises(ValueError, match="different objectives"):
+        report.summary_rows(jobs, ["pso"], model=MODEL)

@@ -66,7 +66,7 @@ def _slug(sequence: str) -> str:
 METHOD_COLOURS = {
     "pf": "#7f7f7f", "pso": "#1f77b4", "psopf": "#ff7f0e", "psopf-sa": "#bcbd22", "psopf-pr": "#8c564b",
     "psopf-plain": "#e377c2", "psopf-refine": "#2ca02c", "cma": "#d62728", "ng:NGOpt": "#9467bd",
-    "ng:TwoPointsDE": "#17becf",
+    "ng:TwoPointsDE": "#17becf", "psopf-es": "#000000",
 }
 _OTHER_COLOURS = ("#aec7e8", "#ffbb78", "#98df8a", "#ff9896", "#c5b0d5", "#c49c94", "#f7b6d2", "#c7c7c7",
                   "#dbdb8d", "#9edae5", "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173")

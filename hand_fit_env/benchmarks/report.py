@@ -47,7 +47,6 @@ the jobs' seeds. :data:`TIMING_FIELDS` names the fields that are not.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import json
 from collections.abc import Mapping, Sequence
@@ -124,12 +123,16 @@ def job_group_errors(result: Any, truth: np.ndarray | None, columns: Mapping[str
 DEFAULT_REFERENCE = "psopf"
 
 
+#: the constants of ``E`` (eq. 1); ``lambda_e`` scales the likelihood only and is not part of the objective
+OBJECTIVE_CONSTANTS = ("lambda_d", "lambda_s", "lambda_m", "depth_clamp_mm")
+
+
 def objective_label(weights: ObjectiveWeights) -> str:
-    """``"paper"`` for the paper's constants (eq. 1-2), else ``"variant: lambda_m=0.015 (paper 0.005)"``
+    """``"paper"`` for the paper's constants of ``E`` (eq. 1), else ``"variant: lambda_m=0.015 (paper 0.005)"``
     naming each constant that differs: results on two objectives are not comparable."""
     paper = ObjectiveWeights()
-    changed = [f"{f.name}={getattr(weights, f.name):g} (paper {getattr(paper, f.name):g})"
-               for f in dataclasses.fields(paper) if getattr(weights, f.name) != getattr(paper, f.name)]
+    changed = [f"{name}={getattr(weights, name)!r} (paper {getattr(paper, name)!r})"
+               for name in OBJECTIVE_CONSTANTS if getattr(weights, name) != getattr(paper, name)]
     return "variant: " + ", ".join(changed) if changed else "paper"
 
 
@@ -155,6 +158,9 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
 
         model = HandModel()
     columns = group_columns(model)
+    objectives = {objective_label(job.env.weights) for job, _ in results}
+    if len(objectives) > 1:  # one table, one leaderboard: never two objectives in it
+        raise ValueError(f"results on different objectives cannot be summarised together: {sorted(objectives)}")
     ground_truth = ground_truth or {}
     groups: dict[tuple[str, int, str], list[tuple[BenchJob, Any]]] = {}
     for job, result in results:
