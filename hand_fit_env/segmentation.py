@@ -153,7 +153,7 @@ IMPLAUSIBLY_NEAR_MM = 150.0
 
 
 def no_hand_reason(depth_mm: np.ndarray, band_mm: float | None, max_depth_mm: float,
-                   focal_px: tuple[float, float], mask: np.ndarray | None = None) -> str:
+                   focal_px: tuple[float, float], mask: np.ndarray | None = None, min_blob_px: int = 20) -> str:
     """Why :func:`segment_depth_band` (or, with ``band_mm=None``, the depth limit alone) found no hand in
     ``depth_mm`` ``(H, W)`` mm: no data at all, every pixel beyond ``max_depth_mm``, depth too near to be in
     millimetres, or the nearest object in the band too large or too much on the image border to be a hand
@@ -175,13 +175,11 @@ def no_hand_reason(depth_mm: np.ndarray, band_mm: float | None, max_depth_mm: fl
                 "centimetres (--depth-scale 10) or other units?")
     if band_mm is None:
         return "no depth pixel is left"
-    near = float(np.partition(depth[valid], min(20, int(valid.sum())) - 1)[min(20, int(valid.sum())) - 1])
-    band = valid & (depth <= near + band_mm)
-    pieces = _Pieces.of(depth, band)
+    near = _near_depth(depth[valid], min_blob_px)  # as segment_depth_band finds it
+    pieces = _Pieces.of(depth, valid & (depth <= near + band_mm))
     k = int(np.argmax(pieces.pixels[1:])) + 1
     area = pieces.z2[k] / (focal_px[0] * focal_px[1]) / 1e6
-    height, width = depth.shape
-    border = pieces.border[k] / max(2 * (height + width) - 4, 1)
+    border = pieces.border[k] / _ring_pixels(depth.shape)
     return (f"the largest object within segment_band_mm = {band_mm:g} behind the nearest depth ({near:.0f} mm) "
             f"covers {area:.3f} m^2 (a hand: at most {MAX_HAND_AREA_M2:g}) and {100 * border:.0f} % of the image "
             f"border (a hand: at most {100 * MAX_HAND_BORDER_FRACTION:.0f} %): a wall, desk or body within the "
@@ -280,18 +278,29 @@ class _HandLike:
         return self.focal is None or pieces.z2[ks].sum() / (self.focal[0] * self.focal[1]) / 1e6 <= self.max_area_m2
 
 
+def _near_depth(values: np.ndarray, min_blob_px: int) -> float:
+    """The near depth (mm) of valid depths ``values``: the ``min_blob_px``-th nearest, so that fewer stray near
+    pixels than that cannot set it."""
+    k = min(min_blob_px, values.size) - 1
+    return float(np.partition(values, k)[k])
+
+
+def _ring_pixels(shape: tuple[int, int]) -> int:
+    """Pixels on the outermost ring of an ``(H, W)`` image (all of them where it is at most 2 thick)."""
+    height, width = shape
+    return height * width if height <= 2 or width <= 2 else 2 * (height + width) - 4
+
+
 def _hand_pixels(depth: np.ndarray, valid: np.ndarray, band_mm: float, min_blob_px: int,
                  focal: tuple[float, float] | None, max_area_m2: float,
                  max_border_fraction: float) -> np.ndarray | None:
     """The hand's pixels ``(H, W)`` bool: the nearest hand-like piece of the band behind the near depth with
     the pieces near it (module docstring, steps 3-5); ``None`` where no piece is hand-like."""
-    values = depth[valid]
-    k = min(min_blob_px, values.size) - 1
-    near = float(np.partition(values, k)[k])  # the min_blob_px-th nearest pixel: stray pixels cannot set it
+    near = _near_depth(depth[valid], min_blob_px)
     in_band = valid & (depth <= near + band_mm)
     pieces = _Pieces.of(depth, in_band)
-    height, width = depth.shape
-    ring_pixels = height * width if height <= 2 or width <= 2 else 2 * (height + width) - 4
+    width = depth.shape[1]
+    ring_pixels = _ring_pixels(depth.shape)
     hand_like = _HandLike(ring_pixels, focal, max_area_m2, max_border_fraction)
     sizes = pieces.pixels[1:]
     candidates = [int(k) + 1 for k in np.flatnonzero(sizes >= min_blob_px)] or list(range(1, sizes.size + 1))
