@@ -41,3 +41,13 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+class ResultWriteError(RuntimeError):
+    """A result file could not be written into the folder ``out`` (a full disk, a folder gone); the message
+    names the folder, the file where known, and the cause."""
+
+    def __init__(self, out: str | os.PathLike[str], cause: OSError) -> None:
+        where = f" ({cause.filename})" if cause.filename else ""
+        super().__init__(f"could not write to {out}{where}: {cause.strerror or cause}")
+        self.cause = cause

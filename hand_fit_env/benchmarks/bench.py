@@ -56,7 +56,7 @@ from hand_fit_env.benchmarks.jobs import (
 from hand_fit_env.calibration import calibrate
 from hand_fit_env.checks import integer
 from hand_fit_env.env_config import check_settings
-from hand_fit_env.files import write_atomic
+from hand_fit_env.files import ResultWriteError, write_atomic
 from hand_fit_env.model import HandModel
 from hand_fit_env.sequences import absolute_sequence_name
 from hand_fit_env.sequences.suite import SEQUENCE_GROUPS
@@ -458,15 +458,6 @@ def _write(plan: BenchPlan, output: JobOutput) -> None:
         write_output(plan.out, output)
     except OSError as exc:
         raise ResultWriteError(plan.out, exc) from exc
-
-
-class ResultWriteError(RuntimeError):
-    """A result file could not be written into the bench's ``out`` folder (a full disk, a folder gone)."""
-
-    def __init__(self, out: Path, cause: OSError) -> None:
-        where = f" ({cause.filename})" if cause.filename else ""
-        super().__init__(f"could not write to {out}{where}: {cause.strerror or cause}")
-        self.cause = cause
 
 
 def _log_time_left(plan: BenchPlan, runner: Runner, left: list[BenchJob], timed: dict[tuple[str, int], float]) -> None:

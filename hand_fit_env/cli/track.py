@@ -21,6 +21,7 @@ from hand_fit_env.cli.options import (
     positive_int,
 )
 from hand_fit_env.env_config import check_settings
+from hand_fit_env.files import ResultWriteError
 from hand_fit_env.model import HandModel
 from hand_fit_env.render import BACKENDS
 from hand_fit_env.runs import default_strip_frames, show_run, write_run
@@ -166,8 +167,7 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,
                             observed_pixels=pixels)
     except OSError as exc:  # a full disk, a folder gone: the run is lost, say where and why
-        parser.exit(1, f"{parser.prog}: error: could not write the run to {out}: {exc.strerror or exc}"
-                       f"{f' ({exc.filename})' if exc.filename else ''}\n")
+        parser.exit(1, f"{parser.prog}: error: {ResultWriteError(out, exc)}\n")
     finally:
         env.close()
     print(", ".join(f"{k} = {v:.3f}" for k, v in result.summary().items()))
