@@ -28,7 +28,7 @@ import zipfile
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import partial
+from functools import lru_cache, partial
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -260,11 +260,17 @@ def _difference(key: str, then: Any, now: Any) -> str:
 
 def _effective_params(method: Any, params: dict[str, Any]) -> Any:
     """``method``'s full parameters (:meth:`Optimizer.params`, defaults included) when made with ``params``,
-    JSON-normalised; ``params`` as they are where the method cannot be made so."""
+    JSON-normalised; ``params`` as they are where the method cannot be made so. Made once per (method,
+    parameters) in a process, not for every job file read."""
     try:
-        return json.loads(json.dumps(optimizers.make(method, **params).params(), sort_keys=True))
+        return json.loads(_effective_params_json(method, json.dumps(params, sort_keys=True)))
     except Exception:  # an old file's method or parameters that no longer exist: compare them as written
         return params
+
+
+@lru_cache(maxsize=256)
+def _effective_params_json(method: str, params_json: str) -> str:
+    return json.dumps(optimizers.make(method, **json.loads(params_json)).params(), sort_keys=True)
 
 
 def _readable_meta(path: Path, timing: Path) -> dict[str, Any] | None:
