@@ -253,6 +253,7 @@ class RaycastDepthRenderer:
         rows, nbody, ngeom = self._threads, len(s.arrays.body_parent), max(len(s.geom_ids), 1)
         # one scratch row per thread (numba's thread ids run from 0 to the thread count - 1)
         self._scratch = k.Scratch(zbufs=np.empty((rows, c.height, c.width), dtype=np.float32),
+                                  extents=np.empty((rows, c.height, 2), dtype=np.int64),
                                   bodies=np.empty((rows, nbody, k.BODY_FLOATS), dtype=np.float64),
                                   geoms=np.empty((rows, ngeom, k.GEOM_FLOATS), dtype=np.float64),
                                   boxes=np.empty((rows, ngeom, k.BOX_INTS), dtype=np.int64))

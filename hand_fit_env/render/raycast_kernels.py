@@ -31,7 +31,11 @@ this file, is invalidated whenever a record or a constant changes.
 
 Batches run over hypotheses with ``prange``; each thread uses its own scratch
 rows (``numba.get_thread_id()``), so results do not depend on the thread count.
-No ``fastmath``: IEEE arithmetic in a fixed order, bit-identical run to run.
+Two ``fastmath`` flags only, both fixed when the code is compiled: the ray tests may fuse
+multiply-adds (``contract``, in :func:`_trace`) and each row's residual sum is vectorised
+(``reassoc``, in :func:`_sums`). The same compiled code computes every hypothesis, so results are
+bit-identical run to run and for any thread count; another CPU (without FMA, or with other vector
+widths) may differ in the last bits.
 """
 
 from __future__ import annotations
@@ -130,6 +134,7 @@ class Scratch(NamedTuple):
     serial ones. ``T`` threads, ``G`` drawn geoms (at least 1 row)."""
 
     zbufs: np.ndarray  # (T, H, W) float32 mm, z-buffers
+    extents: np.ndarray  # (T, H, 2) int64 px: per row, the columns [x0, x1) of the z-buffer in use (x0 >= x1: none)
     bodies: np.ndarray  # (T, nbody, BODY_FLOATS) float64, body poses
     geoms: np.ndarray  # (T, max(G, 1), GEOM_FLOATS) float64, drawn geoms in the camera frame
     boxes: np.ndarray  # (T, max(G, 1), BOX_INTS) int64, their pixel boxes
@@ -292,17 +297,20 @@ def _capsule_entry(ox, oy, oz, dx, dy, dz, r, h):
     b = ox * dx + oy * dy
     wz = ox * dy - oy * dx
     disc = a * rr - wz * wz
-    t1 = (-b - np.sqrt(max(disc, _ZERO))) / max(a, _TINY)
-    z1 = oz + t1 * dz
-    side = abs(z1) <= h
-    oc = oz - (h if z1 > _ZERO else -h)  # the camera seen from that end's sphere centre
+    # t1 = n1 / a1, the first point in the infinite cylinder; z1 = oz + t1 dz is compared as z1 * a1 (a1 > 0),
+    # so that only the chosen entry is divided
+    n1 = -b - np.sqrt(max(disc, _ZERO))
+    a1 = max(a, _TINY)
+    z1a = oz * a1 + n1 * dz
+    side = abs(z1a) <= h * a1
+    oc = oz - (h if z1a > _ZERO else -h)  # the camera seen from that end's sphere centre
     aa = a + dz * dz
     bb = b + oc * dz
     wx = oy * dz - oc * dy
     wy = oc * dx - ox * dz
     disc2 = aa * rr - (wx * wx + wy * wy + wz * wz)
-    t2 = (-bb - np.sqrt(max(disc2, _ZERO))) / aa
-    t = t1 if side else t2
+    n2 = -bb - np.sqrt(max(disc2, _ZERO))
+    t = (n1 if side else n2) / (a1 if side else aa)
     return t if (disc >= _ZERO) & (side | (disc2 >= _ZERO)) else _INF
 
 
@@ -364,31 +372,16 @@ def _entry(kind, ox, oy, oz, dx, dy, dz, s0, s1, s2):
 
 # --------------------------------------------------------------------------- one hypothesis
 @njit(cache=True, inline="always", error_model="numpy")
-def _row_span(kind, o, b, e, size, fx, cx, x0, x1):
-    """Pixels ``[xa, xb)`` of one image row whose rays can meet the geom, within ``[x0, x1)``.
+def _quadric_interval(ox, oy, oz, bx, by, bz, ex, ey, ez, rr):
+    """Where the rays of one image row meet a sphere of squared radius ``rr`` centred at the origin.
 
-    In the geom's frame (mm): ``o`` the camera centre, and the ray of column ``xn = (x - cx) / fx`` has
-    direction ``b + e xn`` (3-tuples); ``size``: the geom's size (mm). The ray meets the bounding quadric
-    (the sphere, the unit sphere of the scaled ellipsoid, or the infinite cylinder of a capsule or
-    cylinder) where ``disc(xn) = (o.d)^2 - |d|^2 (|o|^2 - r^2) >= 0``, a quadratic in ``xn`` that is >= 0
-    on one interval when the geom lies wholly in front of the camera (``A < 0``). Boxes, and any other
-    case, keep the whole row; one pixel of margin on each side absorbs rounding.
+    ``o`` (mm): the camera centre; the ray of column ``xn = (x - cx) / fx`` has direction ``b + e xn``.
+    It meets the sphere where ``disc(xn) = (o.d)^2 - |d|^2 (|o|^2 - r^2) >= 0``, a quadratic in ``xn``
+    that is >= 0 on one interval when the camera is outside the sphere (``qa < 0``). Returns
+    ``(state, lo, hi)``: state 1 the interval ``[lo, hi]``, 0 no ray meets it, -1 not bounded (the camera
+    inside or at the sphere: any ray may). Zero ``oz``, ``bz`` and ``ez`` for the infinite cylinder about z.
     """
-    if kind == BOX:
-        return x0, x1
-    ox, oy, oz = o
-    bx, by, bz = b
-    ex, ey, ez = e
-    s0, s1, s2 = size
-    if kind == ELLIPSOID:
-        ox, oy, oz, bx, by, bz, ex, ey, ez = ox / s0, oy / s1, oz / s2, bx / s0, by / s1, bz / s2, ex / s0, \
-            ey / s1, ez / s2
-        radius = 1.0
-    else:
-        radius = s0
-    if kind == CAPSULE or kind == CYLINDER:  # the infinite cylinder: the xy parts only
-        oz, bz, ez = 0.0, 0.0, 0.0
-    c = ox * ox + oy * oy + oz * oz - radius * radius
+    c = ox * ox + oy * oy + oz * oz - rr
     b0 = ox * bx + oy * by + oz * bz
     b1 = ox * ex + oy * ey + oz * ez
     a0 = bx * bx + by * by + bz * bz
@@ -398,13 +391,88 @@ def _row_span(kind, o, b, e, size, fx, cx, x0, x1):
     qb = 2.0 * b0 * b1 - c * a1
     qc = b0 * b0 - c * a0
     if not qa < 0.0:
-        return x0, x1
+        return -1, 0.0, 0.0
     disc = qb * qb - 4.0 * qa * qc
     if disc < 0.0:
-        return x0, x0
+        return 0, 0.0, 0.0
     root = math.sqrt(disc)
-    lo = (-qb + root) / (2.0 * qa)  # qa < 0: this is the smaller root
-    hi = (-qb - root) / (2.0 * qa)
+    half = 0.5 / qa
+    return 1, (-qb + root) * half, (-qb - root) * half  # qa < 0: the smaller root first
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _on_capsule_side(ox, oy, oz, bx, by, bz, ex, ey, ez, xn, h):
+    """Whether the ray of column ``xn`` (tangent to the infinite cylinder about z) touches it within
+    ``|z| <= h``, the capsule's cylindrical part (a ray parallel to the axis counts as touching)."""
+    dx, dy, dz = bx + ex * xn, by + ey * xn, bz + ez * xn
+    a = dx * dx + dy * dy  # the tangent point t = -(o.d) / a (xy parts), compared as z * a
+    return a < 1e-300 or abs(oz * a - (ox * dx + oy * dy) * dz) <= h * a
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _capsule_interval(o, b, e, r, h):
+    """``(state, lo, hi)`` of :func:`_quadric_interval` for a capsule along z (radius ``r``, half-length
+    ``h``, mm) wholly in front of the camera: exact, not the infinite cylinder's.
+
+    The rays of one row lie in one plane through the camera; the capsule's section there is convex and is
+    the union of its cylindrical part's section and the two end spheres' sections. The cylindrical part's
+    extreme rays either touch the infinite cylinder within ``|z| <= h`` (its tangents, the cylinder's
+    interval's ends) or pass through the rim of an end, which lies in that end's sphere. So the row's
+    interval runs from the least to the greatest of: the cylinder's ends that touch within ``|z| <= h``
+    and the ends of the spheres' intervals.
+    """
+    ox, oy, oz = o
+    bx, by, bz = b
+    ex, ey, ez = e
+    rr = r * r
+    state, lo_cyl, hi_cyl = _quadric_interval(ox, oy, 0.0, bx, by, 0.0, ex, ey, 0.0, rr)
+    if state != 1:  # no ray of the row meets the infinite cylinder (0), or not bounded (-1)
+        return state, 0.0, 0.0
+    lo, hi = np.inf, -np.inf
+    if _on_capsule_side(ox, oy, oz, bx, by, bz, ex, ey, ez, lo_cyl, h):
+        lo = hi = lo_cyl
+    if _on_capsule_side(ox, oy, oz, bx, by, bz, ex, ey, ez, hi_cyl, h):
+        lo, hi = min(lo, hi_cyl), max(hi, hi_cyl)
+    for end in (h, -h):
+        state, a, z = _quadric_interval(ox, oy, oz - end, bx, by, bz, ex, ey, ez, rr)
+        if state == -1:
+            return -1, 0.0, 0.0
+        if state == 1:
+            lo, hi = min(lo, a), max(hi, z)
+    if lo > hi:
+        return 0, 0.0, 0.0
+    return 1, lo, hi
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _row_span(kind, o, b, e, size, fx, cx, x0, x1):
+    """Pixels ``[xa, xb)`` of one image row whose rays can meet the geom, within ``[x0, x1)``.
+
+    In the geom's frame (mm): ``o`` the camera centre, and the ray of column ``xn = (x - cx) / fx`` has
+    direction ``b + e xn`` (3-tuples); ``size``: the geom's size (mm). Spheres and ellipsoids (a unit
+    sphere after scaling) and capsules exactly (:func:`_quadric_interval`, :func:`_capsule_interval`);
+    cylinders within their infinite cylinder. Boxes, and any case not bounded, keep the whole row; one
+    pixel of margin on each side absorbs rounding.
+    """
+    if kind == BOX:
+        return x0, x1
+    ox, oy, oz = o
+    bx, by, bz = b
+    ex, ey, ez = e
+    s0, s1, s2 = size
+    if kind == CAPSULE:
+        state, lo, hi = _capsule_interval(o, b, e, s0, s1)
+    elif kind == CYLINDER:
+        state, lo, hi = _quadric_interval(ox, oy, 0.0, bx, by, 0.0, ex, ey, 0.0, s0 * s0)
+    elif kind == ELLIPSOID:
+        state, lo, hi = _quadric_interval(ox / s0, oy / s1, oz / s2, bx / s0, by / s1, bz / s2, ex / s0, ey / s1,
+                                          ez / s2, 1.0)
+    else:
+        state, lo, hi = _quadric_interval(ox, oy, oz, bx, by, bz, ex, ey, ez, s0 * s0)
+    if state == -1:
+        return x0, x1
+    if state == 0:
+        return x0, x0
     ua = cx + fx * lo
     ub = cx + fx * hi
     if not (ub >= x0 - 1.0 and ua <= x1 + 1.0):
@@ -413,9 +481,10 @@ def _row_span(kind, o, b, e, size, fx, cx, x0, x1):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _cast(kind, row, size, box, spans, view, zbuf):
+def _cast(kind, row, size, box, spans, view, zbuf, extents):
     """Cast the rays of pixels ``box`` = ``(y0, y1, x0, x1)`` at one geom and keep the nearest entry between
-    the near and far planes in ``zbuf`` ``(H, W)`` (float32 mm).
+    the near and far planes in ``zbuf`` ``(H, W)`` (float32 mm). ``extents`` ``(H, 2)``: per row, the columns
+    in use; a row's pixels newly covered are set to inf first, so each row's extent stays one interval.
 
     ``row``: the geom's scratch row (centre in the camera frame, mm, and rotation geom -> camera);
     ``size`` ``(3,)`` mm. With ``spans``, each row is narrowed to the pixels that can meet the geom
@@ -447,10 +516,19 @@ def _cast(kind, row, size, box, spans, view, zbuf):
         if xa >= xb:
             continue
         # whole vectors: the loop then never falls back to its scalar remainder. The extra pixels are tested
-        # exactly like the others; outside the geom's box they miss, so they change nothing read.
+        # exactly like the others (cleared first like any pixel new to the row's extent): a real ray test,
+        # so whatever they find is right.
         width = ((xb - xa + SIMD_WIDTH - 1) // SIMD_WIDTH) * SIMD_WIDTH
         xb = min(zbuf.shape[1], xa + width)
         xa = max(0, xb - width)
+        lo, hi = extents[y, 0], extents[y, 1]
+        if lo >= hi:
+            lo = hi = xa
+        for x in range(xa, lo):
+            zbuf[y, x] = _INF
+        for x in range(hi, xb):
+            zbuf[y, x] = _INF
+        extents[y, 0], extents[y, 1] = min(lo, xa), max(hi, xb)
         bx32, by32, bz32 = np.float32(bx), np.float32(by), np.float32(bz)
         segment = zbuf[y, xa:xb]  # indices from 0 and a select per pixel: the loop vectorises
         xns = columns[xa:xb]
@@ -509,20 +587,22 @@ def _pixel_boxes(geoms, model, view, region, boxes):
     return uy0, uy1, ux0, ux1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _trace(qpos, model, view, region, scratch, tid):
     """Depth of one pose ``qpos`` ``(nq,)`` into ``scratch.zbufs[tid]`` (float32 mm, inf = nothing) over
-    the returned union box ``(y0, y1, x0, x1)`` within ``region`` ``(y0, y1, x0, x1)`` px; outside that
-    box the z-buffer is stale. Uses row ``tid`` of every :class:`Scratch` buffer."""
+    the rows ``[y0, y1)`` of the returned union box ``(y0, y1, x0, x1)`` within ``region`` ``(y0, y1, x0, x1)``
+    px, in each row within the columns ``scratch.extents[tid, y]`` (which may reach past the box to whole
+    SIMD vectors); elsewhere nothing is drawn and the z-buffer is stale. Uses row ``tid`` of every
+    :class:`Scratch` buffer."""
     zbuf, bodies, geoms, boxes = scratch.zbufs[tid], scratch.bodies[tid], scratch.geoms[tid], scratch.boxes[tid]
+    extents = scratch.extents[tid]
     _kinematics(qpos, model, bodies)
     _geoms_in_camera(bodies, model, view, geoms)
     uy0, uy1, ux0, ux1 = _pixel_boxes(geoms, model, view, region, boxes)
     if uy0 >= uy1:
         return uy0, uy0, ux0, ux0
     for y in range(uy0, uy1):
-        for x in range(ux0, ux1):
-            zbuf[y, x] = np.inf
+        extents[y, 0] = extents[y, 1] = 0
     geom_type, geom_size = model.geom_type, model.geom_size  # read once (see _kinematics)
     for g in range(geom_type.shape[0]):
         y0, y1, x0, x1 = boxes[g, 0], boxes[g, 1], boxes[g, 2], boxes[g, 3]
@@ -533,15 +613,15 @@ def _trace(qpos, model, view, region, scratch, tid):
         row, size, kind = geoms[g], geom_size[g], geom_type[g]
         # each kind gets its own copy of the pixel loop, with no branch on the kind inside
         if kind == CAPSULE:
-            _cast(CAPSULE, row, size, box, spans, view, zbuf)
+            _cast(CAPSULE, row, size, box, spans, view, zbuf, extents)
         elif kind == SPHERE:
-            _cast(SPHERE, row, size, box, spans, view, zbuf)
+            _cast(SPHERE, row, size, box, spans, view, zbuf, extents)
         elif kind == BOX:
-            _cast(BOX, row, size, box, spans, view, zbuf)
+            _cast(BOX, row, size, box, spans, view, zbuf, extents)
         elif kind == CYLINDER:
-            _cast(CYLINDER, row, size, box, spans, view, zbuf)
+            _cast(CYLINDER, row, size, box, spans, view, zbuf, extents)
         else:
-            _cast(ELLIPSOID, row, size, box, spans, view, zbuf)
+            _cast(ELLIPSOID, row, size, box, spans, view, zbuf, extents)
     return uy0, uy1, ux0, ux1
 
 
@@ -553,44 +633,40 @@ def _residual(t, z, clamp):
     return min(abs(z - r), clamp)
 
 
-@njit(cache=True, error_model="numpy")
-def _sums(zbuf, box, frame):
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _sums(zbuf, extents, rows, frame):
     """``(depth residual, rendered, overlap)`` of one traced hypothesis against the :class:`ObservedFrame`.
 
-    Inside the union box every pixel adds :func:`_residual` (branch-free, four partial sums per row so
-    the additions do not wait on each other); outside it nothing is drawn, so each observed pixel adds
-    ``min(z, T)``, taken from the frame's prefix sums. Differences of equal prefixes are exactly 0, so a
-    hypothesis that covers every observed pixel gets no rounding from them.
+    ``rows``: the traced rows ``(y0, y1)``; ``extents`` ``(H, 2)``: the columns in use in each. There every
+    pixel adds :func:`_residual` (branch-free, four partial sums per row so the additions do not wait on
+    each other); elsewhere nothing is drawn, so each observed pixel adds ``min(z, T)``, taken from the
+    frame's prefix sums. Differences of equal prefixes are exactly 0, so a hypothesis that covers every
+    observed pixel gets no rounding from them.
     """
-    uy0, uy1, ux0, ux1 = box
+    uy0, uy1 = rows
     observed, row_prefix, rows_prefix, clamp = frame.depth, frame.row_prefix, frame.rows_prefix, frame.clamp
     height, width = observed.shape
     residual = rows_prefix[uy0] + (rows_prefix[height] - rows_prefix[uy1])
     rendered = 0
     overlap = 0
     for y in range(uy0, uy1):
-        residual += row_prefix[y, ux0] + (row_prefix[y, width] - row_prefix[y, ux1])
-        zseg = zbuf[y, ux0:ux1]
-        oseg = observed[y, ux0:ux1]
+        lo, hi = extents[y, 0], extents[y, 1]
+        if lo >= hi:
+            residual += row_prefix[y, width]
+            continue
+        residual += row_prefix[y, lo] + (row_prefix[y, width] - row_prefix[y, hi])
+        zseg = zbuf[y, lo:hi]
+        oseg = observed[y, lo:hi]
         n = zseg.shape[0]
-        acc0 = acc1 = acc2 = acc3 = 0.0
+        row_sum = 0.0
         for i in range(n):
             t = zseg[i]
             z = oseg[i]
             drawn = t < np.inf
             rendered += drawn
             overlap += drawn & (z > 0)
-        i = 0
-        while i + 4 <= n:
-            acc0 += _residual(zseg[i], oseg[i], clamp)
-            acc1 += _residual(zseg[i + 1], oseg[i + 1], clamp)
-            acc2 += _residual(zseg[i + 2], oseg[i + 2], clamp)
-            acc3 += _residual(zseg[i + 3], oseg[i + 3], clamp)
-            i += 4
-        while i < n:
-            acc0 += _residual(zseg[i], oseg[i], clamp)
-            i += 1
-        residual += (acc0 + acc1) + (acc2 + acc3)
+            row_sum += _residual(t, z, clamp)
+        residual += row_sum
     return residual, rendered, overlap
 
 
@@ -605,7 +681,7 @@ def _sums(zbuf, box, frame):
 @njit(cache=True, error_model="numpy")
 def _score_one(i, qpos, model, view, region, frame, scratch, tid, out):
     box = _trace(qpos[i], model, view, region, scratch, tid)
-    residual, rendered, overlap = _sums(scratch.zbufs[tid], box, frame)
+    residual, rendered, overlap = _sums(scratch.zbufs[tid], scratch.extents[tid], (box[0], box[1]), frame)
     out[i, 0] = residual
     out[i, 1] = rendered
     out[i, 2] = overlap
@@ -629,12 +705,12 @@ def score_serial(qpos, model, view, region, frame, scratch, out):
 
 @njit(cache=True, error_model="numpy")
 def _render_one(i, qpos, model, view, region, scratch, tid, out):
-    uy0, uy1, ux0, ux1 = _trace(qpos[i], model, view, region, scratch, tid)
-    zbuf = scratch.zbufs[tid]
+    uy0, uy1, _, _ = _trace(qpos[i], model, view, region, scratch, tid)
+    zbuf, extents = scratch.zbufs[tid], scratch.extents[tid]
     image = out[i]
     image[:, :] = 0.0
-    for y in range(uy0, uy1):
-        for x in range(ux0, ux1):
+    for y in range(uy0, uy1):  # the extents may reach past the region by SIMD padding
+        for x in range(max(extents[y, 0], region[2]), min(extents[y, 1], region[3])):
             t = zbuf[y, x]
             if t < np.inf:
                 image[y - region[0], x - region[2]] = np.float32(t)
