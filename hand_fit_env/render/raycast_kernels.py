@@ -31,6 +31,11 @@ this file, is invalidated whenever a record or a constant changes.
 
 Batches run over hypotheses with ``prange``; each thread uses its own scratch
 rows (``numba.get_thread_id()``), so results do not depend on the thread count.
+Helpers are plain ``njit`` functions: LLVM inlines them into the pixel loops, which stay 8-wide SIMD,
+and ``_cast`` is compiled once per geom kind because :func:`_trace` passes the kind as a literal.
+numba's own inlining (``inline="always"``) of the same helpers into the five loops doubled the cold
+compile on this project's 2-core machine (66 s against 35 s) with no measured gain in speed.
+
 Two ``fastmath`` flags only, both fixed when the code is compiled: the ray tests may fuse
 multiply-adds (``contract``, in :func:`_trace`) and each row's residual sum is vectorised
 (``reassoc``, in :func:`_sums`). The same compiled code computes every hypothesis, so results are
@@ -141,7 +146,7 @@ class Scratch(NamedTuple):
 
 
 # --------------------------------------------------------------------------- small vector algebra
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _mul_quat(a0, a1, a2, a3, b0, b1, b2, b3):
     return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
             a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
@@ -149,7 +154,7 @@ def _mul_quat(a0, a1, a2, a3, b0, b1, b2, b3):
             a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _rotate(q0, q1, q2, q3, x, y, z):
     """``x, y, z`` rotated by the unit quaternion ``q`` (MuJoCo's ``mju_rotVecQuat``)."""
     # t = q_w v + q_xyz x v ; result = v + 2 q_xyz x t
@@ -161,7 +166,7 @@ def _rotate(q0, q1, q2, q3, x, y, z):
             z + 2.0 * (q1 * ty - q2 * tx))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _quat_to_mat(row, k, q0, q1, q2, q3):
     """Write the row-major rotation matrix of ``q`` into ``row[k:k + 9]`` (``mju_quat2Mat``)."""
     q00, q01, q02, q03 = q0 * q0, q0 * q1, q0 * q2, q0 * q3
@@ -178,7 +183,7 @@ def _quat_to_mat(row, k, q0, q1, q2, q3):
     row[k + 7] = 2.0 * (q23 + q01)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _body_point(body, x, y, z):
     """The point ``x, y, z`` (m) of a body's frame in the world (m); ``body``: its scratch row."""
     return (body[BODY_XMAT] * x + body[BODY_XMAT + 1] * y + body[BODY_XMAT + 2] * z + body[BODY_XPOS],
@@ -272,7 +277,7 @@ _INF = np.float32(np.inf)
 _TINY = np.float32(1e-30)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _sphere_entry(ox, oy, oz, dx, dy, dz, r):
     a = dx * dx + dy * dy + dz * dz
     b = ox * dx + oy * dy + oz * dz
@@ -284,7 +289,7 @@ def _sphere_entry(ox, oy, oz, dx, dy, dz, r):
     return t if disc >= _ZERO else _INF
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _capsule_entry(ox, oy, oz, dx, dy, dz, r, h):
     """Capsule along the local z axis, half-length ``h``, radius ``r``.
 
@@ -314,7 +319,7 @@ def _capsule_entry(ox, oy, oz, dx, dy, dz, r, h):
     return t if (disc >= _ZERO) & (side | (disc2 >= _ZERO)) else _INF
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _slab(o, d, half):
     """The ray's ``t`` interval inside ``|o + t d| <= half`` (``d = 0``: +-huge, or far away if outside)."""
     inverse = np.float32(1.0) / (d if d != _ZERO else _TINY)
@@ -323,7 +328,7 @@ def _slab(o, d, half):
     return min(t1, t2), max(t1, t2)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _cylinder_entry(ox, oy, oz, dx, dy, dz, r, h):
     a = dx * dx + dy * dy
     b = ox * dx + oy * dy
@@ -342,7 +347,7 @@ def _cylinder_entry(ox, oy, oz, dx, dy, dz, r, h):
     return t_in if hit else _INF
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _box_entry(ox, oy, oz, dx, dy, dz, sx, sy, sz):
     x_in, x_out = _slab(ox, dx, sx)
     y_in, y_out = _slab(oy, dy, sy)
@@ -352,7 +357,7 @@ def _box_entry(ox, oy, oz, dx, dy, dz, sx, sy, sz):
     return t_in if t_in <= t_out else _INF
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _entry(kind, ox, oy, oz, dx, dy, dz, s0, s1, s2):
     """Depth (mm, float32) where the ray enters geom ``kind`` of size ``s`` (mm, MuJoCo's meaning); inf on a
     miss. ``kind`` is a constant at every call site (:func:`_trace` passes literals to :func:`_cast`), so the
@@ -371,7 +376,7 @@ def _entry(kind, ox, oy, oz, dx, dy, dz, s0, s1, s2):
 
 
 # --------------------------------------------------------------------------- one hypothesis
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _quadric_interval(ox, oy, oz, bx, by, bz, ex, ey, ez, rr):
     """Where the rays of one image row meet a sphere of squared radius ``rr`` centred at the origin.
 
@@ -400,7 +405,7 @@ def _quadric_interval(ox, oy, oz, bx, by, bz, ex, ey, ez, rr):
     return 1, (-qb + root) * half, (-qb - root) * half  # qa < 0: the smaller root first
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _on_capsule_side(ox, oy, oz, bx, by, bz, ex, ey, ez, xn, h):
     """Whether the ray of column ``xn`` (tangent to the infinite cylinder about z) touches it within
     ``|z| <= h``, the capsule's cylindrical part (a ray parallel to the axis counts as touching)."""
@@ -409,7 +414,7 @@ def _on_capsule_side(ox, oy, oz, bx, by, bz, ex, ey, ez, xn, h):
     return a < 1e-300 or abs(oz * a - (ox * dx + oy * dy) * dz) <= h * a
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _capsule_interval(o, b, e, r, h):
     """``(state, lo, hi)`` of :func:`_quadric_interval` for a capsule along z (radius ``r``, half-length
     ``h``, mm) wholly in front of the camera: exact, not the infinite cylinder's.
@@ -444,7 +449,7 @@ def _capsule_interval(o, b, e, r, h):
     return 1, lo, hi
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _row_span(kind, o, b, e, size, fx, cx, x0, x1):
     """Pixels ``[xa, xb)`` of one image row whose rays can meet the geom, within ``[x0, x1)``.
 
@@ -480,7 +485,7 @@ def _row_span(kind, o, b, e, size, fx, cx, x0, x1):
     return max(x0, int(math.floor(ua)) - 1), min(x1, int(math.floor(ub)) + 2)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _cast(kind, row, size, box, spans, view, zbuf, extents):
     """Cast the rays of pixels ``box`` = ``(y0, y1, x0, x1)`` at one geom and keep the nearest entry between
     the near and far planes in ``zbuf`` ``(H, W)`` (float32 mm). ``extents`` ``(H, 2)``: per row, the columns
@@ -625,7 +630,7 @@ def _trace(qpos, model, view, region, scratch, tid):
     return uy0, uy1, ux0, ux1
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _residual(t, z, clamp):
     """``min(|z - r|, T)`` in float32 for traced depth ``t`` (inf: nothing) and observed ``z`` (0: none); a
     pixel seen by one side only gives ``min(depth, T)``, as :func:`hand_fit_env.objective.pixel_sums`."""
