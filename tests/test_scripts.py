@@ -1,0 +1,57 @@
+"""The measurement scripts of ``scripts/``: what they build and split is what they say."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import SMALL
+
+from hand_fit_env.model import HandModel
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(f"scripts_{name}", SCRIPTS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_doubled_model_draws_every_geom_twice_and_the_same_depth(tmp_path, hand, paper_frames):
+    pytest.importorskip("numba")
+    from hand_fit_env.render.raycast import RaycastDepthRenderer
+
+    doubled = HandModel(_load("scaling").doubled_model(tmp_path))
+    assert doubled.mj_model.ngeom == 2 * hand.mj_model.ngeom
+    assert doubled.dof_names == hand.dof_names
+    poses = paper_frames[1][:3]
+    with RaycastDepthRenderer(hand, SMALL, threads=1) as once, RaycastDepthRenderer(doubled, SMALL, threads=1) as twice:
+        once_depth, twice_depth = once.render(poses), twice.render(poses)
+    assert np.count_nonzero(once_depth) > 100
+    np.testing.assert_array_equal(twice_depth, once_depth)
+
+
+@pytest.mark.slow
+def test_adapter_cost_splits_a_frame_into_library_scoring_and_ours():
+    pytest.importorskip("cma")
+    pytest.importorskip("numba")
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    out = subprocess.run([sys.executable, str(SCRIPTS / "adapter_cost.py"), "--methods", "psopf,cma", "--frames", "1",
+                          "--evaluations-per-frame", "130", "--threads", "1"], capture_output=True, text=True,
+                         env=env, timeout=300, check=True).stdout
+    rows = {m.group(1): [float(g) for g in m.groups()[1:]] for m in re.finditer(
+        r"^(\w+): total ([\d.]+) = scoring ([\d.]+) \+ library ([\d.]+) \+ ours (-?[\d.]+)", out, re.M)}
+    assert set(rows) == {"psopf", "cma"}, out
+    for total, scoring, library, ours in rows.values():
+        assert scoring > 0 and ours > 0
+        assert total == pytest.approx(scoring + library + ours, abs=2e-3)  # printed to 3 decimals
+    assert rows["psopf"][2] == 0.0  # no library
+    assert rows["cma"][2] > 0.0
