@@ -36,8 +36,8 @@ and ``_cast`` is compiled once per geom kind because :func:`_trace` passes the k
 numba's own inlining (``inline="always"``) of the same helpers into the five loops doubled the cold
 compile on this project's 2-core machine (66 s against 35 s) with no measured gain in speed.
 
-Two ``fastmath`` flags only, both fixed when the code is compiled: the ray tests may fuse
-multiply-adds (``contract``, in :func:`_trace`) and each row's residual sum is vectorised
+Two ``fastmath`` flags only, both fixed when the code is compiled: the ray tests may fuse multiply-adds
+(``contract``, in :func:`_cast` and the ray-primitive entries) and each row's residual sum is vectorised
 (``reassoc``, in :func:`_sums`). The same compiled code computes every hypothesis, so results are
 bit-identical run to run and for any thread count; another CPU (without FMA, or with other vector
 widths) may differ in the last bits.
@@ -277,7 +277,7 @@ _INF = np.float32(np.inf)
 _TINY = np.float32(1e-30)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _sphere_entry(ox, oy, oz, dx, dy, dz, r):
     a = dx * dx + dy * dy + dz * dz
     b = ox * dx + oy * dy + oz * dz
@@ -289,7 +289,7 @@ def _sphere_entry(ox, oy, oz, dx, dy, dz, r):
     return t if disc >= _ZERO else _INF
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _capsule_entry(ox, oy, oz, dx, dy, dz, r, h):
     """Capsule along the local z axis, half-length ``h``, radius ``r``.
 
@@ -319,7 +319,7 @@ def _capsule_entry(ox, oy, oz, dx, dy, dz, r, h):
     return t if (disc >= _ZERO) & (side | (disc2 >= _ZERO)) else _INF
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _slab(o, d, half):
     """The ray's ``t`` interval inside ``|o + t d| <= half`` (``d = 0``: +-huge, or far away if outside)."""
     inverse = np.float32(1.0) / (d if d != _ZERO else _TINY)
@@ -328,7 +328,7 @@ def _slab(o, d, half):
     return min(t1, t2), max(t1, t2)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _cylinder_entry(ox, oy, oz, dx, dy, dz, r, h):
     a = dx * dx + dy * dy
     b = ox * dx + oy * dy
@@ -347,7 +347,7 @@ def _cylinder_entry(ox, oy, oz, dx, dy, dz, r, h):
     return t_in if hit else _INF
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _box_entry(ox, oy, oz, dx, dy, dz, sx, sy, sz):
     x_in, x_out = _slab(ox, dx, sx)
     y_in, y_out = _slab(oy, dy, sy)
@@ -357,7 +357,7 @@ def _box_entry(ox, oy, oz, dx, dy, dz, sx, sy, sz):
     return t_in if t_in <= t_out else _INF
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _entry(kind, ox, oy, oz, dx, dy, dz, s0, s1, s2):
     """Depth (mm, float32) where the ray enters geom ``kind`` of size ``s`` (mm, MuJoCo's meaning); inf on a
     miss. ``kind`` is a constant at every call site (:func:`_trace` passes literals to :func:`_cast`), so the
@@ -485,7 +485,7 @@ def _row_span(kind, o, b, e, size, fx, cx, x0, x1):
     return max(x0, int(math.floor(ua)) - 1), min(x1, int(math.floor(ub)) + 2)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _cast(kind, row, size, box, spans, view, zbuf, extents):
     """Cast the rays of pixels ``box`` = ``(y0, y1, x0, x1)`` at one geom and keep the nearest entry between
     the near and far planes in ``zbuf`` ``(H, W)`` (float32 mm). ``extents`` ``(H, 2)``: per row, the columns
@@ -592,7 +592,7 @@ def _pixel_boxes(geoms, model, view, region, boxes):
     return uy0, uy1, ux0, ux1
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@njit(cache=True, error_model="numpy")
 def _trace(qpos, model, view, region, scratch, tid):
     """Depth of one pose ``qpos`` ``(nq,)`` into ``scratch.zbufs[tid]`` (float32 mm, inf = nothing) over
     the rows ``[y0, y1)`` of the returned union box ``(y0, y1, x0, x1)`` within ``region`` ``(y0, y1, x0, x1)``
