@@ -66,7 +66,8 @@ def pose_oracle(hand, arr: np.ndarray, one_pose: bool):
     batch = batch.astype(np.float64)
     if not np.all(np.isfinite(batch)):
         return None
-    outside = np.any((batch < hand.model.lower) | (batch > hand.model.upper), axis=1)
+    tolerance = hand.model.bound_tolerance  # float rounding of a bound counts as the bound
+    outside = np.any((batch < hand.model.lower - tolerance) | (batch > hand.model.upper + tolerance), axis=1)
     if outside.any() and hand.out_of_bounds == "reject":
         return None
     return np.clip(batch, hand.model.lower, hand.model.upper)
