@@ -717,20 +717,18 @@ def test_a_closed_renderer_raises(hand):
 
 # ------------------------------------------------------------------------------- 15. forked children
 @pytest.mark.slow
-def test_a_forked_child_renders_the_same_on_one_thread_and_says_so_once(tmp_path):
+def test_a_forked_child_renders_the_same_with_its_threads_and_says_nothing(tmp_path):
     if not hasattr(os, "fork"):
         pytest.skip("no os.fork on this platform")
     done = run_script("""
         import json, logging, os, sys
-        import numba
         import numpy as np
         from hand_fit_env import Camera, HandModel
         from hand_fit_env.render.raycast import RaycastDepthRenderer
         hand, small = HandModel(), Camera().scaled(0.25)
         poses = np.clip(hand.rest_pose + np.random.default_rng(3).normal(0, 5, (6, hand.dim)), hand.lower, hand.upper)
         parent = RaycastDepthRenderer(hand, small, threads=2)
-        image = parent.render(poses)  # multi-threaded kernels have run in this process
-        layer = numba.threading_layer()
+        image = parent.render(poses)  # the renderer's threads have run in this process
         read, write = os.pipe()
         pid = os.fork()
         if pid == 0:
@@ -739,11 +737,10 @@ def test_a_forked_child_renders_the_same_on_one_thread_and_says_so_once(tmp_path
             handler = logging.Handler()
             handler.emit = lambda record: warnings.append(record.getMessage())
             logging.getLogger("hand_fit_env").addHandler(handler)
-            report = {"new": True, "inherited": True}
-            renderers = [("one thread", lambda: RaycastDepthRenderer(hand, small, threads=1))]
-            if layer == "omp":  # the fallback under test; elsewhere a parallel launch in the child is not tried
-                renderers += [("new", lambda: RaycastDepthRenderer(hand, small, threads=2)),
-                              ("inherited", lambda: parent)]
+            report = {}
+            renderers = [("one thread", lambda: RaycastDepthRenderer(hand, small, threads=1)),
+                         ("new", lambda: RaycastDepthRenderer(hand, small, threads=2)),
+                         ("inherited", lambda: parent)]  # its threads were the parent's: made again here
             for name, renderer in renderers:
                 try:
                     report[name] = bool(np.array_equal(renderer().render(poses), image))
@@ -756,15 +753,14 @@ def test_a_forked_child_renders_the_same_on_one_thread_and_says_so_once(tmp_path
         with os.fdopen(read) as pipe:
             report = json.loads(pipe.read() or "{}")
         _, status = os.waitpid(pid, 0)
-        print(json.dumps({"layer": layer, "status": status, "child": report}))
+        parent.close()
+        print(json.dumps({"status": status, "child": report}))
         """, extra_env={"NUMBA_NUM_THREADS": "2"})
     result = json.loads(done.stdout.strip().splitlines()[-1])
     assert result["status"] == 0, result
     child = result["child"]
     assert child["new"] is True and child["inherited"] is True and child["one thread"] is True, child
-    if result["layer"] == "omp":  # said once, with the reason and the way to keep threads
-        assert len(child["warnings"]) == 1 and "forked" in child["warnings"][0], child
-        assert "rendering on 1 thread here instead of 2" in child["warnings"][0] and "spawn" in child["warnings"][0]
+    assert child["warnings"] == [], child
 
 
 @pytest.mark.slow
@@ -775,7 +771,7 @@ def test_an_async_vector_env_forked_after_raycast_threads_ran_just_works():
     try:
         single.reset(seed=0)
         truth = single.unwrapped.sequence.ground_truth
-        expected = [single.step(truth[t] + 1.0)[1] for t in range(2)]  # parallel kernels ran in this process
+        expected = [single.step(truth[t] + 1.0)[1] for t in range(2)]  # the renderer's threads ran here
     finally:
         single.close()
     vector = gym.make_vec("HandFit-v0", num_envs=2, vectorization_mode="async", **kwargs)  # fork on Linux
@@ -840,8 +836,8 @@ def test_render_modules_do_not_import_their_own_package():
 # ------------------------------------------------------------------------------- 18. numba's cache
 @pytest.mark.slow
 def test_another_process_loads_the_kernels_from_numbas_cache(hand):
-    """The kernels take NamedTuple records (cache=True, parallel=True): once compiled here, a new process
-    loads all of them from the cache instead of compiling them again."""
+    """The kernels take NamedTuple records (cache=True): once compiled here, a new process loads all of them
+    from the cache instead of compiling them again, whatever the thread count (the threads share them)."""
     for threads in (1, 2) if max_threads() >= 2 else (1,):
         with RaycastDepthRenderer(hand, SMALL, threads=threads) as r:
             r.pixel_sums(hand.rest_pose[None], r.observe(r.render(hand.rest_pose)[0], 40.0))
@@ -858,8 +854,6 @@ def test_another_process_loads_the_kernels_from_numbas_cache(hand):
                 r.pixel_sums(hand.rest_pose[None], r.observe(r.render(hand.rest_pose)[0], 40.0))
                 r.kinematics(hand.rest_pose)
         names = ["score_serial", "render_serial", "kinematics_serial"]
-        if numba.config.NUMBA_NUM_THREADS >= 2:
-            names += ["score_parallel", "render_parallel"]
         stats = {name: getattr(kernels, name).stats for name in names}
         print(json.dumps({name: [sum(s.cache_hits.values()), sum(s.cache_misses.values())]
                           for name, s in stats.items()}))

@@ -3,8 +3,8 @@
 :class:`RaycastDepthRenderer` reads the compiled ``MjModel`` (geom types, sizes and
 frames, the body tree, the camera's pose) and casts one ray per pixel centre against
 the exact spheres, capsules, ellipsoids, cylinders and boxes, on the CPU, in numba
-kernels (:mod:`hand_fit_env.render.raycast_kernels`) that run over the hypotheses of
-a batch in parallel. Rays are cast only inside each geom's projected bounding box.
+kernels (:mod:`hand_fit_env.render.raycast_kernels`), run by a few Python threads over
+the parts of a batch (the kernels release the GIL). Rays are cast only inside each geom's projected bounding box.
 
 Two paths:
 
@@ -28,9 +28,8 @@ them.
 from __future__ import annotations
 
 import copy
-import logging
 import os
-import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -57,29 +56,6 @@ _SUPPORTED = {
 }
 _DEFAULT_GEOM_RGBA = (0.5, 0.5, 0.5, 1.0)
 _DRAWN_GROUPS = range(3)  # mjvOption's default geomgroup: groups 0, 1, 2 on
-
-# Parallel kernels launched from two Python threads at once are not safe on numba's
-# workqueue threading layer; launches are serialised (single-thread kernels are not).
-_LAUNCH_LOCK = threading.Lock()
-# Where the first parallel launch happened: GNU OpenMP aborts a forked child that launches again.
-_PARALLEL_PID: int | None = None
-# The forked process that was told it renders on one thread (once per process).
-_FORK_WARNED_PID: int | None = None
-logger = logging.getLogger(__name__)
-
-
-def _warn_serial_in_fork(threads: int) -> None:
-    """Say once per process that a forked child runs the raycast kernels on one thread."""
-    global _FORK_WARNED_PID
-    if _FORK_WARNED_PID == os.getpid():
-        return
-    _FORK_WARNED_PID = os.getpid()
-    logger.warning(
-        f"raycast: this process was forked after its parent ran multi-threaded kernels on numba's GNU OpenMP "
-        f"layer, which cannot run in a forked child; rendering on 1 thread here instead of {threads} (the same "
-        "results). For threads in each process start them with 'spawn' (gym.make_vec(..., vectorization_mode="
-        "'async', vector_kwargs={'context': 'spawn'})) or install tbb (numba's fork-safe layer)")
-
 
 def _kernels():
     """The kernel module (:mod:`hand_fit_env.render.raycast_kernels`), imported on first use; ``RendererError``
@@ -219,7 +195,7 @@ class RaycastDepthRenderer:
             the pose, which must be fixed in the world.
         camera_name: the MJCF depth camera.
         threads: threads over the hypotheses of a batch; ``None`` (default) uses all cores
-            (numba's ``NUMBA_NUM_THREADS``). Results do not depend on it.
+            (numba's ``NUMBA_NUM_THREADS``, which also caps it). Results do not depend on it.
 
     Raises:
         RendererError: numba is not installed (the ``[raycast]`` extra).
@@ -228,10 +204,9 @@ class RaycastDepthRenderer:
 
     Depth is the exact primitive's, along the optical axis, for rays through pixel
     centres; a pixel sees the nearest entry point between the model's near and far planes
-    (``vis.map.znear``/``zfar`` times ``stat.extent``, as the EGL renderer). Forked
-    children of a process that already ran multi-threaded kernels on numba's OpenMP
-    layer must use ``threads=1`` (GNU OpenMP cannot run there); they get a
-    :class:`RendererError` that says so.
+    (``vis.map.znear``/``zfar`` times ``stat.extent``, as the EGL renderer). The threads are
+    this renderer's own (started at the first batch, again in a forked child, stopped by
+    :meth:`close`); one renderer is not to be used from two threads at once.
     """
 
     def __init__(self, model: HandModel, camera: Camera | None = None, *, camera_name: str = "depth",
@@ -257,6 +232,9 @@ class RaycastDepthRenderer:
                                   bodies=np.empty((rows, nbody, k.BODY_FLOATS), dtype=np.float64),
                                   geoms=np.empty((rows, ngeom, k.GEOM_FLOATS), dtype=np.float64),
                                   boxes=np.empty((rows, ngeom, k.BOX_INTS), dtype=np.int64))
+        self._rows = [k.Scratch(*(buffer[t:t + 1] for buffer in self._scratch)) for t in range(rows)]
+        self._pool: ThreadPoolExecutor | None = None
+        self._pool_pid: int | None = None
         self._closed = False
 
     @property
@@ -272,26 +250,30 @@ class RaycastDepthRenderer:
         if self._closed:
             raise RendererError("this renderer is closed; create a new one")
 
-    def _launch(self, parallel, serial, *args) -> None:
-        """Run ``parallel`` on ``self.threads`` threads, or ``serial`` for one thread."""
-        global _PARALLEL_PID
-        if self._threads == 1:
-            serial(*args)
+    def _run(self, kernel, qpos: np.ndarray, out: np.ndarray) -> None:
+        """``kernel(qpos_part, scratch_row, out_part)`` over contiguous parts of the batch, one per thread
+        (the calling thread takes the first), each with its own scratch row; exceptions are raised here."""
+        parts = min(self._threads, qpos.shape[0])
+        if parts <= 1:
+            kernel(qpos, self._rows[0], out)
             return
-        import numba
+        bounds = np.linspace(0, qpos.shape[0], parts + 1).round().astype(int)
+        pool = self._thread_pool()
+        futures = [pool.submit(kernel, qpos[a:b], self._rows[t], out[a:b])
+                   for t, (a, b) in enumerate(zip(bounds[1:-1], bounds[2:], strict=True), start=1)]
+        try:
+            kernel(qpos[:bounds[1]], self._rows[0], out[:bounds[1]])
+        finally:
+            for future in futures:
+                future.result()
 
-        if _PARALLEL_PID is not None and _PARALLEL_PID != os.getpid() and numba.threading_layer() == "omp":
-            _warn_serial_in_fork(self._threads)
-            serial(*args)  # the same results on one thread; GNU OpenMP cannot start in a forked child
-            return
-        with _LAUNCH_LOCK:
-            previous = numba.get_num_threads()
-            numba.set_num_threads(self._threads)
-            try:
-                parallel(*args)
-            finally:
-                numba.set_num_threads(previous)
-        _PARALLEL_PID = _PARALLEL_PID or os.getpid()
+    def _thread_pool(self) -> ThreadPoolExecutor:
+        """This renderer's ``threads - 1`` worker threads, made again in a forked child (a fork copies no
+        thread)."""
+        if self._pool is None or self._pool_pid != os.getpid():
+            self._pool = ThreadPoolExecutor(self._threads - 1, thread_name_prefix="raycast")
+            self._pool_pid = os.getpid()
+        return self._pool
 
     def _qpos(self, poses: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(self.model.pose_to_qpos(self.model.validate_poses(poses)), dtype=np.float64)
@@ -309,8 +291,8 @@ class RaycastDepthRenderer:
         out = np.empty((qpos.shape[0], region.height, region.width), dtype=np.float32)
         if qpos.shape[0]:
             box = np.array([region.y0, region.y1, region.x0, region.x1], dtype=np.int64)
-            self._launch(self._k.render_parallel, self._k.render_serial, qpos, self.scene.arrays, self._view, box,
-                         self._scratch, out)
+            arrays, view, render = self.scene.arrays, self._view, self._k.render_serial
+            self._run(lambda q, rows, o: render(q, arrays, view, box, rows, o), qpos, out)
         return out
 
     def observe(self, observed_mm: np.ndarray, depth_clamp_mm: float) -> ObservedFrame:
@@ -341,8 +323,8 @@ class RaycastDepthRenderer:
         qpos = self._qpos(poses)
         raw = np.zeros((qpos.shape[0], 3), dtype=np.float64)
         if qpos.shape[0]:
-            self._launch(self._k.score_parallel, self._k.score_serial, qpos, self.scene.arrays, self._view,
-                         self._full, frame, self._scratch, raw)
+            arrays, view, full, score = self.scene.arrays, self._view, self._full, self._k.score_serial
+            self._run(lambda q, rows, o: score(q, arrays, view, full, frame, rows, o), qpos, raw)
         observed = np.full(qpos.shape[0], float(frame.pixels))
         rendered, overlap = raw[:, 1], raw[:, 2]
         return PixelSums(depth_residual=raw[:, 0], union=observed + rendered - overlap, observed=observed,
@@ -362,8 +344,11 @@ class RaycastDepthRenderer:
         return bodies, geoms
 
     def close(self) -> None:
-        """Free the scratch buffers. Safe to call twice."""
-        self._scratch = None
+        """Stop the threads and free the scratch buffers. Safe to call twice."""
+        if self._pool is not None and self._pool_pid == os.getpid():
+            self._pool.shutdown(wait=True)
+        self._pool = None
+        self._scratch = self._rows = None
         self._closed = True
 
     def __enter__(self) -> RaycastDepthRenderer:

@@ -29,12 +29,15 @@ The kernels take their inputs as the records below (:class:`ModelArrays`,
 their fields. They live in this file so that numba's cache, which is keyed on
 this file, is invalidated whenever a record or a constant changes.
 
-Batches run over hypotheses with ``prange``; each thread uses its own scratch
-rows (``numba.get_thread_id()``), so results do not depend on the thread count.
+The batch kernels run in the calling thread and release the GIL (``nogil=True``): the renderer runs them
+from several Python threads at once, each on its own part of the batch and its own :class:`Scratch` row, so
+results do not depend on the thread count. numba's own parallel machinery (``prange``) is not used: its
+kernels doubled the cold compile (35 s against 15 s on 2 cores) and its GNU OpenMP layer cannot run in a
+forked child.
 Helpers are plain ``njit`` functions: LLVM inlines them into the pixel loops, which stay 8-wide SIMD,
 and ``_cast`` is compiled once per geom kind because :func:`_trace` passes the kind as a literal.
 numba's own inlining (``inline="always"``) of the same helpers into the five loops doubled the cold
-compile on this project's 2-core machine (66 s against 35 s) with no measured gain in speed.
+compile on this project's 2-core machine with no measured gain in speed.
 
 Two ``fastmath`` flags only, both fixed when the code is compiled: the ray tests may fuse multiply-adds
 (``contract``, in :func:`_cast` and the ray-primitive entries) and each row's residual sum is vectorised
@@ -49,9 +52,8 @@ import math
 from typing import NamedTuple
 
 import mujoco
-import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 # MuJoCo's enum values as plain module-level ints, which numba folds into constants
 SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
@@ -135,8 +137,8 @@ class ObservedFrame(NamedTuple):
 
 
 class Scratch(NamedTuple):
-    """Work buffers, one row per thread: row ``numba.get_thread_id()`` in the parallel kernels, row 0 in the
-    serial ones. ``T`` threads, ``G`` drawn geoms (at least 1 row)."""
+    """Work buffers; the batch kernels use row 0 (the renderer passes each thread a view of its own row).
+    ``T`` rows, ``G`` drawn geoms (at least 1 row)."""
 
     zbufs: np.ndarray  # (T, H, W) float32 mm, z-buffers
     extents: np.ndarray  # (T, H, 2) int64 px: per row, the columns [x0, x1) of the z-buffer in use (x0 >= x1: none)
@@ -677,12 +679,9 @@ def _sums(zbuf, extents, rows, frame):
 
 # --------------------------------------------------------------------------- batches
 # Arguments of every batch kernel: ``qpos`` ``(N, nq)`` float64, a :class:`ModelArrays`, a :class:`View`,
-# ``region`` ``(y0, y1, x0, x1)`` int64 px, (scoring) an :class:`ObservedFrame`, a :class:`Scratch`, ``out``.
-# Each parallel kernel has a serial twin with the same arguments and results. The twins are the threads=1
-# path of RaycastDepthRenderer: they run in the calling thread and never start numba's threading layer, so
-# they work in a child forked after its parent ran parallel kernels on GNU OpenMP (which cannot run there),
-# and they need no launch lock (parallel launches from two Python threads at once are not safe on the
-# workqueue layer; serial ones are, each on its own Scratch).
+# ``region`` ``(y0, y1, x0, x1)`` int64 px, (scoring) an :class:`ObservedFrame`, a :class:`Scratch` (row 0 is
+# used), ``out``. They run in the calling thread without the GIL; the renderer gives each of its threads a
+# part of the batch and a Scratch of its own row.
 @njit(cache=True, error_model="numpy")
 def _score_one(i, qpos, model, view, region, frame, scratch, tid, out):
     box = _trace(qpos[i], model, view, region, scratch, tid)
@@ -692,17 +691,10 @@ def _score_one(i, qpos, model, view, region, frame, scratch, tid, out):
     out[i, 2] = overlap
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def score_parallel(qpos, model, view, region, frame, scratch, out):
-    """``out[i] = (depth residual, rendered, overlap)`` ``(N, 3)`` float64 of every pose ``qpos[i]``
-    against ``frame`` over ``region`` (the full image, for the objective); threads over poses."""
-    for i in prange(qpos.shape[0]):
-        _score_one(i, qpos, model, view, region, frame, scratch, numba.get_thread_id(), out)
-
-
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def score_serial(qpos, model, view, region, frame, scratch, out):
-    """:func:`score_parallel` in the calling thread."""
+    """``out[i] = (depth residual, rendered, overlap)`` ``(N, 3)`` float64 of every pose ``qpos[i]``
+    against ``frame`` over ``region`` (the full image, for the objective)."""
     tid = np.int64(0)  # scratch row 0, as an int64: the literal 0 would compile _trace a second time
     for i in range(qpos.shape[0]):
         _score_one(i, qpos, model, view, region, frame, scratch, tid, out)
@@ -721,17 +713,9 @@ def _render_one(i, qpos, model, view, region, scratch, tid, out):
                 image[y - region[0], x - region[2]] = np.float32(t)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def render_parallel(qpos, model, view, region, scratch, out):
-    """Depth images ``out`` ``(N, h, w)`` float32 mm (0 = nothing) of the ``region`` of every pose; threads
-    over poses."""
-    for i in prange(qpos.shape[0]):
-        _render_one(i, qpos, model, view, region, scratch, numba.get_thread_id(), out)
-
-
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def render_serial(qpos, model, view, region, scratch, out):
-    """:func:`render_parallel` in the calling thread."""
+    """Depth images ``out`` ``(N, h, w)`` float32 mm (0 = nothing) of the ``region`` of every pose."""
     tid = np.int64(0)  # scratch row 0, as an int64: the literal 0 would compile _trace a second time
     for i in range(qpos.shape[0]):
         _render_one(i, qpos, model, view, region, scratch, tid, out)
