@@ -11,7 +11,7 @@ paper-synthetic@shape1 at 320x240 with each number of frames (default sweeps and
 
     MUJOCO_GL=egl python scripts/scaling.py --repeats 5 --out docs
 
-writes ``scaling.json`` and ``scaling.png`` there (about 3 minutes on 2 cores).
+writes ``scaling.json`` and ``scaling.png`` there (about 2 minutes on 2 cores).
 """
 
 from __future__ import annotations
@@ -89,7 +89,7 @@ def _settings(scale: float = 0.5, threads: int = 2, workers: int = 1, model_path
                                 eval_workers=workers, tessellation=None, model_path=model_path)
 
 
-def by_batch(args) -> list[dict]:
+def by_batch(args: argparse.Namespace) -> list[dict]:
     rows = []
     env = _open(_settings(threads=max(args.threads)))
     try:
@@ -108,7 +108,7 @@ def by_batch(args) -> list[dict]:
     return rows
 
 
-def by_image(args, model_path: str | None = None, scales=SCALES) -> list[dict]:
+def by_image(args: argparse.Namespace, model_path: str | None = None, scales: tuple[float, ...] = SCALES) -> list[dict]:
     rows = []
     for scale in scales:
         for threads in args.threads:
@@ -125,7 +125,7 @@ def by_image(args, model_path: str | None = None, scales=SCALES) -> list[dict]:
     return rows
 
 
-def by_processes(args) -> list[dict]:
+def by_processes(args: argparse.Namespace) -> list[dict]:
     rows = []
     for workers, threads in ((1, 1), (1, 2), (2, 1)):
         env = _open(_settings(0.5, threads, workers))
@@ -139,7 +139,7 @@ def by_processes(args) -> list[dict]:
     return rows
 
 
-def by_calibration_frames(args) -> list[dict]:
+def by_calibration_frames(args: argparse.Namespace) -> list[dict]:
     rows = []
     settings = CLI_DEFAULTS.replace(sequence="paper-synthetic@shape1", backend="raycast", tessellation=None,
                                     threads=max(args.threads))

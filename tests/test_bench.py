@@ -418,19 +418,19 @@ def alive_after(pids: list[int], seconds: float) -> list[int]:
     return [pid for pid in pids if alive(pid)]
 
 
-def _default_stop_signals() -> None:
-    """In the child before exec: SIGTERM and SIGHUP at their defaults, whatever this test run inherited (under
-    ``nohup`` SIGHUP is ignored, and a bench keeps an ignored signal ignored)."""
-    for stop in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(stop, signal.SIG_DFL)
+# `hand-fit` with SIGTERM and SIGHUP at their defaults, whatever this test run inherited (under `nohup` SIGHUP is
+# ignored, and a bench keeps an ignored signal ignored); set in the child itself, not by a preexec_fn, which is
+# unsafe in a process with threads
+DEFAULT_STOP_SIGNALS = ("import runpy, signal, sys; signal.signal(signal.SIGTERM, signal.SIG_DFL); "
+                        "signal.signal(signal.SIGHUP, signal.SIG_DFL); sys.argv = ['hand-fit', *sys.argv[1:]]; "
+                        "runpy.run_module('hand_fit_env', run_name='__main__')")
 
 
 def start_long_bench(out: Path) -> tuple[subprocess.Popen, list[int]]:
     """A 2-process bench in its own process, once its pool workers run; returns it and its descendants."""
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    process = subprocess.Popen([sys.executable, "-m", "hand_fit_env", *LONG, "--out", str(out)], env=env, cwd=ROOT,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               preexec_fn=_default_stop_signals)
+    process = subprocess.Popen([sys.executable, "-c", DEFAULT_STOP_SIGNALS, *LONG, "--out", str(out)], env=env,
+                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while len(children_of(process.pid)) < 3 and time.monotonic() < deadline:  # 2 workers, the resource tracker
         time.sleep(0.1)

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import copy
 import os
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -56,6 +56,24 @@ _SUPPORTED = {
 }
 _DEFAULT_GEOM_RGBA = (0.5, 0.5, 0.5, 1.0)
 _DRAWN_GROUPS = range(3)  # mjvOption's default geomgroup: groups 0, 1, 2 on
+
+
+def _wait_for_all(futures: list[Future]) -> None:
+    """Wait until every part has finished, even through Ctrl-C (the parts write into the caller's arrays and
+    scratch rows; a part still running would race the next call), then raise the first part's exception,
+    or the interruption."""
+    interrupted = None
+    while True:
+        try:
+            wait(futures)
+            break
+        except KeyboardInterrupt as exc:  # the parts take milliseconds: finish them, then stop
+            interrupted = exc
+    if interrupted is not None:
+        raise interrupted
+    for future in futures:
+        future.result()
+
 
 def _kernels():
     """The kernel module (:mod:`hand_fit_env.render.raycast_kernels`), imported on first use; ``RendererError``
@@ -226,7 +244,7 @@ class RaycastDepthRenderer:
                             columns=((np.arange(c.width) - c.cx) / c.fx).astype(np.float32))
         self._full = np.array([0, c.height, 0, c.width], dtype=np.int64)
         rows, nbody, ngeom = self._threads, len(s.arrays.body_parent), max(len(s.geom_ids), 1)
-        # one scratch row per thread (numba's thread ids run from 0 to the thread count - 1)
+        # one scratch row per thread (row t for the thread that scores part t of a batch)
         self._scratch = k.Scratch(zbufs=np.empty((rows, c.height, c.width), dtype=np.float32),
                                   extents=np.empty((rows, c.height, 2), dtype=np.int64),
                                   bodies=np.empty((rows, nbody, k.BODY_FLOATS), dtype=np.float64),
@@ -264,12 +282,11 @@ class RaycastDepthRenderer:
         try:
             kernel(qpos[:bounds[1]], self._rows[0], out[:bounds[1]])
         finally:
-            for future in futures:
-                future.result()
+            _wait_for_all(futures)
 
     def _thread_pool(self) -> ThreadPoolExecutor:
-        """This renderer's ``threads - 1`` worker threads, made again in a forked child (a fork copies no
-        thread)."""
+        """This renderer's ``threads - 1`` worker threads (each renderer has its own; idle ones cost no CPU),
+        made again in a forked child (a fork copies no thread)."""
         if self._pool is None or self._pool_pid != os.getpid():
             self._pool = ThreadPoolExecutor(self._threads - 1, thread_name_prefix="raycast")
             self._pool_pid = os.getpid()

@@ -6,10 +6,11 @@ One hypothesis at a time, in one thread, with no allocation:
    ``mj_kinematics`` formulas, in metres;
 2. each drawn geom moved into the depth camera's frame (OpenCV axes, millimetres)
    and its oriented bounding box projected to a pixel box;
-3. for every pixel of a geom's box, the ray through the pixel centre is
+3. for every pixel of a geom's box (of its row span there, where the geom is
+   wholly in front of the camera), the ray through the pixel centre is
    intersected with the exact primitive in the geom's own frame; the nearest
-   entry point with ``znear <= depth <= zfar`` wins (a z-buffer over the union of
-   the boxes);
+   entry point with ``znear <= depth <= zfar`` wins (a z-buffer over each row's
+   extent, the columns some geom's span reached);
 4. either the z-buffer is written out as a depth image (``render``), or the
    objective's pixel sums are reduced against the observed frame in the same pass
    (``score``): no ``N x H x W`` array is ever built.
@@ -32,8 +33,8 @@ this file, is invalidated whenever a record or a constant changes.
 The batch kernels run in the calling thread and release the GIL (``nogil=True``): the renderer runs them
 from several Python threads at once, each on its own part of the batch and its own :class:`Scratch` row, so
 results do not depend on the thread count. numba's own parallel machinery (``prange``) is not used: its
-kernels doubled the cold compile (35 s against 15 s on 2 cores) and its GNU OpenMP layer cannot run in a
-forked child.
+kernels doubled the cold compile (35 s against 15 s on this project's 2-core machine) and its GNU OpenMP
+layer cannot run in a forked child.
 Helpers are plain ``njit`` functions: LLVM inlines them into the pixel loops, which stay 8-wide SIMD,
 and ``_cast`` is compiled once per geom kind because :func:`_trace` passes the kind as a literal.
 numba's own inlining (``inline="always"``) of the same helpers into the five loops doubled the cold
@@ -645,8 +646,8 @@ def _sums(zbuf, extents, rows, frame):
     """``(depth residual, rendered, overlap)`` of one traced hypothesis against the :class:`ObservedFrame`.
 
     ``rows``: the traced rows ``(y0, y1)``; ``extents`` ``(H, 2)``: the columns in use in each. There every
-    pixel adds :func:`_residual` (branch-free, four partial sums per row so the additions do not wait on
-    each other); elsewhere nothing is drawn, so each observed pixel adds ``min(z, T)``, taken from the
+    pixel adds :func:`_residual` (branch-free; one sum per row, which ``reassoc`` lets LLVM vectorise);
+    elsewhere nothing is drawn, so each observed pixel adds ``min(z, T)``, taken from the
     frame's prefix sums. Differences of equal prefixes are exactly 0, so a hypothesis that covers every
     observed pixel gets no rounding from them.
     """
