@@ -24,6 +24,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -324,6 +325,37 @@ def test_one_and_two_threads_give_identical_results(hand, frame_pose):
         for name in SUM_FIELDS:
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
         np.testing.assert_array_equal(one.render(batch), images)  # and run to run
+
+
+def test_a_failing_part_of_a_batch_is_raised_after_every_part_finished(hand):
+    """The renderer's threads score parts of a batch into the caller's arrays: an error in one part is raised
+    only once the other parts are done (else a part could still write into the next call's buffers), and a
+    batch is split into contiguous parts that cover it once, each with a scratch row of its own."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from hand_fit_env.render.raycast import _wait_for_all
+
+    finished = []
+
+    def fail():
+        raise ValueError("this part failed")
+
+    def slow():
+        time.sleep(0.3)
+        finished.append(True)
+
+    with ThreadPoolExecutor(2) as pool:
+        futures = [pool.submit(fail), pool.submit(slow)]  # the first part fails at once, the second takes long
+        with pytest.raises(ValueError, match="this part failed"):
+            _wait_for_all(futures)
+        assert finished == [True]
+    if max_threads() < 2:
+        pytest.skip("numba may use one thread only here (NUMBA_NUM_THREADS)")
+    with RaycastDepthRenderer(hand, SMALL, threads=2) as r:
+        covered = []
+        r._run(lambda q, rows, out: covered.append((q.shape[0], rows.zbufs.shape[0], out.shape[0])),
+               np.zeros((7, 2)), np.zeros((7, 3)))
+        assert sorted(covered) == [(3, 1, 3), (4, 1, 4)]
 
 
 @pytest.mark.slow
