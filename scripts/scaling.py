@@ -28,6 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
+from hand_fit_env.benchmarks.speed import _open_env as open_env
+from hand_fit_env.benchmarks.speed import _scattered
+from hand_fit_env.benchmarks.speed import _steady_rate as steady_rate
 from hand_fit_env.calibration import calibrate
 from hand_fit_env.camera import Camera
 from hand_fit_env.model import bundled_model_path
@@ -52,36 +55,14 @@ def doubled_model(directory: Path) -> Path:
     return path
 
 
-def _scattered(base, batch: int, seed: int = 0) -> np.ndarray:
-    truth = base.sequence.ground_truth[base.frame_index]
-    sigma = np.where(np.isin(np.arange(base.model.dim), base.model.translation_dofs), 5.0, 3.0)
-    rng = np.random.default_rng(seed)
-    return np.clip(truth + rng.normal(size=(batch, base.model.dim)) * sigma, base.model.lower, base.model.upper)
-
-
 def _open(settings: EnvSettings):
-    env = settings.make_env()
-    env.reset(seed=0)
-    base = env.unwrapped
-    for _ in range(FRAME):
-        base.step(base.sequence.ground_truth[base.frame_index])
-    return env
+    return open_env(settings, FRAME, seed=0)
 
 
 def _rate(base, poses: np.ndarray, min_seconds: float, repeats: int) -> float:
-    """Median over ``repeats`` of the evaluations/s of back-to-back calls lasting at least ``min_seconds``."""
+    """Median over ``repeats`` of ``hand-fit speed``'s steady rate (back-to-back calls for ``min_seconds``)."""
     base.evaluate(poses[: min(len(poses), 8)])
-    rates = []
-    for _ in range(repeats):
-        calls, start = 0, time.perf_counter()
-        while True:
-            base.evaluate(poses)
-            calls += 1
-            elapsed = time.perf_counter() - start
-            if elapsed >= min_seconds:
-                break
-        rates.append(calls * len(poses) / elapsed)
-    return float(np.median(rates))
+    return float(np.median([steady_rate(base, poses, min_seconds) for _ in range(repeats)]))
 
 
 def _settings(scale: float = 0.5, threads: int = 2, workers: int = 1, model_path: str | None = None) -> EnvSettings:
@@ -95,7 +76,7 @@ def by_batch(args: argparse.Namespace) -> list[dict]:
     try:
         base = env.unwrapped
         for batch in BATCHES:
-            poses = _scattered(base, batch)
+            poses = _scattered(base, batch, 0)
             rate = _rate(base, poses, args.min_seconds, args.repeats)
             tracemalloc.start()
             base.evaluate(poses)
@@ -115,7 +96,7 @@ def by_image(args: argparse.Namespace, model_path: str | None = None, scales: tu
             env = _open(_settings(scale, threads, model_path=model_path))
             try:
                 base = env.unwrapped
-                rate = _rate(base, _scattered(base, args.batch), args.min_seconds, args.repeats)
+                rate = _rate(base, _scattered(base, args.batch, 0), args.min_seconds, args.repeats)
                 width, height = base.camera.width, base.camera.height
                 rows.append({"image": f"{width}x{height}", "pixels": width * height, "threads": threads,
                              "geoms": int(base.model.mj_model.ngeom), "per_s": rate})
@@ -131,7 +112,7 @@ def by_processes(args: argparse.Namespace) -> list[dict]:
         env = _open(_settings(0.5, threads, workers))
         try:
             base = env.unwrapped
-            rate = _rate(base, _scattered(base, args.batch), args.min_seconds, args.repeats)
+            rate = _rate(base, _scattered(base, args.batch, 0), args.min_seconds, args.repeats)
             rows.append({"eval_workers": workers, "threads": threads, "per_s": rate})
             print(rows[-1], flush=True)
         finally:
