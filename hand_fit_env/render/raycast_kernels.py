@@ -596,14 +596,14 @@ def _pixel_boxes(geoms, model, view, region, boxes):
 
 
 @njit(cache=True, error_model="numpy")
-def _trace(qpos, model, view, region, scratch, tid):
-    """Depth of one pose ``qpos`` ``(nq,)`` into ``scratch.zbufs[tid]`` (float32 mm, inf = nothing) over
+def _trace(qpos, model, view, region, scratch):
+    """Depth of one pose ``qpos`` ``(nq,)`` into ``scratch.zbufs[0]`` (float32 mm, inf = nothing) over
     the rows ``[y0, y1)`` of the returned union box ``(y0, y1, x0, x1)`` within ``region`` ``(y0, y1, x0, x1)``
-    px, in each row within the columns ``scratch.extents[tid, y]`` (which may reach past the box to whole
-    SIMD vectors); elsewhere nothing is drawn and the z-buffer is stale. Uses row ``tid`` of every
+    px, in each row within the columns ``scratch.extents[0, y]`` (which may reach past the box to whole
+    SIMD vectors); elsewhere nothing is drawn and the z-buffer is stale. Uses row 0 of every
     :class:`Scratch` buffer."""
-    zbuf, bodies, geoms, boxes = scratch.zbufs[tid], scratch.bodies[tid], scratch.geoms[tid], scratch.boxes[tid]
-    extents = scratch.extents[tid]
+    zbuf, bodies, geoms, boxes = scratch.zbufs[0], scratch.bodies[0], scratch.geoms[0], scratch.boxes[0]
+    extents = scratch.extents[0]
     _kinematics(qpos, model, bodies)
     _geoms_in_camera(bodies, model, view, geoms)
     uy0, uy1, ux0, ux1 = _pixel_boxes(geoms, model, view, region, boxes)
@@ -684,9 +684,9 @@ def _sums(zbuf, extents, rows, frame):
 # used), ``out``. They run in the calling thread without the GIL; the renderer gives each of its threads a
 # part of the batch and a Scratch of its own row.
 @njit(cache=True, error_model="numpy")
-def _score_one(i, qpos, model, view, region, frame, scratch, tid, out):
-    box = _trace(qpos[i], model, view, region, scratch, tid)
-    residual, rendered, overlap = _sums(scratch.zbufs[tid], scratch.extents[tid], (box[0], box[1]), frame)
+def _score_one(i, qpos, model, view, region, frame, scratch, out):
+    box = _trace(qpos[i], model, view, region, scratch)
+    residual, rendered, overlap = _sums(scratch.zbufs[0], scratch.extents[0], (box[0], box[1]), frame)
     out[i, 0] = residual
     out[i, 1] = rendered
     out[i, 2] = overlap
@@ -696,15 +696,14 @@ def _score_one(i, qpos, model, view, region, frame, scratch, tid, out):
 def score_serial(qpos, model, view, region, frame, scratch, out):
     """``out[i] = (depth residual, rendered, overlap)`` ``(N, 3)`` float64 of every pose ``qpos[i]``
     against ``frame`` over ``region`` (the full image, for the objective)."""
-    tid = np.int64(0)  # scratch row 0, as an int64: the literal 0 would compile _trace a second time
     for i in range(qpos.shape[0]):
-        _score_one(i, qpos, model, view, region, frame, scratch, tid, out)
+        _score_one(i, qpos, model, view, region, frame, scratch, out)
 
 
 @njit(cache=True, error_model="numpy")
-def _render_one(i, qpos, model, view, region, scratch, tid, out):
-    uy0, uy1, _, _ = _trace(qpos[i], model, view, region, scratch, tid)
-    zbuf, extents = scratch.zbufs[tid], scratch.extents[tid]
+def _render_one(i, qpos, model, view, region, scratch, out):
+    uy0, uy1, _, _ = _trace(qpos[i], model, view, region, scratch)
+    zbuf, extents = scratch.zbufs[0], scratch.extents[0]
     image = out[i]
     image[:, :] = 0.0
     for y in range(uy0, uy1):  # the extents may reach past the region by SIMD padding
@@ -717,9 +716,8 @@ def _render_one(i, qpos, model, view, region, scratch, tid, out):
 @njit(cache=True, nogil=True, error_model="numpy")
 def render_serial(qpos, model, view, region, scratch, out):
     """Depth images ``out`` ``(N, h, w)`` float32 mm (0 = nothing) of the ``region`` of every pose."""
-    tid = np.int64(0)  # scratch row 0, as an int64: the literal 0 would compile _trace a second time
     for i in range(qpos.shape[0]):
-        _render_one(i, qpos, model, view, region, scratch, tid, out)
+        _render_one(i, qpos, model, view, region, scratch, out)
 
 
 @njit(cache=True, error_model="numpy")
