@@ -65,6 +65,16 @@ def _rate(base, poses: np.ndarray, min_seconds: float, repeats: int) -> float:
     return float(np.median([steady_rate(base, poses, min_seconds) for _ in range(repeats)]))
 
 
+def _rate_at(settings: EnvSettings, args: argparse.Namespace):
+    """The environment of ``settings`` (closed again) and its :func:`_rate` on ``args.batch`` hypotheses."""
+    env = _open(settings)
+    try:
+        base = env.unwrapped
+        return base, _rate(base, _scattered(base, args.batch, 0), args.min_seconds, args.repeats)
+    finally:
+        env.close()
+
+
 def _settings(scale: float = 0.5, threads: int = 2, workers: int = 1, model_path: str | None = None) -> EnvSettings:
     return CLI_DEFAULTS.replace(backend="raycast", camera=Camera().scaled(scale), threads=threads,
                                 eval_workers=workers, tessellation=None, model_path=model_path)
@@ -93,30 +103,20 @@ def by_image(args: argparse.Namespace, model_path: str | None = None, scales: tu
     rows = []
     for scale in scales:
         for threads in args.threads:
-            env = _open(_settings(scale, threads, model_path=model_path))
-            try:
-                base = env.unwrapped
-                rate = _rate(base, _scattered(base, args.batch, 0), args.min_seconds, args.repeats)
-                width, height = base.camera.width, base.camera.height
-                rows.append({"image": f"{width}x{height}", "pixels": width * height, "threads": threads,
-                             "geoms": int(base.model.mj_model.ngeom), "per_s": rate})
-                print(rows[-1], flush=True)
-            finally:
-                env.close()
+            base, rate = _rate_at(_settings(scale, threads, model_path=model_path), args)
+            width, height = base.camera.width, base.camera.height
+            rows.append({"image": f"{width}x{height}", "pixels": width * height, "threads": threads,
+                         "geoms": int(base.model.mj_model.ngeom), "per_s": rate})
+            print(rows[-1], flush=True)
     return rows
 
 
 def by_processes(args: argparse.Namespace) -> list[dict]:
     rows = []
     for workers, threads in ((1, 1), (1, 2), (2, 1)):
-        env = _open(_settings(0.5, threads, workers))
-        try:
-            base = env.unwrapped
-            rate = _rate(base, _scattered(base, args.batch, 0), args.min_seconds, args.repeats)
-            rows.append({"eval_workers": workers, "threads": threads, "per_s": rate})
-            print(rows[-1], flush=True)
-        finally:
-            env.close()
+        _, rate = _rate_at(_settings(0.5, threads, workers), args)
+        rows.append({"eval_workers": workers, "threads": threads, "per_s": rate})
+        print(rows[-1], flush=True)
     return rows
 
 
@@ -194,7 +194,6 @@ def main(argv: list[str] | None = None) -> int:
     results["image"] = by_image(args)
     with tempfile.TemporaryDirectory() as tmp:
         results["doubled"] = by_image(args, str(doubled_model(Path(tmp))), scales=(0.5, 1.0))
-    results["image_subset_for_doubled"] = [r for r in results["image"] if r["image"] in ("320x240", "640x480")]
     results["processes"] = by_processes(args)
     results["calibration"] = [] if args.skip_calibration else by_calibration_frames(args)
     results["load_at_end"] = os.getloadavg()
