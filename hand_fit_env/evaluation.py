@@ -30,7 +30,7 @@ import numpy as np
 
 from hand_fit_env.camera import Camera, RegionOfInterest
 from hand_fit_env.checks import integer
-from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine, pixel_sums
+from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine, pixel_sums, unknown_pixels
 from hand_fit_env.render import make_renderer
 from hand_fit_env.render.base import DepthRenderer, FusedDepthRenderer
 
@@ -110,6 +110,7 @@ class FrameEvaluator:
         self.roi_margin_px = roi_margin_px
         self.fused = isinstance(renderer, FusedDepthRenderer)
         self._observed: np.ndarray | None = None
+        self._unknown: np.ndarray | None = None  # pixels left out of the sums (ObjectiveWeights.dropout_rim_px)
         self._prepared = None  # the fused renderer's prepared frame
         self._previous: np.ndarray | None = None
         self.region: RegionOfInterest | None = None
@@ -151,10 +152,11 @@ class FrameEvaluator:
         if observed_mm.shape != camera.shape:
             raise ValueError(f"observed depth has shape {observed_mm.shape}, expected {camera.shape}")
         self._observed = observed_mm
+        self._unknown = unknown_pixels(observed_mm, self.weights.dropout_rim_px)
         self._previous = None if previous_estimate is None else np.asarray(previous_estimate, np.float64)
         self.region = self.region_for(observed_mm)
         if self.fused:
-            self._prepared = self.renderer.observe(observed_mm, self.weights.depth_clamp_mm)
+            self._prepared = self.renderer.observe(observed_mm, self.weights.depth_clamp_mm, self._unknown)
 
     @property
     def previous_estimate(self) -> np.ndarray | None:
@@ -184,15 +186,16 @@ class FrameEvaluator:
         self.renderer.close()
 
     def _pixel_sums(self, poses: np.ndarray) -> PixelSums:
-        clamp = self.weights.depth_clamp_mm
+        clamp, unknown = self.weights.depth_clamp_mm, self._unknown
         if self.region is None:
-            return pixel_sums(self._observed, self.renderer.render(poses), clamp)
+            return pixel_sums(self._observed, self.renderer.render(poses), clamp, unknown)
         region = self.region
         rendered = self.renderer.render(poses, region)
-        sums = pixel_sums(self._observed[region.slices], rendered, clamp)
+        sums = pixel_sums(self._observed[region.slices], rendered, clamp,
+                          None if unknown is None else unknown[region.slices])
         redo = np.flatnonzero(_leaves_region(rendered, region, self._observed.shape))
         if redo.size:
             self.full_frame_renders += int(redo.size)
-            full = pixel_sums(self._observed, self.renderer.render(poses[redo]), clamp)
+            full = pixel_sums(self._observed, self.renderer.render(poses[redo]), clamp, unknown)
             sums = sums.replaced(redo, full)
         return sums

@@ -12,6 +12,13 @@ the rendered silhouette ``r_s`` is ``r_d > 0``.
 - ``Em = ||x - x_prev||`` over all pose dimensions (mm and degrees mixed, as in the paper).
 - ``E = lambda_d Ed + lambda_s Es + lambda_m Em``; likelihood ``exp(-lambda_e E)``.
 
+An option of ours, not the paper's (off by default): ``dropout_rim_px = k > 0`` makes the observed
+no-data pixels within ``k`` 4-neighbour steps of an observed hand pixel *unknown*
+(:func:`unknown_pixels`). They add to none of the sums: a model drawn there costs nothing in ``Ed``
+and is not counted in ``Es`` or the union. Depth sensors lose the hand's silhouette edges
+(:class:`~hand_fit_env.noise.SensorNoise`'s edge dropout); under the paper's objective each lost edge
+pixel that the model covers costs the full ``T_d``.
+
 Degenerate cases, all finite:
 
 - empty union (nothing observed, nothing rendered): ``Ed = 0``, ``Es = 0``;
@@ -25,9 +32,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
-from hand_fit_env.checks import float_array, number
+from hand_fit_env.checks import float_array, integer, number
 
 PAPER_LAMBDA_D = 1.0
 PAPER_LAMBDA_S = 2.22
@@ -42,6 +50,10 @@ class ObjectiveWeights:
     ``lambda_e`` (the likelihood's inverse observation noise) has no value in the
     paper; 10.0 is our choice, so that ``E`` differences of 0.1 change the
     likelihood by a factor ``e``.
+
+    ``dropout_rim_px`` (ours, an integer >= 0 in pixels; 0, the paper's objective, by default): the
+    no-data pixels within that many 4-neighbour steps of the observed silhouette are left out of
+    every sum (module docstring, :func:`unknown_pixels`).
     """
 
     lambda_d: float = PAPER_LAMBDA_D
@@ -49,12 +61,15 @@ class ObjectiveWeights:
     lambda_m: float = PAPER_LAMBDA_M
     depth_clamp_mm: float = PAPER_DEPTH_CLAMP_MM
     lambda_e: float = 10.0
+    dropout_rim_px: int = 0
 
     def __post_init__(self) -> None:
         for name in ("lambda_d", "lambda_s", "lambda_m", "depth_clamp_mm", "lambda_e"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        object.__setattr__(self, "dropout_rim_px", integer("dropout_rim_px", self.dropout_rim_px, 0,
+                                                            whole_floats=True))
 
 
 @dataclass(frozen=True)
@@ -97,8 +112,23 @@ class PixelSums:
         return PixelSums(**fields)
 
 
-def pixel_sums(observed_mm: np.ndarray, rendered_mm: np.ndarray, depth_clamp_mm: float) -> PixelSums:
-    """Pixel sums of ``observed_mm`` ``(H, W)`` against ``rendered_mm`` ``(N, H, W)``."""
+def unknown_pixels(observed_mm: np.ndarray, rim_px: int) -> np.ndarray | None:
+    """``(H, W)`` bool: the no-data pixels of ``observed_mm`` ``(H, W)`` (mm, 0 = no hand) within ``rim_px``
+    4-neighbour steps (city-block distance) of a hand pixel, which ``ObjectiveWeights.dropout_rim_px``
+    leaves out of the sums; ``None`` for ``rim_px = 0`` (every pixel counts, the paper's objective)."""
+    rim_px = integer("rim_px", rim_px, 0, whole_floats=True)
+    if rim_px == 0:
+        return None
+    hand = (np.asarray(observed_mm) > 0).astype(np.uint8)
+    cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+    near = cv2.dilate(hand, cross, iterations=rim_px, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return (near > 0) & (hand == 0)
+
+
+def pixel_sums(observed_mm: np.ndarray, rendered_mm: np.ndarray, depth_clamp_mm: float,
+               unknown: np.ndarray | None = None) -> PixelSums:
+    """Pixel sums of ``observed_mm`` ``(H, W)`` against ``rendered_mm`` ``(N, H, W)``; the pixels where
+    ``unknown`` ``(H, W)`` bool is set (:func:`unknown_pixels`; no-data pixels only) add to no sum."""
     observed_mm = np.asarray(observed_mm, dtype=np.float32)
     rendered_mm = np.asarray(rendered_mm, dtype=np.float32)
     if observed_mm.ndim != 2:
@@ -112,6 +142,10 @@ def pixel_sums(observed_mm: np.ndarray, rendered_mm: np.ndarray, depth_clamp_mm:
     z_s = observed_mm > 0
     r_s = rendered_mm > 0
     residual = np.minimum(np.abs(rendered_mm - observed_mm), np.float32(depth_clamp_mm))
+    if unknown is not None:
+        unknown = checked_unknown(unknown, z_s)
+        r_s = r_s & ~unknown
+        residual = np.where(unknown, np.float32(0), residual)
     flat = (n, observed_mm.size)
     n_observed = np.full(n, float(np.count_nonzero(z_s)))
     rendered = np.count_nonzero(r_s.reshape(flat), axis=1).astype(np.float64)
@@ -124,6 +158,17 @@ def pixel_sums(observed_mm: np.ndarray, rendered_mm: np.ndarray, depth_clamp_mm:
         missed=n_observed - overlap,
         extra=rendered - overlap,
     )
+
+
+def checked_unknown(unknown: np.ndarray, hand: np.ndarray) -> np.ndarray:
+    """``unknown`` as an ``(H, W)`` bool mask that sets no pixel of ``hand`` ``(H, W)`` bool (the observed
+    silhouette); ``ValueError`` otherwise."""
+    unknown = np.asarray(unknown)
+    if unknown.dtype != bool or unknown.shape != hand.shape:
+        raise ValueError(f"unknown must be an {hand.shape} bool mask, got {unknown.dtype} {unknown.shape}")
+    if np.any(unknown & hand):
+        raise ValueError("unknown marks observed hand pixels; only no-data pixels (depth 0) can be unknown")
+    return unknown
 
 
 def depth_term(sums: PixelSums) -> np.ndarray:
@@ -186,7 +231,8 @@ def matching_error(
         previous_estimate = float_array("previous_estimate", previous_estimate, "(D,)")
         if previous_estimate.shape[0] != poses.shape[1]:
             raise ValueError(f"previous_estimate must be ({poses.shape[1]},), got shape {previous_estimate.shape}")
-    sums = pixel_sums(observed_mm, rendered_mm, weights.depth_clamp_mm)
+    unknown = unknown_pixels(observed_mm, weights.dropout_rim_px)
+    sums = pixel_sums(observed_mm, rendered_mm, weights.depth_clamp_mm, unknown)
     return combine(sums, poses, previous_estimate, weights)
 
 

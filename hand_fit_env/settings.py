@@ -65,6 +65,8 @@ class EnvSettings:
         out_of_bounds: poses outside the joint limits are ``"reject"``-ed or ``"clip"``-ped.
         lambda_d, lambda_s, lambda_m, depth_clamp_mm, lambda_e: objective constants (eq. 1-2,
             :class:`~hand_fit_env.objective.ObjectiveWeights`; the paper's by default).
+        dropout_rim_px: ours, not the paper's (0, off, by default): observed no-data pixels within this many
+            pixels of the observed silhouette add to no sum of ``E`` (``ObjectiveWeights.dropout_rim_px``).
         render_mode: ``None`` or ``"rgb_array"``.
     """
 
@@ -87,6 +89,7 @@ class EnvSettings:
     lambda_m: float = ObjectiveWeights.lambda_m
     depth_clamp_mm: float = ObjectiveWeights.depth_clamp_mm
     lambda_e: float = ObjectiveWeights.lambda_e
+    dropout_rim_px: int = ObjectiveWeights.dropout_rim_px
     render_mode: str | None = None
 
     def __post_init__(self) -> None:
@@ -118,7 +121,8 @@ class EnvSettings:
     @property
     def weights(self) -> ObjectiveWeights:
         """The objective constants as one record (checked there)."""
-        return ObjectiveWeights(self.lambda_d, self.lambda_s, self.lambda_m, self.depth_clamp_mm, self.lambda_e)
+        return ObjectiveWeights(self.lambda_d, self.lambda_s, self.lambda_m, self.depth_clamp_mm, self.lambda_e,
+                                self.dropout_rim_px)
 
     def replace(self, **changes: Any) -> EnvSettings:
         """A copy with ``changes`` (field names)."""

@@ -145,6 +145,23 @@ def test_track_with_the_raycast_backend_records_it(tmp_path):
         main(["track", "--backend", "egl", "--threads", "2", "--frames", "1", "--out", str(tmp_path / "x")])
 
 
+
+def test_track_records_the_dropout_rim_variant_of_the_objective(tmp_path, capsys):
+    pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
+    from hand_fit_env.settings import EnvSettings
+
+    out = tmp_path / "run"
+    assert main(["track", "--backend", "raycast", "--threads", "1", "--frames", "1", "--scale", "0.25",
+                 "--sequence", "paper-synthetic-noisy", "--dropout-rim-px", "2", "--method", "pso",
+                 "--evaluations-per-frame", "60", "--no-video", "--quiet", "--out", str(out)]) == 0
+    settings = json.loads((out / "run.json").read_text())
+    assert settings["dropout_rim_px"] == 2
+    assert EnvSettings.from_json(settings).weights.dropout_rim_px == 2
+    with pytest.raises(SystemExit):
+        main(["track", "--dropout-rim-px", "-1", "--frames", "1", "--out", str(tmp_path / "x")])
+    assert "--dropout-rim-px" in capsys.readouterr().err
+
+
 # ------------------------------------------------------------------------------ errors without a traceback
 @pytest.mark.parametrize(("args", "message"), [
     (["track", "--method", "psopf", "--evaluations-per-frame", "30"],

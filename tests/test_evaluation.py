@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from hand_fit_env import FrameEvaluator
+from hand_fit_env.objective import ObjectiveWeights, matching_error
 from hand_fit_env.sequences import SyntheticSequence
 
 
@@ -23,10 +24,13 @@ def mixed_batch(hand, truth, rng):
     return np.clip(batch, hand.lower, hand.upper)
 
 
-def test_region_errors_equal_full_frame_errors(hand, renderer, frame_pose, rng):
-    full = FrameEvaluator(renderer, roi_margin_px=None)
-    roi = FrameEvaluator(renderer, roi_margin_px=4)
+@pytest.mark.parametrize("rim", [0, 3])
+def test_region_errors_equal_full_frame_errors(hand, renderer, frame_pose, rng, rim):
+    weights = ObjectiveWeights(dropout_rim_px=rim)
+    full = FrameEvaluator(renderer, weights, roi_margin_px=None)
+    roi = FrameEvaluator(renderer, weights, roi_margin_px=4)
     observed = full.draw_observation(frame_pose)
+    observed[(rng.random(observed.shape) < 0.3) & (observed > 0)] = 0.0  # holes, some of them unknown
     previous = frame_pose + 1.0
     full.set_frame(observed, previous)
     roi.set_frame(observed, previous)
@@ -75,3 +79,17 @@ def test_chunked_scoring_matches_one_batch(hand, renderer, frame_pose, rng):
     assert chunked.terms(batch[:0]).E.shape == (0,)
     with pytest.raises(ValueError, match="chunk_size"):
         FrameEvaluator(renderer, chunk_size=0)
+
+
+def test_the_dropout_rim_leaves_the_rim_out_of_the_frame_errors(hand, renderer, frame_pose, rng):
+    weights = ObjectiveWeights(dropout_rim_px=2)
+    ev = FrameEvaluator(renderer, weights, roi_margin_px=None)
+    observed = ev.draw_observation(frame_pose)
+    observed[(rng.random(observed.shape) < 0.5) & (observed > 0)] = 0.0
+    ev.set_frame(observed, None)
+    batch = mixed_batch(hand, frame_pose, rng)
+    expected = matching_error(observed, renderer.render(batch), batch, None, weights)
+    np.testing.assert_allclose(ev.terms(batch).E, expected.E, rtol=1e-12)
+    paper = matching_error(observed, renderer.render(batch), batch)
+    near = slice(0, 6)  # the near hypotheses cover many of the lost pixels, which cost T_d each in the paper's E
+    assert np.all(expected.E[near] < paper.E[near] - 5.0)

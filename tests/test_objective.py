@@ -7,6 +7,7 @@ from hand_fit_env.objective import (
     matching_error,
     pixel_sums,
     silhouette_term,
+    unknown_pixels,
 )
 
 # 2 x 3 observed frame: hand at four pixels, one hole (0) inside at (1, 1)
@@ -90,3 +91,54 @@ def test_batch_equals_one_at_a_time(rng):
 def test_likelihood_is_eq_2():
     e = np.array([0.0, 0.1, 1.0])
     np.testing.assert_allclose(likelihood(e, 10.0), np.exp(-10.0 * e))
+
+
+# ------------------------------------------------------------------ dropout_rim_px (ours, not the paper's)
+def test_unknown_pixels_are_the_no_data_pixels_within_the_rim():
+    observed = np.zeros((5, 7), dtype=np.float32)
+    observed[2, 3] = 500.0
+    assert unknown_pixels(observed, 0) is None
+    one = unknown_pixels(observed, 1)
+    assert one.dtype == bool and one.sum() == 4 and one[1, 3] and one[3, 3] and one[2, 2] and one[2, 4]
+    two = unknown_pixels(observed, 2)
+    ys, xs = np.nonzero(two)
+    assert two.sum() == 12 and set(np.abs(ys - 2) + np.abs(xs - 3)) == {1, 2}  # city-block distance 1 or 2
+    assert not two[2, 3]  # the hand pixel itself is known
+    edge = np.zeros((3, 3), dtype=np.float32)
+    edge[0, 0] = 1.0
+    assert unknown_pixels(edge, 1).sum() == 2  # nothing beyond the image's border
+    with pytest.raises(ValueError, match="rim_px"):
+        unknown_pixels(observed, -1)
+
+
+def test_unknown_pixels_add_to_no_sum():
+    # OBSERVED's hand: (0,0) (0,1) (1,0); the hole (1,1) and (0,2), (1,2) are no data
+    rendered = np.array([[[600.0, 630.0, 700.0], [0.0, 650.0, 0.0]]], dtype=np.float32)
+    unknown = np.array([[False, False, True], [False, True, False]])
+    paper = pixel_sums(OBSERVED, rendered, 40.0)
+    left_out = pixel_sums(OBSERVED, rendered, 40.0, unknown)
+    # paper: 0 + 20 + 40 (700, no data) + 40 (no model at 620) + 40 (650 in the hole) = 140 over 5 pixels
+    assert paper.depth_residual[0] == 140.0 and paper.union[0] == 5 and paper.rendered[0] == 4
+    # (0,2) and (1,1) add nothing: 0 + 20 + 40 over (0,0) (0,1) (1,0)
+    assert left_out.depth_residual[0] == 60.0 and left_out.union[0] == 3
+    assert left_out.rendered[0] == 2 and left_out.extra[0] == 0 and left_out.missed[0] == 1
+    assert left_out.observed[0] == paper.observed[0] == 3
+    w = ObjectiveWeights(dropout_rim_px=1)
+    terms = matching_error(OBSERVED, rendered, np.zeros((1, 1)), weights=w)
+    expected = pixel_sums(OBSERVED, rendered, 40.0, unknown_pixels(OBSERVED, 1))
+    assert terms.Ed[0] == pytest.approx(expected.depth_residual[0] / expected.union[0])
+    assert terms.Ed[0] < matching_error(OBSERVED, rendered, np.zeros((1, 1))).Ed[0]
+
+
+def test_bad_unknown_masks_and_rims_are_refused():
+    rendered = np.zeros((1, 2, 3), dtype=np.float32)
+    with pytest.raises(ValueError, match="only no-data pixels"):
+        pixel_sums(OBSERVED, rendered, 40.0, OBSERVED > 0)
+    with pytest.raises(ValueError, match=r"\(2, 3\) bool mask"):
+        pixel_sums(OBSERVED, rendered, 40.0, np.zeros((3, 2), dtype=bool))
+    with pytest.raises(ValueError, match=r"\(2, 3\) bool mask"):
+        pixel_sums(OBSERVED, rendered, 40.0, np.zeros((2, 3)))
+    for bad in (-1, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="dropout_rim_px"):
+            ObjectiveWeights(dropout_rim_px=bad)
+    assert ObjectiveWeights(dropout_rim_px=2.0).dropout_rim_px == 2

@@ -39,7 +39,7 @@ from helpers import SMALL  # noqa: E402
 import hand_fit_env  # noqa: E402, F401  (registers HandFit-v0)
 import hand_fit_env.render.raycast_kernels as kernels  # noqa: E402
 from hand_fit_env import Camera, FrameEvaluator, HandModel, RegionOfInterest  # noqa: E402
-from hand_fit_env.objective import pixel_sums  # noqa: E402
+from hand_fit_env.objective import pixel_sums, unknown_pixels  # noqa: E402
 from hand_fit_env.render import EGLDepthRenderer, RendererError, make_renderer  # noqa: E402
 from hand_fit_env.render.raycast import _SUPPORTED, RaycastDepthRenderer, max_threads  # noqa: E402
 from hand_fit_env.sequences import SyntheticSequence  # noqa: E402
@@ -301,13 +301,18 @@ def test_pixel_sums_equal_the_sums_of_rendered_images(hand, traced, traced_mediu
     observed[speckle] = rng.uniform(300.0, 1500.0, speckle.sum())  # observed pixels no hypothesis draws
     special = special_poses(hand, frame_pose, rng)
     batch = np.vstack([frame_pose, scattered(hand, frame_pose, 20, rng), *special.values()])
-    for clamp in (40.0, 17.5):
-        fused = r.pixel_sums(batch, r.observe(observed, clamp))
-        images = pixel_sums(observed, r.render(batch), clamp)
+    for clamp, rim in ((40.0, 0), (17.5, 0), (40.0, 2)):
+        unknown = unknown_pixels(observed, rim)
+        fused = r.pixel_sums(batch, r.observe(observed, clamp, unknown))
+        images = pixel_sums(observed, r.render(batch), clamp, unknown)
         for name in SUM_FIELDS[1:]:
             np.testing.assert_array_equal(getattr(fused, name), getattr(images, name), err_msg=name)
         np.testing.assert_allclose(fused.depth_residual, images.depth_residual, rtol=1e-9, atol=0)
-    assert (images.extra > 0).any() and (images.missed > 0).any() and (images.rendered == 0).any()
+        assert (images.extra > 0).any() and (images.missed > 0).any() and (images.rendered == 0).any()
+    paper = pixel_sums(observed, r.render(batch), 40.0)
+    assert np.all(fused.rendered <= paper.rendered) and np.any(fused.rendered < paper.rendered)
+    with pytest.raises(ValueError, match="only no-data pixels"):
+        r.observe(observed, 40.0, observed > 0)
 
 
 # ------------------------------------------------------------------------------ 4. determinism

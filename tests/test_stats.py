@@ -184,6 +184,7 @@ def test_a_summary_says_which_objective_it_ranks_on():
 
     assert report.objective_label(ObjectiveWeights()) == "paper"
     assert report.objective_label(ObjectiveWeights(lambda_m=0.015)) == "variant: lambda_m=0.015 (paper 0.005)"
+    assert report.objective_label(ObjectiveWeights(dropout_rim_px=2)) == "variant: dropout_rim_px=2 (paper 0)"
     jobs = [(BenchJob(m, 0, 60, EnvSettings(sequence="seq", backend="raycast", lambda_m=0.015)),
              _result("seq", m, 0, e)) for m, e in (("pso", 2.0), ("psopf", 1.0))]
     rows = report.summary_rows(jobs, ["pso", "psopf"], model=MODEL, reference="psopf")

@@ -124,7 +124,7 @@ DEFAULT_REFERENCE = "psopf"
 
 
 #: the constants of ``E`` (eq. 1); ``lambda_e`` scales the likelihood only and is not part of the objective
-OBJECTIVE_CONSTANTS = ("lambda_d", "lambda_s", "lambda_m", "depth_clamp_mm")
+OBJECTIVE_CONSTANTS = ("lambda_d", "lambda_s", "lambda_m", "depth_clamp_mm", "dropout_rim_px")
 
 
 def objective_label(weights: ObjectiveWeights) -> str:

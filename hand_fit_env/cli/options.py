@@ -248,6 +248,9 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
                             ("depth_clamp_mm", "depth difference clamp T_d of Ed, in mm (eq. 1)"),
                             ("lambda_e", "likelihood exp(-lambda_e E) scale (eq. 2)")):
         add("--" + name.replace("_", "-"), type=non_negative_float, default=getattr(d, name), help=help_text)
+    add("--dropout-rim-px", type=non_negative_int, default=d.dropout_rim_px,
+        help="ours, not the paper's: observed no-data pixels within this many pixels (4-neighbour steps) of the "
+             "observed hand add to no sum of E, as depth sensors lose silhouette edges; 0: the paper's objective")
 
 
 def env_settings(args: argparse.Namespace, sequence: Any) -> EnvSettings:
@@ -267,7 +270,7 @@ def env_settings(args: argparse.Namespace, sequence: Any) -> EnvSettings:
         max_depth_mm=args.max_depth_mm, depth_scale=args.depth_scale,
         mask=str(Path(args.mask).resolve()) if args.mask else None, out_of_bounds=args.out_of_bounds,
         lambda_d=args.lambda_d, lambda_s=args.lambda_s, lambda_m=args.lambda_m,
-        depth_clamp_mm=args.depth_clamp_mm, lambda_e=args.lambda_e)
+        depth_clamp_mm=args.depth_clamp_mm, lambda_e=args.lambda_e, dropout_rim_px=args.dropout_rim_px)
 
 
 def check_scale_applies(args: argparse.Namespace, sequence: Any) -> None:

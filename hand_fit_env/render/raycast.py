@@ -39,7 +39,7 @@ import numpy as np
 from hand_fit_env.camera import Camera, RegionOfInterest
 from hand_fit_env.checks import integer
 from hand_fit_env.model import HandModel
-from hand_fit_env.objective import PixelSums
+from hand_fit_env.objective import PixelSums, checked_unknown
 from hand_fit_env.render.base import RendererError
 
 if TYPE_CHECKING:
@@ -312,19 +312,23 @@ class RaycastDepthRenderer:
             self._run(lambda q, rows, o: render(q, arrays, view, box, rows, o), qpos, out)
         return out
 
-    def observe(self, observed_mm: np.ndarray, depth_clamp_mm: float) -> ObservedFrame:
+    def observe(self, observed_mm: np.ndarray, depth_clamp_mm: float,
+                unknown: np.ndarray | None = None) -> ObservedFrame:
         """Prepare the segmented observed depth ``(H, W)`` mm for :meth:`pixel_sums`: its prefix sums of
-        ``min(z, T)`` with ``T`` = ``depth_clamp_mm`` (:class:`~hand_fit_env.render.raycast_kernels.ObservedFrame`)."""
+        ``min(z, T)`` with ``T`` = ``depth_clamp_mm`` (:class:`~hand_fit_env.render.raycast_kernels.ObservedFrame`).
+        ``unknown`` ``(H, W)`` bool: no-data pixels that add to no sum (stored as depth -1 there)."""
         depth = np.ascontiguousarray(observed_mm, dtype=np.float32)
         if depth.shape != self.camera.shape:
             raise ValueError(f"observed depth has shape {depth.shape}, expected {self.camera.shape}")
+        if unknown is not None:
+            depth = np.where(checked_unknown(unknown, depth > 0), np.float32(-1), depth)
         clamp = np.float32(depth_clamp_mm)
-        missed = np.minimum(depth, clamp).astype(np.float64)  # what each pixel adds where nothing is drawn
+        missed = np.minimum(np.maximum(depth, 0), clamp).astype(np.float64)  # added where nothing is drawn
         row_prefix = np.zeros((depth.shape[0], depth.shape[1] + 1))
         np.cumsum(missed, axis=1, out=row_prefix[:, 1:])
         rows_prefix = np.zeros(depth.shape[0] + 1)
         np.cumsum(row_prefix[:, -1], out=rows_prefix[1:])
-        return self._k.ObservedFrame(depth, int(np.count_nonzero(depth)), row_prefix, rows_prefix, clamp)
+        return self._k.ObservedFrame(depth, int(np.count_nonzero(depth > 0)), row_prefix, rows_prefix, clamp)
 
     def pixel_sums(self, poses: np.ndarray, frame: ObservedFrame) -> PixelSums:
         """The objective's pixel sums of ``poses`` ``(N, D)`` against ``frame``, over the full image.

@@ -124,9 +124,10 @@ class View(NamedTuple):
 class ObservedFrame(NamedTuple):
     """An observed frame prepared for scoring (:meth:`~hand_fit_env.render.raycast.RaycastDepthRenderer.observe`).
 
-    ``depth``: ``(H, W)`` float32 mm (0 = no hand); ``pixels``: its hand pixel count;
+    ``depth``: ``(H, W)`` float32 mm (0 = no hand, -1 = unknown: a pixel that adds to no sum,
+    ``ObjectiveWeights.dropout_rim_px``); ``pixels``: its hand pixel count;
     ``row_prefix`` ``(H, W + 1)`` float64: per row, the running sum over columns of
-    ``min(z, T)`` (0 where there is no hand); ``rows_prefix`` ``(H + 1,)`` float64: the
+    ``min(z, T)`` (0 where there is no hand or it is unknown); ``rows_prefix`` ``(H + 1,)`` float64: the
     running sum of whole rows; ``clamp``: ``T_d`` in mm as float32.
     """
 
@@ -646,7 +647,8 @@ def _sums(zbuf, extents, rows, frame):
     """``(depth residual, rendered, overlap)`` of one traced hypothesis against the :class:`ObservedFrame`.
 
     ``rows``: the traced rows ``(y0, y1)``; ``extents`` ``(H, 2)``: the columns in use in each. There every
-    pixel adds :func:`_residual` (branch-free; one sum per row, which ``reassoc`` lets LLVM vectorise);
+    pixel adds :func:`_residual` (branch-free; one sum per row, which ``reassoc`` lets LLVM vectorise),
+    except an unknown one (observed depth < 0), which adds nothing, drawn or not;
     elsewhere nothing is drawn, so each observed pixel adds ``min(z, T)``, taken from the
     frame's prefix sums. Differences of equal prefixes are exactly 0, so a hypothesis that covers every
     observed pixel gets no rounding from them.
@@ -670,10 +672,11 @@ def _sums(zbuf, extents, rows, frame):
         for i in range(n):
             t = zseg[i]
             z = oseg[i]
-            drawn = t < np.inf
+            known = z >= 0  # z < 0: a pixel the objective leaves out (ObservedFrame)
+            drawn = (t < np.inf) & known
             rendered += drawn
             overlap += drawn & (z > 0)
-            row_sum += _residual(t, z, clamp)
+            row_sum += _residual(t, z, clamp) if known else 0.0
         residual += row_sum
     return residual, rendered, overlap
 
