@@ -55,3 +55,28 @@ def test_adapter_cost_splits_a_frame_into_library_scoring_and_ours():
         assert total == pytest.approx(scoring + library + ours, abs=2e-3)  # printed to 3 decimals
     assert rows["psopf"][2] == 0.0  # no library
     assert rows["cma"][2] > 0.0
+
+
+def test_the_tuning_script_parses_its_variants_and_refuses_the_reported_seeds():
+    tune = _load("tune_search")
+    assert tune.parse_variant("psopf-es") == ("psopf-es", {})
+    assert tune.parse_variant('psopf-es:popsize=24,es_step=0.5,name="x"') == (
+        "psopf-es", {"popsize": 24, "es_step": 0.5, "name": "x"})
+    with pytest.raises(ValueError, match="expected KEY=VALUE"):
+        tune.parse_variant("psopf-es:popsize")
+    done = subprocess.run([sys.executable, str(SCRIPTS / "tune_search.py"), "pso", "--seeds", "100,3"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "seeds 0-9 are the reported ones" in done.stderr
+
+
+@pytest.mark.slow
+def test_the_tuning_script_tracks_each_variant_on_the_tuning_seeds():
+    pytest.importorskip("numba")
+    done = subprocess.run([sys.executable, str(SCRIPTS / "tune_search.py"), "pso:particles=10", "--sequences",
+                           "paper-synthetic-noisy", "--seeds", "100", "--frames", "2", "--budget", "20", "--jobs", "1",
+                           "--env", "dropout_rim_px=2"],
+                          capture_output=True, text=True, timeout=600, env=os.environ | {"MUJOCO_GL": "egl"})
+    assert done.returncode == 0, done.stderr
+    row = re.search(r"^\| pso:particles=10 \| ([0-9.]+) \| ([0-9.]+) \|$", done.stdout, re.M)
+    assert row is not None and row.group(1) == row.group(2) and float(row.group(1)) > 0, done.stdout
+    assert "env {'dropout_rim_px': 2}" in done.stdout

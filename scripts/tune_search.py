@@ -1,0 +1,102 @@
+"""Try search-method settings on the tuning seeds and frames only (never the reported seeds 0-9).
+
+Each variant is a method name with keyword arguments (``NAME`` or ``NAME:KEY=VALUE,KEY=VALUE``, JSON values),
+tracked on the first ``--frames`` frames of each ``--sequences`` with seeds ``--seeds`` (100 and 101 by default:
+the benchmark reports seeds 0 onwards), the ray caster at 320 x 240, 1800 evaluations per frame, and the
+environment's other settings as ``--env KEY=VALUE`` give them (``gym.make`` keywords, JSON values; the paper's
+objective by default). It prints the mean joint-angle error (deg) per sequence and variant, and their mean. The defaults of
+``psopf-es`` were chosen on these seeds and frames (before this script), the objective variant's ``dropout_rim_px
+= 2`` with it (docs/benchmark.md).
+
+    MUJOCO_GL=egl python scripts/tune_search.py psopf-es psopf-es:popsize=24 --jobs 2
+    MUJOCO_GL=egl python scripts/tune_search.py psopf-es cma --env dropout_rim_px=2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+import numpy as np
+
+TUNING_SEQUENCES = ("paper-synthetic", "wrist-turn", "fast-motion-noisy", "wrist-turn-noisy")
+TUNING_SEEDS = (100, 101)
+
+
+def parse_params(text: str, items: list[str]) -> dict[str, Any]:
+    """``["key=value", ...]`` -> ``{key: json value}``; ``text`` names the whole in errors."""
+    params: dict[str, Any] = {}
+    for item in filter(None, items):
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"{text!r}: expected KEY=VALUE, got {item!r}")
+        params[key] = json.loads(value)
+    return params
+
+
+def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
+    """``"name:key=value,key=value"`` -> ``(name, {key: json value})``."""
+    name, _, rest = text.partition(":")
+    return name, parse_params(text, rest.split(","))
+
+
+def run_one(variant: str, sequence: str, seed: int, frames: int, budget: int,
+            env_kwargs: dict[str, Any]) -> tuple[str, str, int, float]:
+    """Mean joint-angle error (deg) of one tracking run."""
+    import gymnasium as gym
+
+    import hand_fit_env  # noqa: F401  (registers HandFit-v0)
+    import optimizers
+    from hand_fit_env.camera import Camera
+
+    name, params = parse_variant(variant)
+    env = gym.make("HandFit-v0", **({"sequence": sequence, "backend": "raycast", "threads": 1,
+                                     "camera": Camera().scaled(0.5)} | env_kwargs))
+    try:
+        result = optimizers.track(env, optimizers.make(name, **params), budget, seed=seed, max_frames=frames)
+    finally:
+        env.close()
+    return variant, sequence, seed, float(np.mean(result.joint_angle_error_deg))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("variants", nargs="+", help="NAME or NAME:KEY=VALUE,... (JSON values)")
+    parser.add_argument("--sequences", default=",".join(TUNING_SEQUENCES), help="comma-separated suite names")
+    parser.add_argument("--seeds", default=",".join(map(str, TUNING_SEEDS)), help="comma-separated seeds")
+    parser.add_argument("--frames", type=int, default=60, help="first frames of each sequence")
+    parser.add_argument("--budget", type=int, default=1800, help="evaluations per frame")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at once (processes)")
+    parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                        help="a gym.make keyword (JSON value), repeatable (default: none: the paper's objective)")
+    args = parser.parse_args()
+    env_kwargs = parse_params("--env", args.env)
+    for variant in args.variants:
+        parse_variant(variant)  # a typo fails before any run
+    sequences = args.sequences.split(",")
+    seeds = [int(s) for s in args.seeds.split(",")]
+    if set(seeds) & set(range(10)):
+        parser.error("seeds 0-9 are the reported ones; tune on others")
+    runs = [(v, s, seed) for v in args.variants for s in sequences for seed in seeds]
+    start = time.perf_counter()
+    errors: dict[tuple[str, str], list[float]] = {}
+    with ProcessPoolExecutor(args.jobs) as pool:
+        futures = [pool.submit(run_one, v, s, seed, args.frames, args.budget, env_kwargs) for v, s, seed in runs]
+        for future in futures:
+            variant, sequence, _, error = future.result()
+            errors.setdefault((variant, sequence), []).append(error)
+    print("| variant | " + " | ".join(sequences) + " | mean |")
+    print("| --- |" + " --- |" * (len(sequences) + 1))
+    for variant in args.variants:
+        means = [float(np.mean(errors[variant, s])) for s in sequences]
+        print(f"| {variant} | " + " | ".join(f"{m:.2f}" for m in means) + f" | {np.mean(means):.2f} |")
+    print(f"wall time {time.perf_counter() - start:.0f} s, seeds {seeds}, first {args.frames} frames, env {env_kwargs}")
+
+
+if __name__ == "__main__":
+    main()
