@@ -12,7 +12,9 @@ a. **Estimate against truth.** The sequence is tracked with :func:`optimizers.tr
    **tracker's previous estimate**, which is what the search sees. A frame is a *search failure* where
    ``E(estimate) > E(truth)`` (the search missed a pose the objective prefers), *objective misleads* where
    ``E(estimate) <= E(truth)`` and the joint-angle error exceeds ``--large-error-deg``, else *fine*. The
-   same split with the data terms alone (``Ed + lambda_s Es``) checks that ``Em`` does not decide it.
+   same split with the data terms alone (``Ed + lambda_s Es``) checks that ``Em`` does not decide it. The
+   estimate with the truth's DIP angles put in is scored too: where that lowers ``E``, the search missed the
+   distal joints; where it does not, the objective (given the estimate's other joints) holds them where they are.
 b. **Truth-started search.** On each frame, ``--local-evaluations`` evaluations of the project's own search
    (:class:`optimizers.RefinedPSOPF`: one swarm iteration seeded at the truth, the elite particle on the truth
    itself, then its per-DOF parabolic refinement) started AT the truth, on the same frame and previous
@@ -91,6 +93,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="noise variants of c (none: skip c)")
     parser.add_argument("--backend", default="raycast", help="renderer")
     parser.add_argument("--threads", type=int, default=1, help="raycast threads per process")
+    parser.add_argument("--dropout-rim-px", type=int, default=0,
+                        help="the objective variant (hand-fit's --dropout-rim-px); 0: the paper's objective")
     parser.add_argument("--out", type=Path, default=Path("/tmp/noise-diagnosis"), help="results folder")
     return parser.parse_args(argv)
 
@@ -119,7 +123,9 @@ def build_sequence(settings: EnvSettings, model: HandModel, name: str, variant: 
 def tracked(settings: EnvSettings, sequence: Any, method: str, seed: int, args: argparse.Namespace) -> TrackResult:
     """``optimizers.track`` of ``sequence``, read from ``--out/tracks`` where an earlier run wrote it."""
     frames = "all" if args.frames is None else args.frames
-    path = args.out / "tracks" / f"{sequence.name}__{method}__s{seed}__e{args.evaluations_per_frame}__f{frames}.npz"
+    rim = f"__rim{settings.dropout_rim_px}" if settings.dropout_rim_px else ""  # the objective variant's own tracks
+    stem = f"{sequence.name}__{method}__s{seed}__e{args.evaluations_per_frame}__f{frames}{rim}"
+    path = args.out / "tracks" / f"{stem}.npz"
     if path.exists():
         return TrackResult.load(path)
     env = settings.make_env(sequence)
@@ -189,9 +195,12 @@ def replay(settings: EnvSettings, sequence: Any, result: TrackResult | None, see
         env.reset(seed=seed)
         base = env.unwrapped
         space = SearchSpace.of(base.model)
+        dip = base.model.dof_groups()["dip"]
         for t in range(frames):
             row = {**context, "seed": seed, "frame": t}
-            row.update(score(base, np.stack([estimates[t], truth[t]]), ("est", "truth")))
+            true_dip = estimates[t].copy()
+            true_dip[dip] = truth[t][dip]
+            row.update(score(base, np.stack([estimates[t], truth[t], true_dip]), ("est", "truth", "est_true_dip")))
             row.update(pose_errors(base.model, estimates[t], truth[t], "est_"))
             if local:
                 found = [local_search(base, space, start, local, np.random.default_rng([seed, t, k]))
@@ -271,14 +280,16 @@ def table_a(rows: list[dict[str, Any]], weights: Any) -> tuple[str, list[dict[st
             / total if total else float("nan"),
             "objective_above_near_truth_pct": 100 * share(
                 [r for r in group if r["kind"] == "objective"], lambda r: r["E_est"] > r.get("E_loc_truth", np.inf)),
+            "true_dip_lower_pct": 100 * share(group, lambda r: r["E_est_true_dip"] < r["E_est"]),
         })
     headers = ["sequence", "method", "frames", "joint err (deg)", "E(est)", "E(truth)", "search failure %",
                "objective misleads %", "fine %", "search failure % (Ed+Es only)", "mean dE", "mean dEd",
                "mean ls dEs", "mean lm dEm", "joint-error share in search-failure frames %",
-               "objective-misleads frames with E(est) > min E near truth (b) %"]
+               "objective-misleads frames with E(est) > min E near truth (b) %",
+               "frames where the truth's DIP angles lower E(est) %"]
     keys = ["sequence", "method", "frames", "joint_deg", "E_est", "E_truth", "search_pct", "objective_pct",
             "fine_pct", "search_data_only_pct", "dE", "dEd", "dEs_weighted", "dEm_weighted",
-            "joint_error_share_search_pct", "objective_above_near_truth_pct"]
+            "joint_error_share_search_pct", "objective_above_near_truth_pct", "true_dip_lower_pct"]
     return table(headers, [[d[k] for k in keys] for d in data]), data
 
 
@@ -396,7 +407,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    settings = CLI_DEFAULTS.replace(backend=args.backend, tessellation=None, threads=args.threads)
+    settings = CLI_DEFAULTS.replace(backend=args.backend, tessellation=None, threads=args.threads,
+                                    dropout_rim_px=args.dropout_rim_px)
     model = HandModel(settings.model_path, settings.shape)
     weights = settings.weights
     rows = diagnose(settings, model, args)

@@ -4,9 +4,9 @@ Each variant is a method name with keyword arguments (``NAME`` or ``NAME:KEY=VAL
 tracked on the first ``--frames`` frames of each ``--sequences`` with seeds ``--seeds`` (100 and 101 by default:
 the benchmark reports seeds 0 onwards), the ray caster at 320 x 240, 1800 evaluations per frame, and the
 environment's other settings as ``--env KEY=VALUE`` give them (``gym.make`` keywords, JSON values; the paper's
-objective by default). It prints the mean joint-angle error (deg) per sequence and variant, and their mean. The defaults of
-``psopf-es`` were chosen on these seeds and frames (before this script), the objective variant's ``dropout_rim_px
-= 2`` with it (docs/benchmark.md).
+objective by default). It prints the mean joint-angle error (deg) per sequence and variant, and their mean. The
+defaults of ``psopf-es`` were chosen on these seeds and frames (before this script), the objective variant's
+``dropout_rim_px = 2`` with it (docs/benchmark.md).
 
     MUJOCO_GL=egl python scripts/tune_search.py psopf-es psopf-es:popsize=24 --jobs 2
     MUJOCO_GL=egl python scripts/tune_search.py psopf-es cma --env dropout_rim_px=2
