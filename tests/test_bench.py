@@ -208,7 +208,10 @@ def test_an_interrupted_bench_resumes_where_it_stopped(serial_run, tmp_path):
     out = tmp_path / "killed"
     command = [sys.executable, "-m", "hand_fit_env", "bench", *TINY, "--out", str(out), "--no-plots"]
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    process = subprocess.Popen(command, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # SIGINT at its default, so that the child's Python turns it into KeyboardInterrupt even where this run
+    # was started in the background (a shell's `cmd &` starts it ignored, and children inherit that)
+    process = subprocess.Popen(command, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not list((out / "jobs").glob("*.npz")) and time.monotonic() < deadline and process.poll() is None:
         time.sleep(0.05)
