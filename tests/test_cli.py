@@ -145,7 +145,6 @@ def test_track_with_the_raycast_backend_records_it(tmp_path):
         main(["track", "--backend", "egl", "--threads", "2", "--frames", "1", "--out", str(tmp_path / "x")])
 
 
-
 def test_track_records_the_dropout_rim_variant_of_the_objective(tmp_path, capsys):
     pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
     from hand_fit_env.settings import EnvSettings
