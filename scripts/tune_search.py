@@ -2,11 +2,11 @@
 
 Each variant is a method name with keyword arguments (``NAME`` or ``NAME:KEY=VALUE,KEY=VALUE``, JSON values),
 tracked on the first ``--frames`` frames of each ``--sequences`` with seeds ``--seeds`` (100 and 101 by default:
-the benchmark reports seeds 0 onwards), the ray caster at 320 x 240, 1800 evaluations per frame, and the
-environment's other settings as ``--env KEY=VALUE`` give them (``gym.make`` keywords, JSON values; the paper's
-objective by default). It prints the mean joint-angle error (deg) per sequence and variant, and their mean. The
-defaults of ``psopf-es`` were chosen on these seeds and frames (before this script), the objective variant's
-``dropout_rim_px = 2`` with it (docs/benchmark.md).
+the benchmark reports seeds 0 onwards), the command line's environment with the ray caster (320 x 240), 1800
+evaluations per frame, and the other settings as ``--env KEY=VALUE`` give them (``gym.make`` keywords, JSON
+values; the paper's objective by default). It prints the mean joint-angle error (deg) per sequence and variant,
+and their mean. The defaults of ``psopf-es`` were chosen on these seeds and frames (before this script), the
+objective variant's ``dropout_rim_px = 2`` with it (docs/benchmark.md).
 
     MUJOCO_GL=egl python scripts/tune_search.py psopf-es psopf-es:popsize=24 --jobs 2
     MUJOCO_GL=egl python scripts/tune_search.py psopf-es cma --env dropout_rim_px=2
@@ -15,7 +15,6 @@ defaults of ``psopf-es`` were chosen on these seeds and frames (before this scri
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -23,19 +22,19 @@ from typing import Any
 
 import numpy as np
 
+from hand_fit_env.cli.options import method_params, parse_method_param
+
 TUNING_SEQUENCES = ("paper-synthetic", "wrist-turn", "fast-motion-noisy", "wrist-turn-noisy")
 TUNING_SEEDS = (100, 101)
 
 
 def parse_params(text: str, items: list[str]) -> dict[str, Any]:
-    """``["key=value", ...]`` -> ``{key: json value}``; ``text`` names the whole in errors."""
-    params: dict[str, Any] = {}
-    for item in filter(None, items):
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"{text!r}: expected KEY=VALUE, got {item!r}")
-        params[key] = json.loads(value)
-    return params
+    """``["key=value", ...]`` -> ``{key: value}``, each as ``--method-param`` reads it (JSON values);
+    ``ValueError`` naming ``text`` otherwise."""
+    try:
+        return method_params([parse_method_param(item) for item in filter(None, items)])
+    except (argparse.ArgumentTypeError, ValueError) as exc:
+        raise ValueError(f"{text!r}: {exc}") from None
 
 
 def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
@@ -47,15 +46,13 @@ def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
 def run_one(variant: str, sequence: str, seed: int, frames: int, budget: int,
             env_kwargs: dict[str, Any]) -> tuple[str, str, int, float]:
     """Mean joint-angle error (deg) of one tracking run."""
-    import gymnasium as gym
-
-    import hand_fit_env  # noqa: F401  (registers HandFit-v0)
     import optimizers
-    from hand_fit_env.camera import Camera
+    from hand_fit_env.settings import CLI_DEFAULTS
 
     name, params = parse_variant(variant)
-    env = gym.make("HandFit-v0", **({"sequence": sequence, "backend": "raycast", "threads": 1,
-                                     "camera": Camera().scaled(0.5)} | env_kwargs))
+    settings = CLI_DEFAULTS.replace(**({"sequence": sequence, "backend": "raycast", "tessellation": None,
+                                        "threads": 1} | env_kwargs))
+    env = settings.make_env()
     try:
         result = optimizers.track(env, optimizers.make(name, **params), budget, seed=seed, max_frames=frames)
     finally:

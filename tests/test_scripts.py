@@ -62,7 +62,7 @@ def test_the_tuning_script_parses_its_variants_and_refuses_the_reported_seeds():
     assert tune.parse_variant("psopf-es") == ("psopf-es", {})
     assert tune.parse_variant('psopf-es:popsize=24,es_step=0.5,name="x"') == (
         "psopf-es", {"popsize": 24, "es_step": 0.5, "name": "x"})
-    with pytest.raises(ValueError, match="expected KEY=VALUE"):
+    with pytest.raises(ValueError, match="expected NAME=VALUE"):
         tune.parse_variant("psopf-es:popsize")
     done = subprocess.run([sys.executable, str(SCRIPTS / "tune_search.py"), "pso", "--seeds", "100,3"],
                           capture_output=True, text=True, timeout=120)
