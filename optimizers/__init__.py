@@ -29,6 +29,7 @@ import logging
 from functools import partial
 
 from optimizers.cma_es import CMAES
+from optimizers.motion_prior import MotionPrior, with_motion_prior
 from optimizers.nevergrad_family import NevergradOptimizer
 from optimizers.pf import ParticleFilter
 from optimizers.protocol import Optimizer, OptimizerError, SearchSpace
@@ -79,6 +80,9 @@ for _name, _factory, _description in _BUILT_IN:
 if "ng" not in families():
     register_family("ng", NevergradOptimizer, "any nevergrad optimizer by its registry name, e.g. ng:NGOpt, "
                     "ng:TwoPointsDE (the [baselines] extra)")
+if "prior" not in families():
+    register_family("prior", with_motion_prior, "ours: any method minimising E plus a robust motion prior towards "
+                    "the previous estimate, e.g. prior:psopf-es, prior:cma (prior_weight= etc.)")
 
 __all__ = [
     "CMAES",
@@ -86,6 +90,7 @@ __all__ = [
     "ENTRY_POINT_GROUP",
     "GaussianPSO",
     "ImprovedPSOPF",
+    "MotionPrior",
     "NevergradOptimizer",
     "Optimizer",
     "OptimizerError",

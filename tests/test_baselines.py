@@ -558,6 +558,8 @@ def test_bench_list_shows_cma_and_the_family(capsys):
     assert "unavailable" not in cma_line[0]
     family = [line for line in lines if line.startswith("ng:<name>")]
     assert len(family) == 1 and "hand-fit bench --list ng" in family[0]
+    prior = [line for line in lines if line.startswith("prior:<name>")]
+    assert len(prior) == 1 and "motion prior" in prior[0] and "--list prior" not in prior[0]  # no such listing
 
 
 def test_bench_list_says_which_extra_is_missing(monkeypatch, capsys):

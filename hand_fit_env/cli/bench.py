@@ -95,7 +95,8 @@ def describe_optimizers(which: str = "all") -> str:
             text = f"cannot be made: {type(exc).__name__}: {exc}"
         lines.append(f"{name:14s} {text}  [{optimizers.origin(name)}]")
     for prefix, description in optimizers.families().items():
-        lines.append(f"{prefix + ':<name>':14s} {description}  [family; list: hand-fit bench --list {prefix}]")
+        members = "; list: hand-fit bench --list ng" if prefix == "ng" else ""  # --list knows ng's members only
+        lines.append(f"{prefix + ':<name>':14s} {description}  [family{members}]")
     return "\n".join(lines)
 
 

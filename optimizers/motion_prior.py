@@ -1,0 +1,120 @@
+"""Ours, beyond the paper: a motion prior on any ask/tell method (a MAP tracker), ``"prior:<name>"``.
+
+Under sensor noise the matching error of eq. (1) is flat near the true pose: poses several degrees apart
+score within the noise's own fluctuation of each other (docs/noise-diagnosis.md), so the pose with the
+lowest ``E`` jitters from frame to frame. :class:`MotionPrior` has the method it wraps minimise
+
+    ``E(x) + weight * mean_j rho(((x_j - c_j) / Sigma_j)^2)``
+
+instead, where ``c`` is the previous frame's estimate (``velocity=False``) or its constant-velocity
+extrapolation ``2 x_{t-1} - x_{t-2}`` (clipped into the bounds), ``Sigma`` the frame-transition standard
+deviations of :mod:`optimizers.common` (those of the swarms, the paper's ``Sigma`` of section 4), and
+``rho(s) = log(1 + s)`` (``robust=True``, a Cauchy prior whose pull stops growing for large moves, so a
+fast motion is followed, not held back) or ``rho(s) = s`` (a Gaussian prior). ``weight`` is in units of
+``E``: a pose ``Sigma`` away in every DOF costs ``weight * log 2`` (robust) or ``weight``. The first
+frame of a sequence has no prior.
+
+The environment still scores every hypothesis; the wrapped method is told the penalised values, so its
+estimate is the pose it found with the lowest penalised value. The results record the estimate's ``E`` as
+the environment scores it (without the prior). Where the tracker searches a recording's first frame in
+several rounds, each round after the first is centred on the previous round's estimate, as the swarms'
+elite particles are.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hand_fit_env.checks import number
+from optimizers.common import check_sigma_argument, check_told, resolve_sigma
+from optimizers.protocol import Optimizer, SearchSpace
+from optimizers.registry import make
+
+
+class MotionPrior(Optimizer):
+    """``inner`` searching the matching error plus a motion prior (module docstring).
+
+    Args:
+        inner: any ask/tell optimizer; it is started, asked and told through this wrapper only.
+        weight: the prior's weight (units of ``E``, >= 0; 0: ``inner`` unchanged).
+        velocity: centre the prior on the constant-velocity extrapolation of the last two estimates
+            (else on the last estimate).
+        robust: Cauchy ``log(1 + s)`` (else Gaussian ``s``) of the squared normalised move ``s``.
+        sigma: ``Sigma`` ``(D,)`` or a scalar, the prior's scale per DOF (default: the swarms').
+    """
+
+    def __init__(self, inner: Optimizer, weight: float = 0.3, velocity: bool = False, robust: bool = True,
+                 sigma: Any = None) -> None:
+        if not isinstance(inner, Optimizer):
+            raise TypeError(f"inner must be an Optimizer, got {type(inner).__name__}")
+        self.inner = inner
+        self.weight = number("weight", weight, 0)
+        self.velocity = bool(velocity)
+        self.robust = bool(robust)
+        check_sigma_argument(sigma)
+        self.sigma = sigma
+
+    def params(self) -> dict[str, Any]:
+        return self.inner.params() | {"prior_weight": self.weight, "prior_velocity": self.velocity,
+                                      "prior_robust": self.robust,
+                                      "prior_sigma": None if self.sigma is None else np.asarray(self.sigma).tolist()}
+
+    def start(self, space: SearchSpace, initial_pose: np.ndarray, budget: int, rng: np.random.Generator) -> None:
+        self._sigma = resolve_sigma(self.sigma, space.dim, space.finger_dofs)
+        if np.any(self._sigma <= 0):
+            raise ValueError(f"the prior's sigma must be > 0 in every DOF, got {self._sigma.tolist()}")
+        self._lower, self._upper = space.lower, space.upper
+        self._estimates: list[np.ndarray] = []  # the last two frames' estimates, oldest first
+        self._searched = False
+        self._centre: np.ndarray | None = None
+        self.inner.start(space, initial_pose, budget, rng)
+
+    def begin_frame(self) -> None:
+        if self._searched:
+            self._estimates = (self._estimates + [np.asarray(self.inner.estimate(), np.float64).copy()])[-2:]
+        self._searched = True
+        self._centre = self._prior_centre()
+        self.inner.begin_frame()
+
+    def _prior_centre(self) -> np.ndarray | None:
+        """``c`` of the module docstring ``(D,)``, or ``None`` before the first estimate."""
+        if not self._estimates:
+            return None
+        last = self._estimates[-1]
+        if not self.velocity or len(self._estimates) < 2:
+            return last
+        return np.clip(2.0 * last - self._estimates[0], self._lower, self._upper)
+
+    def penalty(self, poses: np.ndarray) -> np.ndarray:
+        """``(k,)`` the prior's term for ``(k, D)`` poses this frame (zeros on the first frame)."""
+        poses = np.asarray(poses, np.float64)
+        if self._centre is None or self.weight == 0:
+            return np.zeros(poses.shape[0])
+        moves = ((poses - self._centre) / self._sigma) ** 2
+        return self.weight * np.mean(np.log1p(moves) if self.robust else moves, axis=1)
+
+    def ask(self) -> np.ndarray:
+        poses = self.inner.ask()
+        self._asked = np.array(poses, dtype=np.float64)
+        return poses
+
+    def tell(self, errors: np.ndarray) -> None:
+        errors = check_told(errors, self._asked.shape[0])
+        self.inner.tell(errors + self.penalty(self._asked))
+
+    def frame_done(self) -> bool:
+        return self.inner.frame_done()
+
+    def estimate(self) -> np.ndarray:
+        return self.inner.estimate()
+
+
+def with_motion_prior(member: str, prior_weight: float = 0.3, prior_velocity: bool = False, prior_robust: bool = True,
+                      prior_sigma: Any = None, **params: Any) -> MotionPrior:
+    """The family ``"prior:<member>"``: the method ``member`` (made with ``params``) in a :class:`MotionPrior` of
+    ``prior_weight``, ``prior_velocity``, ``prior_robust`` and ``prior_sigma``. The defaults were chosen with
+    ``psopf-es`` on the tuning seeds (docs/benchmark.md)."""
+    return MotionPrior(make(member, **params), weight=prior_weight, velocity=prior_velocity, robust=prior_robust,
+                       sigma=prior_sigma)

@@ -1,0 +1,127 @@
+"""MotionPrior (ours): what the wrapped method is told, the prior's centre, its checks, the prior: family."""
+
+import numpy as np
+import pytest
+from helpers import DIM, AnalyticEnv, space_of
+
+import optimizers
+from optimizers import ESRefinedPSOPF, MotionPrior, Optimizer, track
+from optimizers.common import default_sigma
+
+
+class Scripted(Optimizer):
+    """Asks the poses it is given, one batch per frame, and remembers what it is told; the estimate is the
+    batch's first pose."""
+
+    def __init__(self, batches):
+        self.batches, self.told, self.frame = batches, [], -1
+
+    def start(self, space, initial_pose, budget, rng):
+        self.started = (space, initial_pose.copy(), budget)
+
+    def begin_frame(self):
+        self.frame += 1
+
+    def ask(self):
+        return self.batches[self.frame].copy()
+
+    def tell(self, errors):
+        self.told.append(np.array(errors))
+
+    def frame_done(self):
+        return len(self.told) > self.frame
+
+    def estimate(self):
+        return self.batches[self.frame][0].copy()
+
+    def params(self):
+        return {"inner": 1}
+
+
+def frames_of(prior, batches, errors):
+    """Runs ``prior`` by hand over one batch per frame, telling it ``errors[k]``; returns what the inner heard."""
+    env = AnalyticEnv(frames=len(batches))
+    prior.start(space_of(env), np.zeros(DIM), 10, np.random.default_rng(0))
+    for k, batch in enumerate(batches):
+        prior.begin_frame()
+        np.testing.assert_array_equal(prior.ask(), batch)
+        prior.tell(errors[k])
+        assert prior.frame_done()
+    return prior.inner.told
+
+
+def poses(*rows):
+    return np.array([np.full(DIM, float(v)) if np.isscalar(v) else v for v in rows])
+
+
+def test_the_first_frame_is_told_e_unchanged_and_later_frames_e_plus_the_cauchy_prior():
+    sigma = default_sigma(DIM, np.arange(2, DIM))
+    batches = [poses(1.0, 2.0), poses(4.0, 1.0, -3.0), poses(0.0)]
+    errors = [np.array([0.5, 0.25]), np.array([1.0, 2.0, 3.0]), np.array([7.0])]
+    told = frames_of(MotionPrior(Scripted(batches), weight=0.3), batches, errors)
+    np.testing.assert_array_equal(told[0], errors[0])
+    # frame 2 is centred on frame 1's estimate (all ones), frame 3 on frame 2's (all fours)
+    for k, centre in ((1, 1.0), (2, 4.0)):
+        expected = errors[k] + 0.3 * np.mean(np.log1p(((batches[k] - centre) / sigma) ** 2), axis=1)
+        np.testing.assert_allclose(told[k], expected, rtol=1e-12)
+    assert told[1][1] == errors[1][1]  # at the centre itself nothing is added
+
+
+def test_velocity_centres_on_the_extrapolation_clipped_into_the_bounds_and_robust_false_is_gaussian():
+    sigma = default_sigma(DIM, np.arange(2, DIM))
+    batches = [poses(10.0), poses(40.0), poses(0.0, 49.0)]
+    errors = [np.array([0.0]), np.array([0.0]), np.array([1.0, 1.0])]
+    told = frames_of(MotionPrior(Scripted(batches), weight=2.0, velocity=True, robust=False), batches, errors)
+    # frame 2: only one estimate yet, so the centre is it (10); frame 3: 2 * 40 - 10 = 70, clipped to 50
+    np.testing.assert_allclose(told[1], 2.0 * np.mean(((batches[1] - 10.0) / sigma) ** 2, axis=1))
+    np.testing.assert_allclose(told[2], 1.0 + 2.0 * np.mean(((batches[2] - 50.0) / sigma) ** 2, axis=1))
+
+
+def test_weight_zero_is_the_wrapped_method_unchanged():
+    plain_env, prior_env = AnalyticEnv(frames=4), AnalyticEnv(frames=4)
+    plain = track(plain_env, optimizers.make("psopf-es"), evaluations_per_frame=300, seed=3)
+    wrapped = track(prior_env, optimizers.make("prior:psopf-es", prior_weight=0.0), evaluations_per_frame=300, seed=3)
+    np.testing.assert_array_equal(plain.estimates, wrapped.estimates)
+    np.testing.assert_array_equal(np.concatenate(plain_env.evaluated), np.concatenate(prior_env.evaluated))
+
+
+def test_the_prior_changes_the_search_and_the_estimate_stays_where_the_penalised_value_is_lowest():
+    env = AnalyticEnv(frames=4)
+    result = track(env, optimizers.make("prior:psopf-es", prior_weight=5.0), evaluations_per_frame=300, seed=3)
+    plain = track(AnalyticEnv(frames=4), optimizers.make("psopf-es"), evaluations_per_frame=300, seed=3)
+    np.testing.assert_array_equal(result.estimates[0], plain.estimates[0])  # the first frame has no prior
+    assert not np.array_equal(result.estimates[1:], plain.estimates[1:])
+    assert np.all(result.evaluations == 300)
+
+
+def test_the_prior_family_wraps_any_method_and_records_both_parameter_sets():
+    made = optimizers.make("prior:psopf-es", popsize=24, prior_weight=0.5, prior_velocity=True)
+    assert isinstance(made, MotionPrior) and isinstance(made.inner, ESRefinedPSOPF)
+    assert made.name == "prior:psopf-es" and made.inner.name == "psopf-es" and made.inner.popsize == 24
+    params = made.params()
+    assert params["popsize"] == 24 and params["prior_weight"] == 0.5 and params["prior_velocity"] is True
+    assert params["prior_robust"] is True and params["prior_sigma"] is None
+    assert {k: v for k, v in params.items() if not k.startswith("prior_")} == made.inner.params()
+    assert type(optimizers.make("prior:pso").inner).__name__ == "GaussianPSO"
+    with pytest.raises(ValueError, match="unknown optimizer 'nothing'"):
+        optimizers.make("prior:nothing")
+    assert MotionPrior(Scripted([]), sigma=[1.0] * DIM).params() == {
+        "inner": 1, "prior_weight": 0.3, "prior_velocity": False, "prior_robust": True, "prior_sigma": [1.0] * DIM}
+
+
+def test_bad_arguments_are_refused_with_what_was_expected():
+    with pytest.raises(TypeError, match="inner must be an Optimizer"):
+        MotionPrior("psopf-es")
+    with pytest.raises(ValueError, match="weight"):
+        MotionPrior(Scripted([]), weight=-0.1)
+    with pytest.raises(ValueError, match="sigma"):
+        MotionPrior(Scripted([]), sigma=[[1.0]])
+    zero = MotionPrior(Scripted([]), sigma=0.0)
+    with pytest.raises(ValueError, match="sigma must be > 0"):
+        zero.start(space_of(AnalyticEnv()), np.zeros(DIM), 10, np.random.default_rng(0))
+    prior = MotionPrior(Scripted([poses(1.0, 2.0)]))
+    prior.start(space_of(AnalyticEnv()), np.zeros(DIM), 10, np.random.default_rng(0))
+    prior.begin_frame()
+    prior.ask()
+    with pytest.raises(ValueError, match=r"expects \(2,\) errors"):
+        prior.tell(np.zeros(3))
