@@ -1,6 +1,7 @@
 """Try search-method settings on the tuning seeds and frames only (never the reported seeds 0-9).
 
-Each variant is a method name with keyword arguments (``NAME`` or ``NAME:KEY=VALUE,KEY=VALUE``, JSON values),
+Each variant is a method name with keyword arguments (``NAME`` or ``NAME:KEY=VALUE,KEY=VALUE``, JSON values
+without ``:``; ``NAME`` may be a family member such as ``prior:psopf-es``),
 tracked on the first ``--frames`` frames of each ``--sequences`` with seeds ``--seeds`` (100 and 101 by default:
 the benchmark reports seeds 0 onwards), the command line's environment with the ray caster (320 x 240), 1800
 evaluations per frame, and the other settings as ``--env KEY=VALUE`` give them (``gym.make`` keywords, JSON
@@ -10,6 +11,7 @@ objective variant's ``dropout_rim_px = 2`` with it (docs/benchmark.md).
 
     MUJOCO_GL=egl python scripts/tune_search.py psopf-es psopf-es:popsize=24 --jobs 2
     MUJOCO_GL=egl python scripts/tune_search.py psopf-es cma --env dropout_rim_px=2
+    MUJOCO_GL=egl python scripts/tune_search.py prior:psopf-es:prior_weight=0.1 --seeds 100,101,102,103
 """
 
 from __future__ import annotations
@@ -38,8 +40,13 @@ def parse_params(text: str, items: list[str]) -> dict[str, Any]:
 
 
 def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
-    """``"name:key=value,key=value"`` -> ``(name, {key: json value})``."""
-    name, _, rest = text.partition(":")
+    """``"name:key=value,key=value"`` -> ``(name, {key: json value})``; the name may be a family's
+    (``ng:NGOpt``, ``prior:psopf-es``): the parameters follow the last ``:`` (so their values hold none)."""
+    import optimizers
+
+    name, colon, rest = text.rpartition(":")
+    if not colon or ("=" not in rest and optimizers.is_known(text)):
+        return text, {}
     return name, parse_params(text, rest.split(","))
 
 

@@ -64,6 +64,10 @@ def test_the_tuning_script_parses_its_variants_and_refuses_the_reported_seeds():
         "psopf-es", {"popsize": 24, "es_step": 0.5, "name": "x"})
     with pytest.raises(ValueError, match="expected NAME=VALUE"):
         tune.parse_variant("psopf-es:popsize")
+    assert tune.parse_variant("prior:psopf-es") == ("prior:psopf-es", {})  # a family member's name
+    assert tune.parse_variant("ng:NGOpt") == ("ng:NGOpt", {})
+    assert tune.parse_variant("prior:psopf-es:prior_weight=0.1,popsize=24") == (
+        "prior:psopf-es", {"prior_weight": 0.1, "popsize": 24})
     done = subprocess.run([sys.executable, str(SCRIPTS / "tune_search.py"), "pso", "--seeds", "100,3"],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "seeds 0-9 are the reported ones" in done.stderr
