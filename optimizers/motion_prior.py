@@ -10,7 +10,9 @@ instead, where ``c`` is the previous frame's estimate (``velocity=False``) or it
 extrapolation ``2 x_{t-1} - x_{t-2}`` (clipped into the bounds), ``Sigma`` the frame-transition standard
 deviations of :mod:`optimizers.common` (those of the swarms, the paper's ``Sigma`` of section 4), and
 ``rho(s) = log(1 + s)`` (``robust=True``, a Cauchy prior whose pull stops growing for large moves, so a
-fast motion is followed, not held back) or ``rho(s) = s`` (a Gaussian prior). ``weight`` is in units of
+fast motion is held back less than by a Gaussian prior) or ``rho(s) = s`` (a Gaussian prior). Centred on
+the previous estimate, it still holds back joints that move steadily while the depth barely constrains
+them (docs/benchmark.md: crossing-fingers). ``weight`` is in units of
 ``E``: a pose ``Sigma`` away in every DOF costs ``weight * log 2`` (robust) or ``weight``. The first
 frame of a sequence has no prior.
 

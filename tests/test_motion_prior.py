@@ -85,7 +85,7 @@ def test_weight_zero_is_the_wrapped_method_unchanged():
     np.testing.assert_array_equal(np.concatenate(plain_env.evaluated), np.concatenate(prior_env.evaluated))
 
 
-def test_the_prior_changes_the_search_and_the_estimate_stays_where_the_penalised_value_is_lowest():
+def test_a_positive_weight_changes_the_search_from_the_second_frame_on():
     env = AnalyticEnv(frames=4)
     result = track(env, optimizers.make("prior:psopf-es", prior_weight=5.0), evaluations_per_frame=300, seed=3)
     plain = track(AnalyticEnv(frames=4), optimizers.make("psopf-es"), evaluations_per_frame=300, seed=3)
