@@ -32,6 +32,10 @@ EPILOG = ("The defaults run 9 jobs (pf, pso, psopf x 3 seeds) of 150 frames at 1
           "after the first job.")
 
 
+#: the families whose members ``--list <prefix>`` lists
+LISTED_FAMILIES = ("ng",)
+
+
 def add_bench(command) -> None:
     parser = command("bench", run_bench, help="compare search methods over seeds and budgets; Table 1, summaries, "
                                              "plots",
@@ -40,7 +44,7 @@ def add_bench(command) -> None:
                                  "in --out/jobs is reused when the same command runs again; then Table 1 "
                                  "statistics, the leaderboard and plots.", epilog=EPILOG)
     add = parser.add_argument
-    add("--list", nargs="?", const="all", choices=("all", "ng"), default=None,
+    add("--list", nargs="?", const="all", choices=("all", *LISTED_FAMILIES), default=None,
         help="list the registered optimizers (with plugins) and exit; '--list ng' lists every nevergrad optimizer "
              "usable as ng:NAME")
     add("--methods", default="pf,pso,psopf", help="comma-separated optimizer names (see --list)")
@@ -95,7 +99,7 @@ def describe_optimizers(which: str = "all") -> str:
             text = f"cannot be made: {type(exc).__name__}: {exc}"
         lines.append(f"{name:14s} {text}  [{optimizers.origin(name)}]")
     for prefix, description in optimizers.families().items():
-        members = "; list: hand-fit bench --list ng" if prefix == "ng" else ""  # --list knows ng's members only
+        members = f"; list: hand-fit bench --list {prefix}" if prefix in LISTED_FAMILIES else ""
         lines.append(f"{prefix + ':<name>':14s} {description}  [family{members}]")
     return "\n".join(lines)
 
