@@ -1,5 +1,5 @@
-"""Pieces the built-in methods share: the frame-transition noise, weights, resampling, ``tell``'s check,
-and what the library adapters share (:class:`LibrarySearch`)."""
+"""Pieces the built-in methods share: the frame-transition noise, the constant-velocity extrapolation, weights,
+resampling, ``tell``'s check, and what the library adapters share (:class:`LibrarySearch`)."""
 
 from __future__ import annotations
 
@@ -54,6 +54,11 @@ def check_sigma_argument(sigma: object) -> None:
     arr = np.asarray(sigma, dtype=np.float64)
     if arr.ndim > 1 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise ValueError(f"sigma must be a scalar or a 1-D array of finite std devs >= 0, got {sigma!r}")
+
+
+def constant_velocity(last: np.ndarray, before: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``2 last - before`` (the pose moved on by the last frame's change), clipped into ``[lower, upper]``."""
+    return np.clip(2.0 * last - before, lower, upper)
 
 
 def perturb(poses: np.ndarray, sigma: np.ndarray, lower: np.ndarray, upper: np.ndarray,

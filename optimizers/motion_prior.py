@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from hand_fit_env.checks import number
-from optimizers.common import check_sigma_argument, check_told, resolve_sigma
+from optimizers.common import check_sigma_argument, check_told, constant_velocity, resolve_sigma
 from optimizers.protocol import Optimizer, SearchSpace
 from optimizers.registry import make
 
@@ -87,7 +87,7 @@ class MotionPrior(Optimizer):
         last = self._estimates[-1]
         if not self.velocity or len(self._estimates) < 2:
             return last
-        return np.clip(2.0 * last - self._estimates[0], self._lower, self._upper)
+        return constant_velocity(last, self._estimates[0], self._lower, self._upper)
 
     def penalty(self, poses: np.ndarray) -> np.ndarray:
         """``(k,)`` the prior's term for ``(k, D)`` poses this frame (zeros on the first frame)."""

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from hand_fit_env.checks import number, positive_number
-from optimizers.common import check_told
+from optimizers.common import check_told, constant_velocity
 from optimizers.protocol import SearchSpace
 from optimizers.psopf import ImprovedPSOPF
 
@@ -92,7 +92,7 @@ class RefinedPSOPF(ImprovedPSOPF):
             x[row] = self._g  # still the previous frame's estimate (or the initial pose)
             row += 1
         if self.velocity_elite and row < x.shape[0]:
-            x[row] = np.clip(2.0 * self._last - self._before, self._lower, self._upper)
+            x[row] = constant_velocity(self._last, self._before, self._lower, self._upper)
         return x
 
     # the refinement phase after the swarm's iterations --------------------------------------------
