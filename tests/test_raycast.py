@@ -640,6 +640,45 @@ def test_rays_along_the_axis_of_a_capsule_or_cylinder(tmp_path, kind, front_mm, 
     assert_agrees(image[None], b)
 
 
+# ------------------------------------------------------------------ 11b. row spans leave out no pixel
+def cast_each_geom(renderer: RaycastDepthRenderer, pose: np.ndarray, spans: bool) -> list[np.ndarray]:
+    """Each drawn geom of ``pose`` cast alone into a fresh z-buffer (``(H, W)`` float32 mm, inf = nothing), the
+    pixels of its box narrowed to its row spans where ``spans`` and it lies wholly in front of the camera."""
+    arrays, view, camera = renderer.scene.arrays, renderer._view, renderer.camera
+    _, geoms = renderer.kinematics(pose[None, :])
+    boxes = np.zeros((len(arrays.geom_type), kernels.BOX_INTS), dtype=np.int64)
+    kernels._pixel_boxes(geoms[0], arrays, view, renderer._full, boxes)
+    images = []
+    for g, box in enumerate(boxes):
+        zbuf = np.full(camera.shape, np.inf, dtype=np.float32)
+        extents = np.zeros((camera.height, 2), dtype=np.int64)
+        bounds = np.empty((2, camera.height))
+        if box[0] < box[1]:
+            kernels._cast(int(arrays.geom_type[g]), geoms[0, g], arrays.geom_size[g], tuple(int(v) for v in box[:4]),
+                          spans and box[kernels.BOX_IN_FRONT] == 1, view, zbuf, extents, bounds)
+        images.append(zbuf)
+    return images
+
+
+def test_row_spans_leave_out_no_pixel_a_ray_meets(hand, tmp_path):
+    """Each geom cast within its row spans draws exactly what casting every pixel of its box draws (the same
+    depth at every pixel), for every primitive, turned and moved across a 640 x 480 image, and for the hand in
+    random poses: the spans only skip pixels that no ray test would hit."""
+    rng = np.random.default_rng(7)
+    shapes = write_model(tmp_path, "spans", list(PRIMITIVES.values()))
+    offsets = rng.uniform(-0.08, 0.08, (6, shapes.dim)) * 1000.0  # slide offsets in mm, within the image
+    poses = np.clip(hand.rest_pose + rng.normal(0.0, 15.0, (6, hand.dim)), hand.lower, hand.upper)
+    compared = 0
+    for model, batch in ((shapes, offsets), (hand, poses)):
+        with RaycastDepthRenderer(model, Camera(), threads=1) as renderer:
+            for pose in batch:
+                for g, (narrow, whole) in enumerate(zip(cast_each_geom(renderer, pose, True),
+                                                        cast_each_geom(renderer, pose, False), strict=True)):
+                    np.testing.assert_array_equal(narrow, whole, err_msg=f"{model.path.name} geom {g}")
+                    compared += int(np.isfinite(whole).sum())
+    assert compared > 100_000  # the geoms were seen
+
+
 # ------------------------------------------------------------------------------ 12. what is drawn
 DRAWN = {  # geom attributes -> drawn by MuJoCo's default visualisation (EGL checked below)
     'group="2"': True,

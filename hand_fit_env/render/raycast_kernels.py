@@ -7,7 +7,7 @@ One hypothesis at a time, in one thread, with no allocation:
 2. each drawn geom moved into the depth camera's frame (OpenCV axes, millimetres)
    and its oriented bounding box projected to a pixel box;
 3. for every pixel of a geom's box (of its row span there, where the geom is
-   wholly in front of the camera), the ray through the pixel centre is
+   wholly in front of the camera: exact for every primitive but the cylinder), the ray through the pixel centre is
    intersected with the exact primitive in the geom's own frame; the nearest
    entry point with ``znear <= depth <= zfar`` wins (a z-buffer over each row's
    extent, the columns some geom's span reached);
@@ -75,8 +75,12 @@ GEOM_CENTRE, GEOM_ROT, GEOM_FLOATS = 0, 3, 12
 BOX_IN_FRONT, BOX_INTS = 4, 5
 
 # A geom's pixel box at most this many pixels wide is cast row by row whole: narrowing each row to the
-# pixels that can meet the geom (_row_span) costs more than it saves there.
+# pixels that can meet the geom (_row_spans) costs more than it saves there.
 SPAN_MIN_WIDTH = 16
+# Row spans (float64, px) are widened by this much each side before rounding to whole pixels: far more than
+# the float32 ray tests' own error at a silhouette's edge (about 1e-3 px at arm's length), so no pixel a ray
+# test would hit is left out.
+SPAN_MARGIN = 0.05
 # float32 lanes of the 256-bit (AVX2) vectors that the pixel loop of _cast compiles to; its rows are padded
 # to whole vectors.
 SIMD_WIDTH = 8
@@ -144,6 +148,7 @@ class Scratch(NamedTuple):
 
     zbufs: np.ndarray  # (T, H, W) float32 mm, z-buffers
     extents: np.ndarray  # (T, H, 2) int64 px: per row, the columns [x0, x1) of the z-buffer in use (x0 >= x1: none)
+    bounds: np.ndarray  # (T, 2, H) float64 px: per row, the span (lo, hi) of the geom being cast (lo > hi: none)
     bodies: np.ndarray  # (T, nbody, BODY_FLOATS) float64, body poses
     geoms: np.ndarray  # (T, max(G, 1), GEOM_FLOATS) float64, drawn geoms in the camera frame
     boxes: np.ndarray  # (T, max(G, 1), BOX_INTS) int64, their pixel boxes
@@ -278,6 +283,7 @@ def _geoms_in_camera(bodies, model, view, geoms):
 # it or that it starts before the near plane.
 _ZERO = np.float32(0.0)
 _INF = np.float32(np.inf)
+_ONE = np.float32(1.0)
 _TINY = np.float32(1e-30)
 
 
@@ -379,127 +385,187 @@ def _entry(kind, ox, oy, oz, dx, dy, dz, s0, s1, s2):
     return _sphere_entry(ox * i0, oy * i1, oz * i2, dx * i0, dy * i1, dz * i2, np.float32(1.0))
 
 
-# --------------------------------------------------------------------------- one hypothesis
+# --------------------------------------------------------------------------- row spans
+# For a geom wholly in front of the camera, the pixels of each image row whose rays can meet it, computed for
+# all the rows of its pixel box in one branch-free loop (4-wide SIMD in float64; indices from 0) before its
+# pixels are cast. The rays of row ``y`` lie in one plane through the camera; in the geom's frame the ray of
+# column ``xn = (x - cx) / fx`` has direction ``b + e xn`` with ``b = ey yn + ez`` (``ex, ey, ez``: the camera's
+# axes, ``yn = (y - cy) / fy``). Each row's span is written to ``bounds[:, y]`` as ``(lo, hi)`` in pixels
+# (float64, ``lo > hi``: no ray meets it); :func:`_cast` widens it by ``SPAN_MARGIN`` each side, which absorbs
+# rounding.
 @njit(cache=True, error_model="numpy")
-def _quadric_interval(ox, oy, oz, bx, by, bz, ex, ey, ez, rr):
-    """Where the rays of one image row meet a sphere of squared radius ``rr`` centred at the origin.
+def _quadric_constants(ox, oy, oz, ex, ey, ez, rr):
+    """The parts of a sphere's row interval that do not depend on the row: a sphere of squared radius ``rr``
+    centred at the origin, the camera at ``o`` (mm), the rows' direction ``e``.
 
-    ``o`` (mm): the camera centre; the ray of column ``xn = (x - cx) / fx`` has direction ``b + e xn``.
-    It meets the sphere where ``disc(xn) = (o.d)^2 - |d|^2 (|o|^2 - r^2) >= 0``, a quadratic in ``xn``
-    that is >= 0 on one interval when the camera is outside the sphere (``qa < 0``). Returns
-    ``(state, lo, hi)``: state 1 the interval ``[lo, hi]``, 0 no ray meets it, -1 not bounded (the camera
-    inside or at the sphere: any ray may). Zero ``oz``, ``bz`` and ``ez`` for the infinite cylinder about z.
-    """
+    A ray meets the sphere where ``disc(xn) = (o.d)^2 - |d|^2 (|o|^2 - r^2) >= 0``, a quadratic in ``xn`` with
+    leading coefficient ``qa``; ``qa < 0`` (every row's interval bounded) unless the camera is inside or at
+    the sphere, or on the tangent plane of the rows' direction. Returns ``(c, b1, qa)``."""
     c = ox * ox + oy * oy + oz * oz - rr
-    b0 = ox * bx + oy * by + oz * bz
     b1 = ox * ex + oy * ey + oz * ez
+    qa = b1 * b1 - c * (ex * ex + ey * ey + ez * ez)
+    return c, b1, qa, 0.5 / qa
+
+
+@njit(cache=True, error_model="numpy")
+def _quadric_row(ox, oy, oz, bx, by, bz, ex, ey, ez, c, b1, qa, half):
+    """``(hit, lo, hi)``: whether some ray of the row meets the sphere of :func:`_quadric_constants` (``qa < 0``),
+    and the interval ``[lo, hi]`` of ``xn`` where they do."""
+    b0 = ox * bx + oy * by + oz * bz
     a0 = bx * bx + by * by + bz * bz
     a1 = 2.0 * (bx * ex + by * ey + bz * ez)
-    a2 = ex * ex + ey * ey + ez * ez
-    qa = b1 * b1 - c * a2
     qb = 2.0 * b0 * b1 - c * a1
     qc = b0 * b0 - c * a0
-    if not qa < 0.0:
-        return -1, 0.0, 0.0
     disc = qb * qb - 4.0 * qa * qc
-    if disc < 0.0:
-        return 0, 0.0, 0.0
-    root = math.sqrt(disc)
-    half = 0.5 / qa
-    return 1, (-qb + root) * half, (-qb - root) * half  # qa < 0: the smaller root first
+    root = math.sqrt(max(disc, 0.0))
+    return disc >= 0.0, (-qb + root) * half, (-qb - root) * half  # qa < 0: the smaller root first
 
 
 @njit(cache=True, error_model="numpy")
-def _on_capsule_side(ox, oy, oz, bx, by, bz, ex, ey, ez, xn, h):
-    """Whether the ray of column ``xn`` (tangent to the infinite cylinder about z) touches it within
-    ``|z| <= h``, the capsule's cylindrical part (a ray parallel to the axis counts as touching)."""
-    dx, dy, dz = bx + ex * xn, by + ey * xn, bz + ez * xn
+def _touches_side(ox, oy, oz, dx, dy, dz, h):
+    """Whether the ray ``d`` (tangent to the infinite cylinder about z) touches it within ``|z| <= h``, a
+    capsule's cylindrical part (a ray parallel to the axis counts as touching)."""
     a = dx * dx + dy * dy  # the tangent point t = -(o.d) / a (xy parts), compared as z * a
-    return a < 1e-300 or abs(oz * a - (ox * dx + oy * dy) * dz) <= h * a
+    return (a < 1e-300) | (abs(oz * a - (ox * dx + oy * dy) * dz) <= h * a)
 
 
 @njit(cache=True, error_model="numpy")
-def _capsule_interval(o, b, e, r, h):
-    """``(state, lo, hi)`` of :func:`_quadric_interval` for a capsule along z (radius ``r``, half-length
-    ``h``, mm) wholly in front of the camera: exact, not the infinite cylinder's.
+def _capsule_spans(o, e, ey, ez, r, h, view, rows, bounds):
+    """Row spans of a capsule along z (radius ``r``, half-length ``h``, mm), exact; ``False`` where some row's
+    span is not bounded (the camera inside the infinite cylinder or an end sphere), else ``True``.
 
-    The rays of one row lie in one plane through the camera; the capsule's section there is convex and is
-    the union of its cylindrical part's section and the two end spheres' sections. The cylindrical part's
-    extreme rays either touch the infinite cylinder within ``|z| <= h`` (its tangents, the cylinder's
-    interval's ends) or pass through the rim of an end, which lies in that end's sphere. So the row's
-    interval runs from the least to the greatest of: the cylinder's ends that touch within ``|z| <= h``
-    and the ends of the spheres' intervals.
+    The capsule's section by a row's plane is convex: the union of its cylindrical part's section and the two
+    end spheres' sections. The cylindrical part's extreme rays either touch the infinite cylinder within
+    ``|z| <= h`` (the ends of the cylinder's interval) or pass through the rim of an end, which lies in that
+    end's sphere. So the span runs from the least to the greatest of the cylinder's interval ends that touch
+    within ``|z| <= h`` and the spheres' interval ends; a row that misses the infinite cylinder misses it all.
     """
     ox, oy, oz = o
-    bx, by, bz = b
-    ex, ey, ez = e
+    ex_, ex_y, ex_z = e
+    fx, cx, inv_fy, cy = view.fx, view.cx, 1.0 / view.fy, view.cy
     rr = r * r
-    state, lo_cyl, hi_cyl = _quadric_interval(ox, oy, 0.0, bx, by, 0.0, ex, ey, 0.0, rr)
-    if state != 1:  # no ray of the row meets the infinite cylinder (0), or not bounded (-1)
-        return state, 0.0, 0.0
-    lo, hi = np.inf, -np.inf
-    if _on_capsule_side(ox, oy, oz, bx, by, bz, ex, ey, ez, lo_cyl, h):
-        lo = hi = lo_cyl
-    if _on_capsule_side(ox, oy, oz, bx, by, bz, ex, ey, ez, hi_cyl, h):
-        lo, hi = min(lo, hi_cyl), max(hi, hi_cyl)
-    for end in (h, -h):
-        state, a, z = _quadric_interval(ox, oy, oz - end, bx, by, bz, ex, ey, ez, rr)
-        if state == -1:
-            return -1, 0.0, 0.0
-        if state == 1:
-            lo, hi = min(lo, a), max(hi, z)
-    if lo > hi:
-        return 0, 0.0, 0.0
-    return 1, lo, hi
+    c_c, b1_c, qa_c, half_c = _quadric_constants(ox, oy, 0.0, ex_, ex_y, 0.0, rr)
+    top, bottom = oz - h, oz + h  # the camera's z seen from the centres of the ends at +h and -h
+    c_t, b1_t, qa_t, half_t = _quadric_constants(ox, oy, top, ex_, ex_y, ex_z, rr)
+    c_b, b1_b, qa_b, half_b = _quadric_constants(ox, oy, bottom, ex_, ex_y, ex_z, rr)
+    if not (qa_c < 0.0 and qa_t < 0.0 and qa_b < 0.0):
+        return False
+    y0, y1 = rows
+    lows, highs = bounds[0, y0:y1], bounds[1, y0:y1]  # indices from 0: the loop vectorises
+    for i in range(lows.shape[0]):
+        yn = (y0 + i - cy) * inv_fy
+        bx, by, bz = ey[0] * yn + ez[0], ey[1] * yn + ez[1], ey[2] * yn + ez[2]
+        hit, lo_c, hi_c = _quadric_row(ox, oy, 0.0, bx, by, 0.0, ex_, ex_y, 0.0, c_c, b1_c, qa_c, half_c)
+        hit_t, lo_t, hi_t = _quadric_row(ox, oy, top, bx, by, bz, ex_, ex_y, ex_z, c_t, b1_t, qa_t, half_t)
+        hit_b, lo_b, hi_b = _quadric_row(ox, oy, bottom, bx, by, bz, ex_, ex_y, ex_z, c_b, b1_b, qa_b, half_b)
+        side_lo = _touches_side(ox, oy, oz, bx + ex_ * lo_c, by + ex_y * lo_c, bz + ex_z * lo_c, h)
+        side_hi = _touches_side(ox, oy, oz, bx + ex_ * hi_c, by + ex_y * hi_c, bz + ex_z * hi_c, h)
+        lo = min(min(lo_c if side_lo else np.inf, hi_c if side_hi else np.inf),
+                 min(lo_t if hit_t else np.inf, lo_b if hit_b else np.inf))
+        hi = max(max(lo_c if side_lo else -np.inf, hi_c if side_hi else -np.inf),
+                 max(hi_t if hit_t else -np.inf, hi_b if hit_b else -np.inf))
+        lows[i] = cx + fx * lo if hit else np.inf
+        highs[i] = cx + fx * hi if hit else -np.inf
+    return True
 
 
 @njit(cache=True, error_model="numpy")
-def _row_span(kind, o, b, e, size, fx, cx, x0, x1):
-    """Pixels ``[xa, xb)`` of one image row whose rays can meet the geom, within ``[x0, x1)``.
-
-    In the geom's frame (mm): ``o`` the camera centre, and the ray of column ``xn = (x - cx) / fx`` has
-    direction ``b + e xn`` (3-tuples); ``size``: the geom's size (mm). Spheres and ellipsoids (a unit
-    sphere after scaling) and capsules exactly (:func:`_quadric_interval`, :func:`_capsule_interval`);
-    cylinders within their infinite cylinder. Boxes, and any case not bounded, keep the whole row; one
-    pixel of margin on each side absorbs rounding.
-    """
-    if kind == BOX:
-        return x0, x1
+def _sphere_spans(o, e, ey, ez, rr, view, rows, bounds):
+    """Row spans of a sphere of squared radius ``rr`` at the origin (an ellipsoid scaled to the unit sphere,
+    or a cylinder's infinite cylinder with the z parts zeroed: the caller scales); ``False`` where they are
+    not bounded."""
     ox, oy, oz = o
-    bx, by, bz = b
-    ex, ey, ez = e
-    s0, s1, s2 = size
+    ex_, ex_y, ex_z = e
+    fx, cx, inv_fy, cy = view.fx, view.cx, 1.0 / view.fy, view.cy
+    c, b1, qa, half = _quadric_constants(ox, oy, oz, ex_, ex_y, ex_z, rr)
+    if not qa < 0.0:
+        return False
+    y0, y1 = rows
+    lows, highs = bounds[0, y0:y1], bounds[1, y0:y1]  # indices from 0: the loop vectorises
+    for i in range(lows.shape[0]):
+        yn = (y0 + i - cy) * inv_fy
+        bx, by, bz = ey[0] * yn + ez[0], ey[1] * yn + ez[1], ey[2] * yn + ez[2]
+        hit, lo, hi = _quadric_row(ox, oy, oz, bx, by, bz, ex_, ex_y, ex_z, c, b1, qa, half)
+        lows[i] = cx + fx * lo if hit else np.inf
+        highs[i] = cx + fx * hi if hit else -np.inf
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _box_spans(row, size, view, rows, bounds):
+    """Row spans of a box wholly in front of the camera: its image is the convex hull of its projected
+    corners, whose outline is made of projected edges, so each row's span runs from the least to the
+    greatest column where one of its 12 edges crosses the row. ``row``: the geom's scratch row (centre in
+    the camera frame, mm, and rotation geom -> camera); ``size``: half-sizes (mm). Always bounded."""
+    fx, cx, fy, cy = view.fx, view.cx, view.fy, view.cy
+    y0, y1 = rows
+    for y in range(y0, y1):
+        bounds[0, y], bounds[1, y] = np.inf, -np.inf
+    for k in range(8):
+        for bit in (1, 2, 4):
+            if k & bit:
+                continue  # each edge once: from the corner without the bit to the one with it
+            ua, va = _projected_corner(row, size, k, fx, cx, fy, cy)
+            ub, vb = _projected_corner(row, size, k | bit, fx, cx, fy, cy)
+            if va > vb:
+                ua, va, ub, vb = ub, vb, ua, va
+            flat = not vb > va  # a row at va takes both ends
+            slope = 0.0 if flat else (ub - ua) / (vb - va)
+            for y in range(max(y0, int(math.ceil(max(va, -1.0)))), min(y1, int(math.floor(min(vb, PIXEL_CLAMP))) + 1)):
+                u = ua + (y - va) * slope
+                far = ub if flat else u
+                bounds[0, y] = min(bounds[0, y], min(u, far))
+                bounds[1, y] = max(bounds[1, y], max(u, far))
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _projected_corner(row, size, k, fx, cx, fy, cy):
+    """Pixel ``(u, v)`` of corner ``k`` (bits 0, 1, 2: the sign of x, y, z) of a box of half-sizes ``size``
+    (mm) whose scratch row is ``row``."""
+    sx = size[0] if k & 1 else -size[0]
+    sy = size[1] if k & 2 else -size[1]
+    sz = size[2] if k & 4 else -size[2]
+    px = row[GEOM_CENTRE] + row[GEOM_ROT] * sx + row[GEOM_ROT + 1] * sy + row[GEOM_ROT + 2] * sz
+    py = row[GEOM_CENTRE + 1] + row[GEOM_ROT + 3] * sx + row[GEOM_ROT + 4] * sy + row[GEOM_ROT + 5] * sz
+    pz = row[GEOM_CENTRE + 2] + row[GEOM_ROT + 6] * sx + row[GEOM_ROT + 7] * sy + row[GEOM_ROT + 8] * sz
+    return fx * px / pz + cx, fy * py / pz + cy
+
+
+@njit(cache=True, error_model="numpy")
+def _row_spans(kind, row, o, e, ey, ez, size, view, rows, bounds):
+    """Each row's span ``bounds[y] = (lo, hi)`` (px) for the rows ``rows = (y0, y1)`` of a geom wholly in front
+    of the camera: exact for spheres, ellipsoids, capsules and boxes, the infinite cylinder for cylinders.
+    ``o``: the camera centre in the geom's frame (mm), ``e, ey, ez``: the camera's axes there (3-tuples);
+    ``size`` mm. ``False`` where the spans are not bounded (then every row is cast whole)."""
+    s0, s1, s2 = size[0], size[1], size[2]
     if kind == CAPSULE:
-        state, lo, hi = _capsule_interval(o, b, e, s0, s1)
-    elif kind == CYLINDER:
-        state, lo, hi = _quadric_interval(ox, oy, 0.0, bx, by, 0.0, ex, ey, 0.0, s0 * s0)
-    elif kind == ELLIPSOID:
-        state, lo, hi = _quadric_interval(ox / s0, oy / s1, oz / s2, bx / s0, by / s1, bz / s2, ex / s0, ey / s1,
-                                          ez / s2, 1.0)
-    else:
-        state, lo, hi = _quadric_interval(ox, oy, oz, bx, by, bz, ex, ey, ez, s0 * s0)
-    if state == -1:
-        return x0, x1
-    if state == 0:
-        return x0, x0
-    ua = cx + fx * lo
-    ub = cx + fx * hi
-    if not (ub >= x0 - 1.0 and ua <= x1 + 1.0):
-        return x0, x0
-    return max(x0, int(math.floor(ua)) - 1), min(x1, int(math.floor(ub)) + 2)
+        return _capsule_spans(o, e, ey, ez, s0, s1, view, rows, bounds)
+    if kind == BOX:
+        return _box_spans(row, size, view, rows, bounds)
+    ox, oy, oz = o
+    if kind == CYLINDER:
+        return _sphere_spans((ox, oy, 0.0), (e[0], e[1], 0.0), (ey[0], ey[1], 0.0), (ez[0], ez[1], 0.0), s0 * s0,
+                             view, rows, bounds)
+    if kind == ELLIPSOID:
+        return _sphere_spans((ox / s0, oy / s1, oz / s2), (e[0] / s0, e[1] / s1, e[2] / s2),
+                             (ey[0] / s0, ey[1] / s1, ey[2] / s2), (ez[0] / s0, ez[1] / s1, ez[2] / s2), 1.0,
+                             view, rows, bounds)
+    return _sphere_spans(o, e, ey, ez, s0 * s0, view, rows, bounds)
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
-def _cast(kind, row, size, box, spans, view, zbuf, extents):
+def _cast(kind, row, size, box, spans, view, zbuf, extents, bounds):
     """Cast the rays of pixels ``box`` = ``(y0, y1, x0, x1)`` at one geom and keep the nearest entry between
     the near and far planes in ``zbuf`` ``(H, W)`` (float32 mm). ``extents`` ``(H, 2)``: per row, the columns
     in use; a row's pixels newly covered are set to inf first, so each row's extent stays one interval.
 
     ``row``: the geom's scratch row (centre in the camera frame, mm, and rotation geom -> camera);
-    ``size`` ``(3,)`` mm. With ``spans``, each row is narrowed to the pixels that can meet the geom
-    (:func:`_row_span`, in float64).
+    ``size`` ``(3,)`` mm. With ``spans``, each row is narrowed to the pixels that can meet the geom, computed
+    for all rows first into ``bounds`` ``(2, H)`` (:func:`_row_spans`, in float64), widened by ``SPAN_MARGIN``
+    px each side.
     """
-    fx, fy, cx, cy = view.fx, view.fy, view.cx, view.cy
+    fy, cy = view.fy, view.cy
     znear, zfar = np.float32(view.znear), np.float32(view.zfar)
     y0, y1, x0, x1 = box
     s0, s1, s2 = size[0], size[1], size[2]
@@ -516,14 +582,19 @@ def _cast(kind, row, size, box, spans, view, zbuf, extents):
     ox32, oy32, oz32 = np.float32(ox), np.float32(oy), np.float32(oz)
     ex32, ey32, ez32 = np.float32(exx), np.float32(exy), np.float32(exz)
     columns = view.columns
+    if spans:
+        spans = _row_spans(kind, row, (ox, oy, oz), (exx, exy, exz), (eyx, eyy, eyz), (ezx, ezy, ezz), size, view,
+                           (y0, y1), bounds)
     for y in range(y0, y1):
-        yn = (y - cy) / fy
-        bx, by, bz = eyx * yn + ezx, eyy * yn + ezy, eyz * yn + ezz
         xa, xb = x0, x1
         if spans:
-            xa, xb = _row_span(kind, (ox, oy, oz), (bx, by, bz), (exx, exy, exz), (s0, s1, s2), fx, cx, x0, x1)
-        if xa >= xb:
-            continue
+            lo_u, hi_u = bounds[0, y], bounds[1, y]
+            if not (hi_u >= x0 - 1.0 and lo_u <= x1 + 1.0):
+                continue  # no ray of the row meets the geom within the box (lo_u > hi_u: none at all)
+            xa = max(x0, int(math.ceil(max(lo_u, x0 - 2.0) - SPAN_MARGIN)))
+            xb = min(x1, int(math.floor(min(hi_u, x1 + 2.0) + SPAN_MARGIN)) + 1)
+        yn = (y - cy) / fy
+        bx, by, bz = eyx * yn + ezx, eyy * yn + ezy, eyz * yn + ezz
         # whole vectors: the loop then never falls back to its scalar remainder. The extra pixels are tested
         # exactly like the others (cleared first like any pixel new to the row's extent): a real ray test,
         # so whatever they find is right.
@@ -539,13 +610,15 @@ def _cast(kind, row, size, box, spans, view, zbuf, extents):
             zbuf[y, x] = _INF
         extents[y, 0], extents[y, 1] = min(lo, xa), max(hi, xb)
         bx32, by32, bz32 = np.float32(bx), np.float32(by), np.float32(bz)
-        segment = zbuf[y, xa:xb]  # indices from 0 and a select per pixel: the loop vectorises
+        segment = zbuf[y, xa:xb]  # indices from 0 and selects: the loop vectorises
         xns = columns[xa:xb]
         for i in range(segment.shape[0]):
             xn = xns[i]
             t = _entry(kind, ox32, oy32, oz32, bx32 + ex32 * xn, by32 + ey32 * xn, bz32 + ez32 * xn, f0, f1, f2)
-            seen = (t >= znear) & (t <= zfar) & (t < segment[i])
-            segment[i] = t if seen else segment[i]
+            visible = t if (t >= znear) & (t <= zfar) else _INF
+            # "+ 0" (exact: no depth is -0) makes the stored value a new one: storing "the old value or t"
+            # compiles to a masked store (vmaskmovps), which costs far more than a whole one on AMD's CPUs
+            segment[i] = min(segment[i], visible) + _ZERO
 
 
 # One function with the loop inside: a helper inlined per geom, taking View and array arguments, measured
@@ -604,7 +677,7 @@ def _trace(qpos, model, view, region, scratch):
     SIMD vectors); elsewhere nothing is drawn and the z-buffer is stale. Uses row 0 of every
     :class:`Scratch` buffer."""
     zbuf, bodies, geoms, boxes = scratch.zbufs[0], scratch.bodies[0], scratch.geoms[0], scratch.boxes[0]
-    extents = scratch.extents[0]
+    extents, bounds = scratch.extents[0], scratch.bounds[0]
     _kinematics(qpos, model, bodies)
     _geoms_in_camera(bodies, model, view, geoms)
     uy0, uy1, ux0, ux1 = _pixel_boxes(geoms, model, view, region, boxes)
@@ -622,15 +695,15 @@ def _trace(qpos, model, view, region, scratch):
         row, size, kind = geoms[g], geom_size[g], geom_type[g]
         # each kind gets its own copy of the pixel loop, with no branch on the kind inside
         if kind == CAPSULE:
-            _cast(CAPSULE, row, size, box, spans, view, zbuf, extents)
+            _cast(CAPSULE, row, size, box, spans, view, zbuf, extents, bounds)
         elif kind == SPHERE:
-            _cast(SPHERE, row, size, box, spans, view, zbuf, extents)
+            _cast(SPHERE, row, size, box, spans, view, zbuf, extents, bounds)
         elif kind == BOX:
-            _cast(BOX, row, size, box, spans, view, zbuf, extents)
+            _cast(BOX, row, size, box, spans, view, zbuf, extents, bounds)
         elif kind == CYLINDER:
-            _cast(CYLINDER, row, size, box, spans, view, zbuf, extents)
+            _cast(CYLINDER, row, size, box, spans, view, zbuf, extents, bounds)
         else:
-            _cast(ELLIPSOID, row, size, box, spans, view, zbuf, extents)
+            _cast(ELLIPSOID, row, size, box, spans, view, zbuf, extents, bounds)
     return uy0, uy1, ux0, ux1
 
 
@@ -669,15 +742,18 @@ def _sums(zbuf, extents, rows, frame):
         oseg = observed[y, lo:hi]
         n = zseg.shape[0]
         row_sum = 0.0
+        row_rendered = row_overlap = _ZERO  # counts in float32, exact up to 2**24 per row, 8 lanes wide
         for i in range(n):
             t = zseg[i]
             z = oseg[i]
             known = z >= 0  # z < 0: a pixel the objective leaves out (ObservedFrame)
             drawn = (t < np.inf) & known
-            rendered += drawn
-            overlap += drawn & (z > 0)
+            row_rendered += _ONE if drawn else _ZERO
+            row_overlap += _ONE if drawn & (z > 0) else _ZERO
             row_sum += _residual(t, z, clamp) if known else 0.0
         residual += row_sum
+        rendered += int(row_rendered)
+        overlap += int(row_overlap)
     return residual, rendered, overlap
 
 
