@@ -336,9 +336,7 @@ def test_a_failing_part_of_a_batch_is_raised_after_every_part_finished(hand):
     """The renderer's threads score parts of a batch into the caller's arrays: an error in one part is raised
     only once the other parts are done (else a part could still write into the next call's buffers), and a
     batch is split into contiguous parts that cover it once, each with a scratch row of its own."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    from hand_fit_env.render.raycast import _wait_for_all
+    from hand_fit_env.render.workers import PartWorkers
 
     finished = []
 
@@ -349,11 +347,22 @@ def test_a_failing_part_of_a_batch_is_raised_after_every_part_finished(hand):
         time.sleep(0.3)
         finished.append(True)
 
-    with ThreadPoolExecutor(2) as pool:
-        futures = [pool.submit(fail), pool.submit(slow)]  # the first part fails at once, the second takes long
+    workers = PartWorkers(2, "test")
+    threads = list(workers._threads)
+    try:
+        # the first part fails at once, the second and the calling thread's take long: all finish first
         with pytest.raises(ValueError, match="this part failed"):
-            _wait_for_all(futures)
-        assert finished == [True]
+            workers.run(slow, [(fail, ()), (slow, ())])
+        assert finished == [True, True]
+        with pytest.raises(KeyError):  # the calling thread's own error comes first
+            workers.run(lambda: {}["missing"], [(fail, ())])
+        workers.run(slow, [(slow, ())])  # and they go on working after a failure
+        assert finished == [True] * 4
+        with pytest.raises(ValueError, match="3 parts for 2 threads"):
+            workers.run(slow, [(slow, ())] * 3)
+    finally:
+        workers.close()
+    assert len(threads) == 2 and not any(thread.is_alive() for thread in threads)
     if max_threads() < 2:
         pytest.skip("numba may use one thread only here (NUMBA_NUM_THREADS)")
     with RaycastDepthRenderer(hand, SMALL, threads=2) as r:

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import copy
 import os
-from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -41,6 +40,7 @@ from hand_fit_env.checks import integer
 from hand_fit_env.model import HandModel
 from hand_fit_env.objective import PixelSums, checked_unknown
 from hand_fit_env.render.base import RendererError
+from hand_fit_env.render.workers import PartWorkers
 
 if TYPE_CHECKING:
     from hand_fit_env.render.raycast_kernels import ModelArrays, ObservedFrame
@@ -56,23 +56,6 @@ _SUPPORTED = {
 }
 _DEFAULT_GEOM_RGBA = (0.5, 0.5, 0.5, 1.0)
 _DRAWN_GROUPS = range(3)  # mjvOption's default geomgroup: groups 0, 1, 2 on
-
-
-def _wait_for_all(futures: list[Future]) -> None:
-    """Wait until every part has finished, even through Ctrl-C (the parts write into the caller's arrays and
-    scratch rows; a part still running would race the next call), then raise the first part's exception,
-    or the interruption."""
-    interrupted = None
-    while True:
-        try:
-            wait(futures)
-            break
-        except KeyboardInterrupt as exc:  # the parts take milliseconds: finish them, then stop
-            interrupted = exc
-    if interrupted is not None:
-        raise interrupted
-    for future in futures:
-        future.result()
 
 
 def _kernels():
@@ -252,7 +235,7 @@ class RaycastDepthRenderer:
                                   geoms=np.empty((rows, ngeom, k.GEOM_FLOATS), dtype=np.float64),
                                   boxes=np.empty((rows, ngeom, k.BOX_INTS), dtype=np.int64))
         self._rows = [k.Scratch(*(buffer[t:t + 1] for buffer in self._scratch)) for t in range(rows)]
-        self._pool: ThreadPoolExecutor | None = None
+        self._pool: PartWorkers | None = None
         self._pool_pid: int | None = None
         self._closed = False
 
@@ -276,20 +259,18 @@ class RaycastDepthRenderer:
         if parts <= 1:
             kernel(qpos, self._rows[0], out)
             return
-        bounds = np.linspace(0, qpos.shape[0], parts + 1).round().astype(int)
-        pool = self._thread_pool()
-        futures = [pool.submit(kernel, qpos[a:b], self._rows[t], out[a:b])
-                   for t, (a, b) in enumerate(zip(bounds[1:-1], bounds[2:], strict=True), start=1)]
-        try:
-            kernel(qpos[:bounds[1]], self._rows[0], out[:bounds[1]])
-        finally:
-            _wait_for_all(futures)
+        n = qpos.shape[0]
+        bounds = [(2 * n * k + parts) // (2 * parts) for k in range(parts + 1)]  # n k / parts, rounded
+        rows = self._rows
+        self._workers().run(lambda: kernel(qpos[:bounds[1]], rows[0], out[:bounds[1]]),
+                            [(kernel, (qpos[a:b], rows[t], out[a:b]))
+                             for t, (a, b) in enumerate(zip(bounds[1:-1], bounds[2:], strict=True), start=1)])
 
-    def _thread_pool(self) -> ThreadPoolExecutor:
+    def _workers(self) -> PartWorkers:
         """This renderer's ``threads - 1`` worker threads (each renderer has its own; idle ones cost no CPU),
         made again in a forked child (a fork copies no thread)."""
         if self._pool is None or self._pool_pid != os.getpid():
-            self._pool = ThreadPoolExecutor(self._threads - 1, thread_name_prefix="raycast")
+            self._pool = PartWorkers(self._threads - 1, "raycast")
             self._pool_pid = os.getpid()
         return self._pool
 
@@ -368,7 +349,7 @@ class RaycastDepthRenderer:
     def close(self) -> None:
         """Stop the threads and free the scratch buffers. Safe to call twice."""
         if self._pool is not None and self._pool_pid == os.getpid():
-            self._pool.shutdown(wait=True)
+            self._pool.close()
         self._pool = None
         self._scratch = self._rows = None
         self._closed = True
