@@ -124,6 +124,7 @@ class HandModel:
         # the bounds as the MJCF writes them (degrees or mm, no radian round trip): rounding one step inside
         # the written value would make a wrapper's exact bound (RescaleAction's +-1) an out-of-bounds pose
         self.lower, self.upper = _pose_bounds(m, self.dof_names, written_ranges, self._scale, self._offset)
+        self._tolerance: np.ndarray | None = None
         root_body = m.jnt_bodyid[0]
         is_global = np.asarray(m.jnt_bodyid == root_body)
         self.global_dofs = np.flatnonzero(is_global)
@@ -187,8 +188,11 @@ class HandModel:
         (:meth:`check_poses` sets it to the bound): float32 rounding, 2 float32 epsilons of the DOF's
         largest of ``|lower|``, ``|upper|`` and ``upper - lower``, so a float32 copy of a bound and a
         float32 policy's rescaled action of +-1 are accepted."""
-        size = np.maximum(np.maximum(np.abs(self.lower), np.abs(self.upper)), self.upper - self.lower)
-        return 2.0 * float(np.finfo(np.float32).eps) * size
+        if self._tolerance is None:  # computed once: every evaluate() checks its poses against it
+            size = np.maximum(np.maximum(np.abs(self.lower), np.abs(self.upper)), self.upper - self.lower)
+            self._tolerance = 2.0 * float(np.finfo(np.float32).eps) * size
+            self._tolerance.flags.writeable = False
+        return self._tolerance
 
     def out_of_bounds(self, poses: np.ndarray) -> np.ndarray:
         """``(N,)`` bool: which poses leave ``[lower, upper]`` in any DOF by more than
