@@ -6,8 +6,9 @@ lowest ``E`` jitters from frame to frame. :class:`MotionPrior` has the method it
 
     ``E(x) + weight * mean_j rho(((x_j - c_j) / Sigma_j)^2)``
 
-instead, where ``c`` is the previous frame's estimate (``velocity=False``) or its constant-velocity
-extrapolation ``2 x_{t-1} - x_{t-2}`` (clipped into the bounds), ``Sigma`` the frame-transition standard
+instead, where ``c`` is the previous frame's estimate (``velocity=0``, the default), its constant-velocity
+extrapolation ``2 x_{t-1} - x_{t-2}`` (``velocity=1`` or ``True``) or, between them, the damped
+``x_{t-1} + velocity (x_{t-1} - x_{t-2})`` (clipped into the bounds), ``Sigma`` the frame-transition standard
 deviations of :mod:`optimizers.common` (those of the swarms, the paper's ``Sigma`` of section 4), and
 ``rho(s) = log(1 + s)`` (``robust=True``, a Cauchy prior whose pull stops growing for large moves, so a
 fast motion is held back less than by a Gaussian prior) or ``rho(s) = s`` (a Gaussian prior). Centred on
@@ -41,19 +42,19 @@ class MotionPrior(Optimizer):
     Args:
         inner: any ask/tell optimizer; it is started, asked and told through this wrapper only.
         weight: the prior's weight (units of ``E``, >= 0; 0: ``inner`` unchanged).
-        velocity: centre the prior on the constant-velocity extrapolation of the last two estimates
-            (else on the last estimate).
+        velocity: the fraction of the last frame's change the prior's centre moves on by, in [0, 1]: 0 (or
+            ``False``) the last estimate, 1 (or ``True``) the constant-velocity extrapolation of the last two.
         robust: Cauchy ``log(1 + s)`` (else Gaussian ``s``) of the squared normalised move ``s``.
         sigma: ``Sigma`` ``(D,)`` or a scalar, the prior's scale per DOF (default: the swarms').
     """
 
-    def __init__(self, inner: Optimizer, weight: float = 0.3, velocity: bool = False, robust: bool = True,
+    def __init__(self, inner: Optimizer, weight: float = 0.3, velocity: float = 0.0, robust: bool = True,
                  sigma: Any = None) -> None:
         if not isinstance(inner, Optimizer):
             raise TypeError(f"inner must be an Optimizer, got {type(inner).__name__}")
         self.inner = inner
         self.weight = number("weight", weight, 0)
-        self.velocity = bool(velocity)
+        self.velocity = float(velocity) if isinstance(velocity, bool) else number("velocity", velocity, 0, 1)
         self.robust = bool(robust)
         check_sigma_argument(sigma)
         self.sigma = sigma
@@ -85,9 +86,11 @@ class MotionPrior(Optimizer):
         if not self._estimates:
             return None
         last = self._estimates[-1]
-        if not self.velocity or len(self._estimates) < 2:
+        if self.velocity == 0 or len(self._estimates) < 2:
             return last
-        return constant_velocity(last, self._estimates[0], self._lower, self._upper)
+        if self.velocity == 1:
+            return constant_velocity(last, self._estimates[0], self._lower, self._upper)
+        return np.clip(last + self.velocity * (last - self._estimates[0]), self._lower, self._upper)
 
     def penalty(self, poses: np.ndarray) -> np.ndarray:
         """``(k,)`` the prior's term for ``(k, D)`` poses this frame (zeros on the first frame)."""
@@ -113,7 +116,7 @@ class MotionPrior(Optimizer):
         return self.inner.estimate()
 
 
-def with_motion_prior(member: str, prior_weight: float = 0.3, prior_velocity: bool = False, prior_robust: bool = True,
+def with_motion_prior(member: str, prior_weight: float = 0.3, prior_velocity: float = 0.0, prior_robust: bool = True,
                       prior_sigma: Any = None, **params: Any) -> MotionPrior:
     """The family ``"prior:<member>"``: the method ``member`` (made with ``params``) in a :class:`MotionPrior` of
     ``prior_weight``, ``prior_velocity``, ``prior_robust`` and ``prior_sigma``. The defaults were chosen with

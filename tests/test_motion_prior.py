@@ -77,6 +77,18 @@ def test_velocity_centres_on_the_extrapolation_clipped_into_the_bounds_and_robus
     np.testing.assert_allclose(told[2], 1.0 + 2.0 * np.mean(((batches[2] - 50.0) / sigma) ** 2, axis=1))
 
 
+def test_a_fraction_of_the_velocity_damps_the_extrapolation():
+    sigma = default_sigma(DIM, np.arange(2, DIM))
+    batches = [poses(10.0), poses(20.0), poses(0.0, 30.0)]
+    errors = [np.array([0.0]), np.array([0.0]), np.array([1.0, 1.0])]
+    told = frames_of(MotionPrior(Scripted(batches), weight=2.0, velocity=0.5), batches, errors)
+    # frame 3: 20 + 0.5 * (20 - 10) = 25
+    np.testing.assert_allclose(told[2], 1.0 + 2.0 * np.mean(np.log1p(((batches[2] - 25.0) / sigma) ** 2), axis=1))
+    for bad in (1.5, -0.1, "0.5"):
+        with pytest.raises(ValueError, match=r"velocity must be a finite number in \[0, 1\]"):
+            MotionPrior(Scripted([]), velocity=bad)
+
+
 def test_weight_zero_is_the_wrapped_method_unchanged():
     plain_env, prior_env = AnalyticEnv(frames=4), AnalyticEnv(frames=4)
     plain = track(plain_env, optimizers.make("psopf-es"), evaluations_per_frame=300, seed=3)
@@ -99,14 +111,14 @@ def test_the_prior_family_wraps_any_method_and_records_both_parameter_sets():
     assert isinstance(made, MotionPrior) and isinstance(made.inner, ESRefinedPSOPF)
     assert made.name == "prior:psopf-es" and made.inner.name == "psopf-es" and made.inner.popsize == 24
     params = made.params()
-    assert params["popsize"] == 24 and params["prior_weight"] == 0.5 and params["prior_velocity"] is True
+    assert params["popsize"] == 24 and params["prior_weight"] == 0.5 and params["prior_velocity"] == 1.0
     assert params["prior_robust"] is True and params["prior_sigma"] is None
     assert {k: v for k, v in params.items() if not k.startswith("prior_")} == made.inner.params()
     assert type(optimizers.make("prior:pso").inner).__name__ == "GaussianPSO"
     with pytest.raises(ValueError, match="unknown optimizer 'nothing'"):
         optimizers.make("prior:nothing")
     assert MotionPrior(Scripted([]), sigma=[1.0] * DIM).params() == {
-        "inner": 1, "prior_weight": 0.3, "prior_velocity": False, "prior_robust": True, "prior_sigma": [1.0] * DIM}
+        "inner": 1, "prior_weight": 0.3, "prior_velocity": 0.0, "prior_robust": True, "prior_sigma": [1.0] * DIM}
 
 
 def test_bad_arguments_are_refused_with_what_was_expected():
