@@ -6,14 +6,14 @@ lowest ``E`` jitters from frame to frame. :class:`MotionPrior` has the method it
 
     ``E(x) + weight * mean_j rho(((x_j - c_j) / Sigma_j)^2)``
 
-instead, where ``c`` is the previous frame's estimate (``velocity=0``, the default), its constant-velocity
-extrapolation ``2 x_{t-1} - x_{t-2}`` (``velocity=1`` or ``True``) or, between them, the damped
-``x_{t-1} + velocity (x_{t-1} - x_{t-2})`` (clipped into the bounds), ``Sigma`` the frame-transition standard
+instead, where ``c`` is the damped extrapolation ``x_{t-1} + velocity (x_{t-1} - x_{t-2})`` of the last two
+estimates (clipped into the bounds): the previous estimate itself with ``velocity=0``, the constant-velocity
+``2 x_{t-1} - x_{t-2}`` with ``velocity=1``, 0.6 by default; ``Sigma`` the frame-transition standard
 deviations of :mod:`optimizers.common` (those of the swarms, the paper's ``Sigma`` of section 4), and
 ``rho(s) = log(1 + s)`` (``robust=True``, a Cauchy prior whose pull stops growing for large moves, so a
 fast motion is held back less than by a Gaussian prior) or ``rho(s) = s`` (a Gaussian prior). Centred on
-the previous estimate, it still holds back joints that move steadily while the depth barely constrains
-them (docs/benchmark.md: crossing-fingers). ``weight`` is in units of
+the previous estimate, it holds back joints that move steadily while the depth barely constrains them
+(docs/benchmark.md: crossing-fingers); the damped centre holds them back less. ``weight`` is in units of
 ``E``: a pose ``Sigma`` away in every DOF costs ``weight * log 2`` (robust) or ``weight``. The first
 frame of a sequence has no prior.
 
@@ -48,7 +48,7 @@ class MotionPrior(Optimizer):
         sigma: ``Sigma`` ``(D,)`` or a scalar, the prior's scale per DOF (default: the swarms').
     """
 
-    def __init__(self, inner: Optimizer, weight: float = 0.3, velocity: float = 0.0, robust: bool = True,
+    def __init__(self, inner: Optimizer, weight: float = 0.3, velocity: float = 0.6, robust: bool = True,
                  sigma: Any = None) -> None:
         if not isinstance(inner, Optimizer):
             raise TypeError(f"inner must be an Optimizer, got {type(inner).__name__}")
@@ -116,7 +116,7 @@ class MotionPrior(Optimizer):
         return self.inner.estimate()
 
 
-def with_motion_prior(member: str, prior_weight: float = 0.3, prior_velocity: float = 0.0, prior_robust: bool = True,
+def with_motion_prior(member: str, prior_weight: float = 0.3, prior_velocity: float = 0.6, prior_robust: bool = True,
                       prior_sigma: Any = None, **params: Any) -> MotionPrior:
     """The family ``"prior:<member>"``: the method ``member`` (made with ``params``) in a :class:`MotionPrior` of
     ``prior_weight``, ``prior_velocity``, ``prior_robust`` and ``prior_sigma``. The defaults were chosen with

@@ -58,7 +58,7 @@ def test_the_first_frame_is_told_e_unchanged_and_later_frames_e_plus_the_cauchy_
     sigma = default_sigma(DIM, np.arange(2, DIM))
     batches = [poses(1.0, 2.0), poses(4.0, 1.0, -3.0), poses(0.0)]
     errors = [np.array([0.5, 0.25]), np.array([1.0, 2.0, 3.0]), np.array([7.0])]
-    told = frames_of(MotionPrior(Scripted(batches), weight=0.3), batches, errors)
+    told = frames_of(MotionPrior(Scripted(batches), weight=0.3, velocity=0), batches, errors)
     np.testing.assert_array_equal(told[0], errors[0])
     # frame 2 is centred on frame 1's estimate (all ones), frame 3 on frame 2's (all fours)
     for k, centre in ((1, 1.0), (2, 4.0)):
@@ -118,7 +118,7 @@ def test_the_prior_family_wraps_any_method_and_records_both_parameter_sets():
     with pytest.raises(ValueError, match="unknown optimizer 'nothing'"):
         optimizers.make("prior:nothing")
     assert MotionPrior(Scripted([]), sigma=[1.0] * DIM).params() == {
-        "inner": 1, "prior_weight": 0.3, "prior_velocity": 0.0, "prior_robust": True, "prior_sigma": [1.0] * DIM}
+        "inner": 1, "prior_weight": 0.3, "prior_velocity": 0.6, "prior_robust": True, "prior_sigma": [1.0] * DIM}
 
 
 def test_bad_arguments_are_refused_with_what_was_expected():
