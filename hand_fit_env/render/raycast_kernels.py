@@ -400,7 +400,7 @@ def _quadric_constants(ox, oy, oz, ex, ey, ez, rr):
 
     A ray meets the sphere where ``disc(xn) = (o.d)^2 - |d|^2 (|o|^2 - r^2) >= 0``, a quadratic in ``xn`` with
     leading coefficient ``qa``; ``qa < 0`` (every row's interval bounded) unless the camera is inside or at
-    the sphere, or on the tangent plane of the rows' direction. Returns ``(c, b1, qa)``."""
+    the sphere, or on the tangent plane of the rows' direction. Returns ``(c, b1, qa, 0.5 / qa)``."""
     c = ox * ox + oy * oy + oz * oz - rr
     b1 = ox * ex + oy * ey + oz * ez
     qa = b1 * b1 - c * (ex * ex + ey * ey + ez * ez)
@@ -534,7 +534,7 @@ def _projected_corner(row, size, k, fx, cx, fy, cy):
 
 @njit(cache=True, error_model="numpy")
 def _row_spans(kind, row, o, e, ey, ez, size, view, rows, bounds):
-    """Each row's span ``bounds[y] = (lo, hi)`` (px) for the rows ``rows = (y0, y1)`` of a geom wholly in front
+    """Each row's span ``bounds[:, y] = (lo, hi)`` (px) for the rows ``rows = (y0, y1)`` of a geom wholly in front
     of the camera: exact for spheres, ellipsoids, capsules and boxes, the infinite cylinder for cylinders.
     ``o``: the camera centre in the geom's frame (mm), ``e, ey, ez``: the camera's axes there (3-tuples);
     ``size`` mm. ``False`` where the spans are not bounded (then every row is cast whole)."""
