@@ -430,6 +430,20 @@ def _touches_side(ox, oy, oz, dx, dy, dz, h):
 
 
 @njit(cache=True, error_model="numpy")
+def _row_direction(y, cy, inv_fy, ey, ez):
+    """``b = ey yn + ez``, the direction of row ``y``'s ray at ``xn = 0`` in the geom's frame (``yn = (y - cy) / fy``
+    as ``(y - cy) * inv_fy``: the spans only need it to within their margin)."""
+    yn = (y - cy) * inv_fy
+    return ey[0] * yn + ez[0], ey[1] * yn + ez[1], ey[2] * yn + ez[2]
+
+
+@njit(cache=True, error_model="numpy")
+def _span_in_pixels(hit, lo, hi, fx, cx):
+    """The ``xn`` interval ``[lo, hi]`` of a row in pixels, or ``(inf, -inf)`` where no ray of the row hits."""
+    return (cx + fx * lo if hit else np.inf), (cx + fx * hi if hit else -np.inf)
+
+
+@njit(cache=True, error_model="numpy")
 def _capsule_spans(o, e, ey, ez, r, h, view, rows, bounds):
     """Row spans of a capsule along z (radius ``r``, half-length ``h``, mm), exact; ``False`` where some row's
     span is not bounded (the camera inside the infinite cylinder or an end sphere), else ``True``.
@@ -453,8 +467,7 @@ def _capsule_spans(o, e, ey, ez, r, h, view, rows, bounds):
     y0, y1 = rows
     lows, highs = bounds[0, y0:y1], bounds[1, y0:y1]  # indices from 0: the loop vectorises
     for i in range(lows.shape[0]):
-        yn = (y0 + i - cy) * inv_fy
-        bx, by, bz = ey[0] * yn + ez[0], ey[1] * yn + ez[1], ey[2] * yn + ez[2]
+        bx, by, bz = _row_direction(y0 + i, cy, inv_fy, ey, ez)
         hit, lo_c, hi_c = _quadric_row(ox, oy, 0.0, bx, by, 0.0, ex_, ex_y, 0.0, c_c, b1_c, qa_c, half_c)
         hit_t, lo_t, hi_t = _quadric_row(ox, oy, top, bx, by, bz, ex_, ex_y, ex_z, c_t, b1_t, qa_t, half_t)
         hit_b, lo_b, hi_b = _quadric_row(ox, oy, bottom, bx, by, bz, ex_, ex_y, ex_z, c_b, b1_b, qa_b, half_b)
@@ -464,8 +477,7 @@ def _capsule_spans(o, e, ey, ez, r, h, view, rows, bounds):
                  min(lo_t if hit_t else np.inf, lo_b if hit_b else np.inf))
         hi = max(max(lo_c if side_lo else -np.inf, hi_c if side_hi else -np.inf),
                  max(hi_t if hit_t else -np.inf, hi_b if hit_b else -np.inf))
-        lows[i] = cx + fx * lo if hit else np.inf
-        highs[i] = cx + fx * hi if hit else -np.inf
+        lows[i], highs[i] = _span_in_pixels(hit, lo, hi, fx, cx)
     return True
 
 
@@ -483,11 +495,9 @@ def _sphere_spans(o, e, ey, ez, rr, view, rows, bounds):
     y0, y1 = rows
     lows, highs = bounds[0, y0:y1], bounds[1, y0:y1]  # indices from 0: the loop vectorises
     for i in range(lows.shape[0]):
-        yn = (y0 + i - cy) * inv_fy
-        bx, by, bz = ey[0] * yn + ez[0], ey[1] * yn + ez[1], ey[2] * yn + ez[2]
+        bx, by, bz = _row_direction(y0 + i, cy, inv_fy, ey, ez)
         hit, lo, hi = _quadric_row(ox, oy, oz, bx, by, bz, ex_, ex_y, ex_z, c, b1, qa, half)
-        lows[i] = cx + fx * lo if hit else np.inf
-        highs[i] = cx + fx * hi if hit else -np.inf
+        lows[i], highs[i] = _span_in_pixels(hit, lo, hi, fx, cx)
     return True
 
 
