@@ -650,14 +650,15 @@ def test_rays_along_the_axis_of_a_capsule_or_cylinder(tmp_path, kind, front_mm, 
 
 
 # ------------------------------------------------------------------ 11b. row spans leave out no pixel
-def cast_each_geom(renderer: RaycastDepthRenderer, pose: np.ndarray, spans: bool) -> list[np.ndarray]:
+def cast_each_geom(renderer: RaycastDepthRenderer, pose: np.ndarray, spans: bool) -> tuple[list[np.ndarray], int]:
     """Each drawn geom of ``pose`` cast alone into a fresh z-buffer (``(H, W)`` float32 mm, inf = nothing), the
-    pixels of its box narrowed to its row spans where ``spans`` and it lies wholly in front of the camera."""
+    pixels of its box narrowed to its row spans where ``spans`` and it lies wholly in front of the camera; and
+    how many pixels were cast (the z-buffers' row extents)."""
     arrays, view, camera = renderer.scene.arrays, renderer._view, renderer.camera
     _, geoms = renderer.kinematics(pose[None, :])
     boxes = np.zeros((len(arrays.geom_type), kernels.BOX_INTS), dtype=np.int64)
     kernels._pixel_boxes(geoms[0], arrays, view, renderer._full, boxes)
-    images = []
+    images, cast = [], 0
     for g, box in enumerate(boxes):
         zbuf = np.full(camera.shape, np.inf, dtype=np.float32)
         extents = np.zeros((camera.height, 2), dtype=np.int64)
@@ -666,7 +667,8 @@ def cast_each_geom(renderer: RaycastDepthRenderer, pose: np.ndarray, spans: bool
             kernels._cast(int(arrays.geom_type[g]), geoms[0, g], arrays.geom_size[g], tuple(int(v) for v in box[:4]),
                           spans and box[kernels.BOX_IN_FRONT] == 1, view, zbuf, extents, bounds)
         images.append(zbuf)
-    return images
+        cast += int(np.maximum(extents[:, 1] - extents[:, 0], 0).sum())
+    return images, cast
 
 
 def test_row_spans_leave_out_no_pixel_a_ray_meets(hand, tmp_path):
@@ -681,10 +683,12 @@ def test_row_spans_leave_out_no_pixel_a_ray_meets(hand, tmp_path):
     for model, batch in ((shapes, offsets), (hand, poses)):
         with RaycastDepthRenderer(model, Camera(), threads=1) as renderer:
             for pose in batch:
-                for g, (narrow, whole) in enumerate(zip(cast_each_geom(renderer, pose, True),
-                                                        cast_each_geom(renderer, pose, False), strict=True)):
-                    np.testing.assert_array_equal(narrow, whole, err_msg=f"{model.path.name} geom {g}")
-                    compared += int(np.isfinite(whole).sum())
+                (narrow, narrow_cast), (whole, whole_cast) = (cast_each_geom(renderer, pose, spans)
+                                                              for spans in (True, False))
+                for g, (a, b) in enumerate(zip(narrow, whole, strict=True)):
+                    np.testing.assert_array_equal(a, b, err_msg=f"{model.path.name} geom {g}")
+                    compared += int(np.isfinite(b).sum())
+                assert narrow_cast < 0.8 * whole_cast, (narrow_cast, whole_cast)  # the spans did narrow the rows
     assert compared > 100_000  # the geoms were seen
 
 
