@@ -56,9 +56,12 @@ def check_sigma_argument(sigma: object) -> None:
         raise ValueError(f"sigma must be a scalar or a 1-D array of finite std devs >= 0, got {sigma!r}")
 
 
-def constant_velocity(last: np.ndarray, before: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """``2 last - before`` (the pose moved on by the last frame's change), clipped into ``[lower, upper]``."""
-    return np.clip(2.0 * last - before, lower, upper)
+def constant_velocity(last: np.ndarray, before: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                      fraction: float = 1.0) -> np.ndarray:
+    """``last + fraction (last - before)`` (the pose moved on by that fraction of the last frame's change; exactly
+    ``2 last - before`` at 1), clipped into ``[lower, upper]``."""
+    moved = 2.0 * last - before if fraction == 1 else last + fraction * (last - before)
+    return np.clip(moved, lower, upper)
 
 
 def perturb(poses: np.ndarray, sigma: np.ndarray, lower: np.ndarray, upper: np.ndarray,

@@ -88,9 +88,7 @@ class MotionPrior(Optimizer):
         last = self._estimates[-1]
         if self.velocity == 0 or len(self._estimates) < 2:
             return last
-        if self.velocity == 1:
-            return constant_velocity(last, self._estimates[0], self._lower, self._upper)
-        return np.clip(last + self.velocity * (last - self._estimates[0]), self._lower, self._upper)
+        return constant_velocity(last, self._estimates[0], self._lower, self._upper, self.velocity)
 
     def penalty(self, poses: np.ndarray) -> np.ndarray:
         """``(k,)`` the prior's term for ``(k, D)`` poses this frame (zeros on the first frame)."""
