@@ -41,6 +41,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--group", default="dip", help="a joint group of HandModel.dof_groups()")
     parser.add_argument("--offsets", default="-20:20:2", help="START:STOP:STEP of the offsets (inclusive)")
     parser.add_argument("--seed", type=int, default=0, help="the sensor noise's seed (env.reset)")
+    parser.add_argument("--frames", type=int, default=None, help="only the first N frames (default: all)")
     parser.add_argument("--at", choices=("truth", "estimate"), default="truth", help="the pose the slice is around")
     parser.add_argument("--estimates", type=Path, default=None, help="bench jobs folder (with --at estimate)")
     parser.add_argument("--method", default="prior_psopf-es", help="method name in the job files' names")
@@ -76,7 +77,7 @@ def env_keywords(items: list[str]) -> dict[str, Any]:
 
 
 def slice_sequence(name: str, group: str, offsets: np.ndarray, seed: int, estimates: np.ndarray | None,
-                   env_kwargs: dict[str, Any]) -> dict[str, np.ndarray]:
+                   env_kwargs: dict[str, Any], frames: int | None = None) -> dict[str, np.ndarray]:
     """``rise`` ``(T, O)`` E(base + offset) - E(base) (NaN off the limits), ``best`` ``(T,)`` the offset of the
     lowest E, and with estimates ``truth_group_rise`` ``(T,)`` E(estimate with the truth's group) - E(estimate)
     and ``truth_rise`` ``(T,)`` E(truth) - E(estimate) (each against the tracker's previous estimate)."""
@@ -86,9 +87,12 @@ def slice_sequence(name: str, group: str, offsets: np.ndarray, seed: int, estima
     try:
         base_env = env.unwrapped
         truth = np.asarray(base_env.sequence.ground_truth, np.float64)
-        index = base_env.model.dof_groups()[group]
+        groups = base_env.model.dof_groups()
+        if group not in groups:
+            raise ValueError(f"--group must be one of {', '.join(groups)}, got {group!r}")
+        index = groups[group]
         lower, upper = base_env.model.lower, base_env.model.upper
-        bases = truth if estimates is None else estimates
+        bases = (truth if estimates is None else estimates)[:frames]
         env.reset(seed=seed)
         rise, best, truth_group, truth_whole = [], [], [], []
         for t in range(bases.shape[0]):
@@ -130,7 +134,7 @@ def main(argv: list[str] | None = None) -> None:
         if args.at == "estimate":
             job = args.estimates / f"{name}__{args.method}__e{args.budget}__seed{args.seed}.npz"
             estimates = np.load(job)["estimates"]
-        result = slice_sequence(name, args.group, offsets, args.seed, estimates, env_kwargs)
+        result = slice_sequence(name, args.group, offsets, args.seed, estimates, env_kwargs, args.frames)
         saved.update({f"{name}/{k}": v for k, v in result.items()})
         rise = result["rise"]
         scored = np.sum(np.isfinite(rise), axis=0)

@@ -84,3 +84,30 @@ def test_the_tuning_script_tracks_each_variant_on_the_tuning_seeds():
     row = re.search(r"^\| pso:particles=10 \| ([0-9.]+) \| ([0-9.]+) \|$", done.stdout, re.M)
     assert row is not None and row.group(1) == row.group(2) and float(row.group(1)) > 0, done.stdout
     assert "env {'dropout_rim_px': 2}" in done.stdout
+
+
+def test_the_joint_slice_refuses_bad_offsets_and_groups():
+    joint_slice = _load("joint_slice")
+    np.testing.assert_array_equal(joint_slice.offsets_of("-4:4:2"), [-4, -2, 0, 2, 4])
+    for bad in ("-4:4", "1:4:1", "-4:4:0", "a:b:c"):
+        with pytest.raises(ValueError, match="--offsets"):
+            joint_slice.offsets_of(bad)
+    with pytest.raises(ValueError, match="--group must be one of dip, pip"):
+        joint_slice.slice_sequence("paper-synthetic", "distal", np.array([0.0]), 0, None, {}, frames=1)
+
+
+def test_the_joint_slice_is_lowest_at_the_truth_of_a_clean_sequence_and_zero_at_an_estimate_that_is_the_truth(hand):
+    pytest.importorskip("numba")
+    from hand_fit_env.settings import CLI_DEFAULTS
+
+    joint_slice = _load("joint_slice")
+    offsets = joint_slice.offsets_of("-6:6:3")
+    at_truth = joint_slice.slice_sequence("paper-synthetic", "dip", offsets, 0, None, {}, frames=3)
+    assert at_truth["rise"].shape == (3, 5)
+    assert np.all(at_truth["rise"][:, 2] == 0)
+    assert np.all(at_truth["rise"][np.isfinite(at_truth["rise"])] >= 0)  # E = 0 at the truth of a clean frame
+    assert np.nanmin(at_truth["rise"][:, [0, 1, 3, 4]]) > 0 and np.all(at_truth["best"] == 0)
+    truth = CLI_DEFAULTS.replace(sequence="paper-synthetic").load_sequence(hand).ground_truth[:3]
+    at_estimate = joint_slice.slice_sequence("paper-synthetic", "dip", offsets, 0, truth, {}, frames=3)
+    np.testing.assert_array_equal(at_estimate["rise"], at_truth["rise"])
+    assert np.all(at_estimate["truth_rise"] == 0) and np.all(at_estimate["truth_group_rise"] == 0)
