@@ -41,13 +41,37 @@ def parse_params(text: str, items: list[str]) -> dict[str, Any]:
 
 def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
     """``"name:key=value,key=value"`` -> ``(name, {key: json value})``; the name may be a family's
-    (``ng:NGOpt``, ``prior:psopf-es``): the parameters follow the last ``:`` (so their values hold none)."""
+    (``ng:NGOpt``, ``prior:psopf-es``): the parameters follow the last ``:`` (so their values hold none);
+    a value may be a JSON list (``prior_sigma=[1,1,2]``)."""
     import optimizers
 
     name, colon, rest = text.rpartition(":")
     if not colon or ("=" not in rest and optimizers.is_known(text)):
         return text, {}
-    return name, parse_params(text, rest.split(","))
+    return name, parse_params(text, split_params(rest))
+
+
+def split_params(text: str) -> list[str]:
+    """``a=1,b=[1,2],c="x,y"`` -> ``["a=1", "b=[1,2]", 'c="x,y"']``: split at the commas outside JSON lists,
+    objects and strings; ``ValueError`` for unbalanced brackets or quotes."""
+    items, depth, quoted, start = [], 0, False, 0
+    for i, char in enumerate(text):
+        if quoted:
+            quoted = char != '"' or text[i - 1] == "\\"
+        elif char == '"':
+            quoted = True
+        elif char in "[{":
+            depth += 1
+        elif char in "]}":
+            depth -= 1
+            if depth < 0:
+                raise ValueError(f"{text!r}: unbalanced {char!r}")
+        elif char == "," and depth == 0:
+            items.append(text[start:i])
+            start = i + 1
+    if depth or quoted:
+        raise ValueError(f"{text!r}: unclosed {'string' if quoted else 'bracket'}")
+    return [*items, text[start:]]
 
 
 def run_one(variant: str, sequence: str, seed: int, frames: int, budget: int,

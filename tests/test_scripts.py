@@ -66,6 +66,11 @@ def test_the_tuning_script_parses_its_variants_and_refuses_the_reported_seeds():
         tune.parse_variant("psopf-es:popsize")
     assert tune.parse_variant("prior:psopf-es") == ("prior:psopf-es", {})  # a family member's name
     assert tune.parse_variant("ng:NGOpt") == ("ng:NGOpt", {})
+    assert tune.parse_variant('prior:psopf-es:prior_sigma=[1,2.5],popsize=24,name="a,b"') == (
+        "prior:psopf-es", {"prior_sigma": [1, 2.5], "popsize": 24, "name": "a,b"})
+    for unbalanced in ("psopf-es:sigma=[1,2", "psopf-es:sigma=1]", 'psopf-es:name="a'):
+        with pytest.raises(ValueError, match="unbalanced|unclosed"):
+            tune.parse_variant(unbalanced)
     assert tune.parse_variant("prior:psopf-es:prior_weight=0.1,popsize=24") == (
         "prior:psopf-es", {"prior_weight": 0.1, "popsize": 24})
     done = subprocess.run([sys.executable, str(SCRIPTS / "tune_search.py"), "pso", "--seeds", "100,3"],
