@@ -6,8 +6,8 @@ draws as a tracking run of that seed) and, on it, the pose ``base + delta`` is s
 
 - ``--at truth`` (the default): ``base`` is the ground truth and the truth is committed after each frame (so
   ``Em`` is taken against the true previous pose);
-- ``--at estimate --estimates DIR``: ``base`` is a tracker's estimate, read from the bench job files
-  ``DIR/<sequence>__<method>__e<budget>__seed<seed>.npz`` (``--method``, ``--budget``), and the estimates are
+- ``--at estimate --estimates DIR``: ``base`` is a tracker's estimate, read from the bench job files in
+  ``DIR`` (``hand-fit bench --out``'s ``jobs/``) of ``--method``, ``--budget`` and ``--seed``, and the estimates are
   committed (``Em`` against the tracker's own previous estimate). The truth's group angles are also put
   into the estimate and scored (the ``truth's group`` column).
 
@@ -18,7 +18,7 @@ that offset is 0; ``--out`` also gets the per-frame values (``slice.npz``). With
 ``--env KEY=VALUE`` (``gym.make`` keywords, JSON values) changes it, e.g. ``--env dropout_rim_px=2``.
 
     MUJOCO_GL=egl python scripts/joint_slice.py --sequences crossing-fingers-noisy crossing-fingers
-    MUJOCO_GL=egl python scripts/joint_slice.py --at estimate --estimates results/jobs --method prior_psopf-es
+    MUJOCO_GL=egl python scripts/joint_slice.py --at estimate --estimates results/jobs --method prior:psopf-es
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from hand_fit_env.benchmarks.jobs import job_stem
 from hand_fit_env.settings import CLI_DEFAULTS
 
 
@@ -44,7 +45,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--frames", type=int, default=None, help="only the first N frames (default: all)")
     parser.add_argument("--at", choices=("truth", "estimate"), default="truth", help="the pose the slice is around")
     parser.add_argument("--estimates", type=Path, default=None, help="bench jobs folder (with --at estimate)")
-    parser.add_argument("--method", default="prior_psopf-es", help="method name in the job files' names")
+    parser.add_argument("--method", default="prior:psopf-es", help="the method whose bench job files are read")
     parser.add_argument("--budget", type=int, default=1800, help="evaluations per frame in the job files' names")
     parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
                         help="a gym.make keyword (JSON value), repeatable (default: the paper's objective)")
@@ -132,7 +133,7 @@ def main(argv: list[str] | None = None) -> None:
     for name in args.sequences:
         estimates = None
         if args.at == "estimate":
-            job = args.estimates / f"{name}__{args.method}__e{args.budget}__seed{args.seed}.npz"
+            job = args.estimates / f"{job_stem(name, args.method, args.budget, args.seed)}.npz"
             estimates = np.load(job)["estimates"]
         result = slice_sequence(name, args.group, offsets, args.seed, estimates, env_kwargs, args.frames)
         saved.update({f"{name}/{k}": v for k, v in result.items()})

@@ -16,7 +16,7 @@ import pytest
 from helpers import install_fake_plugin
 
 import optimizers
-from hand_fit_env.benchmarks.jobs import BenchJob
+from hand_fit_env.benchmarks.jobs import BenchJob, job_stem
 from hand_fit_env.benchmarks.report import TIMING_FIELDS
 from hand_fit_env.camera import Camera
 from hand_fit_env.cli import main
@@ -386,6 +386,9 @@ def test_bench_job_files_of_a_family_method_have_no_colon(tmp_path, capsys):
                      "paper-synthetic__ng_OnePlusOne__e60__seed0.timing.json"]
     assert not any(":" in name for name in names)
     assert "1 jobs: 0 already finished" in err and " left for " not in err  # nothing left to estimate
+    assert f"{job_stem('paper-synthetic', 'ng:OnePlusOne', 60, 0)}.npz" == names[0]  # what scripts read back
+    assert job_stem("fast-motion@shape1-noisy", "prior:psopf-es", 1800, 3, "calibrated") == (
+        "fast-motion_shape1-noisy__calibrated__prior_psopf-es__e1800__seed3")
 
 
 # ------------------------------------------------------------------- signals and dying workers (Linux /proc)

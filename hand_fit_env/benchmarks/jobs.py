@@ -80,9 +80,7 @@ class BenchJob:
         letters, digits, ``_ . -`` become ``_`` (``ng:NGOpt`` -> ``ng_NGOpt``); a recording's part is its
         name and a digest of its whole path (:func:`sequence_stem`). Two method names that differ only in
         those characters share a file, and :func:`finished` then refuses the other's settings."""
-        method, budget = _portable(self.method), self.evaluations_per_frame
-        variant = f"__{self.variant}" if self.variant else ""
-        return f"{sequence_stem(self.sequence)}{variant}__{method}__e{budget}__seed{self.seed}"
+        return job_stem(self.sequence, self.method, self.evaluations_per_frame, self.seed, self.variant)
 
     def config(self) -> dict[str, Any]:
         """The job's identity, JSON-friendly: a finished job is reused only when these are equal. The
@@ -97,6 +95,13 @@ class BenchJob:
         if self.content:
             config["content"] = dict(self.content)
         return config
+
+
+def job_stem(sequence: str, method: str, evaluations_per_frame: int, seed: int, variant: str = "") -> str:
+    """The file-name stem of a bench job (:attr:`Job.key`), ``<sequence>[__<variant>]__<method>__e<budget>__seed<seed>``
+    made portable, e.g. ``fast-motion_shape1-noisy__prior_psopf-es__e1800__seed0`` (its ``.npz`` holds the result)."""
+    variant = f"__{variant}" if variant else ""
+    return f"{sequence_stem(sequence)}{variant}__{_portable(method)}__e{evaluations_per_frame}__seed{seed}"
 
 
 def sequence_stem(sequence: str) -> str:
