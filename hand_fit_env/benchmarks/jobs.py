@@ -98,8 +98,9 @@ class BenchJob:
 
 
 def job_stem(sequence: str, method: str, evaluations_per_frame: int, seed: int, variant: str = "") -> str:
-    """The file-name stem of a bench job (:attr:`Job.key`), ``<sequence>[__<variant>]__<method>__e<budget>__seed<seed>``
-    made portable, e.g. ``fast-motion_shape1-noisy__prior_psopf-es__e1800__seed0`` (its ``.npz`` holds the result)."""
+    """The file-name stem of a bench job (:attr:`BenchJob.key`),
+    ``<sequence>[__<variant>]__<method>__e<budget>__seed<seed>`` made portable, e.g.
+    ``fast-motion_shape1-noisy__prior_psopf-es__e1800__seed0`` (its ``.npz`` holds the result)."""
     variant = f"__{variant}" if variant else ""
     return f"{sequence_stem(sequence)}{variant}__{_portable(method)}__e{evaluations_per_frame}__seed{seed}"
 
