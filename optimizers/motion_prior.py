@@ -46,22 +46,28 @@ class MotionPrior(Optimizer):
             ``False``) the last estimate, 1 (or ``True``) the constant-velocity extrapolation of the last two.
         robust: Cauchy ``log(1 + s)`` (else Gaussian ``s``) of the squared normalised move ``s``.
         sigma: ``Sigma`` ``(D,)`` or a scalar, the prior's scale per DOF (default: the swarms').
+        smoothing: ``a`` in [0, 1): the change the centre moves on by is the exponential average
+            ``u_t = a u_{t-1} + (1 - a) (x_t - x_{t-1})`` of the frames' changes (started at the first
+            change), ``c = x_{t-1} + velocity u``; 0 (the default): the last change alone.
     """
 
     def __init__(self, inner: Optimizer, weight: float = 0.3, velocity: float = 0.6, robust: bool = True,
-                 sigma: Any = None) -> None:
+                 sigma: Any = None, smoothing: float = 0.0) -> None:
         if not isinstance(inner, Optimizer):
             raise TypeError(f"inner must be an Optimizer, got {type(inner).__name__}")
         self.inner = inner
         self.weight = number("weight", weight, 0)
         self.velocity = float(velocity) if isinstance(velocity, bool) else number("velocity", velocity, 0, 1)
         self.robust = bool(robust)
+        self.smoothing = number("smoothing", smoothing, 0, 1)
+        if self.smoothing == 1:
+            raise ValueError("smoothing must be below 1 (1 would never let the change move), got 1")
         check_sigma_argument(sigma)
         self.sigma = sigma
 
     def params(self) -> dict[str, Any]:
         return self.inner.params() | {"prior_weight": self.weight, "prior_velocity": self.velocity,
-                                      "prior_robust": self.robust,
+                                      "prior_robust": self.robust, "prior_smoothing": self.smoothing,
                                       "prior_sigma": None if self.sigma is None else np.asarray(self.sigma).tolist()}
 
     def start(self, space: SearchSpace, initial_pose: np.ndarray, budget: int, rng: np.random.Generator) -> None:
@@ -70,6 +76,7 @@ class MotionPrior(Optimizer):
             raise ValueError(f"the prior's sigma must be > 0 in every DOF, got {self._sigma.tolist()}")
         self._lower, self._upper = space.lower, space.upper
         self._estimates: list[np.ndarray] = []  # the last two frames' estimates, oldest first
+        self._change: np.ndarray | None = None  # u of the smoothing (with smoothing > 0)
         self._searched = False
         self._centre: np.ndarray | None = None
         self.inner.start(space, initial_pose, budget, rng)
@@ -77,6 +84,10 @@ class MotionPrior(Optimizer):
     def begin_frame(self) -> None:
         if self._searched:
             self._estimates = (self._estimates + [np.asarray(self.inner.estimate(), np.float64).copy()])[-2:]
+            if self.smoothing > 0 and len(self._estimates) == 2:
+                change = self._estimates[1] - self._estimates[0]
+                self._change = change if self._change is None else (
+                    self.smoothing * self._change + (1 - self.smoothing) * change)
         self._searched = True
         self._centre = self._prior_centre()
         self.inner.begin_frame()
@@ -88,6 +99,8 @@ class MotionPrior(Optimizer):
         last = self._estimates[-1]
         if self.velocity == 0 or len(self._estimates) < 2:
             return last
+        if self.smoothing > 0:
+            return np.clip(last + self.velocity * self._change, self._lower, self._upper)
         return constant_velocity(last, self._estimates[0], self._lower, self._upper, self.velocity)
 
     def penalty(self, poses: np.ndarray) -> np.ndarray:
@@ -115,9 +128,9 @@ class MotionPrior(Optimizer):
 
 
 def with_motion_prior(member: str, prior_weight: float = 0.3, prior_velocity: float = 0.6, prior_robust: bool = True,
-                      prior_sigma: Any = None, **params: Any) -> MotionPrior:
+                      prior_sigma: Any = None, prior_smoothing: float = 0.0, **params: Any) -> MotionPrior:
     """The family ``"prior:<member>"``: the method ``member`` (made with ``params``) in a :class:`MotionPrior` of
     ``prior_weight``, ``prior_velocity``, ``prior_robust`` and ``prior_sigma``. The defaults were chosen with
     ``psopf-es`` on the tuning seeds (docs/benchmark.md)."""
     return MotionPrior(make(member, **params), weight=prior_weight, velocity=prior_velocity, robust=prior_robust,
-                       sigma=prior_sigma)
+                       sigma=prior_sigma, smoothing=prior_smoothing)

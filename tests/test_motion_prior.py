@@ -89,6 +89,21 @@ def test_a_fraction_of_the_velocity_damps_the_extrapolation():
             MotionPrior(Scripted([]), velocity=bad)
 
 
+def test_smoothing_moves_the_centre_on_by_the_averaged_change():
+    sigma = default_sigma(DIM, np.arange(2, DIM))
+    batches = [poses(0.0), poses(10.0), poses(14.0), poses(0.0, 20.0)]
+    errors = [np.array([0.0]), np.array([0.0]), np.array([0.0]), np.array([1.0, 1.0])]
+    told = frames_of(MotionPrior(Scripted(batches), weight=2.0, velocity=0.5, smoothing=0.75), batches, errors)
+    # changes 10 then 4: u = 10, then 0.75 * 10 + 0.25 * 4 = 8.5; frame 3 centre 10 + 0.5 * 10 = 15,
+    # frame 4 centre 14 + 0.5 * 8.5 = 18.25 (the last change alone would give 16)
+    for k, centre in ((2, 15.0), (3, 18.25)):
+        expected = errors[k] + 2.0 * np.mean(np.log1p(((batches[k] - centre) / sigma) ** 2), axis=1)
+        np.testing.assert_allclose(told[k], expected, rtol=1e-12)
+    for bad in (1.0, 1.5, -0.1):
+        with pytest.raises(ValueError, match="smoothing"):
+            MotionPrior(Scripted([]), smoothing=bad)
+
+
 def test_weight_zero_is_the_wrapped_method_unchanged():
     plain_env, prior_env = AnalyticEnv(frames=4), AnalyticEnv(frames=4)
     plain = track(plain_env, optimizers.make("psopf-es"), evaluations_per_frame=300, seed=3)
@@ -118,7 +133,8 @@ def test_the_prior_family_wraps_any_method_and_records_both_parameter_sets():
     with pytest.raises(ValueError, match="unknown optimizer 'nothing'"):
         optimizers.make("prior:nothing")
     assert MotionPrior(Scripted([]), sigma=[1.0] * DIM).params() == {
-        "inner": 1, "prior_weight": 0.3, "prior_velocity": 0.6, "prior_robust": True, "prior_sigma": [1.0] * DIM}
+        "inner": 1, "prior_weight": 0.3, "prior_velocity": 0.6, "prior_robust": True, "prior_smoothing": 0.0,
+        "prior_sigma": [1.0] * DIM}
 
 
 def test_bad_arguments_are_refused_with_what_was_expected():
