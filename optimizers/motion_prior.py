@@ -59,9 +59,7 @@ class MotionPrior(Optimizer):
         self.weight = number("weight", weight, 0)
         self.velocity = float(velocity) if isinstance(velocity, bool) else number("velocity", velocity, 0, 1)
         self.robust = bool(robust)
-        self.smoothing = number("smoothing", smoothing, 0, 1)
-        if self.smoothing == 1:
-            raise ValueError("smoothing must be below 1 (1 would never let the change move), got 1")
+        self.smoothing = number("smoothing", smoothing, 0, 1, exclusive_maximum=True)
         check_sigma_argument(sigma)
         self.sigma = sigma
 
@@ -130,7 +128,7 @@ class MotionPrior(Optimizer):
 def with_motion_prior(member: str, prior_weight: float = 0.3, prior_velocity: float = 0.6, prior_robust: bool = True,
                       prior_sigma: Any = None, prior_smoothing: float = 0.0, **params: Any) -> MotionPrior:
     """The family ``"prior:<member>"``: the method ``member`` (made with ``params``) in a :class:`MotionPrior` of
-    ``prior_weight``, ``prior_velocity``, ``prior_robust`` and ``prior_sigma``. The defaults were chosen with
-    ``psopf-es`` on the tuning seeds (docs/benchmark.md)."""
+    ``prior_weight``, ``prior_velocity``, ``prior_robust``, ``prior_sigma`` and ``prior_smoothing``. The defaults
+    were chosen with ``psopf-es`` on the tuning seeds (docs/benchmark.md)."""
     return MotionPrior(make(member, **params), weight=prior_weight, velocity=prior_velocity, robust=prior_robust,
                        sigma=prior_sigma, smoothing=prior_smoothing)

@@ -100,7 +100,7 @@ def test_smoothing_moves_the_centre_on_by_the_averaged_change():
         expected = errors[k] + 2.0 * np.mean(np.log1p(((batches[k] - centre) / sigma) ** 2), axis=1)
         np.testing.assert_allclose(told[k], expected, rtol=1e-12)
     for bad in (1.0, 1.5, -0.1):
-        with pytest.raises(ValueError, match="smoothing"):
+        with pytest.raises(ValueError, match=r"smoothing must be a finite number in \[0, 1\)"):
             MotionPrior(Scripted([]), smoothing=bad)
 
 
