@@ -171,6 +171,25 @@ def save_recording_of(path: Path, shift_deg: float = 0.0) -> Path:
     return save_png_folder(DepthSequence(frames, small, truth, name=path.name), path)
 
 
+def test_a_family_method_s_digest_covers_the_code_of_the_method_it_wraps(monkeypatch):
+    import inspect
+
+    from hand_fit_env.benchmarks import jobs
+
+    before = {name: jobs.method_digest(name, {}) for name in ("prior:psopf-es", "prior:pso", "psopf-es")}
+    assert before["prior:psopf-es"] != before["prior:pso"]  # the same wrapper, other inner methods
+    source = inspect.getsource
+
+    def edited(obj):  # as if refined_es.py had been edited
+        text = source(obj)
+        return text + "\n# edited\n" if getattr(obj, "__name__", "") == "optimizers.refined_es" else text
+
+    monkeypatch.setattr(jobs.inspect, "getsource", edited)
+    after = {name: jobs.method_digest(name, {}) for name in before}
+    assert after["prior:psopf-es"] != before["prior:psopf-es"] and after["psopf-es"] != before["psopf-es"]
+    assert after["prior:pso"] == before["prior:pso"]
+
+
 def test_recordings_of_one_folder_name_keep_their_own_jobs_and_a_changed_one_runs_again(tmp_path, capsys):
     first, second = save_recording_of(tmp_path / "a" / "rec1"), save_recording_of(tmp_path / "b" / "rec1", 25.0)
     out = tmp_path / "out"

@@ -132,31 +132,39 @@ def sequence_digest(sequence: Any) -> str:
 
 def method_digest(method: str, params: dict[str, Any]) -> str:
     """16 hex digits of SHA-256 over the source of the modules that define ``optimizers.make(method, **params)``'s
-    class and its bases (and the modules of their own package they take names from), and the ``__version__``
-    of each library module the optimizer holds (pycma, nevergrad), as this process has them. A change to the
-    method's own code gives another digest; a change elsewhere (the tracking loop, the renderer) does not:
-    use a fresh ``--out`` after upgrading the package."""
-    optimizer = optimizers.make(method, **params)
+    class and its bases (and the modules of their own package they take names from), the same for every
+    optimizer it wraps (a family's inner method, e.g. ``psopf-es`` in ``prior:psopf-es``), and the
+    ``__version__`` of each library module these optimizers hold (pycma, nevergrad), as this process has them.
+    A change to the method's own code gives another digest; a change elsewhere (the tracking loop, the
+    renderer) does not: use a fresh ``--out`` after upgrading the package."""
     modules: dict[str, ModuleType] = {}
-    for cls in type(optimizer).__mro__:
-        module = sys.modules.get(cls.__module__)
-        if module is None or cls.__module__ in ("builtins", "abc", "typing"):
-            continue
-        modules[module.__name__] = module
-        package = module.__name__.split(".")[0]
-        for value in vars(module).values():  # the helpers it imports from its own package
-            home = sys.modules.get(getattr(value, "__module__", "") or "")
-            if home is not None and home.__name__.split(".")[0] == package:
-                modules[home.__name__] = home
+    libraries: list[str] = []
+    pending = [optimizers.make(method, **params)]
+    while pending:
+        optimizer = pending.pop()
+        for cls in type(optimizer).__mro__:
+            module = sys.modules.get(cls.__module__)
+            if module is None or cls.__module__ in ("builtins", "abc", "typing"):
+                continue
+            modules[module.__name__] = module
+            package = module.__name__.split(".")[0]
+            for value in vars(module).values():  # the helpers it imports from its own package
+                home = sys.modules.get(getattr(value, "__module__", "") or "")
+                if home is not None and home.__name__.split(".")[0] == package:
+                    modules[home.__name__] = home
+        for value in vars(optimizer).values():
+            if isinstance(value, ModuleType):
+                libraries.append(f"{value.__name__}={getattr(value, '__version__', '?')}")
+            elif isinstance(value, optimizers.Optimizer):  # a wrapped method
+                pending.append(value)
     digest = hashlib.sha256()
     for name in sorted(modules):
         try:
             digest.update(inspect.getsource(modules[name]).encode())
         except (OSError, TypeError):  # no source on disk: the name alone
             digest.update(name.encode())
-    for value in vars(optimizer).values():
-        if isinstance(value, ModuleType):
-            digest.update(f"{value.__name__}={getattr(value, '__version__', '?')}".encode())
+    for library in libraries:
+        digest.update(library.encode())
     return digest.hexdigest()[:16]
 
 
