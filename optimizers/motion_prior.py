@@ -97,9 +97,8 @@ class MotionPrior(Optimizer):
         last = self._estimates[-1]
         if self.velocity == 0 or len(self._estimates) < 2:
             return last
-        if self.smoothing > 0:
-            return np.clip(last + self.velocity * self._change, self._lower, self._upper)
-        return constant_velocity(last, self._estimates[0], self._lower, self._upper, self.velocity)
+        before = last - self._change if self.smoothing > 0 else self._estimates[0]  # last - before: the change
+        return constant_velocity(last, before, self._lower, self._upper, self.velocity)
 
     def penalty(self, poses: np.ndarray) -> np.ndarray:
         """``(k,)`` the prior's term for ``(k, D)`` poses this frame (zeros on the first frame)."""
