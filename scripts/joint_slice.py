@@ -24,13 +24,13 @@ that offset is 0; ``--out`` also gets the per-frame values (``slice.npz``). With
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hand_fit_env.benchmarks.jobs import job_stem
+from hand_fit_env.cli.options import method_params, parse_method_param
 from hand_fit_env.settings import CLI_DEFAULTS
 
 
@@ -47,7 +47,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--estimates", type=Path, default=None, help="bench jobs folder (with --at estimate)")
     parser.add_argument("--method", default="prior:psopf-es", help="the method whose bench job files are read")
     parser.add_argument("--budget", type=int, default=1800, help="evaluations per frame in the job files' names")
-    parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+    parser.add_argument("--env", type=parse_method_param, action="append", default=[], metavar="KEY=VALUE",
                         help="a gym.make keyword (JSON value), repeatable (default: the paper's objective)")
     parser.add_argument("--out", type=Path, default=None, help="folder for slice.npz (default: none)")
     args = parser.parse_args(argv)
@@ -65,16 +65,6 @@ def offsets_of(text: str) -> np.ndarray:
     if step <= 0 or stop < start or not start <= 0 <= stop:
         raise ValueError(f"--offsets needs STEP > 0 and START <= 0 <= STOP, got {text!r}")
     return np.round(np.arange(start, stop + step / 2, step), 9)
-
-
-def env_keywords(items: list[str]) -> dict[str, Any]:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--env takes KEY=VALUE, got {item!r}")
-        out[key] = json.loads(value)
-    return out
 
 
 def slice_sequence(name: str, group: str, offsets: np.ndarray, seed: int, estimates: np.ndarray | None,
@@ -121,7 +111,7 @@ def slice_sequence(name: str, group: str, offsets: np.ndarray, seed: int, estima
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
-    offsets, env_kwargs = offsets_of(args.offsets), env_keywords(args.env)
+    offsets, env_kwargs = offsets_of(args.offsets), method_params(args.env)
     shown = offsets[np.isin(offsets, np.round(np.linspace(offsets[0], offsets[-1], 11), 9))]
     head = " | ".join(f"{v:+g}" for v in shown)
     extra = " | truth's group: E lower % | truth: E lower % |" if args.at == "estimate" else " |"
