@@ -64,7 +64,10 @@ def offsets_of(text: str) -> np.ndarray:
         raise ValueError(f"--offsets must be START:STOP:STEP, got {text!r}") from None
     if step <= 0 or stop < start or not start <= 0 <= stop:
         raise ValueError(f"--offsets needs STEP > 0 and START <= 0 <= STOP, got {text!r}")
-    return np.round(np.arange(start, stop + step / 2, step), 9)
+    offsets = np.round(np.arange(start, stop + step / 2, step), 9)
+    if not np.any(offsets == 0):  # every slice is taken relative to E at offset 0
+        raise ValueError(f"--offsets must step through 0 (START a multiple of STEP), got {text!r}: {offsets.tolist()}")
+    return offsets
 
 
 def slice_sequence(name: str, group: str, offsets: np.ndarray, seed: int, estimates: np.ndarray | None,

@@ -94,7 +94,7 @@ def test_the_tuning_script_tracks_each_variant_on_the_tuning_seeds():
 def test_the_joint_slice_refuses_bad_offsets_and_groups():
     joint_slice = _load("joint_slice")
     np.testing.assert_array_equal(joint_slice.offsets_of("-4:4:2"), [-4, -2, 0, 2, 4])
-    for bad in ("-4:4", "1:4:1", "-4:4:0", "a:b:c"):
+    for bad in ("-4:4", "1:4:1", "-4:4:0", "a:b:c", "-5:5:3"):
         with pytest.raises(ValueError, match="--offsets"):
             joint_slice.offsets_of(bad)
     with pytest.raises(ValueError, match="--group must be one of dip, pip"):
