@@ -8,7 +8,8 @@ Built in: ``"pf"`` (SIR particle filter), ``"pso"`` (Gaussian PSO tracker),
 with two elite particles started at the previous estimate and at its constant-velocity
 extrapolation, then a per-DOF parabolic pattern search around the best pose with the rest) and
 ``"psopf-es"`` (:class:`ESRefinedPSOPF`: the swarm on 40 % of the budget, then a diagonal evolution
-strategy, then the parabolic search on the last quarter).
+strategy, then the parabolic search on the last quarter), and ``"psopf-map"`` (``psopf-es`` in a
+:class:`MotionPrior` with the motion prior and the DIP-PIP coupling term: a MAP tracker).
 General-purpose baselines from libraries (the ``[baselines]`` extra): ``"cma"`` (pycma's
 CMA-ES, :class:`CMAES`) and ``"ng:<name>"`` (any nevergrad optimizer,
 :class:`NevergradOptimizer`). Third-party optimizers subclass :class:`Optimizer` and are
@@ -71,6 +72,8 @@ _BUILT_IN = (
      "ours: improved PSOPF with two elite particles, then per-DOF parabolic pattern search"),
     ("psopf-es", ESRefinedPSOPF,
      "ours: improved PSOPF with two elite particles, a diagonal evolution strategy, then a parabolic polish"),
+    ("psopf-map", partial(with_motion_prior, "psopf-es", prior_coupling=0.3),
+     "ours: psopf-es minimising E plus a motion prior and a DIP-PIP coupling prior (a MAP tracker; prior_* params)"),
     # general-purpose baselines (the [baselines] extra)
     ("cma", CMAES, "pycma's CMA-ES, restarted each frame at the previous estimate (the [baselines] extra)"),
 )

@@ -5,8 +5,9 @@ import pytest
 from helpers import DIM, AnalyticEnv, space_of
 
 import optimizers
-from optimizers import ESRefinedPSOPF, MotionPrior, Optimizer, track
+from optimizers import ESRefinedPSOPF, MotionPrior, Optimizer, SearchSpace, track
 from optimizers.common import default_sigma
+from optimizers.motion_prior import coupled_joints
 
 
 class Scripted(Optimizer):
@@ -104,6 +105,51 @@ def test_smoothing_moves_the_centre_on_by_the_averaged_change():
             MotionPrior(Scripted([]), smoothing=bad)
 
 
+#: two coupled fingers (index, middle); the little finger's DIP has no PIP beside it, the thumb has neither
+HAND_NAMES = ("global_tx", "global_rx", "index_pip_flex", "index_dip_flex", "middle_dip_flex", "middle_pip_flex",
+              "thumb_ip_flex", "little_dip_flex")
+
+
+def test_coupled_joints_pairs_each_fingers_dip_with_its_pip():
+    dip, pip = coupled_joints(HAND_NAMES)
+    np.testing.assert_array_equal(dip, [3, 4])
+    np.testing.assert_array_equal(pip, [2, 5])
+    assert coupled_joints(tuple(f"q{i}" for i in range(DIM)))[0].size == 0
+
+
+def test_the_coupling_term_pulls_each_dip_towards_ratio_times_its_pip_from_the_first_frame_on():
+    space = SearchSpace(np.full(DIM, -100.0), np.full(DIM, 100.0), HAND_NAMES, np.arange(2, DIM))
+    batches = [np.array([[0, 0, 60, 40, 20, 30, 5, 50], [0, 0, 60, 10, 45, 30, 5, 0.0]]), np.zeros((1, DIM))]
+    errors = [np.array([1.0, 2.0]), np.array([0.5])]
+    prior = MotionPrior(Scripted(batches), weight=0.0, coupling=0.5, coupling_ratio=2 / 3, coupling_sigma=10.0)
+    prior.start(space, np.zeros(DIM), 10, np.random.default_rng(0))
+    for frame_errors in errors:
+        prior.begin_frame()
+        prior.ask()
+        prior.tell(frame_errors)
+    told = prior.inner.told
+    # pose 1: index DIP 40 = 2/3 * 60 and middle DIP 20 = 2/3 * 30: nothing added (the little DIP is not coupled);
+    # pose 2: offsets -30 and +25 deg, 3 and 2.5 sigma
+    np.testing.assert_allclose(told[0], [1.0, 2.0 + 0.5 * np.mean(np.log1p(np.array([3.0, 2.5]) ** 2))], rtol=1e-12)
+    np.testing.assert_array_equal(told[1], errors[1])  # the all-zero pose is on the line
+    gaussian = MotionPrior(Scripted(batches), weight=0.0, coupling=0.5, coupling_sigma=10.0, robust=False)
+    gaussian.start(space, np.zeros(DIM), 10, np.random.default_rng(0))
+    np.testing.assert_allclose(gaussian.penalty(batches[0]), [0.0, 0.5 * np.mean([9.0, 6.25])], rtol=1e-12)
+
+
+def test_the_coupling_is_refused_where_the_space_names_no_dip_and_pip_and_its_arguments_are_checked():
+    prior = MotionPrior(Scripted([]), coupling=0.1)
+    with pytest.raises(ValueError, match="coupling > 0 needs DOF named <finger>_dip_flex and <finger>_pip_flex"):
+        prior.start(space_of(AnalyticEnv()), np.zeros(DIM), 10, np.random.default_rng(0))
+    MotionPrior(Scripted([]), coupling=0.0).start(space_of(AnalyticEnv()), np.zeros(DIM), 10,
+                                                  np.random.default_rng(0))  # no coupling: any names
+    for key, bad, message in (("coupling", -1.0, r"coupling must be a finite number >= 0"),
+                              ("coupling_ratio", 2.5, r"coupling_ratio must be a finite number in \[0, 2\]"),
+                              ("coupling_sigma", 0.0, r"coupling_sigma must be a finite number > 0")):
+        with pytest.raises(ValueError, match=message):
+            MotionPrior(Scripted([]), **{key: bad})
+
+
 def test_weight_zero_is_the_wrapped_method_unchanged():
     plain_env, prior_env = AnalyticEnv(frames=4), AnalyticEnv(frames=4)
     plain = track(plain_env, optimizers.make("psopf-es"), evaluations_per_frame=300, seed=3)
@@ -134,7 +180,9 @@ def test_the_prior_family_wraps_any_method_and_records_both_parameter_sets():
         optimizers.make("prior:nothing")
     assert MotionPrior(Scripted([]), sigma=[1.0] * DIM).params() == {
         "inner": 1, "prior_weight": 0.3, "prior_velocity": 0.6, "prior_robust": True, "prior_smoothing": 0.0,
-        "prior_sigma": [1.0] * DIM}
+        "prior_coupling": 0.0, "prior_coupling_ratio": 2 / 3, "prior_coupling_sigma": 20.0, "prior_sigma": [1.0] * DIM}
+    coupled = optimizers.make("prior:psopf-es", prior_coupling=0.2, prior_coupling_ratio=0.5, prior_coupling_sigma=4)
+    assert (coupled.coupling, coupled.coupling_ratio, coupled.coupling_sigma) == (0.2, 0.5, 4.0)
 
 
 def test_bad_arguments_are_refused_with_what_was_expected():
@@ -153,3 +201,27 @@ def test_bad_arguments_are_refused_with_what_was_expected():
     prior.ask()
     with pytest.raises(ValueError, match=r"expects \(2,\) errors"):
         prior.tell(np.zeros(3))
+
+
+def test_psopf_map_is_psopf_es_with_the_motion_prior_and_the_coupling_and_tracks_the_hand():
+    import gymnasium as gym
+    from helpers import SMALL
+
+    made = optimizers.make("psopf-map", prior_coupling_sigma=15)
+    assert isinstance(made, MotionPrior) and isinstance(made.inner, ESRefinedPSOPF) and made.name == "psopf-map"
+    assert (made.weight, made.velocity, made.coupling, made.coupling_sigma) == (0.3, 0.6, 0.3, 15.0)
+    runs = []
+    for _ in range(2):
+        env = gym.make("HandFit-v0", backend="raycast", threads=1, camera=SMALL)
+        try:
+            runs.append(track(env, optimizers.make("psopf-map"), evaluations_per_frame=120, seed=1, max_frames=3))
+        finally:
+            env.close()
+    np.testing.assert_array_equal(runs[0].estimates, runs[1].estimates)  # a fixed seed is the same run
+    assert np.all(runs[0].evaluations == 120)
+    plain = gym.make("HandFit-v0", backend="raycast", threads=1, camera=SMALL)
+    try:
+        es = track(plain, optimizers.make("psopf-es"), evaluations_per_frame=120, seed=1, max_frames=3)
+    finally:
+        plain.close()
+    assert not np.array_equal(es.estimates, runs[0].estimates)  # the priors change the search
