@@ -85,7 +85,8 @@ if "ng" not in families():
                     "ng:TwoPointsDE (the [baselines] extra)")
 if "prior" not in families():
     register_family("prior", with_motion_prior, "ours: any method minimising E plus a robust motion prior towards "
-                    "the previous estimate, e.g. prior:psopf-es, prior:cma (prior_weight= etc.)")
+                    "the previous estimate (and with prior_coupling= a DIP-PIP coupling prior), e.g. prior:psopf-es, "
+                    "prior:cma (prior_weight= etc.)")
 
 __all__ = [
     "CMAES",
