@@ -116,3 +116,29 @@ def test_the_joint_slice_is_lowest_at_the_truth_of_a_clean_sequence_and_zero_at_
     at_estimate = joint_slice.slice_sequence("paper-synthetic", "dip", offsets, 0, truth, {}, frames=3)
     np.testing.assert_array_equal(at_estimate["rise"], at_truth["rise"])
     assert np.all(at_estimate["truth_rise"] == 0) and np.all(at_estimate["truth_group_rise"] == 0)
+
+
+def test_the_decoupled_fingers_script_moves_only_the_dip_joints_off_the_coupling_line(hand):
+    decoupled = _load("decoupled_fingers")
+    from hand_fit_env.sequences import make_sequence
+
+    truth = make_sequence("fast-motion", hand).ground_truth
+    dip = [hand.index(f"{f}_dip_flex") for f in ("index", "middle", "ring", "little")]
+    pip = [hand.index(f"{f}_pip_flex") for f in ("index", "middle", "ring", "little")]
+    others = np.setdiff1d(np.arange(truth.shape[1]), dip)
+    straight = decoupled.decoupled_poses(truth, hand.dof_names, hand.upper, "straight")
+    hooked = decoupled.decoupled_poses(truth, hand.dof_names, hand.upper, "hooked")
+    np.testing.assert_array_equal(straight[:, others], truth[:, others])
+    np.testing.assert_array_equal(hooked[:, others], truth[:, others])
+    assert np.all(straight[:, dip] == decoupled.STRAIGHT_DIP_DEG)
+    np.testing.assert_array_equal(hooked[:, dip], np.minimum(truth[:, pip], hand.upper[dip]))
+    assert np.max(np.abs(straight[:, dip] - 2 / 3 * truth[:, pip])) > 40  # far off the prior's line
+    assert np.all((hooked >= hand.lower) & (hooked <= hand.upper))
+    with pytest.raises(ValueError, match="mode must be one of straight, hooked"):
+        decoupled.decoupled_poses(truth, hand.dof_names, hand.upper, "bent")
+    with pytest.raises(SystemExit):
+        decoupled.parse_args(["--modes", "bent"])
+    rows = [{"sequence": "s", "method": m, "seed": k, "deg": d, "dip": d, "tips": d}
+            for m, ds in (("a", [1.0, 2.0]), ("b", [2.0, 3.0])) for k, d in enumerate(ds)]
+    lines = decoupled.table(rows, ["a", "b"]).splitlines()
+    assert lines[2].startswith("| s | 1.50 / 1.50 / 1.50 | 2.50 (")
