@@ -47,7 +47,6 @@ def run_one(task: tuple[str, bool, str, int, int]) -> dict[str, Any]:
     import hand_fit_env  # noqa: F401  (registers HandFit-v0)
     import optimizers
     from hand_fit_env.camera import Camera
-    from hand_fit_env.keypoints import TIP_NAMES
     from hand_fit_env.model import HandModel
     from hand_fit_env.noise import SensorNoise
     from hand_fit_env.sequences import make_sequence
@@ -65,10 +64,10 @@ def run_one(task: tuple[str, bool, str, int, int]) -> dict[str, Any]:
     finally:
         env.close()
     dip, _ = coupled_joints(model.dof_names)
-    tips = [result.keypoint_names.index(n) for n in TIP_NAMES]
-    return {"sequence": name, "method": method, "seed": seed, "deg": float(result.joint_angle_error_deg.mean()),
+    summary = result.summary()
+    return {"sequence": name, "method": method, "seed": seed, "deg": summary["joint_angle_error_deg_mean"],
             "dip": float(np.abs(result.estimates[:, dip] - truth[:, dip]).mean()),
-            "tips": float(result.keypoint_errors_mm[:, tips].mean())}
+            "tips": summary["tip_error_mm_mean"]}
 
 
 def table(rows: list[dict[str, Any]], methods: list[str]) -> str:
