@@ -332,6 +332,27 @@ def test_one_and_two_threads_give_identical_results(hand, frame_pose):
         np.testing.assert_array_equal(one.render(batch), images)  # and run to run
 
 
+def test_a_hypothesis_owes_nothing_to_those_traced_before_it(hand, frame_pose):
+    """The z-buffer is reset by whoever reads it: each pose, scored or rendered alone in a fresh renderer,
+    equals the same pose after a batch of others, through either path, and after a region's render."""
+    rng = np.random.default_rng(11)
+    batch = np.vstack([scattered(hand, frame_pose, 6, rng), *special_poses(hand, frame_pose, rng).values()])
+    with RaycastDepthRenderer(hand, SMALL, threads=1) as used:
+        observed = used.render(batch[:1])[0]
+        frame = used.observe(observed, 40.0)
+        used.render(batch[::-1], RegionOfInterest(50, 30, 90, 90))  # the SIMD padding reaches past a region
+        after_render = used.pixel_sums(batch, frame)
+        used.pixel_sums(batch[::-1], frame)
+        images_after_sums = used.render(batch)
+    for i, pose in enumerate(batch):
+        with RaycastDepthRenderer(hand, SMALL, threads=1) as fresh:
+            alone = fresh.pixel_sums(pose[None], fresh.observe(observed, 40.0))
+            np.testing.assert_array_equal(fresh.render(pose[None])[0], images_after_sums[i], err_msg=f"pose {i}")
+        for name in SUM_FIELDS:
+            np.testing.assert_array_equal(getattr(alone, name)[0], getattr(after_render, name)[i],
+                                          err_msg=f"{name}, pose {i}")
+
+
 def test_a_failing_part_of_a_batch_is_raised_after_every_part_finished(hand):
     """The renderer's threads score parts of a batch into the caller's arrays: an error in one part is raised
     only once the other parts are done (else a part could still write into the next call's buffers), and a
@@ -662,6 +683,7 @@ def cast_each_geom(renderer: RaycastDepthRenderer, pose: np.ndarray, spans: bool
     for g, box in enumerate(boxes):
         zbuf = np.full(camera.shape, np.inf, dtype=np.float32)
         extents = np.zeros((camera.height, 2), dtype=np.int64)
+        extents[:, 0] = camera.width  # no pixel cast yet (as _trace sets them)
         bounds = np.empty((2, camera.height))
         if box[0] < box[1]:
             kernels._cast(int(arrays.geom_type[g]), geoms[0, g], arrays.geom_size[g], tuple(int(v) for v in box[:4]),

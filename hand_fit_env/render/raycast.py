@@ -228,7 +228,7 @@ class RaycastDepthRenderer:
         self._full = np.array([0, c.height, 0, c.width], dtype=np.int64)
         rows, nbody, ngeom = self._threads, len(s.arrays.body_parent), max(len(s.geom_ids), 1)
         # one scratch row per thread (row t for the thread that scores part t of a batch)
-        self._scratch = k.Scratch(zbufs=np.empty((rows, c.height, c.width), dtype=np.float32),
+        self._scratch = k.Scratch(zbufs=np.full((rows, c.height, c.width), np.inf, dtype=np.float32),
                                   extents=np.empty((rows, c.height, 2), dtype=np.int64),
                                   bounds=np.empty((rows, 2, c.height), dtype=np.float64),
                                   bodies=np.empty((rows, nbody, k.BODY_FLOATS), dtype=np.float64),

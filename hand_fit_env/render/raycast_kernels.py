@@ -146,7 +146,7 @@ class Scratch(NamedTuple):
     """Work buffers; the batch kernels use row 0 (the renderer passes each thread a view of its own row).
     ``T`` rows, ``G`` drawn geoms (at least 1 row)."""
 
-    zbufs: np.ndarray  # (T, H, W) float32 mm, z-buffers
+    zbufs: np.ndarray  # (T, H, W) float32 mm, z-buffers: inf (nothing drawn) between hypotheses
     extents: np.ndarray  # (T, H, 2) int64 px: per row, the columns [x0, x1) of the z-buffer in use (x0 >= x1: none)
     bounds: np.ndarray  # (T, 2, H) float64 px: per row, the span (lo, hi) of the geom being cast (lo > hi: none)
     bodies: np.ndarray  # (T, nbody, BODY_FLOATS) float64, body poses
@@ -568,7 +568,7 @@ def _row_spans(kind, row, o, e, ey, ez, size, view, rows, bounds):
 def _cast(kind, row, size, box, spans, view, zbuf, extents, bounds):
     """Cast the rays of pixels ``box`` = ``(y0, y1, x0, x1)`` at one geom and keep the nearest entry between
     the near and far planes in ``zbuf`` ``(H, W)`` (float32 mm). ``extents`` ``(H, 2)``: per row, the columns
-    in use; a row's pixels newly covered are set to inf first, so each row's extent stays one interval.
+    in use, widened to take in the pixels cast (the z-buffer is inf wherever nothing is drawn, gaps included).
 
     ``row``: the geom's scratch row (centre in the camera frame, mm, and rotation geom -> camera);
     ``size`` ``(3,)`` mm. With ``spans``, each row is narrowed to the pixels that can meet the geom, computed
@@ -611,14 +611,9 @@ def _cast(kind, row, size, box, spans, view, zbuf, extents, bounds):
         width = ((xb - xa + SIMD_WIDTH - 1) // SIMD_WIDTH) * SIMD_WIDTH
         xb = min(zbuf.shape[1], xa + width)
         xa = max(0, xb - width)
-        lo, hi = extents[y, 0], extents[y, 1]
-        if lo >= hi:
-            lo = hi = xa
-        for x in range(xa, lo):
-            zbuf[y, x] = _INF
-        for x in range(hi, xb):
-            zbuf[y, x] = _INF
-        extents[y, 0], extents[y, 1] = min(lo, xa), max(hi, xb)
+        # the z-buffer is inf wherever nothing was drawn (the readers reset what they read), so a row's extent
+        # grows without clearing; an untouched row's extent is (W, 0) (_trace)
+        extents[y, 0], extents[y, 1] = min(extents[y, 0], xa), max(extents[y, 1], xb)
         bx32, by32, bz32 = np.float32(bx), np.float32(by), np.float32(bz)
         segment = zbuf[y, xa:xb]  # indices from 0 and selects: the loop vectorises
         xns = columns[xa:xb]
@@ -684,7 +679,8 @@ def _trace(qpos, model, view, region, scratch):
     """Depth of one pose ``qpos`` ``(nq,)`` into ``scratch.zbufs[0]`` (float32 mm, inf = nothing) over
     the rows ``[y0, y1)`` of the returned union box ``(y0, y1, x0, x1)`` within ``region`` ``(y0, y1, x0, x1)``
     px, in each row within the columns ``scratch.extents[0, y]`` (which may reach past the box to whole
-    SIMD vectors); elsewhere nothing is drawn and the z-buffer is stale. Uses row 0 of every
+    SIMD vectors); elsewhere nothing is drawn and the z-buffer is inf, as it must be everywhere on entry: the
+    reader of the result (:func:`_sums`, :func:`_render_one`) sets the extents back to inf. Uses row 0 of every
     :class:`Scratch` buffer."""
     zbuf, bodies, geoms, boxes = scratch.zbufs[0], scratch.bodies[0], scratch.geoms[0], scratch.boxes[0]
     extents, bounds = scratch.extents[0], scratch.bounds[0]
@@ -694,7 +690,7 @@ def _trace(qpos, model, view, region, scratch):
     if uy0 >= uy1:
         return uy0, uy0, ux0, ux0
     for y in range(uy0, uy1):
-        extents[y, 0] = extents[y, 1] = 0
+        extents[y, 0], extents[y, 1] = zbuf.shape[1], 0  # none yet: min() and max() take the first span whole
     geom_type, geom_size = model.geom_type, model.geom_size  # read once (see _kinematics)
     for g in range(geom_type.shape[0]):
         y0, y1, x0, x1 = boxes[g, 0], boxes[g, 1], boxes[g, 2], boxes[g, 3]
@@ -727,7 +723,8 @@ def _residual(t, z, clamp):
 
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def _sums(zbuf, extents, rows, frame):
-    """``(depth residual, rendered, overlap)`` of one traced hypothesis against the :class:`ObservedFrame`.
+    """``(depth residual, rendered, overlap)`` of one traced hypothesis against the :class:`ObservedFrame`;
+    sets the z-buffer's extents back to inf as it reads them.
 
     ``rows``: the traced rows ``(y0, y1)``; ``extents`` ``(H, 2)``: the columns in use in each. There every
     pixel adds :func:`_residual` (branch-free; one sum per row, which ``reassoc`` lets LLVM vectorise),
@@ -755,6 +752,7 @@ def _sums(zbuf, extents, rows, frame):
         row_rendered = row_overlap = _ZERO  # counts in float32, exact up to 2**24 per row, 8 lanes wide
         for i in range(n):
             t = zseg[i]
+            zseg[i] = _INF  # back to nothing drawn, for the next hypothesis (_trace)
             z = oseg[i]
             known = z >= 0  # z < 0: a pixel the objective leaves out (ObservedFrame)
             drawn = (t < np.inf) & known
@@ -800,6 +798,8 @@ def _render_one(i, qpos, model, view, region, scratch, out):
             t = zbuf[y, x]
             if t < np.inf:
                 image[y - region[0], x - region[2]] = np.float32(t)
+        for x in range(extents[y, 0], extents[y, 1]):  # back to nothing drawn, for the next hypothesis
+            zbuf[y, x] = _INF
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
