@@ -356,7 +356,8 @@ def test_a_hypothesis_owes_nothing_to_those_traced_before_it(hand, frame_pose):
 def test_a_failing_part_of_a_batch_is_raised_after_every_part_finished(hand):
     """The renderer's threads score parts of a batch into the caller's arrays: an error in one part is raised
     only once the other parts are done (else a part could still write into the next call's buffers), and a
-    batch is split into contiguous parts that cover it once, each with a scratch row of its own."""
+    batch is scored by as many threads as it has hypotheses (at most the renderer's), each with a scratch row
+    of its own and all taking hypotheses from one counter."""
     from hand_fit_env.render.workers import PartWorkers
 
     finished = []
@@ -387,10 +388,13 @@ def test_a_failing_part_of_a_batch_is_raised_after_every_part_finished(hand):
     if max_threads() < 2:
         pytest.skip("numba may use one thread only here (NUMBA_NUM_THREADS)")
     with RaycastDepthRenderer(hand, SMALL, threads=2) as r:
-        covered = []
-        r._run(lambda q, rows, out: covered.append((q.shape[0], rows.zbufs.shape[0], out.shape[0])),
-               np.zeros((7, 2)), np.zeros((7, 3)))
-        assert sorted(covered) == [(3, 1, 3), (4, 1, 4)]
+        for batch, threads in ((7, 2), (1, 1)):
+            calls = []
+            r._run(lambda rows, taken, calls=calls: calls.append((rows.zbufs.shape[0], rows.zbufs.ctypes.data, taken)),
+                   batch)
+            assert len(calls) == threads and all(rows == 1 for rows, _, _ in calls)
+            assert len({address for _, address, _ in calls}) == threads  # a scratch row each
+            assert all(taken is calls[0][2] for _, _, taken in calls) and calls[0][2].tolist() == [0]
 
 
 @pytest.mark.slow
@@ -964,7 +968,7 @@ def test_another_process_loads_the_kernels_from_numbas_cache(hand):
             with RaycastDepthRenderer(hand, Camera().scaled(0.25), threads=threads) as r:
                 r.pixel_sums(hand.rest_pose[None], r.observe(r.render(hand.rest_pose)[0], 40.0))
                 r.kinematics(hand.rest_pose)
-        names = ["score_serial", "render_serial", "kinematics_serial"]
+        names = ["score_batch", "render_batch", "kinematics_serial"]
         stats = {name: getattr(kernels, name).stats for name in names}
         print(json.dumps({name: [sum(s.cache_hits.values()), sum(s.cache_misses.values())]
                           for name, s in stats.items()}))

@@ -252,19 +252,18 @@ class RaycastDepthRenderer:
         if self._closed:
             raise RendererError("this renderer is closed; create a new one")
 
-    def _run(self, kernel, qpos: np.ndarray, out: np.ndarray) -> None:
-        """``kernel(qpos_part, scratch_row, out_part)`` over contiguous parts of the batch, one per thread
-        (the calling thread takes the first), each with its own scratch row; exceptions are raised here."""
-        parts = min(self._threads, qpos.shape[0])
-        if parts <= 1:
-            kernel(qpos, self._rows[0], out)
-            return
-        n = qpos.shape[0]
-        bounds = [(2 * n * k + parts) // (2 * parts) for k in range(parts + 1)]  # n k / parts, rounded
+    def _run(self, kernel, batch: int) -> None:
+        """``kernel(scratch_row, taken)`` in as many threads as there are hypotheses, at most :attr:`threads`
+        (the calling thread is one), each with its own scratch row and all with one counter ``taken``
+        ``(1,)`` int64 from which the kernel takes the batch's hypotheses one at a time (a thread that is
+        slower to start or to run takes fewer); exceptions are raised here."""
+        threads = min(self._threads, batch)
+        taken = np.zeros(1, dtype=np.int64)
         rows = self._rows
-        self._workers().run(lambda: kernel(qpos[:bounds[1]], rows[0], out[:bounds[1]]),
-                            [(kernel, (qpos[a:b], rows[t], out[a:b]))
-                             for t, (a, b) in enumerate(zip(bounds[1:-1], bounds[2:], strict=True), start=1)])
+        if threads <= 1:
+            kernel(rows[0], taken)
+            return
+        self._workers().run(lambda: kernel(rows[0], taken), [(kernel, (rows[t], taken)) for t in range(1, threads)])
 
     def _workers(self) -> PartWorkers:
         """This renderer's ``threads - 1`` worker threads (each renderer has its own; idle ones cost no CPU),
@@ -290,8 +289,8 @@ class RaycastDepthRenderer:
         out = np.empty((qpos.shape[0], region.height, region.width), dtype=np.float32)
         if qpos.shape[0]:
             box = np.array([region.y0, region.y1, region.x0, region.x1], dtype=np.int64)
-            arrays, view, render = self.scene.arrays, self._view, self._k.render_serial
-            self._run(lambda q, rows, o: render(q, arrays, view, box, rows, o), qpos, out)
+            arrays, view, render = self.scene.arrays, self._view, self._k.render_batch
+            self._run(lambda rows, taken: render(qpos, arrays, view, box, rows, out, taken), qpos.shape[0])
         return out
 
     def observe(self, observed_mm: np.ndarray, depth_clamp_mm: float,
@@ -326,8 +325,8 @@ class RaycastDepthRenderer:
         qpos = self._qpos(poses)
         raw = np.zeros((qpos.shape[0], 3), dtype=np.float64)
         if qpos.shape[0]:
-            arrays, view, full, score = self.scene.arrays, self._view, self._full, self._k.score_serial
-            self._run(lambda q, rows, o: score(q, arrays, view, full, frame, rows, o), qpos, raw)
+            arrays, view, full, score = self.scene.arrays, self._view, self._full, self._k.score_batch
+            self._run(lambda rows, taken: score(qpos, arrays, view, full, frame, rows, raw, taken), qpos.shape[0])
         observed = np.full(qpos.shape[0], float(frame.pixels))
         rendered, overlap = raw[:, 1], raw[:, 2]
         return PixelSums(depth_residual=raw[:, 0], union=observed + rendered - overlap, observed=observed,

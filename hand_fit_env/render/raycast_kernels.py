@@ -54,7 +54,9 @@ from typing import NamedTuple
 
 import mujoco
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 # MuJoCo's enum values as plain module-level ints, which numba folds into constants
 SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
@@ -768,8 +770,23 @@ def _sums(zbuf, extents, rows, frame):
 # --------------------------------------------------------------------------- batches
 # Arguments of every batch kernel: ``qpos`` ``(N, nq)`` float64, a :class:`ModelArrays`, a :class:`View`,
 # ``region`` ``(y0, y1, x0, x1)`` int64 px, (scoring) an :class:`ObservedFrame`, a :class:`Scratch` (row 0 is
-# used), ``out``. They run in the calling thread without the GIL; the renderer gives each of its threads a
-# part of the batch and a Scratch of its own row.
+# used), ``out``, ``taken``. They run in the calling thread without the GIL; the renderer runs one in each of
+# its threads at once, each with a Scratch of its own row and all with the same ``taken``.
+@intrinsic
+def _take(typingctx, counter):
+    """``counter[0] += 1`` as one atomic step; returns the value before (int64)."""
+    if not (isinstance(counter, types.Array) and counter.dtype == types.int64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        array_type = signature.args[0]
+        array = context.make_array(array_type)(context, builder, args[0])
+        first = cgutils.get_item_pointer(context, builder, array_type, array, [context.get_constant(types.intp, 0)])
+        return builder.atomic_rmw("add", first, context.get_constant(types.int64, 1), "monotonic")
+
+    return types.int64(counter), codegen
+
+
 @njit(cache=True, error_model="numpy")
 def _score_one(i, qpos, model, view, region, frame, scratch, out):
     box = _trace(qpos[i], model, view, region, scratch)
@@ -780,11 +797,15 @@ def _score_one(i, qpos, model, view, region, frame, scratch, out):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def score_serial(qpos, model, view, region, frame, scratch, out):
-    """``out[i] = (depth residual, rendered, overlap)`` ``(N, 3)`` float64 of every pose ``qpos[i]``
-    against ``frame`` over ``region`` (the full image, for the objective)."""
-    for i in range(qpos.shape[0]):
+def score_batch(qpos, model, view, region, frame, scratch, out, taken):
+    """``out[i] = (depth residual, rendered, overlap)`` ``(N, 3)`` float64 of the poses ``qpos[i]`` against
+    ``frame`` over ``region`` (the full image, for the objective), taking one ``i`` at a time from ``taken``
+    ``(1,)`` int64 (the first hypothesis no thread has taken: 0 at the start of the batch) until none is left.
+    Threads that share ``taken`` share the batch, each pose scored once, by whichever thread is free."""
+    i = _take(taken)
+    while i < qpos.shape[0]:
         _score_one(i, qpos, model, view, region, frame, scratch, out)
+        i = _take(taken)
 
 
 @njit(cache=True, error_model="numpy")
@@ -803,10 +824,13 @@ def _render_one(i, qpos, model, view, region, scratch, out):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def render_serial(qpos, model, view, region, scratch, out):
-    """Depth images ``out`` ``(N, h, w)`` float32 mm (0 = nothing) of the ``region`` of every pose."""
-    for i in range(qpos.shape[0]):
+def render_batch(qpos, model, view, region, scratch, out, taken):
+    """Depth images ``out`` ``(N, h, w)`` float32 mm (0 = nothing) of the ``region`` of the poses, taken one at
+    a time from ``taken`` as :func:`score_batch`."""
+    i = _take(taken)
+    while i < qpos.shape[0]:
         _render_one(i, qpos, model, view, region, scratch, out)
+        i = _take(taken)
 
 
 @njit(cache=True, error_model="numpy")
