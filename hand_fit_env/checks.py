@@ -58,11 +58,15 @@ def positive_number(name: str, value: object) -> float:
     return number(name, value, 0, exclusive_minimum=True)
 
 
+# numpy's dtype kinds of real numbers: floating ("f"), signed and unsigned integers ("i", "u"); not bool ("b"),
+# complex ("c") or object ("O"). The same test as np.issubdtype(dtype, np.floating or np.integer), cheaper per call.
+REAL_KINDS = ("f", "i", "u")
+
+
 def real_array(name: str, value: object) -> np.ndarray:
     """``np.asarray(value)``; ``TypeError`` unless its dtype is a real number type (float or int)."""
     array = np.asarray(value)
-    if array.dtype == object or array.dtype == bool or not (
-            np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
+    if array.dtype.kind not in REAL_KINDS:
         raise TypeError(f"{name} must be a real numeric array (float or int), got dtype {array.dtype}")
     return array
 

@@ -176,7 +176,7 @@ class HandModel:
                 f"got shape {np.shape(poses)}"
             )
         arr = arr.astype(np.float64, copy=False)
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():
             bad = sorted({int(i) for i in np.argwhere(~np.isfinite(arr))[:, 1]})
             names = ", ".join(self.dof_names[i] for i in bad[:5])
             raise ValueError(f"{name} contain NaN or infinite values (in DOF {names})")
@@ -209,6 +209,8 @@ class HandModel:
         if out_of_bounds not in OUT_OF_BOUNDS_POLICIES:
             raise ValueError(f"out_of_bounds must be one of {OUT_OF_BOUNDS_POLICIES}, got {out_of_bounds!r}")
         batch = self.validate_poses(poses, name=name)
+        if not ((batch < self.lower).any() or (batch > self.upper).any()):  # the usual case, at the least cost
+            return batch
         outside = self.out_of_bounds(batch)
         if not outside.any() or out_of_bounds == "clip":
             if np.any((batch < self.lower) | (batch > self.upper)):

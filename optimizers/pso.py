@@ -14,10 +14,14 @@ from optimizers.protocol import Optimizer, SearchSpace
 def gaussian_swarm_step(x: np.ndarray, personal_best: np.ndarray, global_best: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Eq. (3)-(4): ``v = |randn| (p - x) + |randn| (g - x)``, ``x <- x + v``, kept inside the bounds."""
-    r1 = np.abs(rng.normal(size=x.shape))
-    r2 = np.abs(rng.normal(size=x.shape))
-    velocity = r1 * (personal_best - x) + r2 * (global_best - x)
-    return np.clip(x + velocity, lower, upper)
+    # standard_normal draws what normal(size=) draws (loc 0, scale 1), with less overhead per call; the
+    # in-place steps and minimum/maximum compute what the plain expressions and np.clip compute
+    r1 = np.abs(rng.standard_normal(x.shape))
+    r2 = np.abs(rng.standard_normal(x.shape))
+    velocity = np.multiply(r1, personal_best - x, out=r1)
+    velocity += np.multiply(r2, global_best - x, out=r2)
+    velocity += x
+    return np.minimum(np.maximum(velocity, lower, out=velocity), upper, out=velocity)
 
 
 class GaussianPSO(Optimizer):

@@ -41,11 +41,12 @@ def partial_randomisation(x: np.ndarray, finger_dofs: np.ndarray, lower: np.ndar
     Returns the new positions and the ``(N, F)`` bool mask of redrawn coordinates.
     """
     mask = rng.random((x.shape[0], finger_dofs.shape[0])) < probability
+    low = lower[finger_dofs]
+    # what rng.uniform(low, high, size) draws (low + (high - low) * U, U from random()), without its slow
+    # per-element broadcasting of array bounds
+    drawn = low + (upper[finger_dofs] - low) * rng.random(mask.shape)
     x = x.copy()
-    drawn = rng.uniform(lower[finger_dofs], upper[finger_dofs], size=mask.shape)
-    sub = x[:, finger_dofs]
-    sub[mask] = drawn[mask]
-    x[:, finger_dofs] = sub
+    x[:, finger_dofs] = np.where(mask, drawn, x[:, finger_dofs])
     return x, mask
 
 

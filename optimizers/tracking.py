@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import integer
+from hand_fit_env.checks import REAL_KINDS, integer
 from optimizers.actions import ActionChain
 from optimizers.protocol import Optimizer, OptimizerError, SearchSpace
 from optimizers.results import TrackResult
@@ -262,12 +262,12 @@ def _check_asked(poses: object, optimizer: Optimizer, space: SearchSpace, left: 
     if arr.ndim != 2 or arr.shape[1] != dim or arr.shape[0] == 0:
         raise OptimizerError(f"{_who(optimizer)}: ask() must return a non-empty (k, {dim}) array, got shape "
                              f"{arr.shape}")
-    if not np.issubdtype(arr.dtype, np.floating) and not np.issubdtype(arr.dtype, np.integer):
+    if arr.dtype.kind not in REAL_KINDS:
         raise OptimizerError(f"{_who(optimizer)}: ask() returned dtype {arr.dtype}; expected real numbers")
     arr = arr.astype(np.float64, copy=False)
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise OptimizerError(f"{_who(optimizer)}: ask() returned NaN or infinite poses")
-    if np.any(arr < space.lower) or np.any(arr > space.upper):
+    if (arr < space.lower).any() or (arr > space.upper).any():
         raise OptimizerError(f"{_who(optimizer)}: ask() returned poses outside [lower, upper]; keep hypotheses "
                              "in bounds")
     if arr.shape[0] > left:
