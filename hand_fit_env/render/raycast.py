@@ -230,7 +230,7 @@ class RaycastDepthRenderer:
         # one scratch row per thread (row t for the thread that scores part t of a batch)
         self._scratch = k.Scratch(zbufs=np.full((rows, c.height, c.width), np.inf, dtype=np.float32),
                                   extents=np.empty((rows, c.height, 2), dtype=np.int64),
-                                  bounds=np.empty((rows, 2, c.height), dtype=np.float64),
+                                  bounds=np.empty((rows, 3, c.height), dtype=np.float64),
                                   bodies=np.empty((rows, nbody, k.BODY_FLOATS), dtype=np.float64),
                                   geoms=np.empty((rows, ngeom, k.GEOM_FLOATS), dtype=np.float64),
                                   boxes=np.empty((rows, ngeom, k.BOX_INTS), dtype=np.int64))

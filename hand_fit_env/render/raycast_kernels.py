@@ -83,6 +83,10 @@ SPAN_MIN_WIDTH = 16
 # the float32 ray tests' own error at a silhouette's edge (about 1e-3 px at arm's length), so no pixel a ray
 # test would hit is left out.
 SPAN_MARGIN = 0.05
+# A row's plane counts as clear of a capsule's end sphere (its rays cast with the side-only test,
+# _capsule_side_entry) where it passes more than (1 + SIDE_ONLY_MARGIN) radii from the sphere's centre: far
+# more than the float64 distance's rounding, so a row near an end always gets the whole capsule test.
+SIDE_ONLY_MARGIN = 1e-4
 # float32 lanes of the 256-bit (AVX2) vectors that the pixel loop of _cast compiles to; its rows are padded
 # to whole vectors.
 SIMD_WIDTH = 8
@@ -150,7 +154,8 @@ class Scratch(NamedTuple):
 
     zbufs: np.ndarray  # (T, H, W) float32 mm, z-buffers: inf (nothing drawn) between hypotheses
     extents: np.ndarray  # (T, H, 2) int64 px: per row, the columns [x0, x1) of the z-buffer in use (x0 >= x1: none)
-    bounds: np.ndarray  # (T, 2, H) float64 px: per row, the span (lo, hi) of the geom being cast (lo > hi: none)
+    bounds: np.ndarray  # (T, 3, H) float64 px: per row, the span (lo, hi) of the geom being cast (lo > hi: none),
+    # and (capsules) 1 where the row's rays can only enter it through its side (else 0)
     bodies: np.ndarray  # (T, nbody, BODY_FLOATS) float64, body poses
     geoms: np.ndarray  # (T, max(G, 1), GEOM_FLOATS) float64, drawn geoms in the camera frame
     boxes: np.ndarray  # (T, max(G, 1), BOX_INTS) int64, their pixel boxes
@@ -302,6 +307,26 @@ def _sphere_entry(ox, oy, oz, dx, dy, dz, r):
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _infinite_cylinder(ox, oy, dx, dy, rr):
+    """The first point of the ray in the infinite cylinder of squared radius ``rr`` about z, as
+    ``(disc, n1, a1, a, b, wz)``: ``t1 = n1 / a1`` where ``disc >= 0`` (else the ray misses it), ``a1 > 0``."""
+    a = dx * dx + dy * dy
+    b = ox * dx + oy * dy
+    wz = ox * dy - oy * dx
+    disc = a * rr - wz * wz
+    return disc, -b - np.sqrt(max(disc, _ZERO)), max(a, _TINY), a, b, wz
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _capsule_side_entry(ox, oy, dx, dy, r):
+    """A capsule's entry for the rays of a row that can only enter it through its cylindrical side (the row's
+    plane keeps clear of both end spheres, :func:`_capsule_spans`): the infinite cylinder's first point, which
+    is :func:`_capsule_entry`'s there, computed the same way."""
+    disc, n1, a1, _, _, _ = _infinite_cylinder(ox, oy, dx, dy, r * r)
+    return n1 / a1 if disc >= _ZERO else _INF
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _capsule_entry(ox, oy, oz, dx, dy, dz, r, h):
     """Capsule along the local z axis, half-length ``h``, radius ``r``.
 
@@ -310,14 +335,9 @@ def _capsule_entry(ox, oy, oz, dx, dy, dz, r, h):
     parallel to the axis (``a = 0``) gives ``t1 = 0`` and ``z1 = oz``: the end nearer the camera.
     """
     rr = r * r
-    a = dx * dx + dy * dy
-    b = ox * dx + oy * dy
-    wz = ox * dy - oy * dx
-    disc = a * rr - wz * wz
     # t1 = n1 / a1, the first point in the infinite cylinder; z1 = oz + t1 dz is compared as z1 * a1 (a1 > 0),
     # so that only the chosen entry is divided
-    n1 = -b - np.sqrt(max(disc, _ZERO))
-    a1 = max(a, _TINY)
+    disc, n1, a1, a, b, wz = _infinite_cylinder(ox, oy, dx, dy, rr)
     z1a = oz * a1 + n1 * dz
     side = abs(z1a) <= h * a1
     oc = oz - (h if z1a > _ZERO else -h)  # the camera seen from that end's sphere centre
@@ -467,9 +487,16 @@ def _capsule_spans(o, e, ey, ez, r, h, view, rows, bounds):
     if not (qa_c < 0.0 and qa_t < 0.0 and qa_b < 0.0):
         return False
     y0, y1 = rows
-    lows, highs = bounds[0, y0:y1], bounds[1, y0:y1]  # indices from 0: the loop vectorises
+    lows, highs, sides = bounds[0, y0:y1], bounds[1, y0:y1], bounds[2, y0:y1]  # indices from 0: the loop vectorises
+    clear = (r * (1.0 + SIDE_ONLY_MARGIN)) ** 2
     for i in range(lows.shape[0]):
         bx, by, bz = _row_direction(y0 + i, cy, inv_fy, ey, ez)
+        # the row's plane (through the camera, normal n = b x e) clear of both end spheres: then no ray of the
+        # row can enter through an end (an entry at |z| > h would cross a rim circle, which lies on its sphere)
+        nx, ny, nz = by * ex_z - bz * ex_y, bz * ex_ - bx * ex_z, bx * ex_y - by * ex_
+        across = -(nx * ox + ny * oy)  # n . (end centre - camera), without the z part
+        nn = clear * (nx * nx + ny * ny + nz * nz)
+        sides[i] = 1.0 if ((across - nz * top) ** 2 > nn) & ((across - nz * bottom) ** 2 > nn) else 0.0
         hit, lo_c, hi_c = _quadric_row(ox, oy, 0.0, bx, by, 0.0, ex_, ex_y, 0.0, c_c, b1_c, qa_c, half_c)
         hit_t, lo_t, hi_t = _quadric_row(ox, oy, top, bx, by, bz, ex_, ex_y, ex_z, c_t, b1_t, qa_t, half_t)
         hit_b, lo_b, hi_b = _quadric_row(ox, oy, bottom, bx, by, bz, ex_, ex_y, ex_z, c_b, b1_b, qa_b, half_b)
@@ -574,7 +601,7 @@ def _cast(kind, row, size, box, spans, view, zbuf, extents, bounds):
 
     ``row``: the geom's scratch row (centre in the camera frame, mm, and rotation geom -> camera);
     ``size`` ``(3,)`` mm. With ``spans``, each row is narrowed to the pixels that can meet the geom, computed
-    for all rows first into ``bounds`` ``(2, H)`` (:func:`_row_spans`, in float64), widened by ``SPAN_MARGIN``
+    for all rows first into ``bounds`` ``(3, H)`` (:func:`_row_spans`, in float64), widened by ``SPAN_MARGIN``
     px each side.
     """
     fy, cy = view.fy, view.cy
@@ -619,6 +646,13 @@ def _cast(kind, row, size, box, spans, view, zbuf, extents, bounds):
         bx32, by32, bz32 = np.float32(bx), np.float32(by), np.float32(bz)
         segment = zbuf[y, xa:xb]  # indices from 0 and selects: the loop vectorises
         xns = columns[xa:xb]
+        if kind == CAPSULE and spans and bounds[2, y] > 0.5:  # rays that can only enter through the side
+            for i in range(segment.shape[0]):
+                xn = xns[i]
+                t = _capsule_side_entry(ox32, oy32, bx32 + ex32 * xn, by32 + ey32 * xn, f0)
+                visible = t if (t >= znear) & (t <= zfar) else _INF
+                segment[i] = min(segment[i], visible) + _ZERO  # as below
+            continue
         for i in range(segment.shape[0]):
             xn = xns[i]
             t = _entry(kind, ox32, oy32, oz32, bx32 + ex32 * xn, by32 + ey32 * xn, bz32 + ez32 * xn, f0, f1, f2)
