@@ -307,7 +307,10 @@ def test_pixel_sums_equal_the_sums_of_rendered_images(hand, traced, traced_mediu
         images = pixel_sums(observed, r.render(batch), clamp, unknown)
         for name in SUM_FIELDS[1:]:
             np.testing.assert_array_equal(getattr(fused, name), getattr(images, name), err_msg=name)
-        np.testing.assert_allclose(fused.depth_residual, images.depth_residual, rtol=1e-9, atol=0)
+        # the fused rows' residuals are summed in float32 lanes of at most W / 8 pixels each, then in float64:
+        # at most (W / 8) float32 epsilons (2**-24) of the sum apart
+        np.testing.assert_allclose(fused.depth_residual, images.depth_residual, rtol=observed.shape[1] / 8 * 2**-24,
+                                   atol=0)
         assert (images.extra > 0).any() and (images.missed > 0).any() and (images.rendered == 0).any()
     paper = pixel_sums(observed, r.render(batch), 40.0)
     assert np.all(fused.rendered <= paper.rendered) and np.any(fused.rendered < paper.rendered)

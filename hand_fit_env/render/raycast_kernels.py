@@ -763,7 +763,8 @@ def _sums(zbuf, extents, rows, frame):
     sets the z-buffer's extents back to inf as it reads them.
 
     ``rows``: the traced rows ``(y0, y1)``; ``extents`` ``(H, 2)``: the columns in use in each. There every
-    pixel adds :func:`_residual` (branch-free; one sum per row, which ``reassoc`` lets LLVM vectorise),
+    pixel adds :func:`_residual` (branch-free; one float32 sum per row, which ``reassoc`` lets LLVM vectorise
+    into 8-wide lanes, added to the float64 total: within (W / 8) float32 epsilons of the exact sum),
     except an unknown one (observed depth < 0), which adds nothing, drawn or not;
     elsewhere nothing is drawn, so each observed pixel adds ``min(z, T)``, taken from the
     frame's prefix sums. Differences of equal prefixes are exactly 0, so a hypothesis that covers every
@@ -784,7 +785,7 @@ def _sums(zbuf, extents, rows, frame):
         zseg = zbuf[y, lo:hi]
         oseg = observed[y, lo:hi]
         n = zseg.shape[0]
-        row_sum = 0.0
+        row_sum = _ZERO
         row_rendered = row_overlap = _ZERO  # counts in float32, exact up to 2**24 per row, 8 lanes wide
         for i in range(n):
             t = zseg[i]
@@ -794,7 +795,7 @@ def _sums(zbuf, extents, rows, frame):
             drawn = (t < np.inf) & known
             row_rendered += _ONE if drawn else _ZERO
             row_overlap += _ONE if drawn & (z > 0) else _ZERO
-            row_sum += _residual(t, z, clamp) if known else 0.0
+            row_sum += _residual(t, z, clamp) if known else _ZERO
         residual += row_sum
         rendered += int(row_rendered)
         overlap += int(row_overlap)
