@@ -83,9 +83,10 @@ SPAN_MIN_WIDTH = 16
 # the float32 ray tests' own error at a silhouette's edge (about 1e-3 px at arm's length), so no pixel a ray
 # test would hit is left out.
 SPAN_MARGIN = 0.05
-# A row's plane counts as clear of a capsule's end sphere (its rays cast with the side-only test,
-# _capsule_side_entry) where it passes more than (1 + SIDE_ONLY_MARGIN) radii from the sphere's centre: far
-# more than the float64 distance's rounding, so a row near an end always gets the whole capsule test.
+# A capsule row is cast with the side-only test (_capsule_side_entry) where its plane passes more than
+# (1 + SIDE_ONLY_MARGIN) radii from the axis at both rims and meets the axis within (1 - SIDE_ONLY_MARGIN) h
+# of the centre (_capsule_spans): far more than the float64 test's rounding, so a row near a rim always gets
+# the whole capsule test.
 SIDE_ONLY_MARGIN = 1e-4
 # float32 lanes of the 256-bit (AVX2) vectors that the pixel loop of _cast compiles to; its rows are padded
 # to whole vectors.
@@ -488,15 +489,18 @@ def _capsule_spans(o, e, ey, ez, r, h, view, rows, bounds):
         return False
     y0, y1 = rows
     lows, highs, sides = bounds[0, y0:y1], bounds[1, y0:y1], bounds[2, y0:y1]  # indices from 0: the loop vectorises
-    clear = (r * (1.0 + SIDE_ONLY_MARGIN)) ** 2
+    clear, inside = (r * (1.0 + SIDE_ONLY_MARGIN)) ** 2, (h * (1.0 - SIDE_ONLY_MARGIN)) ** 2
     for i in range(lows.shape[0]):
         bx, by, bz = _row_direction(y0 + i, cy, inv_fy, ey, ez)
-        # the row's plane (through the camera, normal n = b x e) clear of both end spheres: then no ray of the
-        # row can enter through an end (an entry at |z| > h would cross a rim circle, which lies on its sphere)
+        # side only: the row's plane (through the camera, normal n = b x e) meets neither rim circle (radius r
+        # at z = +-h: the lines n.(p - o) = 0 in the planes z = +-h pass more than r from the axis) and meets
+        # the axis within |z| < h. Then its section of the infinite cylinder, an ellipse about that point (or
+        # nothing), lies within |z| < h, and so does every ray's first point in the cylinder: the entry.
         nx, ny, nz = by * ex_z - bz * ex_y, bz * ex_ - bx * ex_z, bx * ex_y - by * ex_
-        across = -(nx * ox + ny * oy)  # n . (end centre - camera), without the z part
-        nn = clear * (nx * nx + ny * ny + nz * nz)
-        sides[i] = 1.0 if ((across - nz * top) ** 2 > nn) & ((across - nz * bottom) ** 2 > nn) else 0.0
+        across = -(nx * ox + ny * oy)
+        off_axis = clear * (nx * nx + ny * ny)
+        sides[i] = 1.0 if (((across - nz * top) ** 2 > off_axis) & ((across - nz * bottom) ** 2 > off_axis)
+                           & ((across - nz * oz) ** 2 < inside * (nz * nz))) else 0.0
         hit, lo_c, hi_c = _quadric_row(ox, oy, 0.0, bx, by, 0.0, ex_, ex_y, 0.0, c_c, b1_c, qa_c, half_c)
         hit_t, lo_t, hi_t = _quadric_row(ox, oy, top, bx, by, bz, ex_, ex_y, ex_z, c_t, b1_t, qa_t, half_t)
         hit_b, lo_b, hi_b = _quadric_row(ox, oy, bottom, bx, by, bz, ex_, ex_y, ex_z, c_b, b1_b, qa_b, half_b)
