@@ -318,6 +318,25 @@ def test_pixel_sums_equal_the_sums_of_rendered_images(hand, traced, traced_mediu
         r.observe(observed, 40.0, observed > 0)
 
 
+def test_observe_prefix_sums_are_numpys_cumulative_sums(traced_medium, frame_pose):
+    """observe()'s one-pass kernel adds the same float64 values in the same order as np.cumsum would."""
+    r = traced_medium
+    observed = r.render(frame_pose)[0]
+    rng = np.random.default_rng(5)
+    observed[rng.random(observed.shape) < 0.05] = 0.0
+    speckle = rng.random(observed.shape) < 0.01
+    observed[speckle] = rng.uniform(300.0, 1500.0, speckle.sum())
+    unknown = unknown_pixels(observed, 2)
+    frame = r.observe(observed, 17.5, unknown)
+    depth = np.where(unknown, np.float32(-1), observed)
+    missed = np.minimum(np.maximum(depth, 0), np.float32(17.5)).astype(np.float64)
+    row_prefix = np.zeros((depth.shape[0], depth.shape[1] + 1))
+    np.cumsum(missed, axis=1, out=row_prefix[:, 1:])
+    np.testing.assert_array_equal(frame.row_prefix, row_prefix)
+    np.testing.assert_array_equal(frame.rows_prefix, np.concatenate([[0.0], np.cumsum(row_prefix[:, -1])]))
+    assert frame.pixels == np.count_nonzero(observed > 0) and unknown.any()
+
+
 # ------------------------------------------------------------------------------ 4. determinism
 def test_one_and_two_threads_give_identical_results(hand, frame_pose):
     if max_threads() < 2:

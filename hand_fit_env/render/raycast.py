@@ -304,12 +304,10 @@ class RaycastDepthRenderer:
         if unknown is not None:
             depth = np.where(checked_unknown(unknown, depth > 0), np.float32(-1), depth)
         clamp = np.float32(depth_clamp_mm)
-        missed = np.minimum(np.maximum(depth, 0), clamp).astype(np.float64)  # added where nothing is drawn
-        row_prefix = np.zeros((depth.shape[0], depth.shape[1] + 1))
-        np.cumsum(missed, axis=1, out=row_prefix[:, 1:])
-        rows_prefix = np.zeros(depth.shape[0] + 1)
-        np.cumsum(row_prefix[:, -1], out=rows_prefix[1:])
-        return self._k.ObservedFrame(depth, int(np.count_nonzero(depth > 0)), row_prefix, rows_prefix, clamp)
+        row_prefix = np.empty((depth.shape[0], depth.shape[1] + 1))  # of min(z, T): what a pixel drawn by none adds
+        rows_prefix = np.empty(depth.shape[0] + 1)
+        pixels = self._k.prefix_sums(depth, clamp, row_prefix, rows_prefix)
+        return self._k.ObservedFrame(depth, int(pixels), row_prefix, rows_prefix, clamp)
 
     def pixel_sums(self, poses: np.ndarray, frame: ObservedFrame) -> PixelSums:
         """The objective's pixel sums of ``poses`` ``(N, D)`` against ``frame``, over the full image.

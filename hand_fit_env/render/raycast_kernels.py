@@ -806,6 +806,27 @@ def _sums(zbuf, extents, rows, frame):
     return residual, rendered, overlap
 
 
+@njit(cache=True, error_model="numpy")
+def prefix_sums(depth, clamp, row_prefix, rows_prefix):
+    """The :class:`ObservedFrame` sums of ``depth`` ``(H, W)`` float32 mm (0: no hand, -1: unknown) and ``clamp``
+    (float32 mm): ``row_prefix`` ``(H, W + 1)`` float64, per row the running sum over columns of
+    ``min(max(z, 0), T)``; ``rows_prefix`` ``(H + 1,)``, the running sum of whole rows; returns the number of hand
+    pixels (``z > 0``). The same sums, added in the same order, as ``np.cumsum`` of those values, in one pass."""
+    height, width = depth.shape
+    pixels = 0
+    rows_prefix[0] = 0.0
+    for y in range(height):
+        total = 0.0
+        row_prefix[y, 0] = 0.0
+        for x in range(width):
+            z = depth[y, x]
+            total += np.float64(min(max(z, _ZERO), clamp))
+            row_prefix[y, x + 1] = total
+            pixels += 1 if z > _ZERO else 0
+        rows_prefix[y + 1] = rows_prefix[y] + total
+    return pixels
+
+
 # --------------------------------------------------------------------------- batches
 # Arguments of every batch kernel: ``qpos`` ``(N, nq)`` float64, a :class:`ModelArrays`, a :class:`View`,
 # ``region`` ``(y0, y1, x0, x1)`` int64 px, (scoring) an :class:`ObservedFrame`, a :class:`Scratch` (row 0 is
