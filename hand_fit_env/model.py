@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import threading
 from decimal import Decimal
 from importlib import resources
 from pathlib import Path
@@ -93,6 +94,8 @@ class HandModel:
         except ValueError as exc:
             raise ValueError(f"could not load the MJCF hand {str(self.path)!r}: {exc}") from exc
         self._keypoints: KeypointReader | None = None
+        # keypoints()' MjData per calling thread (making one costs about 0.8 ms, more than the kinematics)
+        self._keypoint_data: dict[int, mujoco.MjData] = {}
         self._shaped: dict[HandShape | None, HandModel] = {}
         m = self.mj_model
         if m.njnt == 0:
@@ -267,7 +270,9 @@ class HandModel:
         batch = model.validate_poses(poses)
         if model._keypoints is None:
             model._keypoints = KeypointReader(model.mj_model)
-        data = mujoco.MjData(model.mj_model)
+        data = model._keypoint_data.get(threading.get_ident())
+        if data is None:
+            data = model._keypoint_data[threading.get_ident()] = mujoco.MjData(model.mj_model)
         out = np.empty((batch.shape[0], len(KEYPOINT_NAMES), 3))
         for i, qpos in enumerate(model.pose_to_qpos(batch)):
             data.qpos[:] = qpos
