@@ -191,7 +191,8 @@ def smoothness_term(poses: np.ndarray, previous_estimate: np.ndarray | None) -> 
     poses = np.atleast_2d(poses)
     if previous_estimate is None:
         return np.zeros(poses.shape[0])
-    return np.linalg.norm(poses - np.asarray(previous_estimate, dtype=np.float64), axis=1)
+    step = poses - np.asarray(previous_estimate, dtype=np.float64)
+    return np.sqrt(np.add.reduce(step * step, axis=1))  # np.linalg.norm(step, axis=1)'s sums, without its checks
 
 
 def combine(
