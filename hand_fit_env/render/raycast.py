@@ -227,14 +227,13 @@ class RaycastDepthRenderer:
                             columns=((np.arange(c.width) - c.cx) / c.fx).astype(np.float32))
         self._full = np.array([0, c.height, 0, c.width], dtype=np.int64)
         rows, nbody, ngeom = self._threads, len(s.arrays.body_parent), max(len(s.geom_ids), 1)
-        # one scratch row per thread (row t for the thread that scores part t of a batch)
-        self._scratch = k.Scratch(zbufs=np.full((rows, c.height, c.width), np.inf, dtype=np.float32),
-                                  extents=np.empty((rows, c.height, 2), dtype=np.int64),
-                                  bounds=np.empty((rows, 3, c.height), dtype=np.float64),
-                                  bodies=np.empty((rows, nbody, k.BODY_FLOATS), dtype=np.float64),
-                                  geoms=np.empty((rows, ngeom, k.GEOM_FLOATS), dtype=np.float64),
-                                  boxes=np.empty((rows, ngeom, k.BOX_INTS), dtype=np.int64))
-        self._rows = [k.Scratch(*(buffer[t:t + 1] for buffer in self._scratch)) for t in range(rows)]
+        # a scratch row of its own for each thread, each buffer allocated apart (no cache line written by two threads)
+        self._rows = [k.Scratch(zbufs=np.full((1, c.height, c.width), np.inf, dtype=np.float32),
+                                extents=np.empty((1, c.height, 2), dtype=np.int64),
+                                bounds=np.empty((1, 3, c.height), dtype=np.float64),
+                                bodies=np.empty((1, nbody, k.BODY_FLOATS), dtype=np.float64),
+                                geoms=np.empty((1, ngeom, k.GEOM_FLOATS), dtype=np.float64),
+                                boxes=np.empty((1, ngeom, k.BOX_INTS), dtype=np.int64)) for _ in range(rows)]
         self._pool: PartWorkers | None = None
         self._pool_pid: int | None = None
         self._closed = False
@@ -348,7 +347,7 @@ class RaycastDepthRenderer:
         if self._pool is not None and self._pool_pid == os.getpid():
             self._pool.close()
         self._pool = None
-        self._scratch = self._rows = None
+        self._rows = None
         self._closed = True
 
     def __enter__(self) -> RaycastDepthRenderer:
