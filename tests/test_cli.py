@@ -6,6 +6,7 @@ test_bench.py.
 
 import importlib.util
 import json
+import re
 
 import cv2
 import numpy as np
@@ -45,6 +46,7 @@ def test_speed_command_reports_throughput(capsys):
     for line in ("naive mujoco.Renderer loop", "evaluate() [egl, 1 process(es), batch 16", "x the naive loop",
                  "tracking", "peak resident"):
         assert line in text
+    assert re.search(r"1 frames; runs: [0-9.]+, [0-9.]+\)", text)  # the median of --repeats tracking runs
 
 
 def test_speed_measures_raycast_at_each_thread_count(capsys):

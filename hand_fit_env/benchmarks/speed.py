@@ -12,7 +12,9 @@ Measures, in one process on this machine:
    hypotheses are scattered (5 mm, 3 degrees) around the ground truth of a
    paper-synthetic frame. Reported: the medians of each rate and of the per-repetition ratio.
 2. Tracking frames/s: PSOPF at ``--evaluations-per-frame`` on the first ``--track-frames``
-   frames of paper-synthetic.
+   frames of paper-synthetic, ``--repeats`` runs on one environment (each from frame 0 with the same
+   seed; the first also pays the backend's start: its threads, the first calls), reported as the median
+   run and each run's rate.
 3. Memory: resident memory before and after 10,000 further evaluations, and the process's
    peak resident memory (which includes the naive renderer).
 """
@@ -85,7 +87,8 @@ def measure(
     threads) setup of ``settings`` (a sequence with ground truth; the camera and EGL's tessellation are
     taken from it, the tessellation for ``"egl"`` only); returns a flat dict keyed by setup
     ``"<backend>x<workers>"`` (raycast: ``"raycastx<workers>t<threads>"``): ``<setup>_per_s``, ``<setup>_ratio``,
-    ``<setup>_track_frames_per_s``, ``<setup>_rss_before_mb``/``_after_mb``; ``setups`` lists them."""
+    ``<setup>_track_frames_per_s`` (the median run) and ``<setup>_track_frames_per_s_runs``,
+    ``<setup>_rss_before_mb``/``_after_mb``; ``setups`` lists them."""
     tessellation = settings.tessellation
     setups = [settings.replace(backend=backend, eval_workers=workers, threads=count if backend == "raycast" else None,
                                tessellation=tessellation if backend == "egl" else None)
@@ -137,10 +140,14 @@ def measure(
     for name, setup in zip(names, setups, strict=True):
         env = _open_env(setup, 0, seed)
         try:
-            start = time.perf_counter()
-            result = optimizers.track(env, optimizers.make("psopf"), evaluations_per_frame, seed=seed,
-                                      max_frames=track_frames)
-            out[f"{name}_track_frames_per_s"] = result.num_frames / (time.perf_counter() - start)
+            runs = []
+            for _ in range(repeats):
+                start = time.perf_counter()
+                result = optimizers.track(env, optimizers.make("psopf"), evaluations_per_frame, seed=seed,
+                                          max_frames=track_frames)
+                runs.append(result.num_frames / (time.perf_counter() - start))
+            out[f"{name}_track_frames_per_s"] = float(np.median(runs))
+            out[f"{name}_track_frames_per_s_runs"] = runs
         finally:
             env.close()
     out.update(track_frames=track_frames, evaluations_per_frame=evaluations_per_frame,

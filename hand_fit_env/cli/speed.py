@@ -26,7 +26,8 @@ def add_speed(command) -> None:
                      description=speed_benchmark.__doc__.split("\n\n")[0].replace("``", ""))
     add = parser.add_argument
     add("--batch", type=positive_int, default=512, help="hypotheses per evaluate() call")
-    add("--repeats", type=positive_int, default=5, help="interleaved repetitions; medians are reported")
+    add("--repeats", type=positive_int, default=5,
+        help="interleaved repetitions of the throughput, and runs of the tracking; medians are reported")
     add("--naive-poses", type=positive_int, default=64, help="hypotheses the naive loop scores per repetition")
     add("--scale", type=parse_scale, default=default_scale(), help="image scale of the 640x480 Kinect camera "
         "(0.5: 320x240)")
@@ -89,7 +90,8 @@ def _print(r: dict) -> None:
         print(f"evaluate() [{backend}, {workers} process(es), batch {r['batch']}, {detail}]: "
               f"{r[f'{b}_per_s']:.0f} evaluations/s, "
               f"{r[f'{b}_ratio']:.1f}x the naive loop; tracking {r[f'{b}_track_frames_per_s']:.2f} frames/s "
-              f"(psopf, {r['evaluations_per_frame']} evaluations per frame, {r['track_frames']} frames); "
+              f"(psopf, {r['evaluations_per_frame']} evaluations per frame, {r['track_frames']} frames; runs: "
+              f"{', '.join(f'{v:.2f}' for v in r[f'{b}_track_frames_per_s_runs'])}); "
               f"resident memory {r[f'{b}_rss_before_mb']:.0f} MB -> {r[f'{b}_rss_after_mb']:.0f} MB over "
               f"{r['memory_evaluations']} evaluations")
     for name, count in r["full_frame_renders_per_repetition"].items():
