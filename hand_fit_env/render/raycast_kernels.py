@@ -31,10 +31,11 @@ their fields. They live in this file so that numba's cache, which is keyed on
 this file, is invalidated whenever a record or a constant changes.
 
 The batch kernels run in the calling thread and release the GIL (``nogil=True``): the renderer runs them
-from several Python threads at once, each on its own part of the batch and its own :class:`Scratch` row, so
-results do not depend on the thread count. numba's own parallel machinery (``prange``) is not used: its
-kernels doubled the cold compile (35 s against 15 s on this project's 2-core machine) and its GNU OpenMP
-layer cannot run in a forked child.
+from several Python threads at once, each with its own :class:`Scratch`, taking the batch's hypotheses one at
+a time from a shared atomic counter; each hypothesis is computed whole by one thread and owes nothing to the
+ones before it (the z-buffer is inf between hypotheses), so results do not depend on the thread count.
+numba's own parallel machinery (``prange``) is not used: its kernels doubled the cold compile (35 s against
+15 s on this project's 2-core machine) and its GNU OpenMP layer cannot run in a forked child.
 Helpers are plain ``njit`` functions: LLVM inlines them into the pixel loops, which stay 8-wide SIMD,
 and ``_cast`` is compiled once per geom kind because :func:`_trace` passes the kind as a literal.
 numba's own inlining (``inline="always"``) of the same helpers into the five loops doubled the cold
@@ -150,8 +151,8 @@ class ObservedFrame(NamedTuple):
 
 
 class Scratch(NamedTuple):
-    """Work buffers; the batch kernels use row 0 (the renderer passes each thread a view of its own row).
-    ``T`` rows, ``G`` drawn geoms (at least 1 row)."""
+    """Work buffers; the batch kernels use row 0 (the renderer gives each of its threads a Scratch of its own,
+    ``T = 1``). ``T`` rows, ``G`` drawn geoms (at least 1 row)."""
 
     zbufs: np.ndarray  # (T, H, W) float32 mm, z-buffers: inf (nothing drawn) between hypotheses
     extents: np.ndarray  # (T, H, 2) int64 px: per row, the columns [x0, x1) of the z-buffer in use (x0 >= x1: none)
@@ -321,8 +322,8 @@ def _infinite_cylinder(ox, oy, dx, dy, rr):
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _capsule_side_entry(ox, oy, dx, dy, r):
     """A capsule's entry for the rays of a row that can only enter it through its cylindrical side (the row's
-    plane keeps clear of both end spheres, :func:`_capsule_spans`): the infinite cylinder's first point, which
-    is :func:`_capsule_entry`'s there, computed the same way."""
+    plane meets neither rim circle and crosses the axis between them, :func:`_capsule_spans`): the infinite
+    cylinder's first point, which is :func:`_capsule_entry`'s there, computed the same way."""
     disc, n1, a1, _, _, _ = _infinite_cylinder(ox, oy, dx, dy, r * r)
     return n1 / a1 if disc >= _ZERO else _INF
 
