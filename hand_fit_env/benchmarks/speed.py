@@ -58,6 +58,23 @@ def _steady_rate(base, poses: np.ndarray, min_seconds: float) -> float:
             return calls * poses.shape[0] / elapsed
 
 
+def _tracking_rates(settings: EnvSettings, runs: int, evaluations_per_frame: int, frames: int,
+                    seed: int) -> list[float]:
+    """Frames/s of ``runs`` psopf tracking runs of the first ``frames`` frames, one after another on one
+    environment of ``settings`` (each from frame 0 with ``seed``)."""
+    env = _open_env(settings, 0, seed)
+    try:
+        rates = []
+        for _ in range(runs):
+            start = time.perf_counter()
+            result = optimizers.track(env, optimizers.make("psopf"), evaluations_per_frame, seed=seed,
+                                      max_frames=frames)
+            rates.append(result.num_frames / (time.perf_counter() - start))
+        return rates
+    finally:
+        env.close()
+
+
 def _open_env(settings: EnvSettings, frame: int, seed: int):
     """The environment of ``settings`` at ``frame`` of its sequence (stepped there with the ground truth)."""
     env = settings.make_env()
@@ -138,18 +155,9 @@ def measure(
             env.close()
 
     for name, setup in zip(names, setups, strict=True):
-        env = _open_env(setup, 0, seed)
-        try:
-            runs = []
-            for _ in range(repeats):
-                start = time.perf_counter()
-                result = optimizers.track(env, optimizers.make("psopf"), evaluations_per_frame, seed=seed,
-                                          max_frames=track_frames)
-                runs.append(result.num_frames / (time.perf_counter() - start))
-            out[f"{name}_track_frames_per_s"] = float(np.median(runs))
-            out[f"{name}_track_frames_per_s_runs"] = runs
-        finally:
-            env.close()
+        runs = _tracking_rates(setup, repeats, evaluations_per_frame, track_frames, seed)
+        out[f"{name}_track_frames_per_s"] = float(np.median(runs))
+        out[f"{name}_track_frames_per_s_runs"] = runs
     out.update(track_frames=track_frames, evaluations_per_frame=evaluations_per_frame,
                peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
     return out
