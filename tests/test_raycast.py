@@ -740,14 +740,15 @@ def test_row_spans_leave_out_no_pixel_a_ray_meets(hand, tmp_path):
     assert compared > 100_000  # the geoms were seen
 
 
-def test_capsule_rows_clear_of_both_ends_draw_what_the_whole_test_draws(tmp_path):
-    """A long capsule seen from the side, upright and tilted: the rows whose plane keeps clear of both end
-    spheres (cast with the side-only test) and the others draw exactly what casting every pixel with the whole
-    capsule test draws, and both kinds of row occur."""
+def test_capsule_rows_entered_only_through_the_side_draw_what_the_whole_test_draws(tmp_path):
+    """A long capsule seen from the side, upright and tilted: the rows whose plane meets neither rim circle and
+    crosses the axis between them (cast with the side-only test) and the others draw exactly what casting every
+    pixel with the whole capsule test draws, and both kinds of row occur."""
     geoms = ['<geom type="capsule" size="0.012" fromto="0 -0.09 0.35 0 0.09 0.4"/>',
              '<geom type="capsule" size="0.02" fromto="-0.06 0.07 0.5 0.05 -0.08 0.45"/>']
     model = write_model(tmp_path, "long", geoms)
-    with RaycastDepthRenderer(model, Camera(), threads=1) as renderer:
+    camera = Camera()
+    with RaycastDepthRenderer(model, camera, threads=1) as renderer:
         (narrow, _), (whole, _) = (cast_each_geom(renderer, np.zeros(2), spans) for spans in (True, False))
         for g, (a, b) in enumerate(zip(narrow, whole, strict=True)):
             np.testing.assert_array_equal(a, b, err_msg=f"capsule {g}")
@@ -756,15 +757,15 @@ def test_capsule_rows_clear_of_both_ends_draw_what_the_whole_test_draws(tmp_path
         boxes = np.zeros((2, kernels.BOX_INTS), dtype=np.int64)
         kernels._pixel_boxes(geoms_in_camera[0], renderer.scene.arrays, renderer._view, renderer._full, boxes)
         for g, box in enumerate(boxes):
-            bounds = np.zeros((3, 480))
-            extents = np.zeros((480, 2), dtype=np.int64)
-            extents[:, 0] = 640
+            zbuf = np.full(camera.shape, np.inf, dtype=np.float32)
+            extents = np.zeros((camera.height, 2), dtype=np.int64)
+            extents[:, 0] = camera.width
+            bounds = np.zeros((3, camera.height))
             kernels._cast(kernels.CAPSULE, geoms_in_camera[0, g], renderer.scene.arrays.geom_size[g],
-                          tuple(int(v) for v in box[:4]), True, renderer._view, np.full((480, 640), np.inf,
-                                                                                       dtype=np.float32),
-                          extents, bounds)
-            flags = bounds[2, box[0]:box[1]][bounds[0, box[0]:box[1]] <= bounds[1, box[0]:box[1]]]
-            assert 0.3 < flags.mean() < 0.95, (g, flags.mean())  # side-only rows, and rows through an end
+                          tuple(int(v) for v in box[:4]), True, renderer._view, zbuf, extents, bounds)
+            rows = slice(box[0], box[1])
+            side_only = bounds[2, rows][bounds[0, rows] <= bounds[1, rows]]  # of the rows the capsule is in
+            assert 0.3 < side_only.mean() < 0.95, (g, side_only.mean())  # side-only rows, and rows through an end
 
 
 # ------------------------------------------------------------------------------ 12. what is drawn

@@ -477,6 +477,8 @@ def _capsule_spans(o, e, ey, ez, r, h, view, rows, bounds):
     ``|z| <= h`` (the ends of the cylinder's interval) or pass through the rim of an end, which lies in that
     end's sphere. So the span runs from the least to the greatest of the cylinder's interval ends that touch
     within ``|z| <= h`` and the spheres' interval ends; a row that misses the infinite cylinder misses it all.
+    Also writes ``bounds[2, y]``: 1 where the row's rays can only enter through the cylindrical side (cast with
+    :func:`_capsule_side_entry`), else 0.
     """
     ox, oy, oz = o
     ex_, ex_y, ex_z = e
