@@ -215,10 +215,8 @@ class HandModel:
         if not ((batch < self.lower).any() or (batch > self.upper).any()):  # the usual case, at the least cost
             return batch
         outside = self.out_of_bounds(batch)
-        if not outside.any() or out_of_bounds == "clip":
-            if np.any((batch < self.lower) | (batch > self.upper)):
-                batch = np.clip(batch, self.lower, self.upper)
-            return batch
+        if not outside.any() or out_of_bounds == "clip":  # some value past a bound: onto it
+            return np.clip(batch, self.lower, self.upper)
         row = batch[int(np.argmax(outside))]
         tolerance = self.bound_tolerance
         bad = np.flatnonzero((row < self.lower - tolerance) | (row > self.upper + tolerance))
