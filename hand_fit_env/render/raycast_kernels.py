@@ -642,7 +642,7 @@ def _cast(kind, row, size, box, spans, view, zbuf, extents, bounds):
         yn = (y - cy) / fy
         bx, by, bz = eyx * yn + ezx, eyy * yn + ezy, eyz * yn + ezz
         # whole vectors: the loop then never falls back to its scalar remainder. The extra pixels are tested
-        # exactly like the others (cleared first like any pixel new to the row's extent): a real ray test,
+        # exactly like the others (inf beforehand, like every pixel nothing has drawn): a real ray test,
         # so whatever they find is right.
         width = ((xb - xa + SIMD_WIDTH - 1) // SIMD_WIDTH) * SIMD_WIDTH
         xb = min(zbuf.shape[1], xa + width)
