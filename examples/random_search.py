@@ -7,7 +7,7 @@ shrinks by ``shrink`` after every batch, and keeps the best. Use it like a built
     from random_search import RandomSearch
 
     optimizers.register("random-search", RandomSearch)
-    result = optimizers.track(env, optimizers.make("random-search"), evaluations_per_frame=1800)
+    result = hand_fit_env.track(env, optimizers.make("random-search"), evaluations_per_frame=1800)
 
 ``register`` reaches this process only. For the ``hand-fit`` commands (and bench worker
 processes) a package declares it under the ``hand_fit_env.optimizers`` entry-point group::

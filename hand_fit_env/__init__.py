@@ -28,9 +28,11 @@ from hand_fit_env.model import HandModel, bundled_model_path  # noqa: E402
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, likelihood, matching_error  # noqa: E402
 from hand_fit_env.registration import ENV_ID, register  # noqa: E402
 from hand_fit_env.render import DepthRenderer, EGLDepthRenderer, RendererError, make_renderer  # noqa: E402
+from hand_fit_env.results import TrackResult  # noqa: E402
 from hand_fit_env.sequences import DepthSequence, FrameSequence, SyntheticSequence, make_sequence  # noqa: E402
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings  # noqa: E402
 from hand_fit_env.shape import HandShape  # noqa: E402
+from hand_fit_env.tracking import track  # noqa: E402
 
 register()
 
@@ -55,10 +57,12 @@ __all__ = [
     "RendererError",
     "FrameSequence",
     "SyntheticSequence",
+    "TrackResult",
     "bundled_model_path",
     "calibrate",
     "likelihood",
     "make_renderer",
     "make_sequence",
     "matching_error",
+    "track",
 ]

@@ -33,11 +33,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import optimizers
-from hand_fit_env.checks import integer
 from hand_fit_env.evaluation import FrameEvaluator, frame_evaluator
 from hand_fit_env.model import HandModel
 from hand_fit_env.settings import EnvSettings
 from hand_fit_env.shape import FINGERS, HandShape
+from hand_fit_env.tracking import track
+from optimizers.checks import integer
 
 logger = logging.getLogger(__name__)
 
@@ -175,7 +176,7 @@ def _initial_poses(settings: EnvSettings, frames: int, span: int, budget: int, s
         base = env.unwrapped
         last = min(span, base.num_frames) - 1
         chosen = np.unique(np.linspace(0, last, frames).round().astype(np.int64))
-        result = optimizers.track(env, optimizers.make(POSE_METHOD), budget, seed=seed, max_frames=last + 1)
+        result = track(env, optimizers.make(POSE_METHOD), budget, seed=seed, max_frames=last + 1)
         observed = [base.observed_frame(int(t)) for t in chosen]
         return chosen, result.estimates[chosen].copy(), _FrameSet(base.settings, base.camera, observed, base.model)
     finally:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from hand_fit_env.checks import integer, number, positive_number
+from optimizers.checks import integer, number, positive_number
 
 #: the fields of view (degrees, per image axis) :meth:`Camera.check_plausible` accepts
 FIELD_OF_VIEW_DEG = (1.0, 178.0)

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from hand_fit_env.camera import Camera
-from hand_fit_env.checks import integer, positive_number
 from hand_fit_env.evaluation import Evaluator, frame_evaluator
 from hand_fit_env.keypoints import KeypointReader
 from hand_fit_env.model import OUT_OF_BOUNDS_POLICIES, HandModel
@@ -23,6 +22,7 @@ from hand_fit_env.parallel import ParallelEvaluator
 from hand_fit_env.render import check_renderer_options
 from hand_fit_env.sequences import FrameSequence
 from hand_fit_env.settings import EnvSettings
+from optimizers.checks import integer, positive_number
 
 RENDER_MODES = ("rgb_array",)
 

@@ -29,10 +29,10 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from hand_fit_env.camera import Camera, RegionOfInterest
-from hand_fit_env.checks import integer
 from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine, pixel_sums, unknown_pixels
 from hand_fit_env.render import make_renderer
 from hand_fit_env.render.base import DepthRenderer, FusedDepthRenderer
+from optimizers.checks import integer
 
 DEFAULT_ROI_MARGIN_PX = 16  # pixels around the observed hand's bounding box
 

@@ -18,9 +18,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from hand_fit_env.checks import real_array
 from hand_fit_env.keypoints import KEYPOINT_NAMES, KeypointReader
 from hand_fit_env.shape import HandShape, apply_shape, resolve_shape
+from optimizers.checks import real_array
 
 BUNDLED_MODEL_NAME = "hand.xml"
 #: what to do with a pose outside ``[lower, upper]`` (:meth:`HandModel.check_poses`)

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from hand_fit_env.checks import float_array, integer, number
+from optimizers.checks import float_array, integer, number
 
 PAPER_LAMBDA_D = 1.0
 PAPER_LAMBDA_S = 2.22

@@ -22,11 +22,11 @@ from typing import Any
 import numpy as np
 
 from hand_fit_env.camera import Camera
-from hand_fit_env.checks import integer
 from hand_fit_env.evaluation import frame_evaluator
 from hand_fit_env.model import HandModel
 from hand_fit_env.objective import ErrorTerms, PixelSums, combine
 from hand_fit_env.settings import EnvSettings
+from optimizers.checks import integer
 
 
 def _serve(connection, camera: Camera, settings: EnvSettings) -> None:

@@ -6,7 +6,7 @@ A run folder holds:
   camera scale, ``null`` for a recording's own camera; renderer backend, tessellation, raycast
   threads, segmentation band, maximum depth, depth scale, mask file) and the run (method and its
   parameters, seed, evaluations per frame, frames);
-- ``estimates.npz``: the :class:`~optimizers.results.TrackResult` (poses, per-frame errors,
+- ``estimates.npz``: the :class:`~hand_fit_env.results.TrackResult` (poses, per-frame errors,
   evaluations, wall times);
 - ``estimates.csv``: one row per frame, ``frame`` then the pose in the model's DOF names (mm, degrees);
 - ``errors.csv``: per frame ``matching_error``, ``joint_angle_error_deg`` (empty without ground
@@ -32,8 +32,8 @@ import numpy as np
 
 from hand_fit_env.drawing import View, draw_rows, make_view
 from hand_fit_env.files import atomic_path, write_atomic
+from hand_fit_env.results import TrackResult
 from hand_fit_env.settings import EnvSettings
-from optimizers.results import TrackResult
 
 RUN_FILE = "run.json"
 

@@ -71,7 +71,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from hand_fit_env.checks import integer, positive_number
+from optimizers.checks import integer, positive_number
 
 #: default upper bound on a hand blob's metric area (m^2): a hand with a forearm stub is well under it
 MAX_HAND_AREA_M2 = 0.06

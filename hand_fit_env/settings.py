@@ -18,11 +18,11 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from hand_fit_env.camera import Camera
-from hand_fit_env.checks import integer
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
 from hand_fit_env.objective import ObjectiveWeights
 from hand_fit_env.sequences import apply_mask, make_sequence
 from hand_fit_env.shape import HandShape, resolve_shape
+from optimizers.checks import integer
 
 #: settings that change the speed or how a run is watched, never its numbers (left out of a job's identity)
 RESULT_NEUTRAL = ("threads", "render_mode")

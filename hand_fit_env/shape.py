@@ -38,8 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import float_array, number
 from hand_fit_env.files import write_atomic
+from optimizers.checks import float_array, number
 
 FINGERS = ("thumb", "index", "middle", "ring", "little")
 SEGMENTS = {"thumb": ("metacarpal", "proximal", "distal"), **{f: ("proximal", "middle", "distal")

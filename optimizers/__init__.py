@@ -16,28 +16,27 @@ CMA-ES, :class:`CMAES`) and ``"ng:<name>"`` (any nevergrad optimizer,
 registered with :func:`register` or declared under the ``hand_fit_env.optimizers``
 entry-point group.
 
+The package stands alone: it needs numpy (and the baselines' optional libraries) and imports nothing of
+``hand_fit_env``. ``import optimizers`` loads the protocol, the registry and the loop only; a method's module
+is imported when it is first made or named (``optimizers.ImprovedPSOPF``).
+
 Modules, one job each: :mod:`optimizers.protocol` (the ask/tell protocol, :class:`SearchSpace`,
 :class:`OptimizerError`), :mod:`optimizers.registry` (names -> factories, one
-:class:`~optimizers.registry.OptimizerSpec` per name), :mod:`optimizers.tracking` (:func:`track`,
-the loop), :mod:`optimizers.results` (:class:`TrackResult`), :mod:`optimizers.common` (pieces the
-methods share), and one module per method. :func:`track` logs per-frame lines on the
-``optimizers`` logger at INFO.
+:class:`~optimizers.registry.OptimizerSpec` per name), :mod:`optimizers.builtins` (the built-in names),
+:mod:`optimizers.tracking` (:func:`track`, the loop over any :class:`TrackedEnv`; ``hand_fit_env.track`` runs
+it on a hand environment), :mod:`optimizers.checks` (argument checks), :mod:`optimizers.common` (pieces the
+methods share), and one module per method. :func:`track` logs per-frame lines on the ``optimizers`` logger at
+INFO.
 """
 
 from __future__ import annotations
 
+import importlib
 import logging
-from functools import partial
+from typing import Any
 
-from optimizers.cma_es import CMAES
-from optimizers.motion_prior import MotionPrior, with_motion_prior
-from optimizers.nevergrad_family import NevergradOptimizer
-from optimizers.pf import ParticleFilter
+from optimizers.builtins import register_built_in
 from optimizers.protocol import Optimizer, OptimizerError, SearchSpace
-from optimizers.pso import GaussianPSO
-from optimizers.psopf import ImprovedPSOPF
-from optimizers.refined import RefinedPSOPF
-from optimizers.refined_es import ESRefinedPSOPF
 from optimizers.registry import (
     ENTRY_POINT_GROUP,
     PluginLoadError,
@@ -51,42 +50,35 @@ from optimizers.registry import (
     register_family,
     unregister,
 )
-from optimizers.results import TrackResult
-from optimizers.tracking import check_budget, track
+from optimizers.tracking import TrackedEnv, TrackRecord, check_budget, track
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())  # a library's logger: the application shows it
 
-_BUILT_IN = (
-    ("pf", ParticleFilter, "the paper's baseline, a SIR particle filter (sections 4.1 and 5, eq. 2)"),
-    ("pso", GaussianPSO, "the paper's Gaussian PSO tracker (section 4.2, eq. 3-4)"),
-    ("psopf", ImprovedPSOPF, "the paper's improved PSOPF: annealing and partial randomisation (section 4.3)"),
-    # ablations of the paper's two improvements
-    ("psopf-sa", partial(ImprovedPSOPF, randomisation=False),
-     "ablation: improved PSOPF with simulated annealing (eq. 6) only, no partial randomisation"),
-    ("psopf-pr", partial(ImprovedPSOPF, annealing=False),
-     "ablation: improved PSOPF with partial randomisation (eq. 7) only, no annealing"),
-    ("psopf-plain", partial(ImprovedPSOPF, annealing=False, randomisation=False),
-     "ablation: plain PSOPF, neither annealing nor partial randomisation (section 4.3)"),
-    # ours, beyond the paper
-    ("psopf-refine", RefinedPSOPF,
-     "ours: improved PSOPF with two elite particles, then per-DOF parabolic pattern search"),
-    ("psopf-es", ESRefinedPSOPF,
-     "ours: improved PSOPF with two elite particles, a diagonal evolution strategy, then a parabolic polish"),
-    ("psopf-map", partial(with_motion_prior, "psopf-es", prior_coupling=0.3),
-     "ours: psopf-es minimising E plus a motion prior and a DIP-PIP coupling prior (a MAP tracker; prior_* params)"),
-    # general-purpose baselines (the [baselines] extra)
-    ("cma", CMAES, "pycma's CMA-ES, restarted each frame at the previous estimate (the [baselines] extra)"),
-)
-for _name, _factory, _description in _BUILT_IN:
-    if _name not in available():
-        register(_name, _factory, description=_description)
-if "ng" not in families():
-    register_family("ng", NevergradOptimizer, "any nevergrad optimizer by its registry name, e.g. ng:NGOpt, "
-                    "ng:TwoPointsDE (the [baselines] extra)")
-if "prior" not in families():
-    register_family("prior", with_motion_prior, "ours: any method minimising E plus a robust motion prior towards "
-                    "the previous estimate (and with prior_coupling= a DIP-PIP coupling prior), e.g. prior:psopf-es, "
-                    "prior:cma (prior_weight= etc.)")
+register_built_in()
+
+#: the methods' classes, imported from their modules on first use (PEP 562)
+_METHODS = {
+    "CMAES": "optimizers.cma_es",
+    "ESRefinedPSOPF": "optimizers.refined_es",
+    "GaussianPSO": "optimizers.pso",
+    "ImprovedPSOPF": "optimizers.psopf",
+    "MotionPrior": "optimizers.motion_prior",
+    "NevergradOptimizer": "optimizers.nevergrad_family",
+    "ParticleFilter": "optimizers.pf",
+    "RefinedPSOPF": "optimizers.refined",
+    "with_motion_prior": "optimizers.motion_prior",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _METHODS:
+        return getattr(importlib.import_module(_METHODS[name]), name)
+    raise AttributeError(f"module 'optimizers' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_METHODS))
+
 
 __all__ = [
     "CMAES",
@@ -102,7 +94,8 @@ __all__ = [
     "PluginLoadError",
     "RefinedPSOPF",
     "SearchSpace",
-    "TrackResult",
+    "TrackRecord",
+    "TrackedEnv",
     "available",
     "check_budget",
     "describe",
@@ -114,4 +107,5 @@ __all__ = [
     "register_family",
     "track",
     "unregister",
+    "with_motion_prior",
 ]

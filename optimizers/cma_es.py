@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import integer, positive_number
+from optimizers.checks import integer, positive_number
 from optimizers.common import LibrarySearch, check_sigma_argument, import_extra
 from optimizers.protocol import SearchSpace
 

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import number
+from optimizers.checks import number
 from optimizers.common import check_sigma_argument, check_told, constant_velocity, resolve_sigma
 from optimizers.protocol import Optimizer, SearchSpace
 from optimizers.registry import make

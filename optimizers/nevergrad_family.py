@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import integer
+from optimizers.checks import integer
 from optimizers.common import LibrarySearch, check_sigma_argument, import_extra
 
 #: how a user sees every valid ``ng:<name>``

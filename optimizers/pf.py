@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import integer, positive_number
+from optimizers.checks import integer, positive_number
 from optimizers.common import (
     check_sigma_argument,
     check_told,

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import integer
+from optimizers.checks import integer
 from optimizers.common import check_sigma_argument, check_told, perturb, resolve_sigma
 from optimizers.protocol import Optimizer, SearchSpace
 

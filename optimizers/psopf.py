@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import integer, number, positive_number
+from optimizers.checks import integer, number, positive_number
 from optimizers.common import normalised_weights, perturb, systematic_resample
 from optimizers.protocol import SearchSpace
 from optimizers.pso import GaussianPSO

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import number, positive_number
+from optimizers.checks import number, positive_number
 from optimizers.common import check_told, constant_velocity
 from optimizers.protocol import SearchSpace
 from optimizers.psopf import ImprovedPSOPF

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.checks import integer, number, positive_number
+from optimizers.checks import integer, number, positive_number
 from optimizers.common import check_told
 from optimizers.refined import RefinedPSOPF
 

@@ -12,6 +12,7 @@ A name is looked up in one order everywhere (:func:`make`, :func:`describe`, :fu
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -27,14 +28,42 @@ ENTRY_POINT_GROUP = "hand_fit_env.optimizers"
 OptimizerFactory = Callable[..., Optimizer]
 
 
+class LazyFactory:
+    """``factory(**params)`` that imports ``target`` (``"module:object"``) on its first call and calls it with
+    ``args`` and ``fixed`` keyword arguments first, then ``params``: a ``functools.partial`` whose target is
+    imported late. ``func``, ``args`` and ``keywords`` read as a partial's do (the registry's :func:`describe`
+    reads ``func``)."""
+
+    def __init__(self, target: str, *args: Any, **fixed: Any) -> None:
+        self.target, self.args, self.keywords = target, args, fixed
+
+    @property
+    def func(self) -> Any:
+        """The imported object ``target`` names."""
+        module, _, name = self.target.partition(":")
+        return getattr(importlib.import_module(module), name)
+
+    def __call__(self, *args: Any, **params: Any) -> Optimizer:
+        return self.func(*self.args, *args, **{**self.keywords, **params})
+
+    def resolved(self) -> OptimizerFactory:
+        """The imported target itself where no arguments are fixed, else a ``functools.partial`` of it."""
+        return partial(self.func, *self.args, **self.keywords) if self.args or self.keywords else self.func
+
+    def __repr__(self) -> str:
+        fixed = "".join(f", {k}={v!r}" for k, v in self.keywords.items())
+        return f"LazyFactory({self.target!r}{''.join(f', {a!r}' for a in self.args)}{fixed})"
+
+
+
 @dataclass(frozen=True)
 class OptimizerSpec:
     """Everything the registry knows about one name.
 
     Attributes:
         name: what :func:`make` is called with (``"psopf"``, ``"ng:NGOpt"``, a plugin's name).
-        factory: ``factory(**params) -> Optimizer``, or for an entry-point plugin the not yet
-            imported ``"module:object"`` it names (:meth:`load` imports it).
+        factory: ``factory(**params) -> Optimizer``, a :class:`LazyFactory` (the built-in names), or for an
+            entry-point plugin the not yet imported ``"module:object"`` it names (:meth:`load` imports both).
         description: one line for :func:`describe`; ``None``: the first docstring line of what the
             factory makes.
         origin: where the name comes from: ``"registered"``, ``"family <prefix>"`` or
@@ -59,6 +88,8 @@ class OptimizerSpec:
                 raise PluginLoadError(f"optimizer {self.name!r} from {self.origin} could not be loaded: "
                                       f"{type(exc).__name__}: {exc}; reinstall or fix that package, or remove "
                                       "it to hide the name") from exc
+        if isinstance(self.factory, LazyFactory):
+            return self.factory.resolved()
         return self.factory
 
 
@@ -215,6 +246,7 @@ def make(name: str, **params: Any) -> Optimizer:
 __all__ = [
     "ENTRY_POINT_GROUP",
     "FamilySpec",
+    "LazyFactory",
     "OptimizerFactory",
     "OptimizerSpec",
     "available",

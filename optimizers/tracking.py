@@ -1,9 +1,13 @@
-"""The tracking loop: :func:`track` runs an :class:`~optimizers.protocol.Optimizer` over a sequence.
+"""The tracking loop: :func:`track` runs an :class:`~optimizers.protocol.Optimizer` over a sequence of frames.
 
-Per frame it drives ``begin_frame`` / ``ask`` / ``tell`` within the frame's budget, scores each batch
-as ``env.step`` would commit it, checks what the optimizer returns (:class:`OptimizerError` for a
-broken protocol), commits the estimate through ``env.step`` and records the frame. Every 10th frame
-(and the last) is logged at INFO on the ``optimizers`` logger (``logging.getLogger("optimizers")``)::
+The loop knows nothing of hands, images or Gymnasium: it sees the environment only through
+:class:`TrackedEnv`, the few calls it needs (its search space, a reset, a batch score, a commit). The hand
+environment's adapter is :class:`hand_fit_env.tracking.GymTracking` (``hand_fit_env.track`` wraps an env in it);
+the tests' toy problem implements the protocol directly.
+
+Per frame the loop drives ``begin_frame`` / ``ask`` / ``tell`` within the frame's budget, checks what the
+optimizer returns (:class:`OptimizerError` for a broken protocol), commits the estimate and records the frame.
+Every 10th frame (and the last) is logged at INFO on the ``optimizers`` logger::
 
     [psopf] frame 11/90: E = 0.4213, joint error 3.12 deg, 0.41 s
 """
@@ -14,174 +18,175 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from hand_fit_env.checks import REAL_KINDS, integer
-from optimizers.actions import ActionChain
+from optimizers.checks import REAL_KINDS, integer
 from optimizers.protocol import Optimizer, OptimizerError, SearchSpace
-from optimizers.results import TrackResult
 
 logger = logging.getLogger(__name__)
 
 #: ``progress(frames_done, frames)``, called after each frame
 Progress = Callable[[int, int], None]
+#: ``score(poses (k, D)) -> (k,)`` objective values
+Score = Callable[[np.ndarray], np.ndarray]
 
 #: log a frame's line every this many frames (and the last frame)
 LOG_EVERY = 10
-#: a first frame without a known pose (a recording: the environment starts at the rest pose at the depth
-#: centroid) gets a coarse search of one frame's budget, then this many rounds of the method's own search
+#: a first frame whose pose nothing tells gets the environment's wide search (:meth:`TrackedEnv.initial_search`,
+#: at most one frame's budget), then this many rounds of the method's own search
 FIRST_FRAME_ROUNDS = 2
-#: the coarse search, in two stages: the palm's place (offsets from the depth centroid, mm), then its
-#: rotation about the camera's axis and the other two, and the fingers' flexion (deg)
-COARSE_SHIFT_MM = (-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0)
-COARSE_DEPTH_MM = (0.0, 20.0)
-COARSE_ROLL_DEG = tuple(float(v) for v in range(-90, 91, 15))
-COARSE_TILT_DEG = (-30.0, 0.0, 30.0)
-COARSE_FLEXION_DEG = (0.0, 40.0)
+
+
+@runtime_checkable
+class TrackedEnv(Protocol):
+    """What :func:`track` needs of an environment: the whole of it (``hand_fit_env.tracking.GymTracking`` is the
+    hand environment's; a test double implements it in a few lines)."""
+
+    def search_space(self) -> SearchSpace:
+        """The box the optimizer searches (bounds, DOF names, finger DOF)."""
+
+    def reset(self, seed: int | None) -> tuple[np.ndarray, bool]:
+        """Start the sequence: the initial pose ``(D,)`` and whether it is known (``False``: a guess, so the first
+        frame gets :meth:`initial_search` and :data:`FIRST_FRAME_ROUNDS` rounds)."""
+
+    def frames(self) -> int:
+        """How many frames the sequence has (after :meth:`reset`; an episode limit included)."""
+
+    def score(self, poses: np.ndarray) -> np.ndarray:
+        """``(k, D)`` poses -> ``(k,)`` objective values of the current frame, as :meth:`commit` would score them."""
+
+    def initial_search(self, pose: np.ndarray, budget: int) -> tuple[np.ndarray, int]:
+        """A wide search of the first frame from the guess ``pose`` with at most ``budget`` evaluations of
+        :meth:`score`: the best pose and the evaluations spent (``(pose, 0)`` where there is none)."""
+
+    def commit(self, pose: np.ndarray) -> tuple[float, dict[str, Any], bool]:
+        """Commit the frame's estimate and move to the next frame: its objective value, what the environment
+        records of the frame (a JSON-friendly dict), and whether the episode is over."""
+
+    def frame_note(self, info: dict[str, Any]) -> str:
+        """What the log line adds for a committed frame (e.g. ``", joint error 3.12 deg"``; ``""``: nothing)."""
+
+
+@dataclass
+class TrackRecord:
+    """What :func:`track` recorded over ``T`` committed frames of a ``D``-dimensional search.
+
+    Attributes:
+        method, seed, budget, space: the optimizer's name, the seed (or ``None``), evaluations per frame, the box.
+        params: the optimizer's ``params()`` after the run.
+        estimates: ``(T, D)`` float64 committed poses; values: ``(T,)`` float64 their objective values
+            (:meth:`TrackedEnv.commit`).
+        evaluations: ``(T,)`` int64 evaluations spent per frame; wall_time_s: ``(T,)`` float64 seconds per frame.
+        infos: ``T`` dicts, what the environment recorded of each frame.
+    """
+
+    method: str
+    seed: int | None
+    budget: int
+    space: SearchSpace
+    params: dict[str, Any]
+    estimates: np.ndarray
+    values: np.ndarray
+    evaluations: np.ndarray
+    wall_time_s: np.ndarray
+    infos: list[dict[str, Any]]
+
+    @property
+    def num_frames(self) -> int:
+        """``T``, the number of frames committed."""
+        return int(self.values.shape[0])
+
+
+@dataclass
+class _Frames:
+    """The frames committed so far (lists, made arrays by :meth:`record`)."""
+
+    estimates: list[np.ndarray] = field(default_factory=list)
+    values: list[float] = field(default_factory=list)
+    evaluations: list[int] = field(default_factory=list)
+    wall_time_s: list[float] = field(default_factory=list)
+    infos: list[dict[str, Any]] = field(default_factory=list)
+
+    def add(self, pose: np.ndarray, value: float, spent: int, seconds: float, info: dict[str, Any]) -> None:
+        for items, item in ((self.estimates, pose), (self.values, float(value)), (self.evaluations, spent),
+                            (self.wall_time_s, seconds), (self.infos, info)):
+            items.append(item)
+
+    def record(self, optimizer: Optimizer, seed: int | None, budget: int, space: SearchSpace) -> TrackRecord:
+        return TrackRecord(optimizer.name, seed, budget, space, optimizer.params(),
+                           np.asarray(self.estimates, dtype=np.float64).reshape(-1, space.dim),
+                           np.asarray(self.values, dtype=np.float64), np.asarray(self.evaluations, dtype=np.int64),
+                           np.asarray(self.wall_time_s, dtype=np.float64), self.infos)
 
 
 def track(
-    env: Any,
+    env: TrackedEnv,
     optimizer: Optimizer,
     evaluations_per_frame: int = 1800,
     progress: Progress | None = None,
     seed: int | None = None,
     max_frames: int | None = None,
-) -> TrackResult:
-    """Track a whole sequence of ``env`` (a ``HandFit-v0`` env, wrapped or not) with ``optimizer``.
+) -> TrackRecord:
+    """Track the frames of ``env`` (a :class:`TrackedEnv`) with ``optimizer``.
 
-    The loop ends after the last frame, after ``max_frames``, or when ``env.step`` reports
-    ``terminated`` or ``truncated`` (so a ``TimeLimit``, e.g. ``gym.make("HandFit-v0",
-    max_episode_steps=8)``, ends it as it ends any Gymnasium episode).
-
-    Each frame gets exactly ``evaluations_per_frame`` matching-error evaluations at
-    most: the loop stops asking when the budget is spent or ``frame_done()`` says so. The one
-    exception is a first frame whose pose nothing tells (``info["initial_pose_source"] == "centroid"``:
-    a recording without ground truth, where the environment starts at the rest pose at the depth
-    centroid): :func:`coarse_initial_pose` first scores a grid of rotations, depths and finger
-    flexions (at most one frame's budget) and the method starts from the best, then searches that
-    frame :data:`FIRST_FRAME_ROUNDS` times over (``evaluations[0]`` says what it spent; every
-    method gets the same). An
-    ``ask()`` may return fewer hypotheses than are left; one that returns more raises
-    :class:`OptimizerError` and nothing of it is scored (batches are never silently
-    truncated). The environment is reset with ``seed`` and the optimizer gets
-    ``np.random.default_rng(seed)``; the run is deterministic for a seed.
-
-    Hypotheses are scored as ``env.step`` would commit them: the search space is the hand model's
-    pose box (the unwrapped env's ``action_space``, mm and degrees, whatever wraps it); each hypothesis
-    is turned into the outermost action by undoing the action wrappers that change the action space
-    (``RescaleAction``; ``ClipAction`` and wrappers that keep the space pass it as it is; any other is a
-    ``ValueError`` before the first frame), then every ``gymnasium.ActionWrapper`` transforms it before
-    the unwrapped environment scores it, as it transforms the committed action. The estimate is
-    committed through ``env.step``, so every wrapper (``TimeLimit`` included) sees it.
-    ``TrackResult.estimates`` are the optimizer's poses in the model's units.
+    The loop ends after the last frame, after ``max_frames``, or when :meth:`TrackedEnv.commit` says the episode
+    is over. Each frame gets ``evaluations_per_frame`` evaluations at most: the loop stops asking when the budget
+    is spent or ``frame_done()`` says so. The one exception is a first frame whose pose is a guess
+    (:meth:`TrackedEnv.reset` says so): :meth:`TrackedEnv.initial_search` first spends at most one frame's budget
+    and the method starts from its best, then searches that frame :data:`FIRST_FRAME_ROUNDS` times over and the
+    round estimate that scores lowest is committed (``evaluations[0]`` says what it all spent; every method gets
+    the same). An ``ask()`` may return fewer hypotheses than are left; one that returns more raises
+    :class:`OptimizerError` and nothing of it is scored (batches are never silently truncated). The optimizer gets
+    ``np.random.default_rng(seed)``; the run is deterministic for a seed where the environment is.
 
     Args:
         evaluations_per_frame: the budget of each frame, an integer >= 1.
-        progress: ``None``, or a callable called as ``progress(frames_done, frames)`` after each
-            frame (progress bars, bench workers). Per-frame lines go to the ``optimizers`` logger
-            at INFO, one per 10 frames (``logging.basicConfig(level=logging.INFO)`` shows them).
-        seed: an integer >= 0, or ``None`` (fresh randomness).
-        max_frames: stop after this many frames (default: the whole sequence, or the env's
-            ``max_episode_steps`` where its spec has one).
-
-    Returns:
-        A :class:`~optimizers.results.TrackResult` of ``T`` frames: estimates ``(T, D)`` (mm, degrees),
-        ``matching_error`` ``(T,)``, ``joint_angle_error_deg`` ``(T,)`` (``None`` without ground truth),
-        ``evaluations`` ``(T,)``, ``wall_time_s`` ``(T,)`` (seconds), and where the sequence has keypoints
-        ``keypoint_errors_mm`` ``(T, K)`` with ``keypoint_names``.
+        progress: ``None``, or a callable called as ``progress(frames_done, frames)`` after each frame.
+        seed: an integer >= 0, or ``None`` (fresh randomness); also passed to :meth:`TrackedEnv.reset`.
+        max_frames: stop after this many frames (default: :meth:`TrackedEnv.frames`).
     """
-    budget, max_frames = _checked_arguments(optimizer, evaluations_per_frame, progress, seed, max_frames)
-    space, actions = _search_space(env), ActionChain(env)
-    score = actions.score
-    _, info = env.reset(seed=seed)
-    frames = _frame_count(env, max_frames)
+    budget, max_frames = check_arguments(optimizer, evaluations_per_frame, progress, seed, max_frames)
+    space = env.search_space()
+    initial, known = env.reset(seed)
+    frames = env.frames() if max_frames is None else min(max_frames, env.frames())
     started = time.perf_counter()
-    initial, spent_before = np.asarray(info["initial_pose"], np.float64), 0
-    if info.get("initial_pose_source") == "centroid":  # a recording: search the first frame more widely
-        initial, spent_before = coarse_initial_pose(score, space, initial, budget)
+    initial, spent_before = np.asarray(initial, np.float64), 0
+    if not known:  # a guess: search the first frame more widely
+        initial, spent_before = env.initial_search(initial, budget)
     optimizer.start(space, initial, budget, np.random.default_rng(seed))
-    record = _Frames()
+    frames_done = _Frames()
     for t in range(frames):
         if t > 0:
             started = time.perf_counter()
-        pose, spent = _search_frame(optimizer, score, space, budget)
+        pose, spent = search_frame(optimizer, env.score, space, budget)
         if spent_before:  # the first frame's further rounds; the best estimate of them is committed
-            pose, more = _more_rounds(optimizer, score, space, budget, pose)
+            pose, more = _more_rounds(optimizer, env.score, space, budget, pose)
             spent += more
         spent, spent_before = spent + spent_before, 0
-        _, _, terminated, truncated, step_info = env.step(actions.to_actions(pose[None, :])[0])
-        record.add(pose, step_info, spent, time.perf_counter() - started)
+        value, info, done = env.commit(pose)
+        frames_done.add(pose, value, spent, time.perf_counter() - started, info)
         if progress is not None:
             progress(t + 1, frames)
-        if t % LOG_EVERY == 0 or t == frames - 1 or terminated or truncated:
-            _log_frame(optimizer.name, t + 1, frames, record)
-        if terminated or truncated:
+        if t % LOG_EVERY == 0 or t == frames - 1 or done:
+            _log_frame(optimizer.name, t + 1, frames, frames_done, env.frame_note(info))
+        if done:
             break
-    return record.result(optimizer, env, seed, budget, space)
+    return frames_done.record(optimizer, seed, budget, space)  # params() after the run, as start() may size it
 
 
-def _grid(pose: np.ndarray, axes: list[tuple[list[int], tuple[float, ...], bool]]) -> np.ndarray:
-    """Every combination of the values on ``axes`` (DOF indices, values, added to ``pose`` or set), from ``pose``."""
-    grid = [pose.copy()]
-    for indices, values, add in axes:
-        grid = [np.where(np.isin(np.arange(pose.shape[0]), indices), (p if add else 0.0) + v, p)
-                for p in grid for v in values]
-    return np.asarray(grid)
-
-
-def _more_rounds(optimizer: Optimizer, score: Callable[[np.ndarray], np.ndarray], space: SearchSpace, budget: int,
+def _more_rounds(optimizer: Optimizer, score: Score, space: SearchSpace, budget: int,
                  pose: np.ndarray) -> tuple[np.ndarray, int]:
     """:data:`FIRST_FRAME_ROUNDS` - 1 more searches of the same frame; the round estimate that scores lowest
     (each estimate scored once more) and the evaluations spent."""
     estimates, spent = [pose], 0
     for _ in range(FIRST_FRAME_ROUNDS - 1):
-        again, more = _search_frame(optimizer, score, space, budget)
+        again, more = search_frame(optimizer, score, space, budget)
         estimates.append(again)
         spent += more
     errors = np.asarray(score(np.stack(estimates)), dtype=np.float64)
     return estimates[int(np.argmin(errors))], spent + len(estimates)
-
-
-def coarse_grids(space: SearchSpace, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """The two stages' hypotheses around ``pose`` (the rest pose at the depth centroid), in bounds: ``(G1, D)``
-    the palm moved by :data:`COARSE_SHIFT_MM` across and :data:`COARSE_DEPTH_MM` deeper; ``(G2, D)`` (from
-    ``pose``: the caller moves it to the first stage's best) every :data:`COARSE_ROLL_DEG` x :data:`COARSE_TILT_DEG`
-    x :data:`COARSE_TILT_DEG` rotation (``global_rz, rx, ry``) with all fingers at each :data:`COARSE_FLEXION_DEG`.
-    ``None`` where the space lacks those DOF names."""
-    names = space.dof_names
-    needed = ("global_tx", "global_ty", "global_tz", "global_rx", "global_ry", "global_rz")
-    if not all(n in names for n in needed):
-        return None
-    tx, ty, tz, rx, ry, rz = (names.index(n) for n in needed)
-    flexion = [i for i, n in enumerate(names) if n.endswith("_flex")]
-    place = _grid(pose, [([tx], COARSE_SHIFT_MM, True), ([ty], COARSE_SHIFT_MM, True), ([tz], COARSE_DEPTH_MM, True)])
-    turn = _grid(pose, [([rz], COARSE_ROLL_DEG, True), ([rx], COARSE_TILT_DEG, True), ([ry], COARSE_TILT_DEG, True),
-                        (flexion, COARSE_FLEXION_DEG, False)])
-    return np.clip(place, space.lower, space.upper), np.clip(turn, space.lower, space.upper)
-
-
-def coarse_initial_pose(score: Callable[[np.ndarray], np.ndarray], space: SearchSpace, pose: np.ndarray,
-                        budget: int) -> tuple[np.ndarray, int]:
-    """The best pose of the two stages of :func:`coarse_grids` (the second from the first's best; each evenly
-    subsampled where larger, so that each stage scores at most ``budget // 2`` poses, the best so far
-    included), scored by ``score``; returns it and the evaluations spent (at most ``budget``)."""
-    grids = coarse_grids(space, pose)
-    if grids is None or budget < 4:
-        return pose.copy(), 0
-    best, spent = pose.copy(), 0
-    for stage, grid in enumerate(grids):
-        if stage == 1:  # the rotations and flexion about the best place
-            grid = grid + (best - pose)
-            grid = np.clip(grid, space.lower, space.upper)
-        if grid.shape[0] > budget // 2 - 1:  # with the best so far, each stage scores at most budget // 2
-            grid = grid[np.linspace(0, grid.shape[0] - 1, budget // 2 - 1).round().astype(np.int64)]
-        candidates = np.vstack([best[None], grid])
-        errors = np.asarray(score(candidates), dtype=np.float64)
-        best, spent = candidates[int(np.argmin(errors))].copy(), spent + candidates.shape[0]
-    return best, spent
 
 
 # ------------------------------------------------------------------------------------ argument checks
@@ -203,9 +208,10 @@ def check_budget(make: Callable[[], Optimizer], space: SearchSpace, budget: int,
                          f"once, more than the budget of {budget} evaluations per frame")
 
 
-def _checked_arguments(optimizer: object, evaluations_per_frame: object, progress: object, seed: object,
+def check_arguments(optimizer: object, evaluations_per_frame: object, progress: object, seed: object,
                        max_frames: object) -> tuple[int, int | None]:
-    """``(budget, max_frames)`` as ints, or the ``ValueError`` / ``TypeError`` naming the bad argument."""
+    """:func:`track`'s arguments checked: ``(budget, max_frames)`` as ints, or the ``ValueError`` /
+    ``TypeError`` naming the bad argument (for a caller that checks them before it builds its environment)."""
     budget = integer("evaluations_per_frame", evaluations_per_frame, 1, whole_floats=True)
     frames = integer("max_frames", max_frames, 1, allow_none=True, whole_floats=True)
     if not isinstance(optimizer, Optimizer):
@@ -220,27 +226,8 @@ def _checked_arguments(optimizer: object, evaluations_per_frame: object, progres
     return budget, frames
 
 
-def _search_space(env: Any) -> SearchSpace:
-    """The hand model's pose box (the unwrapped env's ``action_space``, mm and degrees) with its DOF names
-    and finger DOF."""
-    model, box = env.unwrapped.model, env.unwrapped.action_space
-    return SearchSpace(box.low, box.high, tuple(model.dof_names), model.finger_dofs)
-
-
-def _frame_count(env: Any, max_frames: int | None) -> int:
-    """Frames to track: the sequence's, at most ``max_frames`` and the env spec's ``max_episode_steps``."""
-    frames = env.unwrapped.num_frames
-    if max_frames is not None:
-        frames = min(max_frames, frames)
-    limit = getattr(getattr(env, "spec", None), "max_episode_steps", None)  # a TimeLimit ends the episode there
-    if limit is not None:
-        frames = min(frames, int(limit))
-    return frames
-
-
 # ------------------------------------------------------------------------------------- one frame's search
-def _search_frame(optimizer: Optimizer, score: Callable[[np.ndarray], np.ndarray], space: SearchSpace,
-                  budget: int) -> tuple[np.ndarray, int]:
+def search_frame(optimizer: Optimizer, score: Score, space: SearchSpace, budget: int) -> tuple[np.ndarray, int]:
     """One frame's ask/tell search within ``budget``: the checked estimate ``(D,)`` and the evaluations spent."""
     optimizer.begin_frame()
     spent = 0
@@ -289,56 +276,8 @@ def _check_estimate(pose: object, optimizer: Optimizer, space: SearchSpace) -> n
     return arr
 
 
-# ------------------------------------------------------------------------------------ what is recorded
-@dataclass
-class _Frames:
-    """Per frame so far: committed poses, the env's errors, evaluations spent, seconds."""
-
-    estimates: list[np.ndarray] = field(default_factory=list)
-    matching_error: list[float] = field(default_factory=list)
-    joint_angle_error_deg: list[float] = field(default_factory=list)
-    evaluations: list[int] = field(default_factory=list)
-    wall_time_s: list[float] = field(default_factory=list)
-    keypoint_errors_mm: list[np.ndarray] = field(default_factory=list)
-
-    def add(self, pose: np.ndarray, step_info: dict[str, Any], spent: int, seconds: float) -> None:
-        """One committed frame: its pose ``(D,)``, ``env.step``'s info, evaluations spent and wall time (s)."""
-        self.wall_time_s.append(seconds)
-        self.estimates.append(pose)
-        self.matching_error.append(step_info["matching_error"])
-        self.joint_angle_error_deg.append(step_info.get("joint_angle_error_deg", np.nan))
-        self.evaluations.append(spent)
-        if "keypoint_errors_mm" in step_info:
-            self.keypoint_errors_mm.append(np.asarray(step_info["keypoint_errors_mm"], dtype=np.float64))
-
-    def result(self, optimizer: Optimizer, env: Any, seed: int | None, budget: int,
-               space: SearchSpace) -> TrackResult:
-        """The :class:`TrackResult` of the frames recorded on ``env`` (joint and keypoint errors ``None``
-        where no frame had them)."""
-        joint = np.asarray(self.joint_angle_error_deg, dtype=np.float64)
-        keypoints = len(self.keypoint_errors_mm) == len(self.estimates) > 0
-        return TrackResult(
-            method=optimizer.name,
-            sequence=env.unwrapped.sequence.name,
-            seed=seed,
-            evaluations_per_frame=budget,
-            dof_names=list(space.dof_names),
-            estimates=np.asarray(self.estimates),
-            matching_error=np.asarray(self.matching_error, dtype=np.float64),
-            joint_angle_error_deg=None if np.all(np.isnan(joint)) else joint,
-            evaluations=np.asarray(self.evaluations, dtype=np.int64),
-            wall_time_s=np.asarray(self.wall_time_s, dtype=np.float64),
-            params=optimizer.params(),
-            keypoint_errors_mm=np.stack(self.keypoint_errors_mm) if keypoints else None,
-            keypoint_names=list(getattr(env.unwrapped, "keypoint_names", ())) if keypoints else [],
-        )
-
-
-def _log_frame(method: str, done: int, frames: int, record: _Frames) -> None:
-    """``[method] frame done/frames: E = ..., joint error ... deg, ... s`` at INFO (the last frame recorded)."""
-    if not logger.isEnabledFor(logging.INFO):
-        return
-    joint_error = record.joint_angle_error_deg[-1]
-    joint = "" if np.isnan(joint_error) else f", joint error {joint_error:.2f} deg"
-    logger.info("[%s] frame %d/%d: E = %.4f%s, %.2f s", method, done, frames, record.matching_error[-1], joint,
-                record.wall_time_s[-1])
+def _log_frame(method: str, done: int, frames: int, record: _Frames, note: str) -> None:
+    """``[method] frame done/frames: E = ...<note>, ... s`` at INFO (the last frame recorded)."""
+    if logger.isEnabledFor(logging.INFO):
+        logger.info("[%s] frame %d/%d: E = %.4f%s, %.2f s", method, done, frames, record.values[-1], note,
+                    record.wall_time_s[-1])

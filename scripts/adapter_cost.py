@@ -98,10 +98,10 @@ def install_timers() -> None:
 def measure(method: str, frames: int, threads: int, budget: int) -> dict[str, float]:
     env = gym.make("HandFit-v0", backend="raycast", threads=threads, camera=Camera().scaled(0.5))
     try:
-        optimizers.track(env, optimizers.make(method), budget, seed=0, max_frames=2)  # warm-up
+        hand_fit_env.track(env, optimizers.make(method), budget, seed=0, max_frames=2)  # warm-up
         TIMES.clear()
         start = time.perf_counter()
-        result = optimizers.track(env, optimizers.make(method), budget, seed=0, max_frames=frames)
+        result = hand_fit_env.track(env, optimizers.make(method), budget, seed=0, max_frames=frames)
         total = time.perf_counter() - start
     finally:
         env.close()

@@ -5,6 +5,7 @@ import json
 import sys
 import time
 
+import hand_fit_env
 import optimizers
 from hand_fit_env import CLI_DEFAULTS
 from hand_fit_env.calibration import calibrate
@@ -20,7 +21,7 @@ for name in sys.argv[1].split(","):
         for seed in (1, 2, 3):
             env = base.replace(shape=shape).make_env()
             try:
-                s = optimizers.track(env, optimizers.make("psopf-refine"), 1800, seed=seed).summary()
+                s = hand_fit_env.track(env, optimizers.make("psopf-refine"), 1800, seed=seed).summary()
             finally:
                 env.close()
             tips.append(s["tip_error_mm_mean"])

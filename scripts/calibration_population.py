@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+import hand_fit_env
 import optimizers
 from hand_fit_env import CLI_DEFAULTS
 from hand_fit_env.calibration import calibrate
@@ -28,7 +29,7 @@ for k in members:
         env = base.replace(shape=shape).make_env()
         try:
             t0 = time.perf_counter()
-            r = optimizers.track(env, optimizers.make("psopf-refine"), 1800, seed=1)
+            r = hand_fit_env.track(env, optimizers.make("psopf-refine"), 1800, seed=1)
             s = r.summary()
         finally:
             env.close()

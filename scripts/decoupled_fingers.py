@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+import hand_fit_env
+
 MODES = ("straight", "hooked")
 STRAIGHT_DIP_DEG = 5.0
 
@@ -44,7 +46,6 @@ def run_one(task: tuple[str, bool, str, int, int]) -> dict[str, Any]:
     """Tracks one (mode, noisy, method, seed, budget); returns its mean errors."""
     import gymnasium as gym
 
-    import hand_fit_env  # noqa: F401  (registers HandFit-v0)
     import optimizers
     from hand_fit_env.camera import Camera
     from hand_fit_env.model import HandModel
@@ -60,7 +61,7 @@ def run_one(task: tuple[str, bool, str, int, int]) -> dict[str, Any]:
     sequence = SyntheticSequence(truth, name=name, noise=SensorNoise() if noisy else None)
     env = gym.make("HandFit-v0", sequence=sequence, backend="raycast", threads=1, camera=Camera().scaled(0.5))
     try:
-        result = optimizers.track(env, optimizers.make(method), evaluations_per_frame=budget, seed=seed)
+        result = hand_fit_env.track(env, optimizers.make(method), evaluations_per_frame=budget, seed=seed)
     finally:
         env.close()
     dip, _ = coupled_joints(model.dof_names)

@@ -47,12 +47,14 @@ from typing import Any
 
 import numpy as np
 
+import hand_fit_env
 import optimizers
+from hand_fit_env import TrackResult
 from hand_fit_env.model import HandModel
 from hand_fit_env.noise import SensorNoise
 from hand_fit_env.sequences import SUITE, SyntheticSequence
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
-from optimizers import RefinedPSOPF, SearchSpace, TrackResult
+from optimizers import RefinedPSOPF, SearchSpace
 
 NOISY_SEQUENCES = tuple(name for name in SUITE if name.endswith("-noisy"))
 #: edge dropout "off": never drops a pixel but draws the same random numbers as the default
@@ -131,7 +133,7 @@ def tracked(settings: EnvSettings, sequence: Any, method: str, seed: int, args: 
     env = settings.make_env(sequence)
     try:
         started = time.perf_counter()
-        result = optimizers.track(env, optimizers.make(method), args.evaluations_per_frame, seed=seed,
+        result = hand_fit_env.track(env, optimizers.make(method), args.evaluations_per_frame, seed=seed,
                                   max_frames=args.frames)
         print(f"  tracked {sequence.name} {method} seed {seed}: {result.summary()['joint_angle_error_deg_mean']:.2f}"
               f" deg, {time.perf_counter() - started:.0f} s", flush=True)

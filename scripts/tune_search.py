@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+import hand_fit_env
 from hand_fit_env.cli.options import method_params, parse_method_param
 
 TUNING_SEQUENCES = ("paper-synthetic", "wrist-turn", "fast-motion-noisy", "wrist-turn-noisy")
@@ -85,7 +86,7 @@ def run_one(variant: str, sequence: str, seed: int, frames: int, budget: int,
                                         "threads": 1} | env_kwargs))
     env = settings.make_env()
     try:
-        result = optimizers.track(env, optimizers.make(name, **params), budget, seed=seed, max_frames=frames)
+        result = hand_fit_env.track(env, optimizers.make(name, **params), budget, seed=seed, max_frames=frames)
     finally:
         env.close()
     return variant, sequence, seed, float(np.mean(result.joint_angle_error_deg))

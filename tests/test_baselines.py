@@ -112,7 +112,7 @@ def test_tracks_three_frames_spending_exactly_the_budget(env, name):
     """250 is no multiple of cma's 13 nor of nevergrad's batch of 60: the last batch is the remainder."""
     optimizer = optimizers.make(name)
     frames = spy(optimizer)
-    result = optimizers.track(env, optimizer, 250, seed=0, max_frames=3)
+    result = hand_fit_env.track(env, optimizer, 250, seed=0, max_frames=3)
 
     assert result.method == name
     assert result.estimates.shape == (3, env.unwrapped.model.dim)
@@ -143,7 +143,7 @@ def test_cma_remainder_batch_is_scored_but_not_told_to_pycma(env):
         assert optimizer.generations == 0  # a fresh evolution strategy each frame
 
     optimizer.begin_frame = begin_frame
-    optimizers.track(env, optimizer, 250, seed=1, max_frames=2)
+    hand_fit_env.track(env, optimizer, 250, seed=1, max_frames=2)
     generations.append(optimizer.generations)
     assert generations[0] == 0
     with pytest.raises(AttributeError):
@@ -187,7 +187,7 @@ def test_cma_refuses_a_budget_below_one_generation(hand):
 @pytest.mark.parametrize("name", ALL_METHODS)
 def test_same_seed_same_run_other_seed_other_run(env, name):
     def run(seed):
-        return optimizers.track(env, optimizers.make(name), 130, seed=seed, max_frames=2)
+        return hand_fit_env.track(env, optimizers.make(name), 130, seed=seed, max_frames=2)
 
     first, again, other = run(3), run(3), run(4)
     np.testing.assert_array_equal(first.estimates, again.estimates)
@@ -217,7 +217,7 @@ def test_the_run_does_not_depend_on_numpys_global_generator(hand, name, global_n
 def test_cma_leaves_numpys_global_generator_alone(env, hand, global_numpy_state):
     np.random.seed(2024)  # noqa: NPY002
     before = np.random.get_state()  # noqa: NPY002
-    optimizers.track(env, optimizers.make("cma"), 60, seed=0, max_frames=2)
+    hand_fit_env.track(env, optimizers.make("cma"), 60, seed=0, max_frames=2)
     drive(CMAES(popsize=7), hand, 50, 2)
     after = np.random.get_state()  # noqa: NPY002
     assert before[0] == after[0] and before[2:] == after[2:]
@@ -269,7 +269,7 @@ def test_track_rejects_an_out_of_bounds_ask(env):
             return poses
 
     with pytest.raises(OptimizerError, match="outside"):
-        optimizers.track(env, Escapes(), 60, seed=0, max_frames=1)
+        hand_fit_env.track(env, Escapes(), 60, seed=0, max_frames=1)
 
 
 # ------------------------------------------------------------------------------- 4. cma's arguments
@@ -302,7 +302,7 @@ def test_cma_refuses_a_zero_sigma(env, hand, sigma):
     with pytest.raises(ValueError, match="sigma > 0"):
         optimizer.start(SearchSpace.of(hand), hand.rest_pose, 1800, np.random.default_rng(0))
     with pytest.raises(ValueError, match="sigma > 0"):
-        optimizers.track(env, CMAES(sigma=sigma), 60, seed=0, max_frames=1)
+        hand_fit_env.track(env, CMAES(sigma=sigma), 60, seed=0, max_frames=1)
 
 
 @needs_cma

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from helpers import install_fake_plugin
 
-import optimizers
+import hand_fit_env
 from hand_fit_env.benchmarks.jobs import BenchJob, job_stem
 from hand_fit_env.benchmarks.report import TIMING_FIELDS
 from hand_fit_env.camera import Camera
@@ -58,7 +58,7 @@ def test_every_job_has_a_file_and_the_summary_is_table_1(serial_run):
     assert [(r["method"], r["evaluations_per_frame"]) for r in rows] == [
         ("pso", 60), ("psopf", 60), ("pso", 120), ("psopf", 120)]
     # recompute one row from the per-job results
-    results = [optimizers.TrackResult.load(serial_run / "jobs" / f"paper-synthetic__psopf__e120__seed{k}.npz")
+    results = [hand_fit_env.TrackResult.load(serial_run / "jobs" / f"paper-synthetic__psopf__e120__seed{k}.npz")
                for k in (0, 1)]
     means = [np.mean(r.joint_angle_error_deg) for r in results]
     maxes = [np.max(r.joint_angle_error_deg) for r in results]
@@ -328,7 +328,7 @@ def test_raycast_jobs_record_their_backend_and_refuse_other_settings(tmp_path):
     small = ["bench", "--methods", "pso", "--seeds", "1", "--frames", "2", "--scale", "0.25",
              "--evaluations-per-frame", "60", "--no-plots", "--quiet", "--out", str(out)]
     assert main([*small, "--backend", "raycast", "--threads", "1"]) == 0
-    meta = optimizers.TrackResult.load_meta(out / "jobs" / "paper-synthetic__pso__e60__seed0.npz")
+    meta = hand_fit_env.TrackResult.load_meta(out / "jobs" / "paper-synthetic__pso__e60__seed0.npz")
     assert meta["bench_job"]["backend"] == "raycast" and meta["bench_job"]["tessellation"] is None
     assert "threads" not in meta["bench_job"]  # speed only: results do not depend on it
     summary = json.loads((out / "summary.json").read_text())
@@ -348,7 +348,7 @@ def test_job_files_from_before_the_backend_setting_count_as_egl(tmp_path):
     job = BenchJob("pso", 0, 60, env, frames=1)
     write_output(tmp_path, run_job(job))
     path = result_path(tmp_path, job)
-    result = optimizers.TrackResult.load(path)
+    result = hand_fit_env.TrackResult.load(path)
     old = {k: v for k, v in job.config().items() if k != "backend"}
     result.save(path, timing=False, extra_meta={"bench_job": old})
     assert finished(tmp_path, job)

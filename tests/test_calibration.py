@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from helpers import SMALL
 
+import hand_fit_env
 from hand_fit_env import CLI_DEFAULTS, HandModel, HandShape, calibrate
 from hand_fit_env.cli import main
 from hand_fit_env.sequences import SyntheticSequence, interpolate_key_poses
@@ -84,9 +85,8 @@ def test_bench_calibrate_adds_calibrated_rows_and_reuses_the_shape(tmp_path, cap
 
     rows = json.loads((tmp_path / "summary.json").read_text())["rows"]
     assert [r["sequence"] for r in rows] == ["fast-motion@shape1", "fast-motion@shape1 [calibrated]"]
-    import optimizers
 
-    meta = optimizers.TrackResult.load_meta(tmp_path / "jobs" / jobs[0])["bench_job"]
+    meta = hand_fit_env.TrackResult.load_meta(tmp_path / "jobs" / jobs[0])["bench_job"]
     assert meta["variant"] == "calibrated" and HandShape.from_json(meta["shape"]) == shape
     before = shape_file.stat().st_mtime_ns
     assert main(argv) == 0  # a rerun reuses the shape and the jobs

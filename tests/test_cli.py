@@ -122,7 +122,7 @@ def test_track_refuses_a_method_param_without_a_value(tmp_path, capsys):
 # ------------------------------------------------------------------------------------- what a run records
 @needs_raycast
 def test_track_passes_method_params_and_records_them(tmp_path):
-    from optimizers.results import TrackResult
+    from hand_fit_env.results import TrackResult
 
     out = tmp_path / "run"
     assert main(["track", *FAST, "--scale", "0.25", "--frames", "2", "--method-param", "particles=10", "--no-video",

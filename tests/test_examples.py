@@ -21,7 +21,7 @@ def test_the_documented_optimizer_is_the_example_and_tracks():
     namespace: dict = {}
     exec(compile(source, str(WRITING), "exec"), namespace)  # noqa: S102  (our own example file)
     env = AnalyticEnv(frames=3)
-    result = optimizers.track(env, namespace["HillClimber"](), evaluations_per_frame=250, seed=0)
+    result = hand_fit_env.track(env, namespace["HillClimber"](), evaluations_per_frame=250, seed=0)
     np.testing.assert_array_equal(result.evaluations, [250] * 3)  # 12 batches of 20 and one of 10
     targets = env.targets
     standing_still = np.sum(((targets[1:] - targets[:-1]) / 10) ** 2, axis=1)  # committing the last target
@@ -44,7 +44,7 @@ def random_search():
 
 def test_third_party_optimizer_runs_under_track(random_search):
     env = AnalyticEnv(frames=4)
-    result = optimizers.track(env, optimizers.make("random-search", batch=50), evaluations_per_frame=300, seed=0)
+    result = hand_fit_env.track(env, optimizers.make("random-search", batch=50), evaluations_per_frame=300, seed=0)
     np.testing.assert_array_equal(result.evaluations, [300] * 4)
     assert result.method == "random-search" and result.params["batch"] == 50
 
@@ -52,7 +52,7 @@ def test_third_party_optimizer_runs_under_track(random_search):
 def test_third_party_optimizer_on_the_real_environment(random_search):
     env = gym.make("HandFit-v0", camera=hand_fit_env.Camera().scaled(0.25))
     try:
-        result = optimizers.track(env, optimizers.make("random-search", batch=40), evaluations_per_frame=120,
+        result = hand_fit_env.track(env, optimizers.make("random-search", batch=40), evaluations_per_frame=120,
                                   seed=0, max_frames=2)
     finally:
         env.close()

@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 from helpers import SMALL
 
+import hand_fit_env
 import optimizers
 from hand_fit_env import HandModel
 from hand_fit_env.render import EGLDepthRenderer
 from hand_fit_env.sequences import DepthSequence
-from optimizers.tracking import FIRST_FRAME_ROUNDS, coarse_grids
+from hand_fit_env.tracking import FIRST_FRAME_ROUNDS, coarse_grids
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +43,7 @@ def test_a_recording_starts_from_the_grids_best_and_spends_more_on_frame_0(rolle
     try:
         _, info = env.reset(seed=0)
         assert info["initial_pose_source"] == "centroid"
-        result = optimizers.track(env, optimizers.make("pso"), 300, seed=0)
+        result = hand_fit_env.track(env, optimizers.make("pso"), 300, seed=0)
     finally:
         env.close()
     hand = HandModel()
@@ -58,7 +59,7 @@ def test_sequences_with_a_known_start_keep_the_plain_budget():
     try:
         _, info = env.reset(seed=0)
         assert info["initial_pose_source"] == "ground_truth"
-        result = optimizers.track(env, optimizers.make("pso"), 120, seed=0, max_frames=2)
+        result = hand_fit_env.track(env, optimizers.make("pso"), 120, seed=0, max_frames=2)
         assert result.evaluations.tolist() == [120, 120]
         _, info = env.reset(seed=0, options={"initial_pose": env.unwrapped.model.rest_pose})
         assert info["initial_pose_source"] == "option"

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
+import hand_fit_env
 from hand_fit_env import Camera
 from hand_fit_env.keypoints import KEYPOINT_NAMES
 from hand_fit_env.noise import SensorNoise
@@ -111,7 +112,7 @@ def test_environment_tracks_it_and_scores_keypoints(clean):
             observation, _ = env.reset(seed=0)
             first_depth.append(observation["depth"])
             assert env.unwrapped.keypoint_names == KEYPOINT_NAMES
-            result = optimizers.track(env, optimizers.make("psopf-refine"), 200, seed=0, max_frames=2)
+            result = hand_fit_env.track(env, optimizers.make("psopf-refine"), 200, seed=0, max_frames=2)
         finally:
             env.close()
         summary = result.summary()

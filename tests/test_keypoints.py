@@ -11,10 +11,12 @@ import numpy as np
 import pytest
 from helpers import SMALL
 
+import hand_fit_env
 import optimizers
 from hand_fit_env import HandModel
 from hand_fit_env.cli import main
 from hand_fit_env.keypoints import KEYPOINT_NAMES, TIP_NAMES
+from hand_fit_env.results import TrackResult
 from hand_fit_env.sequences import (
     SHAPE_SUITE,
     DepthSequence,
@@ -26,7 +28,6 @@ from hand_fit_env.sequences import (
     save_png_folder,
 )
 from hand_fit_env.shape import SCALE_BOUNDS
-from optimizers.results import TrackResult
 
 
 # ----------------------------------------------------------------------------------------- the model's
@@ -106,7 +107,7 @@ def test_noisy_mismatch_names_parse_and_odd_ones_do_not(hand, tmp_path, monkeypa
 def test_step_track_and_the_result_give_keypoint_errors():
     env = gym.make("HandFit-v0", sequence="fast-motion@shape1", camera=SMALL, backend="raycast", threads=1)
     try:
-        result = optimizers.track(env, optimizers.make("pso"), 60, seed=0, max_frames=3)
+        result = hand_fit_env.track(env, optimizers.make("pso"), 60, seed=0, max_frames=3)
         base = env.unwrapped
         assert base.keypoint_names == KEYPOINT_NAMES
         expected = np.stack([base.keypoint_errors_mm(result.estimates[t], t) for t in range(3)])

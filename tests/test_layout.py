@@ -23,12 +23,12 @@ NOT_OPTIONS = ("sequence", "render_mode")
 OPTION_OF_FIELD = {"model_path": "--model", "camera": "--scale"}
 
 
-def project_modules() -> dict[str, tuple[Path, bool]]:
-    """Every module of PACKAGES: dotted name -> (file, whether it is a package's ``__init__``)."""
+def project_modules(root: Path = ROOT, packages: tuple[str, ...] = PACKAGES) -> dict[str, tuple[Path, bool]]:
+    """Every module of ``packages`` under ``root``: dotted name -> (file, whether it is a package's ``__init__``)."""
     modules = {}
-    for package in PACKAGES:
-        for path in sorted((ROOT / package).rglob("*.py")):
-            parts = path.relative_to(ROOT).with_suffix("").parts
+    for package in packages:
+        for path in sorted((root / package).rglob("*.py")):
+            parts = path.relative_to(root).with_suffix("").parts
             is_package = parts[-1] == "__init__"
             modules[".".join(parts[:-1] if is_package else parts)] = (path, is_package)
     return modules
@@ -54,10 +54,13 @@ def imported_names(tree: ast.AST, module: str, is_package: bool, modules) -> lis
     return names
 
 
-def import_graph() -> dict[str, dict[str, str]]:
-    """module -> {imported project module: "file:line" of the first import of it}, without the edges from a
-    module to its own ancestor packages (Python imports those anyway)."""
-    modules = project_modules()
+def import_graph(root: Path = ROOT, packages: tuple[str, ...] = PACKAGES) -> dict[str, dict[str, str]]:
+    """module -> {imported project module: "file:line" of the first import of it}.
+
+    Importing ``a.b.c`` runs ``a/__init__`` and ``a/b/__init__`` first, so an import is an edge to the module
+    it names and to each package above it; left out are the edges from a module to its own ancestor packages
+    (Python has imported those before the module runs) and to itself."""
+    modules = project_modules(root, packages)
     graph: dict[str, dict[str, str]] = {name: {} for name in modules}
     for module, (path, is_package) in modules.items():
         tree = ast.parse(path.read_text(), str(path))
@@ -65,9 +68,10 @@ def import_graph() -> dict[str, dict[str, str]]:
             parts = name.split(".")
             while parts and ".".join(parts) not in modules:  # the most specific project module it names
                 parts.pop()
-            target = ".".join(parts)
-            if target and not (module + ".").startswith(target + "."):
-                graph[module].setdefault(target, f"{path.relative_to(ROOT)}:{line}")
+            for depth in range(len(parts), 0, -1):  # that module, then the packages above it
+                target = ".".join(parts[:depth])
+                if target != module and not (module + ".").startswith(target + "."):
+                    graph[module].setdefault(target, f"{path.relative_to(root)}:{line}")
     return graph
 
 
@@ -122,16 +126,54 @@ def cycle_in(graph: dict[str, dict[str, str]], component: list[str]) -> list[str
 
 
 # ------------------------------------------------------------------------------------------------- imports
-def test_the_import_graph_has_no_cycle():
-    graph = import_graph()
-    assert len(graph) > 20 and "hand_fit_env.render.raycast_kernels" in graph["hand_fit_env.render.raycast"]
+def import_cycles(graph: dict[str, dict[str, str]]) -> list[str]:
+    """Each cycle of ``graph`` as ``"a -> b -> a (a imports b at file:line, ...)"``; ``[]`` where there is none."""
     cycles = []
     for component in strongly_connected(graph):
         if len(component) > 1 or component[0] in graph[component[0]]:
             cycle = cycle_in(graph, component)
             where = ", ".join(f"{a} imports {b} at {graph[a][b]}" for a, b in zip(cycle[:-1], cycle[1:], strict=True))
             cycles.append(f"{' -> '.join(cycle)} ({where})")
+    return cycles
+
+
+def test_the_import_graph_has_no_cycle():
+    graph = import_graph()
+    assert len(graph) > 20 and "hand_fit_env.render.raycast_kernels" in graph["hand_fit_env.render.raycast"]
+    cycles = import_cycles(graph)
     assert not cycles, "import cycles:\n" + "\n".join(cycles)
+
+
+def test_the_cycle_check_sees_a_cycle_through_package_init_files(tmp_path):
+    """The shape of the cycle the two packages once had: no module imports another module back, but ``a``'s
+    ``__init__`` imports ``a.calibration``, which imports ``b.methods``; importing that runs ``b/__init__``,
+    which imports ``b.cma``, which imports ``a.checks`` and so runs ``a/__init__`` again."""
+    files = {"a/__init__.py": "from a.calibration import calibrate\n", "a/checks.py": "",
+             "a/calibration.py": "import b.methods\n", "b/__init__.py": "from b.cma import CMA\n",
+             "b/methods.py": "", "b/cma.py": "from a.checks import integer\n"}
+    for name, source in files.items():
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text(source)
+    graph = import_graph(tmp_path, ("a", "b"))
+    assert graph["a.calibration"] == {"b.methods": "a/calibration.py:1", "b": "a/calibration.py:1"}
+    assert graph["b.cma"] == {"a.checks": "b/cma.py:1", "a": "b/cma.py:1"}
+    (cycle,) = import_cycles(graph)
+    assert cycle.startswith("a -> a.calibration -> b -> b.cma -> a ("), cycle
+    (tmp_path / "b/cma.py").write_text("")  # the package edge gone: no cycle
+    assert import_cycles(import_graph(tmp_path, ("a", "b"))) == []
+
+
+def test_the_search_package_imports_nothing_of_the_environment():
+    """optimizers stands alone: none of its modules imports hand_fit_env, gymnasium, mujoco or cv2 (the optional
+    libraries of the baselines are imported where they are used)."""
+    outside = ("hand_fit_env", "gymnasium", "mujoco", "cv2")
+    found = []
+    for module, (path, is_package) in project_modules().items():
+        if module.split(".")[0] == "optimizers":
+            names = imported_names(ast.parse(path.read_text()), module, is_package, {})
+            found += [f"{module} imports {name} at line {line}" for name, line in names
+                      if name.split(".")[0] in outside]
+    assert not found, found
 
 
 def test_the_import_graph_reads_imports_as_python_does():

@@ -5,7 +5,8 @@ import pytest
 from helpers import DIM, AnalyticEnv, space_of
 
 import optimizers
-from optimizers import ESRefinedPSOPF, MotionPrior, Optimizer, SearchSpace, track
+from hand_fit_env import track
+from optimizers import ESRefinedPSOPF, MotionPrior, Optimizer, SearchSpace
 from optimizers.common import default_sigma
 from optimizers.motion_prior import coupled_joints
 

@@ -14,9 +14,11 @@ from helpers import (  # noqa: E402
     space_of,
 )
 
+import hand_fit_env
 import optimizers
-from hand_fit_env.checks import number
-from optimizers import GaussianPSO, ImprovedPSOPF, Optimizer, OptimizerError, ParticleFilter, TrackResult, track
+from hand_fit_env import TrackResult, track
+from optimizers import GaussianPSO, ImprovedPSOPF, Optimizer, OptimizerError, ParticleFilter
+from optimizers.checks import number
 from optimizers.common import normalised_weights, systematic_resample
 from optimizers.psopf import annealing_acceptance, partial_randomisation
 
@@ -433,7 +435,7 @@ def test_track_scores_hypotheses_as_step_commits_them_through_action_wrappers():
     wrapped = gym.wrappers.TransformAction(env, lambda pose: pose + shift, env.action_space)
     try:
         recorder = _Recorder()
-        result = optimizers.track(wrapped, recorder, evaluations_per_frame=1, seed=0, max_frames=3)
+        result = hand_fit_env.track(wrapped, recorder, evaluations_per_frame=1, seed=0, max_frames=3)
         np.testing.assert_allclose(recorder.told, result.matching_error, rtol=0, atol=1e-12)
         assert min(recorder.told) > 0.1  # the shift is seen: the unshifted ground truth would score ~0
     finally:
@@ -448,12 +450,12 @@ def test_track_searches_the_model_space_under_clip_and_rescale_action(name, wrap
     def make():
         return gym.make("HandFit-v0", backend="raycast", threads=1, camera=SMALL)
 
-    plain = optimizers.track(make(), optimizers.make(name), evaluations_per_frame=120, seed=0, max_frames=2)
+    plain = hand_fit_env.track(make(), optimizers.make(name), evaluations_per_frame=120, seed=0, max_frames=2)
     env = make()
     wrapped = (gym.wrappers.ClipAction(env) if wrapper == "ClipAction"
                else gym.wrappers.RescaleAction(env, -1.0, 1.0))
     try:
-        result = optimizers.track(wrapped, optimizers.make(name), evaluations_per_frame=120, seed=0, max_frames=2)
+        result = hand_fit_env.track(wrapped, optimizers.make(name), evaluations_per_frame=120, seed=0, max_frames=2)
     finally:
         wrapped.close()
     np.testing.assert_allclose(result.estimates, plain.estimates, rtol=0, atol=1e-9)
@@ -480,6 +482,6 @@ def test_track_refuses_an_action_wrapper_it_cannot_undo():
     wrapped = gym.wrappers.TransformAction(env, lambda a: a, box)
     try:
         with pytest.raises(ValueError, match="cannot search through TransformAction"):
-            optimizers.track(wrapped, optimizers.make("pf"), evaluations_per_frame=10, seed=0, max_frames=1)
+            hand_fit_env.track(wrapped, optimizers.make("pf"), evaluations_per_frame=10, seed=0, max_frames=1)
     finally:
         wrapped.close()

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from helpers import SMALL
 
+import hand_fit_env
 import optimizers
 from hand_fit_env import Camera, DepthSequence, SyntheticSequence
 from hand_fit_env.camera import RegionOfInterest
@@ -47,7 +48,7 @@ def saved(recorded, tmp_path_factory):
 def track(sequence, frames=3):
     env = gym.make("HandFit-v0", sequence=sequence, tessellation=(12, 6))
     try:
-        return optimizers.track(env, optimizers.make("psopf"), 120, seed=0, max_frames=frames)
+        return hand_fit_env.track(env, optimizers.make("psopf"), 120, seed=0, max_frames=frames)
     finally:
         env.close()
 
@@ -213,7 +214,7 @@ def test_track_writes_a_run_and_show_redraws_it(saved, tmp_path, capsys):
     names = {p.name for p in run.iterdir()}
     assert {"run.json", "estimates.npz", "estimates.csv", "errors.csv", "strip.png"} <= names
     assert names & {"tracking.mp4", "tracking.avi"}
-    result = optimizers.TrackResult.load(run / "estimates.npz")
+    result = hand_fit_env.TrackResult.load(run / "estimates.npz")
     rows = (run / "estimates.csv").read_text().splitlines()
     assert rows[0].split(",")[:3] == ["frame", "global_tx", "global_ty"] and len(rows) == 4
     assert float(rows[3].split(",")[1]) == pytest.approx(result.estimates[2, 0], abs=1e-5)

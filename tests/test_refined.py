@@ -6,7 +6,8 @@ import pytest
 from helpers import DIM, AnalyticEnv  # noqa: E402
 
 import optimizers
-from optimizers import RefinedPSOPF, track
+from hand_fit_env import track
+from optimizers import RefinedPSOPF
 
 
 def run(budget=600, seed=0, frames=4, **params):

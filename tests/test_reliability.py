@@ -182,7 +182,7 @@ def test_tracking_is_bit_identical_across_runs_and_processes(tmp_path):
         "from hand_fit_env import Camera\n"
         "env = gym.make('HandFit-v0', sequence='paper-synthetic-noisy', camera=Camera().scaled(0.25),"
         " tessellation=(12, 6))\n"
-        "r = optimizers.track(env, optimizers.make('psopf'), 120, seed=4, max_frames=2)\n"
+        "r = hand_fit_env.track(env, optimizers.make('psopf'), 120, seed=4, max_frames=2)\n"
         "r.save(sys.argv[1], timing=False)\n"
     )
     paths = [tmp_path / f"run{k}.npz" for k in range(2)]
@@ -190,11 +190,11 @@ def test_tracking_is_bit_identical_across_runs_and_processes(tmp_path):
         subprocess.run([sys.executable, "-c", script, str(path)], check=True, timeout=120, cwd=ROOT,
                        env={**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)})
     env = gym.make("HandFit-v0", **KW)
-    here = optimizers.track(env, optimizers.make("psopf"), 120, seed=4, max_frames=2)
+    here = hand_fit_env.track(env, optimizers.make("psopf"), 120, seed=4, max_frames=2)
     env.close()
     here.save(tmp_path / "here.npz", timing=False)
     assert paths[0].read_bytes() == paths[1].read_bytes() == (tmp_path / "here.npz").read_bytes()
-    other_seed = optimizers.track(gym.make("HandFit-v0", **KW), optimizers.make("psopf"), 120, seed=5, max_frames=2)
+    other_seed = hand_fit_env.track(gym.make("HandFit-v0", **KW), optimizers.make("psopf"), 120, seed=5, max_frames=2)
     assert not np.array_equal(other_seed.estimates, here.estimates)
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import optimizers
+import hand_fit_env
 from hand_fit_env.benchmarks import report
 from hand_fit_env.benchmarks.jobs import BenchJob
 from hand_fit_env.cli import main
@@ -79,7 +79,7 @@ def test_group_errors_recomputed_from_the_saved_estimates_and_the_ground_truth(t
     truth = make_sequence("paper-synthetic", HandModel()).ground_truth
     names = list(hand.dof_names)
     for row in rows:
-        results = [optimizers.TrackResult.load(tiny_run / "jobs" / f"paper-synthetic__{row['method']}__e60__seed{k}"
+        results = [hand_fit_env.TrackResult.load(tiny_run / "jobs" / f"paper-synthetic__{row['method']}__e60__seed{k}"
                                                ".npz") for k in (0, 1)]
         for group, column in COLUMNS.items():
             columns = [names.index(n) for n in EXPECTED[group]]
@@ -126,13 +126,13 @@ def test_the_markdown_keeps_table_1_and_adds_the_group_table(tiny_run):
 
 
 def _without_ground_truth(result):
-    return optimizers.TrackResult(result.method, "recording", result.seed, result.evaluations_per_frame,
+    return hand_fit_env.TrackResult(result.method, "recording", result.seed, result.evaluations_per_frame,
                                   result.dof_names, result.estimates, result.matching_error, None,
                                   result.evaluations, None, result.params)
 
 
 def test_results_without_ground_truth_give_nan_and_null(tiny_run, tmp_path, hand):
-    loaded = optimizers.TrackResult.load(tiny_run / "jobs" / "paper-synthetic__pso__e60__seed0.npz")
+    loaded = hand_fit_env.TrackResult.load(tiny_run / "jobs" / "paper-synthetic__pso__e60__seed0.npz")
     result = _without_ground_truth(loaded)
     job = BenchJob("pso", 0, 60, EnvSettings(sequence="recording", backend="raycast"), frames=2)
     rows = report.summary_rows([(job, result)], ["pso"], ground_truth={"recording": None}, model=hand)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from helpers import SMALL
 
+import hand_fit_env
 from hand_fit_env import EnvSettings, HandModel, HandShape
 from hand_fit_env.benchmarks.jobs import BenchJob
 from hand_fit_env.cli import main
@@ -202,9 +203,8 @@ def test_track_and_bench_take_a_shape_file(tmp_path, capsys):
     assert main(["bench", "--methods", "pso", "--seeds", "1", "--no-plots", "--quiet", "--out",
                  str(tmp_path / "bench"), *common]) == 0
     job = next((tmp_path / "bench" / "jobs").glob("*.npz"))
-    import optimizers
 
-    assert HandShape.from_json(optimizers.TrackResult.load_meta(job)["bench_job"]["shape"]) == shape
+    assert HandShape.from_json(hand_fit_env.TrackResult.load_meta(job)["bench_job"]["shape"]) == shape
     bad = tmp_path / "bad.json"
     bad.write_text("{")
     with pytest.raises(SystemExit):

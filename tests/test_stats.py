@@ -16,8 +16,8 @@ from hand_fit_env.benchmarks.stats import (
     wilcoxon_signed_rank,
 )
 from hand_fit_env.model import HandModel
+from hand_fit_env.results import TrackResult
 from hand_fit_env.settings import EnvSettings
-from optimizers.results import TrackResult
 
 
 @pytest.mark.parametrize(("df", "expected"), [(1, 12.706), (2, 4.303), (3, 3.182), (4, 2.776), (5, 2.571),

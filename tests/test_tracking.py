@@ -26,7 +26,7 @@ def test_track_stops_when_a_time_limit_truncates_the_episode():
     env = gym.make("HandFit-v0", backend="raycast", camera=SMALL, threads=1, max_episode_steps=3)
     try:
         assert env.unwrapped.num_frames == 150
-        result = optimizers.track(env, optimizers.make("pso"), 60, seed=0)
+        result = hand_fit_env.track(env, optimizers.make("pso"), 60, seed=0)
         assert result.num_frames == 3
         assert result.estimates.shape == (3, env.unwrapped.model.dim)
         assert result.matching_error.shape == (3,) and result.evaluations.tolist() == [60, 60, 60]
@@ -43,7 +43,7 @@ def test_track_progress_shows_joint_error_only_with_ground_truth(paper_frames, c
     env = gym.make("HandFit-v0", sequence=sequence, backend="raycast", threads=1, max_episode_steps=3)
     try:
         with caplog.at_level(logging.INFO, logger="optimizers"):
-            result = optimizers.track(env, optimizers.make("pso"), 60, seed=0)
+            result = hand_fit_env.track(env, optimizers.make("pso"), 60, seed=0)
     finally:
         env.close()
     assert result.num_frames == 3
@@ -64,7 +64,7 @@ def test_track_refuses_a_method_name_and_says_to_make_it():
     env = gym.make("HandFit-v0", backend="raycast", camera=SMALL, threads=1)
     try:
         with pytest.raises(TypeError) as exc:
-            optimizers.track(env, "psopf", 60)
+            hand_fit_env.track(env, "psopf", 60)
         assert "optimizers.make('psopf')" in str(exc.value)
         assert "optimizers.Optimizer" in str(exc.value)
     finally:
@@ -75,7 +75,7 @@ def test_track_refuses_a_negative_seed():
     env = gym.make("HandFit-v0", backend="raycast", camera=SMALL, threads=1)
     try:
         with pytest.raises(ValueError) as exc:
-            optimizers.track(env, optimizers.make("pso"), 60, seed=-1)
+            hand_fit_env.track(env, optimizers.make("pso"), 60, seed=-1)
         assert "seed must be an integer >= 0" in str(exc.value) and "-1" in str(exc.value)
     finally:
         env.close()

@@ -21,7 +21,7 @@ def test_psopf_tracks_better_than_pf_when_fingers_move_fast(hand):
     for method in ("pf", "psopf"):
         env = gym.make("HandFit-v0", sequence=fast_grasp(hand), camera=Camera().scaled(0.25), tessellation=(12, 6))
         try:
-            results[method] = optimizers.track(env, optimizers.make(method), evaluations_per_frame=600, seed=0)
+            results[method] = hand_fit_env.track(env, optimizers.make(method), evaluations_per_frame=600, seed=0)
         finally:
             env.close()
     pf, psopf = (results[m].summary()["joint_angle_error_deg_mean"] for m in ("pf", "psopf"))

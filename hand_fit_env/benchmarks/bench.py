@@ -54,7 +54,6 @@ from hand_fit_env.benchmarks.jobs import (
     write_output,
 )
 from hand_fit_env.calibration import calibrate
-from hand_fit_env.checks import integer
 from hand_fit_env.env_config import check_settings
 from hand_fit_env.files import ResultWriteError, write_atomic
 from hand_fit_env.model import HandModel
@@ -62,6 +61,7 @@ from hand_fit_env.sequences import absolute_sequence_name
 from hand_fit_env.sequences.suite import SEQUENCE_GROUPS
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 from hand_fit_env.shape import HandShape
+from optimizers.checks import integer
 
 logger = logging.getLogger(__name__)
 

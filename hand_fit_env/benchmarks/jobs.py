@@ -37,9 +37,10 @@ import numpy as np
 
 import optimizers
 from hand_fit_env.files import write_atomic
+from hand_fit_env.results import TrackResult
 from hand_fit_env.sequences import is_foreign_name, is_suite_name
 from hand_fit_env.settings import EnvSettings
-from optimizers.results import TrackResult
+from hand_fit_env.tracking import track
 
 JOBS_FOLDER = "jobs"
 logger = logging.getLogger(__name__)
@@ -192,7 +193,7 @@ def run_job(job: BenchJob, progress: FrameProgress | None = None) -> JobOutput:
     report = None if progress is None else partial(progress, job.key)
     env = job.env.make_env()
     try:
-        result = optimizers.track(env, optimizers.make(job.method, **job.params), job.evaluations_per_frame,
+        result = track(env, optimizers.make(job.method, **job.params), job.evaluations_per_frame,
                                   seed=job.seed, max_frames=job.frames, progress=report)
     finally:
         env.close()

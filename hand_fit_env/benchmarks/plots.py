@@ -27,7 +27,7 @@ import numpy as np
 
 from hand_fit_env.benchmarks.jobs import BenchJob, sequence_stem
 from hand_fit_env.files import atomic_path
-from optimizers.results import CURVE_THRESHOLDS_MM
+from hand_fit_env.results import CURVE_THRESHOLDS_MM
 
 
 def check_available() -> None:

@@ -32,6 +32,7 @@ import optimizers
 from hand_fit_env.benchmarks.naive import NaiveEvaluator
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
+from hand_fit_env.tracking import track
 
 
 def _rss_mb() -> float:
@@ -67,7 +68,7 @@ def _tracking_rates(settings: EnvSettings, runs: int, evaluations_per_frame: int
         rates = []
         for _ in range(runs):
             start = time.perf_counter()
-            result = optimizers.track(env, optimizers.make("psopf"), evaluations_per_frame, seed=seed,
+            result = track(env, optimizers.make("psopf"), evaluations_per_frame, seed=seed,
                                       max_frames=frames)
             rates.append(result.num_frames / (time.perf_counter() - start))
         return rates

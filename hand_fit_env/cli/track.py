@@ -27,6 +27,7 @@ from hand_fit_env.render import BACKENDS
 from hand_fit_env.runs import default_strip_frames, show_run, write_run
 from hand_fit_env.sequences import MaskError, absolute_sequence_name
 from hand_fit_env.settings import CLI_DEFAULTS
+from hand_fit_env.tracking import track
 
 logger = logging.getLogger(__name__)
 
@@ -162,7 +163,7 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         logger.info(f"{base.sequence.name}: tracking {frames} of {base.num_frames} frames at {base.camera.width}x"
                     f"{base.camera.height} with {args.method!r}, {args.evaluations_per_frame} evaluations per frame, "
                     f"seed {args.seed}")
-        result = optimizers.track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames)
+        result = track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames)
         pixels = [int(np.count_nonzero(base.observed_frame(t))) for t in range(result.num_frames)]
         written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,
                             observed_pixels=pixels)

@@ -36,11 +36,11 @@ import mujoco
 import numpy as np
 
 from hand_fit_env.camera import Camera, RegionOfInterest
-from hand_fit_env.checks import integer
 from hand_fit_env.model import HandModel
 from hand_fit_env.objective import PixelSums, checked_unknown
 from hand_fit_env.render.base import RendererError
 from hand_fit_env.render.workers import PartWorkers
+from optimizers.checks import integer
 
 if TYPE_CHECKING:
     from hand_fit_env.render.raycast_kernels import ModelArrays, ObservedFrame

@@ -29,9 +29,9 @@ import mujoco
 import numpy as np
 
 from hand_fit_env.camera import Camera, RegionOfInterest
-from hand_fit_env.checks import integer
 from hand_fit_env.model import HandModel
 from hand_fit_env.render.base import RendererError
+from optimizers.checks import integer
 
 WARP_HELP = 'the "warp" backend needs MuJoCo Warp: pip install "hand-fit-env[warp]" (mujoco-warp, warp-lang)'
 

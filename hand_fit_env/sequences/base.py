@@ -8,8 +8,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from hand_fit_env.camera import Camera
-from hand_fit_env.checks import float_array, real_array
 from hand_fit_env.keypoints import keypoint_indices
+from optimizers.checks import float_array, real_array
 
 DrawPose = Callable[[np.ndarray], np.ndarray]
 """Renders one pose ``(D,)`` (mm, degrees) to a depth frame ``(H, W)`` float32 mm."""

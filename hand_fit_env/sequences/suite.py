@@ -36,12 +36,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hand_fit_env.checks import integer
 from hand_fit_env.model import HandModel
 from hand_fit_env.noise import SensorNoise
 from hand_fit_env.sequences.foreign import FOREIGN_SEQUENCES
 from hand_fit_env.sequences.synthetic import PAPER_FRAMES_PER_SEGMENT, SyntheticSequence, paper_key_poses
 from hand_fit_env.shape import HandShape
+from optimizers.checks import integer
 
 NOISY_SUFFIX = "-noisy"
 SHAPE_INFIX = "@shape"

@@ -1,5 +1,5 @@
-"""The argument checks of hand_fit_env and optimizers, in one place: each raises with a message that names the
-argument and says what was expected ("NAME must be ..., got VALUE"). Imports nothing from the project."""
+"""The argument checks of optimizers and of hand_fit_env, which builds on it: each raises with a message
+that names the argument and says what was expected ("NAME must be ..., got VALUE"). Imports numpy only."""
 
 from __future__ import annotations
 

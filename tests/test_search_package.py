@@ -1,0 +1,106 @@
+"""The search package stands alone: ``optimizers.track`` drives any :class:`optimizers.TrackedEnv` (here a
+double of a few lines, no Gymnasium), ``import optimizers`` loads nothing of the environment, and importing
+``hand_fit_env`` loads no search method."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import optimizers
+from optimizers import SearchSpace, TrackedEnv
+
+
+class Quadratic:
+    """A :class:`TrackedEnv` of ``frames`` frames: ``E(x) = |x - target_t|^2`` with a target that moves; the
+    first pose is a guess (``known=False``) so the loop asks for the wide search."""
+
+    def __init__(self, frames: int = 3, known: bool = True) -> None:
+        self.targets = np.linspace(0.0, 1.0, frames)[:, None] + np.array([1.0, -2.0, 0.5])
+        self.known, self.t, self.wide_searches, self.scored = known, 0, [], 0
+
+    def search_space(self) -> SearchSpace:
+        return SearchSpace.box([-5.0] * 3, [5.0] * 3, finger_dofs=[2])
+
+    def reset(self, seed):
+        self.t = 0
+        return np.zeros(3), self.known
+
+    def frames(self) -> int:
+        return self.targets.shape[0]
+
+    def score(self, poses):
+        self.scored += len(poses)
+        return np.sum((poses - self.targets[self.t]) ** 2, axis=1)
+
+    def initial_search(self, pose, budget):
+        self.wide_searches.append(budget)
+        return self.targets[0].copy(), 7  # the answer, for 7 evaluations
+
+    def commit(self, pose):
+        value = float(self.score(pose[None])[0])
+        self.scored -= 1
+        self.t += 1
+        return value, {"frame": self.t - 1}, self.t >= self.frames()
+
+    def frame_note(self, info):
+        return f", frame {info['frame']}"
+
+
+def test_the_loop_runs_on_any_tracked_env():
+    env = Quadratic()
+    assert isinstance(env, TrackedEnv)
+    record = optimizers.track(env, optimizers.make("pso", particles=10), evaluations_per_frame=100, seed=0)
+    assert record.num_frames == 3 and record.estimates.shape == (3, 3)
+    assert record.evaluations.tolist() == [100, 100, 100] and env.scored == 300
+    assert [info["frame"] for info in record.infos] == [0, 1, 2]
+    assert np.all(record.values < 0.5) and record.method == "pso" and record.params["particles"] == 10
+    again = optimizers.track(Quadratic(), optimizers.make("pso", particles=10), evaluations_per_frame=100, seed=0)
+    assert np.array_equal(again.estimates, record.estimates)
+
+
+def test_a_guessed_first_pose_gets_the_wide_search_and_the_rounds():
+    env = Quadratic(known=False)
+    record = optimizers.track(env, optimizers.make("pso", particles=10), evaluations_per_frame=50, seed=0)
+    assert env.wide_searches == [50]
+    rounds = optimizers.tracking.FIRST_FRAME_ROUNDS
+    assert record.evaluations.tolist() == [7 + rounds * 50 + rounds, 50, 50]  # the round estimates scored again
+
+
+def test_the_log_line_carries_the_env_s_note(caplog):
+    import logging
+
+    with caplog.at_level(logging.INFO, logger="optimizers"):
+        optimizers.track(Quadratic(frames=1), optimizers.make("pso", particles=10), evaluations_per_frame=20, seed=0)
+    (line,) = [r.getMessage() for r in caplog.records]
+    assert line.startswith("[pso] frame 1/1: E = ") and ", frame 0, " in line
+
+
+def test_a_broken_optimizer_is_named_before_any_frame():
+    with pytest.raises(TypeError, match="optimizers.make"):
+        optimizers.track(Quadratic(), "pso", 10)
+
+
+def _modules_after(statement: str) -> set[str]:
+    code = f"import sys\n{statement}\nprint(' '.join(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    return set(out.split())
+
+
+def test_importing_optimizers_loads_nothing_of_the_environment():
+    loaded = _modules_after("import optimizers")
+    assert not {m for m in loaded if m.split(".")[0] in ("mujoco", "cv2", "gymnasium", "hand_fit_env", "numba")}
+    methods = {"optimizers.psopf", "optimizers.pso", "optimizers.pf", "optimizers.cma_es", "optimizers.refined"}
+    assert not loaded & methods  # a method's module is imported when it is made or named
+    assert "optimizers.psopf" in _modules_after("import optimizers; optimizers.make('psopf')")
+    assert "optimizers.psopf" in _modules_after("from optimizers import ImprovedPSOPF")
+
+
+def test_importing_the_environment_loads_no_search_method():
+    loaded = _modules_after("import hand_fit_env")
+    assert {m for m in loaded if m.startswith("optimizers.")} <= {
+        "optimizers.builtins", "optimizers.checks", "optimizers.protocol", "optimizers.registry",
+        "optimizers.tracking"}
