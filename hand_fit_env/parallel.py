@@ -16,7 +16,6 @@ are deterministic for a given number of workers.
 from __future__ import annotations
 
 import multiprocessing
-import os
 from typing import Any
 
 import numpy as np
@@ -31,7 +30,6 @@ from optimizers.checks import integer
 
 def _serve(connection, camera: Camera, settings: EnvSettings) -> None:
     """A worker: build an evaluator, then answer ("frame", ...), ("sums", poses), ("close",)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         evaluator = frame_evaluator(HandModel(settings.model_path, settings.shape), camera, settings)
     except Exception as exc:  # report why, then stop

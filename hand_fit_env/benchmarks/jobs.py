@@ -189,7 +189,6 @@ FrameProgress = Callable[[str, int, int], None]
 def run_job(job: BenchJob, progress: FrameProgress | None = None) -> JobOutput:
     """Track ``job`` in this process with a fresh environment; deterministic for its seed.
     ``progress(key, frames_done, frames)`` is called after each frame."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     report = None if progress is None else partial(progress, job.key)
     env = job.env.make_env()
     try:
