@@ -19,6 +19,7 @@ from gymnasium.utils import EzPickle
 from hand_fit_env.drawing import draw_frame
 from hand_fit_env.env_config import RENDER_MODES, EnvConfig, make_drawer
 from hand_fit_env.evaluation import Evaluator
+from hand_fit_env.forearm import cut_forearm
 from hand_fit_env.keypoints import keypoint_indices
 from hand_fit_env.objective import ErrorTerms, likelihood
 from hand_fit_env.observation import Observations
@@ -36,7 +37,7 @@ class HandFitEnv(gym.Env, EzPickle):
     """Model-based hand tracking as a Gymnasium environment (the full reference: ``docs/environment.md``).
 
     Observation (``Dict``): ``"depth"`` ``(H, W)`` float32, the segmented observed frame in mm (0 = no
-    hand); ``"previous_estimate"`` ``(D,)`` float64, the pose committed for the previous frame (after
+    hand), without the forearm beyond the previous estimate's wrist where the forearm cut is on; ``"previous_estimate"`` ``(D,)`` float64, the pose committed for the previous frame (after
     ``reset``: the initial pose). Action: one pose ``(D,)`` float64 in mm and degrees.
 
     ``step(pose)`` scores ``pose`` against the current frame, reward ``= -E`` (eq. 1, ``Em`` against the
@@ -131,6 +132,8 @@ class HandFitEnv(gym.Env, EzPickle):
             self._noise_seed = int(self.np_random.integers(2**63))
             observed = self._load_frame(0)
             initial = self._observations.initial_pose(observed, self.model) if checked is None else checked
+            if checked is not None or self.sequence.ground_truth is not None:  # a known pose: cut at its wrist
+                observed = self._cut_forearm(observed, initial, 0)
             self._ready_evaluator().set_frame(observed, initial)
         except BaseException:
             self._np_random, self._np_random_seed, self._noise_seed = before
@@ -160,7 +163,7 @@ class HandFitEnv(gym.Env, EzPickle):
             self._needs_reset = True
         else:
             self._t += 1
-            self._observed = self._load_frame(self._t)
+            self._observed = self._cut_forearm(self._load_frame(self._t), self._previous, self._t)
             self._evaluator.set_frame(self._observed, self._previous)
             info["next_frame"] = self._t
             info["next_observed_pixels"] = int(np.count_nonzero(self._observed))
@@ -276,6 +279,19 @@ class HandFitEnv(gym.Env, EzPickle):
                 self._drawer = make_drawer(self.config)
             drawer = self._drawer
         return self._observations.frame(t, drawer.draw_observation, self._noise_seed)
+
+    def _cut_forearm(self, observed: np.ndarray, pose: np.ndarray, t: int) -> np.ndarray:
+        """Frame ``t``'s ``observed`` ``(H, W)`` mm without the pixels beyond ``pose``'s wrist plane
+        (:func:`~hand_fit_env.forearm.cut_forearm`), where the forearm cut is on; as it is otherwise."""
+        if self.config.forearm_cut_mm is None:
+            return observed
+        try:
+            keypoints = self.model.keypoints(pose)[0]
+        except ValueError:  # a hand without the bundled hand's keypoints has no wrist to cut at
+            return observed
+        cut, _ = cut_forearm(observed, self.camera, keypoints, self.model.keypoint_names,
+                             self.config.forearm_cut_mm, t)
+        return cut
 
     def _restore_frame(self) -> None:
         """After a failed reset: the scorer back on the frame the episode was at (a failure here is logged, not

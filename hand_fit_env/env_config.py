@@ -14,6 +14,7 @@ import numpy as np
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.evaluation import Evaluator, frame_evaluator
+from hand_fit_env.forearm import resolve_forearm_cut
 from hand_fit_env.keypoints import KeypointReader
 from hand_fit_env.model import OUT_OF_BOUNDS_POLICIES, HandModel
 from hand_fit_env.objective import ObjectiveWeights
@@ -39,9 +40,11 @@ class EnvConfig:
         sequence: the loaded sequence (masked where ``settings.mask`` says).
         camera: the sequence's own camera (a recording), else ``settings.camera``, else the Kinect v1.
         weights: the objective constants.
-        segment_band_mm: the band in force (``"auto"`` resolved; ``None``: no segmentation).
+        forearm_cut_mm: the forearm cut in force (``"auto"`` resolved; ``None``: no cut).
+        segment_band_mm: the band in force (``"auto"`` resolved: on for a recording and a sequence drawn with a
+            scene; ``None``: no segmentation).
         draw_model: the hand a synthetic sequence's frames are drawn by: ``model`` itself, or ``model`` at
-            the sequence's own ``shape`` (a shape mismatch).
+            the sequence's own ``shape`` (a shape mismatch) and with its ``scene``.
         keypoint_names: the keypoints the sequence knows (``()``: none).
         true_keypoints: ``(T, K, 3)`` float64 mm in the camera frame, or ``None``: a recording's
             ``keypoints``, or a synthetic sequence's ground truth posed on ``draw_model``.
@@ -53,6 +56,7 @@ class EnvConfig:
     camera: Camera
     weights: ObjectiveWeights
     segment_band_mm: float | None
+    forearm_cut_mm: float | None
     draw_model: HandModel
     keypoint_names: tuple[str, ...]
     true_keypoints: np.ndarray | None
@@ -74,13 +78,19 @@ class EnvConfig:
         own_camera, camera = frames.camera, settings.camera
         if own_camera is not None and camera is not None and camera != own_camera:
             raise ValueError(f"camera={camera} differs from the sequence's own camera {own_camera}")
-        band = resolve_segment_band(settings.segment_band_mm, recorded=own_camera is not None)
+        scene = getattr(frames, "scene", None)  # a synthetic sequence drawn with a forearm, a body, a table
+        surroundings = own_camera is not None or scene is not None  # frames that may show more than a hand
+        band = resolve_segment_band(settings.segment_band_mm, recorded=surroundings)
+        cut = resolve_forearm_cut(settings.forearm_cut_mm, surroundings)
         drawn_at = getattr(frames, "shape", None)  # a synthetic sequence's own hand; None: the tracker's
-        draw_model = model if drawn_at is None else model.with_shape(drawn_at)
+        if drawn_at is None and scene is None:
+            draw_model = model
+        else:
+            draw_model = model.with_shape(model.shape if drawn_at is None else drawn_at, scene)
         names, keypoints = _true_keypoints(frames, draw_model)
         return cls(settings=settings, model=model, sequence=frames, camera=own_camera or camera or Camera(),
-                   weights=weights, segment_band_mm=band, draw_model=draw_model, keypoint_names=names,
-                   true_keypoints=keypoints)
+                   weights=weights, segment_band_mm=band, forearm_cut_mm=cut, draw_model=draw_model,
+                   keypoint_names=names, true_keypoints=keypoints)
 
     def make_evaluator(self, observed_mm: np.ndarray | None = None,
                        previous_estimate: np.ndarray | None = None) -> Evaluator:
@@ -145,3 +155,4 @@ def check_settings(s: EnvSettings) -> None:
     check_renderer_options(s.backend, s.tessellation, s.threads)
     s.weights  # noqa: B018  (ObjectiveWeights checks the constants)
     resolve_segment_band(s.segment_band_mm, recorded=True)
+    resolve_forearm_cut(s.forearm_cut_mm, True)

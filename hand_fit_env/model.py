@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from hand_fit_env.keypoints import KEYPOINT_NAMES, KeypointReader
+from hand_fit_env.scene import Scene, apply_scene
 from hand_fit_env.shape import HandShape, apply_shape, resolve_shape
 from optimizers.checks import real_array
 
@@ -74,7 +75,8 @@ class HandModel:
             palm's MJCF position), clipped into the bounds.
     """
 
-    def __init__(self, path: str | os.PathLike[str] | None = None, shape: HandShape | str | None = None) -> None:
+    def __init__(self, path: str | os.PathLike[str] | None = None, shape: HandShape | str | None = None,
+                 scene: Scene | None = None) -> None:
         self.path = Path(path) if path is not None else bundled_model_path()
         if not self.path.is_file():
             raise FileNotFoundError(
@@ -83,20 +85,27 @@ class HandModel:
             )
         #: the shape applied (``None``: the model as drawn)
         self.shape = resolve_shape(shape)
+        if scene is not None and not isinstance(scene, Scene):
+            raise TypeError(f"scene must be a hand_fit_env.scene.Scene or None, got {scene!r}")
+        #: the surroundings added (``None``: the hand alone; a drawing hand's, never the tracker's)
+        self.scene = None if scene is None or scene.is_empty else scene
         try:
             spec = mujoco.MjSpec.from_file(str(self.path))
             written_ranges = _written_ranges(spec)
-            if self.shape is None:
+            if self.shape is None and self.scene is None:
                 self.mj_model = mujoco.MjModel.from_xml_path(str(self.path))
             else:
-                apply_shape(spec, self.shape)
+                if self.shape is not None:
+                    apply_shape(spec, self.shape)
+                if self.scene is not None:
+                    apply_scene(spec, self.scene)
                 self.mj_model = spec.compile()
         except ValueError as exc:
             raise ValueError(f"could not load the MJCF hand {str(self.path)!r}: {exc}") from exc
         self._keypoints: KeypointReader | None = None
         # keypoints()' MjData per calling thread (making one costs about 0.8 ms, more than the kinematics)
         self._keypoint_data: dict[int, mujoco.MjData] = {}
-        self._shaped: dict[HandShape | None, HandModel] = {}
+        self._shaped: dict[tuple[HandShape | None, Scene | None], HandModel] = {}
         m = self.mj_model
         if m.njnt == 0:
             raise ValueError(f"{self.path}: the model has no joints; expected an articulated hand")
@@ -251,14 +260,16 @@ class HandModel:
         then per finger (thumb first) its three joints and its tip."""
         return KEYPOINT_NAMES
 
-    def with_shape(self, shape: HandShape | str | None) -> HandModel:
-        """This hand at ``shape`` (itself where the shape is its own; models made here are kept)."""
+    def with_shape(self, shape: HandShape | str | None, scene: Scene | None = None) -> HandModel:
+        """This hand at ``shape`` and with ``scene`` around it (itself where both are its own; models made here
+        are kept)."""
         shape = resolve_shape(shape)
-        if shape == self.shape:
+        scene = None if scene is None or scene.is_empty else scene
+        if shape == self.shape and scene == self.scene:
             return self
-        if shape not in self._shaped:  # None: the model as drawn
-            self._shaped[shape] = HandModel(self.path, shape)
-        return self._shaped[shape]
+        if (shape, scene) not in self._shaped:  # None: the model as drawn, the hand alone
+            self._shaped[shape, scene] = HandModel(self.path, shape, scene)
+        return self._shaped[shape, scene]
 
     def keypoints(self, poses: np.ndarray, shape: HandShape | str | None = None) -> np.ndarray:
         """``(N, K, 3)`` float64 keypoints (:attr:`keypoint_names`) in mm in the camera frame (x right, y

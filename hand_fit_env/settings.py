@@ -56,7 +56,12 @@ class EnvSettings:
         roi_margin_px: region-of-interest margin (pixels) for rendering hypotheses with EGL (``None``:
             full frame); errors are full-frame errors either way.
         segment_band_mm: depth band of :func:`~hand_fit_env.segmentation.segment_depth_band`;
-            ``"auto"``: 150 mm for recordings, none for synthetic frames; ``None``: never segment.
+            ``"auto"``: 150 mm for recordings and sequences drawn with a scene, none for a synthetic hand alone;
+            ``None``: never segment.
+        forearm_cut_mm: observed pixels beyond the previous estimate's wrist plane moved this far (mm) towards
+            the forearm are not the hand (:mod:`~hand_fit_env.forearm`); ``"auto"``: 15 mm where the frames may
+            show a forearm (recordings, sequences drawn with a scene), no cut for a synthetic hand alone;
+            ``None``: never cut.
         max_depth_mm: farther observed pixels are no data.
         depth_scale: recordings only: millimetres per stored depth unit (``None``: the recording's own
             ``intrinsics.json`` value, else 1).
@@ -80,6 +85,7 @@ class EnvSettings:
     eval_workers: int = 1
     roi_margin_px: int | None = DEFAULT_ROI_MARGIN_PX
     segment_band_mm: float | str | None = "auto"
+    forearm_cut_mm: float | str | None = "auto"
     max_depth_mm: float = 2000.0
     depth_scale: float | None = None
     mask: str | None = None

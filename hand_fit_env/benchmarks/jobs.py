@@ -128,6 +128,9 @@ def sequence_digest(sequence: Any) -> str:
             digest.update(memoryview(array).cast("B"))  # no copy of a large recording
     for name in ("camera", "noise", "shape", "keypoint_names"):
         digest.update(f"{name}={getattr(sequence, name, None)!r}".encode())
+    scene = getattr(sequence, "scene", None)
+    if scene is not None:  # absent for the hand alone, so those digests are what they were
+        digest.update(f"scene={scene!r}".encode())
     return digest.hexdigest()[:16]
 
 

@@ -103,6 +103,19 @@ def parse_band(text: str) -> float | str | None:
     return positive_float(text)
 
 
+def parse_cut(text: str) -> float | str | None:
+    """``"auto"``, ``"none"`` (never cut) or a distance in mm (any sign)."""
+    if text.lower() in ("auto", "none"):
+        return text.lower() if text.lower() == "auto" else None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'auto', 'none' or a number of mm, got {text!r}") from None
+    if not np.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number of mm, got {text!r}")
+    return value
+
+
 def parse_margin(text: str) -> int | None:
     """An integer >= 1, or ``"none"`` (render the full frame)."""
     return None if text.lower() == "none" else positive_int(text)
@@ -227,6 +240,10 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
     add("--segment-band-mm", type=parse_band, default=d.segment_band_mm,
         help="the hand's depth band behind its nearest pixel, or 'none' (never segment); 'auto': 150 for "
              "recordings, synthetic frames are not segmented")
+    add("--forearm-cut-mm", type=parse_cut, default=d.forearm_cut_mm,
+        help="observed pixels beyond the previous estimate's wrist plane moved this far towards the forearm are not "
+             "the hand, or 'none' (never cut); 'auto': 15 for recordings and sequences drawn with a scene, a "
+             "synthetic hand alone is not cut")
     add("--max-depth-mm", type=positive_float, default=d.max_depth_mm,
         help="observed pixels farther than this are no data")
     add("--depth-scale", type=positive_float, default=d.depth_scale,
@@ -267,7 +284,7 @@ def env_settings(args: argparse.Namespace, sequence: Any) -> EnvSettings:
         backend=args.backend,
         tessellation=value_of(args.tessellation) if args.backend == "egl" else None, threads=args.threads,
         eval_workers=args.eval_workers, roi_margin_px=args.roi_margin_px, segment_band_mm=args.segment_band_mm,
-        max_depth_mm=args.max_depth_mm, depth_scale=args.depth_scale,
+        forearm_cut_mm=args.forearm_cut_mm, max_depth_mm=args.max_depth_mm, depth_scale=args.depth_scale,
         mask=str(Path(args.mask).resolve()) if args.mask else None, out_of_bounds=args.out_of_bounds,
         lambda_d=args.lambda_d, lambda_s=args.lambda_s, lambda_m=args.lambda_m,
         depth_clamp_mm=args.depth_clamp_mm, lambda_e=args.lambda_e, dropout_rim_px=args.dropout_rim_px)

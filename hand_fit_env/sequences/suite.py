@@ -27,6 +27,16 @@ of hand shapes of the bundled hand (segment lengths and finger widths within +-1
 +-10 %, the thumb's base within +-5 mm), while the tracker keeps its own shape. There ``E = 0`` is out of
 reach, as with a real hand. :data:`SHAPE_SUITE` (``--sequence shapes``) is one motion per member:
 ``k`` drives motion ``k mod 4`` of the suite, each clean and noisy.
+
+**Scenes.** A depth camera never sees a hand alone. ``<motion>+arm`` is the motion drawn by a hand with a
+forearm (:class:`~hand_fit_env.scene.Scene`: a tapered limb fixed to the palm that leaves the image through its
+lower edge); ``+body`` adds a body or wall facing the camera :data:`DEFAULT_BODY_BEHIND_MM` behind the palm's
+first-frame depth (``+body<mm>`` at another distance, 150 to 500 mm); ``+table`` a horizontal table whose top
+touches the hand's lowest keypoint over the sequence (plus :data:`TABLE_CONTACT_MM`), without the forearm. The
+parts follow ``@shape<k>`` and come before ``-noisy``: ``wrist-turn@shape2+arm+body-noisy``. The tracker's model
+stays the hand alone, and the segmentation of a recording applies (the band of ``segment_band_mm="auto"``).
+:data:`SCENE_SUITE` (``--sequence scenes``) is every motion with ``+arm``, ``+arm+body`` and ``+table``, each
+clean and noisy.
 """
 
 from __future__ import annotations
@@ -38,6 +48,7 @@ import numpy as np
 
 from hand_fit_env.model import HandModel
 from hand_fit_env.noise import SensorNoise
+from hand_fit_env.scene import Scene
 from hand_fit_env.sequences.foreign import FOREIGN_SEQUENCES
 from hand_fit_env.sequences.synthetic import PAPER_FRAMES_PER_SEGMENT, SyntheticSequence, paper_key_poses
 from hand_fit_env.shape import HandShape
@@ -45,6 +56,15 @@ from optimizers.checks import integer
 
 NOISY_SUFFIX = "-noisy"
 SHAPE_INFIX = "@shape"
+#: the scene parts of a suite name, in the order they are written
+ARM_PART, BODY_PART, TABLE_PART = "+arm", "+body", "+table"
+#: ``+body`` without a number: the body's front this far (mm) behind the palm's first-frame depth
+DEFAULT_BODY_BEHIND_MM = 300.0
+#: ``+body<mm>`` takes distances in this range (mm)
+BODY_BEHIND_RANGE_MM = (150.0, 500.0)
+#: ``+table``: the table's top this far (mm) below the hand's lowest keypoint (the heel and the fingertips'
+#: surface reach about that far past the keypoints), so that the hand rests on it
+TABLE_CONTACT_MM = 6.0
 #: members of the shape population in :data:`SHAPE_SUITE`, and its seed
 POPULATION_SIZE = 5
 POPULATION_SEED = 20261215
@@ -101,15 +121,45 @@ class SuiteEntry:
     largest_step_deg: float
     largest_step_mm: float
 
-    def sequence(self, model: HandModel, noise: SensorNoise | None = None, member: int | None = None
-                 ) -> SyntheticSequence:
+    def sequence(self, model: HandModel, noise: SensorNoise | None = None, member: int | None = None,
+                 scene_parts: tuple[str, ...] = ()) -> SyntheticSequence:
         """The motion for ``model``'s DOF; with ``noise``, the noisy variant; with ``member``, drawn at
-        :func:`population_shape` ``member``."""
+        :func:`population_shape` ``member``; with ``scene_parts`` (e.g. ``("+arm", "+body")``), drawn with that
+        scene (:func:`scene_of`)."""
         poses = SyntheticSequence.from_key_poses(self.key_poses(model), self.frames_per_segment).ground_truth
-        name = self.name + ("" if member is None else f"{SHAPE_INFIX}{member}")
+        name = self.name + ("" if member is None else f"{SHAPE_INFIX}{member}") + "".join(scene_parts)
         name += "" if noise is None else NOISY_SUFFIX
         shape = HandShape() if member is None else population_shape(member)  # the data do not follow the tracker
-        return SyntheticSequence(poses.copy(), name=name, noise=noise, shape=shape)
+        scene = scene_of(scene_parts, poses, model.with_shape(shape)) if scene_parts else None
+        return SyntheticSequence(poses.copy(), name=name, noise=noise, shape=shape, scene=scene)
+
+
+def scene_of(parts: tuple[str, ...], poses: np.ndarray, hand: HandModel) -> Scene:
+    """The :class:`~hand_fit_env.scene.Scene` of a suite name's scene parts for ``poses`` ``(T, D)`` drawn by
+    ``hand`` (module docstring): ``+body`` behind the palm's first-frame depth, ``+table`` under the lowest
+    keypoint. ``ValueError`` for a part it does not know or a body distance out of range."""
+    body = table = None
+    for part in parts:
+        if part.startswith(BODY_PART):
+            behind = _body_distance(part)
+            body = float(poses[0, hand.index("global_tz")]) + behind
+        elif part == TABLE_PART:
+            table = float(np.max(hand.keypoints(poses)[..., 1])) + TABLE_CONTACT_MM
+        elif part != ARM_PART:
+            raise ValueError(f"unknown scene part {part!r}; expected {ARM_PART}, {BODY_PART}[<mm>] or {TABLE_PART}")
+    return Scene(forearm=ARM_PART in parts, body_depth_mm=body, table_height_mm=table)
+
+
+def _body_distance(part: str) -> float:
+    """The distance (mm) of a ``+body`` or ``+body<mm>`` part; ``ValueError`` outside the range."""
+    digits = part[len(BODY_PART):]
+    if not digits:
+        return DEFAULT_BODY_BEHIND_MM
+    low, high = BODY_BEHIND_RANGE_MM
+    if not (digits.isdigit() and str(int(digits)) == digits and low <= int(digits) <= high):
+        raise ValueError(f"{part!r}: a body's distance is {BODY_PART}<mm> with a whole number of mm in "
+                         f"{low:g}..{high:g}, e.g. {BODY_PART}300")
+    return float(digits)
 
 
 SUITE_ENTRIES = (
@@ -130,8 +180,12 @@ SHAPE_SUITE = tuple(name for k in range(POPULATION_SIZE)
                     for base in (f"{SUITE_ENTRIES[k % len(SUITE_ENTRIES)].name}{SHAPE_INFIX}{k}",)
                     for name in (base, base + NOISY_SUFFIX))
 
+#: the scene suite: every motion with a forearm, with a forearm and a body behind, on a table; clean then noisy
+SCENE_SUITE = tuple(f"{entry.name}{parts}{noisy}" for entry in SUITE_ENTRIES
+                    for parts in (ARM_PART, ARM_PART + BODY_PART, TABLE_PART) for noisy in ("", NOISY_SUFFIX))
+
 #: names that stand for several sequences (``hand-fit bench --sequence suite``)
-SEQUENCE_GROUPS = {"suite": SUITE, "shapes": SHAPE_SUITE, "foreign": FOREIGN_SEQUENCES}
+SEQUENCE_GROUPS = {"suite": SUITE, "shapes": SHAPE_SUITE, "scenes": SCENE_SUITE, "foreign": FOREIGN_SEQUENCES}
 
 
 def population_shape(member: int) -> HandShape:
@@ -148,19 +202,37 @@ def population_shape(member: int) -> HandShape:
     return HandShape(lengths, widths, palm[0], palm[1], palm[2], rng.uniform(-5.0, 5.0, 3))
 
 
-def _parse(name: str) -> tuple[SuiteEntry, bool, int | None] | None:
-    """``(entry, noisy, member)`` of a suite name, or ``None``."""
+def _scene_parts(base: str) -> tuple[str, tuple[str, ...]] | None:
+    """``(the name before its scene parts, the parts)``, or ``None`` where they are not written as the module
+    docstring says (``+arm``, then ``+body[<mm>]``, then ``+table``; ``+table`` without ``+arm``)."""
+    head, *rest = base.split("+")
+    parts = tuple(f"+{part}" for part in rest)
+    kinds = [ARM_PART if p == ARM_PART else TABLE_PART if p == TABLE_PART else BODY_PART
+             if p.startswith(BODY_PART) else None for p in parts]
+    order = [k for k in (ARM_PART, BODY_PART, TABLE_PART) if k in kinds]
+    if None in kinds or kinds != order or (ARM_PART in kinds and TABLE_PART in kinds):
+        return None
+    return head, parts
+
+
+def _parse(name: str) -> tuple[SuiteEntry, bool, int | None, tuple[str, ...]] | None:
+    """``(entry, noisy, member, scene parts)`` of a suite name, or ``None``."""
     noisy = name.endswith(NOISY_SUFFIX)
     base = name[: -len(NOISY_SUFFIX)] if noisy else name
+    split = _scene_parts(base)
+    if split is None:
+        return None
+    base, parts = split
     motion, infix, member = base.partition(SHAPE_INFIX)
     if infix and not (member.isdigit() and str(int(member)) == member):
         return None
     entry = next((e for e in SUITE_ENTRIES if e.name == motion), None)
-    return None if entry is None else (entry, noisy, int(member) if infix else None)
+    return None if entry is None else (entry, noisy, int(member) if infix else None, parts)
 
 
 def is_suite_name(name: str) -> bool:
-    """True for a name of :data:`SUITE` or ``<motion>@shape<k>`` (with or without ``-noisy``)."""
+    """True for a name of :data:`SUITE`, ``<motion>@shape<k>`` or either with scene parts (with or without
+    ``-noisy``)."""
     return _parse(name) is not None
 
 
@@ -170,8 +242,8 @@ def suite_sequence(name: str, model: HandModel) -> SyntheticSequence | None:
     parsed = _parse(name)
     if parsed is None:
         return None
-    entry, noisy, member = parsed
-    return entry.sequence(model, SensorNoise() if noisy else None, member)
+    entry, noisy, member, parts = parsed
+    return entry.sequence(model, SensorNoise() if noisy else None, member, parts)
 
 
 def largest_steps(poses: np.ndarray, model: HandModel) -> tuple[float, float]:

@@ -7,6 +7,7 @@ import numpy as np
 from hand_fit_env.model import HandModel
 from hand_fit_env.noise import SensorNoise
 from hand_fit_env.render.base import DepthRenderer
+from hand_fit_env.scene import Scene
 from hand_fit_env.sequences.base import DepthSequence, DrawPose
 from hand_fit_env.shape import HandShape, resolve_shape
 
@@ -94,6 +95,8 @@ class SyntheticSequence:
         shape: a :class:`~hand_fit_env.shape.HandShape` (or its file) the frames are drawn at, whatever the
             tracker's shape (a mismatch puts ``E = 0`` out of reach); ``None``: the environment's own hand.
             The suite's sequences are drawn by the bundled hand (``HandShape()``) or a population member.
+        scene: a :class:`~hand_fit_env.scene.Scene` drawn around the hand (a forearm, a body behind, a table),
+            or ``None``: the hand alone. The tracker's model stays the hand alone.
 
     Frames are rendered on demand with the environment's ``draw`` (one render per
     frame), so the observed depth comes from the same camera and renderer as the
@@ -103,7 +106,7 @@ class SyntheticSequence:
     camera = None
 
     def __init__(self, poses: np.ndarray, name: str = "synthetic", noise: SensorNoise | None = None,
-                 shape: HandShape | None = None) -> None:
+                 shape: HandShape | None = None, scene: Scene | None = None) -> None:
         poses = np.asarray(poses, dtype=np.float64)
         if poses.ndim != 2 or poses.shape[0] == 0:
             raise ValueError(f"poses must be a non-empty (T, D) array, got shape {poses.shape}")
@@ -118,6 +121,10 @@ class SyntheticSequence:
         #: the shape the frames are drawn at: ``HandShape()`` is the bundled hand as drawn, whatever shape the
         #: tracker has; ``None``: the environment's own hand, so ``E = 0`` is reachable
         self.shape = None if shape is None else (resolve_shape(shape) or HandShape())
+        if scene is not None and not isinstance(scene, Scene):
+            raise TypeError(f"scene must be a hand_fit_env.scene.Scene or None, got {type(scene).__name__}")
+        #: what the frames show around the hand (a forearm, a body, a table), or ``None``: the hand alone
+        self.scene = None if scene is None or scene.is_empty else scene
 
     @classmethod
     def from_key_poses(
@@ -143,11 +150,14 @@ class SyntheticSequence:
     def render(self, renderer: DepthRenderer) -> DepthSequence:
         """All frames rendered at full frame as an in-memory :class:`DepthSequence` ``(T, H, W)``, with the
         ground truth's keypoints on the renderer's hand (clean: the noise, if any, is the environment's to
-        apply per seed). ``renderer`` draws this sequence's ``shape`` if it has one."""
+        apply per seed). ``renderer`` draws this sequence's ``shape`` and ``scene`` if it has them."""
         model = renderer.model
         if self.shape is not None and model.shape != resolve_shape(self.shape):
             raise ValueError(f"sequence {self.name!r} is drawn at its own shape; render it with a renderer of "
                              "HandModel(shape=sequence.shape)")
+        if self.scene is not None and model.scene != self.scene:
+            raise ValueError(f"sequence {self.name!r} is drawn with its scene; render it with a renderer of "
+                             "HandModel(shape=sequence.shape, scene=sequence.scene)")
         try:
             names, keypoints = model.keypoint_names, model.keypoints(self.ground_truth)
         except ValueError:  # a hand without the bundled hand's names has no keypoints

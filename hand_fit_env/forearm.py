@@ -1,0 +1,85 @@
+"""The forearm cut: the observed pixels beyond the previous estimate's wrist plane are not the hand.
+
+A depth segmentation keeps the forearm: it is joined to the hand and within the hand's depth band. The tracker's
+model is the hand alone, so the silhouette term of eq. (1) (Li & Zhou 2014, section 3) counts the forearm's
+pixels as "observed only" and pulls the palm down the arm to explain them, and a shape calibration stretches the
+hand over it. Trackers of the field mark where the hand ends (a wristband, Tagliasacchi et al. 2015) or crop
+around the hand. Here the cut follows the track: the plane through the previous estimate's ``wrist`` keypoint,
+normal to the palm's long axis (from the middle finger's MCP joint to the wrist), moved ``margin_mm`` towards the
+forearm; every observed pixel whose 3-D point (back-projected through the camera) lies beyond it is set to 0
+(no hand) before the frame is scored. The hand itself lies on the fingers' side of the plane (the palm's heel
+reaches about 6 mm past the wrist keypoint; the margin covers that, a calibrated hand's other proportions and
+the previous frame's motion).
+
+A cut that would take away more than :data:`MAX_CUT_FRACTION` of the observed hand is not made (the previous
+estimate is then likely lost, or the hand is seen end-on along the arm); the frame is scored whole and a warning
+names it.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from hand_fit_env.camera import Camera
+from optimizers.checks import number
+
+logger = logging.getLogger(__name__)
+
+#: the cut's plane lies this far (mm) beyond the previous estimate's wrist keypoint, towards the forearm
+DEFAULT_FOREARM_CUT_MM = 15.0
+#: a cut that would remove more than this fraction of the observed pixels is not made
+MAX_CUT_FRACTION = 0.75
+
+
+def resolve_forearm_cut(forearm_cut_mm: float | str | None, has_surroundings: bool) -> float | None:
+    """``"auto"`` -> :data:`DEFAULT_FOREARM_CUT_MM` where the frames may show a forearm (a recording, a synthetic
+    sequence drawn with a scene), ``None`` (no cut) for a synthetic hand alone; a finite number (mm, any sign:
+    negative cuts into the palm) or ``None`` as given; anything else a ``ValueError``."""
+    if forearm_cut_mm == "auto":
+        return DEFAULT_FOREARM_CUT_MM if has_surroundings else None
+    if forearm_cut_mm is None:
+        return None
+    if isinstance(forearm_cut_mm, str):
+        raise ValueError(f"forearm_cut_mm must be 'auto', None or a number (mm), got {forearm_cut_mm!r}")
+    return number("forearm_cut_mm", forearm_cut_mm)
+
+
+def wrist_plane(keypoints_mm: np.ndarray, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """``(point, normal)``: the ``wrist`` keypoint ``(3,)`` mm and the unit normal ``(3,)`` pointing from the
+    ``middle_mcp`` keypoint to it (towards the forearm), from one hand's ``(K, 3)`` keypoints named ``names``."""
+    wrist = np.asarray(keypoints_mm[names.index("wrist")], dtype=np.float64)
+    axis = wrist - np.asarray(keypoints_mm[names.index("middle_mcp")], dtype=np.float64)
+    return wrist, axis / np.linalg.norm(axis)
+
+
+def beyond_plane(depth_mm: np.ndarray, camera: Camera, point: np.ndarray, normal: np.ndarray,
+                 margin_mm: float) -> np.ndarray:
+    """``(H, W)`` bool: the pixels with depth whose back-projected point ``P`` (mm, camera frame) has
+    ``normal . (P - point) > margin_mm``."""
+    depth = np.asarray(depth_mm, dtype=np.float64)
+    rows, cols = np.indices(depth.shape, dtype=np.float64)
+    ray_x, ray_y = (cols - camera.cx) / camera.fx, (rows - camera.cy) / camera.fy  # P = z (ray_x, ray_y, 1)
+    distance = depth * (normal[0] * ray_x + normal[1] * ray_y + normal[2]) - float(normal @ point)
+    return (depth > 0) & (distance > margin_mm)
+
+
+def cut_forearm(depth_mm: np.ndarray, camera: Camera, keypoints_mm: np.ndarray, names: tuple[str, ...],
+                margin_mm: float, frame: int) -> tuple[np.ndarray, int]:
+    """``depth_mm`` ``(H, W)`` with the pixels beyond the wrist plane of ``keypoints_mm`` (the previous estimate's
+    ``(K, 3)``, named ``names``) set to 0, and how many were; the frame unchanged (and a warning naming
+    ``frame``) where that would remove more than :data:`MAX_CUT_FRACTION` of its pixels."""
+    point, normal = wrist_plane(keypoints_mm, names)
+    cut = beyond_plane(depth_mm, camera, point, normal, margin_mm)
+    removed, seen = int(np.count_nonzero(cut)), int(np.count_nonzero(depth_mm))
+    if removed == 0:
+        return depth_mm, 0
+    if removed > MAX_CUT_FRACTION * seen:
+        logger.warning("frame %d: the forearm cut at the previous estimate's wrist would remove %d of the %d hand "
+                       "pixels (more than %.0f %%); the frame is scored whole (the track may be lost)", frame,
+                       removed, seen, 100 * MAX_CUT_FRACTION)
+        return depth_mm, 0
+    out = np.array(depth_mm, copy=True)
+    out[cut] = 0
+    return out, removed
