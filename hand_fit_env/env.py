@@ -37,8 +37,9 @@ class HandFitEnv(gym.Env, EzPickle):
     """Model-based hand tracking as a Gymnasium environment (the full reference: ``docs/environment.md``).
 
     Observation (``Dict``): ``"depth"`` ``(H, W)`` float32, the segmented observed frame in mm (0 = no
-    hand), without the forearm beyond the previous estimate's wrist where the forearm cut is on; ``"previous_estimate"`` ``(D,)`` float64, the pose committed for the previous frame (after
-    ``reset``: the initial pose). Action: one pose ``(D,)`` float64 in mm and degrees.
+    hand), without the forearm beyond the previous estimate's wrist where the forearm cut is on;
+    ``"previous_estimate"`` ``(D,)`` float64, the pose committed for the previous frame (after ``reset``: the
+    initial pose). Action: one pose ``(D,)`` float64 in mm and degrees.
 
     ``step(pose)`` scores ``pose`` against the current frame, reward ``= -E`` (eq. 1, ``Em`` against the
     previous estimate), commits it and shows the next frame; ``terminated`` after the last frame.

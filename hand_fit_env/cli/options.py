@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -111,7 +112,7 @@ def parse_cut(text: str) -> float | str | None:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected 'auto', 'none' or a number of mm, got {text!r}") from None
-    if not np.isfinite(value):
+    if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"expected a finite number of mm, got {text!r}")
     return value
 
