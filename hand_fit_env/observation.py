@@ -20,6 +20,7 @@ from collections.abc import Callable
 import numpy as np
 
 from hand_fit_env.camera import Camera
+from hand_fit_env.planes import remove_planes
 from hand_fit_env.segmentation import blob_area_m2, no_hand_reason, segment_depth_band
 from hand_fit_env.sequences import FrameSequence
 
@@ -120,7 +121,12 @@ class Observations:
         return depth
 
     def _segmented(self, depth: np.ndarray) -> np.ndarray:
-        return segment_depth_band(depth, self.segment_band_mm, self.max_depth_mm,
+        """The hand of ``depth``: its large planes removed (a table, a wall: :func:`~hand_fit_env.planes.
+        remove_planes`), then the depth band's hand-like blob (:func:`~hand_fit_env.segmentation.
+        segment_depth_band`)."""
+        in_range = np.where(depth <= self.max_depth_mm, depth, 0.0)
+        without_planes, _ = remove_planes(in_range, self.camera)
+        return segment_depth_band(without_planes, self.segment_band_mm, self.max_depth_mm,
                                   focal_px=(self.camera.fx, self.camera.fy))
 
     def _area(self, key: tuple[int | None, int], hand: np.ndarray) -> tuple[float, int]:

@@ -19,6 +19,7 @@ from hand_fit_env.sequences.recorded import (
     save_png_folder,
 )
 from hand_fit_env.sequences.suite import (
+    SCENE_SUITE,
     SEQUENCE_GROUPS,
     SHAPE_SUITE,
     SUITE,
@@ -88,6 +89,7 @@ __all__ = [
     "absolute_sequence_name",
     "split_encoding",
     "SEQUENCE_GROUPS",
+    "SCENE_SUITE",
     "SHAPE_SUITE",
     "SUITE",
     "is_suite_name",
