@@ -177,7 +177,10 @@ def _initial_poses(settings: EnvSettings, frames: int, span: int, budget: int, s
         last = min(span, base.num_frames) - 1
         chosen = np.unique(np.linspace(0, last, frames).round().astype(np.int64))
         result = track(env, optimizers.make(POSE_METHOD), budget, seed=seed, max_frames=last + 1)
-        observed = [base.observed_frame(int(t)) for t in chosen]
+        # each frame as the tracker scored it: without the forearm beyond the previous estimate's wrist (the
+        # frame's own for the first), so the shape is not stretched over the arm
+        observed = [base.cut_forearm(base.observed_frame(int(t)), result.estimates[max(int(t) - 1, 0)], int(t))
+                    for t in chosen]
         return chosen, result.estimates[chosen].copy(), _FrameSet(base.settings, base.camera, observed, base.model)
     finally:
         env.close()

@@ -19,7 +19,7 @@ from gymnasium.utils import EzPickle
 from hand_fit_env.drawing import draw_frame
 from hand_fit_env.env_config import RENDER_MODES, EnvConfig, make_drawer
 from hand_fit_env.evaluation import Evaluator
-from hand_fit_env.forearm import cut_forearm
+from hand_fit_env.forearm import cut_at_hand_length, cut_forearm
 from hand_fit_env.keypoints import keypoint_indices
 from hand_fit_env.objective import ErrorTerms, likelihood
 from hand_fit_env.observation import Observations
@@ -132,9 +132,12 @@ class HandFitEnv(gym.Env, EzPickle):
             super().reset(seed=seed)
             self._noise_seed = int(self.np_random.integers(2**63))
             observed = self._load_frame(0)
+            known = checked is not None or self.sequence.ground_truth is not None
+            if not known:  # the pose is guessed from the blob: cut it one hand from its far end first
+                observed = self._cut_at_hand_length(observed)
             initial = self._observations.initial_pose(observed, self.model) if checked is None else checked
-            if checked is not None or self.sequence.ground_truth is not None:  # a known pose: cut at its wrist
-                observed = self._cut_forearm(observed, initial, 0)
+            if known:  # cut at the known pose's wrist
+                observed = self.cut_forearm(observed, initial, 0)
             self._ready_evaluator().set_frame(observed, initial)
         except BaseException:
             self._np_random, self._np_random_seed, self._noise_seed = before
@@ -164,7 +167,7 @@ class HandFitEnv(gym.Env, EzPickle):
             self._needs_reset = True
         else:
             self._t += 1
-            self._observed = self._cut_forearm(self._load_frame(self._t), self._previous, self._t)
+            self._observed = self.cut_forearm(self._load_frame(self._t), self._previous, self._t)
             self._evaluator.set_frame(self._observed, self._previous)
             info["next_frame"] = self._t
             info["next_observed_pixels"] = int(np.count_nonzero(self._observed))
@@ -242,7 +245,8 @@ class HandFitEnv(gym.Env, EzPickle):
         return np.linalg.norm(estimate - self.config.true_keypoints[int(t)], axis=-1)
 
     def observed_frame(self, t: int) -> np.ndarray:
-        """The segmented observed depth ``(H, W)`` float32 mm of frame ``t``, as ``step`` shows it."""
+        """The segmented observed depth ``(H, W)`` float32 mm of frame ``t`` before the forearm cut (which
+        depends on the previous estimate: :meth:`cut_forearm`)."""
         self._check_open()
         if int(t) != t or not 0 <= t < len(self.sequence):
             raise IndexError(f"frame {t!r} is not in 0..{len(self.sequence) - 1}")
@@ -281,9 +285,10 @@ class HandFitEnv(gym.Env, EzPickle):
             drawer = self._drawer
         return self._observations.frame(t, drawer.draw_observation, self._noise_seed)
 
-    def _cut_forearm(self, observed: np.ndarray, pose: np.ndarray, t: int) -> np.ndarray:
-        """Frame ``t``'s ``observed`` ``(H, W)`` mm without the pixels beyond ``pose``'s wrist plane
-        (:func:`~hand_fit_env.forearm.cut_forearm`), where the forearm cut is on; as it is otherwise."""
+    def cut_forearm(self, observed: np.ndarray, pose: np.ndarray, t: int) -> np.ndarray:
+        """Frame ``t``'s ``observed`` ``(H, W)`` mm without the pixels beyond ``pose``'s (``(D,)``, mm and
+        degrees) wrist plane (:func:`~hand_fit_env.forearm.cut_forearm`), where the forearm cut is on
+        (``forearm_cut_mm``); as it is otherwise. ``step`` cuts each frame at the previous estimate's wrist."""
         if self.config.forearm_cut_mm is None:
             return observed
         try:
@@ -292,6 +297,20 @@ class HandFitEnv(gym.Env, EzPickle):
             return observed
         cut, _ = cut_forearm(observed, self.camera, keypoints, self.model.keypoint_names,
                              self.config.forearm_cut_mm, t)
+        return cut
+
+    def _cut_at_hand_length(self, observed: np.ndarray) -> np.ndarray:
+        """``observed`` ``(H, W)`` mm cut one hand length (the model's, fingertip to wrist) from the blob's far end
+        (:func:`~hand_fit_env.forearm.cut_at_hand_length`), where the forearm cut is on."""
+        if self.config.forearm_cut_mm is None:
+            return observed
+        try:
+            keypoints = self.model.keypoints(self.model.rest_pose)[0]
+        except ValueError:  # a hand without the bundled hand's keypoints
+            return observed
+        names = self.model.keypoint_names
+        length = float(np.linalg.norm(keypoints[names.index("middle_tip")] - keypoints[names.index("wrist")]))
+        cut, _ = cut_at_hand_length(observed, self.camera, length, self.config.forearm_cut_mm)
         return cut
 
     def _restore_frame(self) -> None:

@@ -5,7 +5,8 @@ model is the hand alone, so the silhouette term of eq. (1) (Li & Zhou 2014, sect
 pixels as "observed only" and pulls the palm down the arm to explain them, and a shape calibration stretches the
 hand over it. Trackers of the field mark where the hand ends (a wristband, Tagliasacchi et al. 2015) or crop
 around the hand. Here the cut follows the track: the plane through the previous estimate's ``wrist`` keypoint,
-normal to the palm's long axis (from the middle finger's MCP joint to the wrist), moved ``margin_mm`` towards the
+normal to the palm's long axis (from midway between the middle and ring fingers' MCP joints, the palm's centre
+line, to the wrist), moved ``margin_mm`` towards the
 forearm; every observed pixel whose 3-D point (back-projected through the camera) lies beyond it is set to 0
 (no hand) before the frame is scored. The hand itself lies on the fingers' side of the plane (the palm's heel
 reaches about 6 mm past the wrist keypoint; the margin covers that, a calibrated hand's other proportions and
@@ -14,6 +15,11 @@ the previous frame's motion).
 A cut that would take away more than :data:`MAX_CUT_FRACTION` of the observed hand is not made (the previous
 estimate is then likely lost, or the hand is seen end-on along the arm); the frame is scored whole and a warning
 names it.
+
+Where no estimate is known yet (a recording's first frame, whose pose the tracker guesses from the observed
+blob), :func:`cut_at_hand_length` cuts from the blob alone: a forearm leaves the image, so the blob's far end from
+where it touches the image border is the hand's fingertips, and the hand ends one hand length (the model's,
+fingertip to wrist) plus the margin from there along the line to the border.
 """
 
 from __future__ import annotations
@@ -47,10 +53,12 @@ def resolve_forearm_cut(forearm_cut_mm: float | str | None, has_surroundings: bo
 
 
 def wrist_plane(keypoints_mm: np.ndarray, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """``(point, normal)``: the ``wrist`` keypoint ``(3,)`` mm and the unit normal ``(3,)`` pointing from the
-    ``middle_mcp`` keypoint to it (towards the forearm), from one hand's ``(K, 3)`` keypoints named ``names``."""
-    wrist = np.asarray(keypoints_mm[names.index("wrist")], dtype=np.float64)
-    axis = wrist - np.asarray(keypoints_mm[names.index("middle_mcp")], dtype=np.float64)
+    """``(point, normal)``: the ``wrist`` keypoint ``(3,)`` mm and the unit normal ``(3,)`` pointing from midway
+    between the ``middle_mcp`` and ``ring_mcp`` keypoints to it (towards the forearm), from one hand's ``(K, 3)``
+    keypoints named ``names``."""
+    points = np.asarray(keypoints_mm, dtype=np.float64)
+    wrist = points[names.index("wrist")]
+    axis = wrist - (points[names.index("middle_mcp")] + points[names.index("ring_mcp")]) / 2.0
     return wrist, axis / np.linalg.norm(axis)
 
 
@@ -82,4 +90,41 @@ def cut_forearm(depth_mm: np.ndarray, camera: Camera, keypoints_mm: np.ndarray, 
         return depth_mm, 0
     out = np.array(depth_mm, copy=True)
     out[cut] = 0
+    return out, removed
+
+
+def _ring(shape: tuple[int, int], width: int = 2) -> np.ndarray:
+    """``(H, W)`` bool: the image's outer ``width`` pixels."""
+    ring = np.ones(shape, dtype=bool)
+    ring[width:-width, width:-width] = False
+    return ring
+
+
+def cut_at_hand_length(depth_mm: np.ndarray, camera: Camera, hand_length_mm: float,
+                       margin_mm: float) -> tuple[np.ndarray, int]:
+    """``depth_mm`` ``(H, W)`` without what lies beyond one hand from the blob's far end (module docstring), and
+    how many pixels were removed; unchanged where the blob does not touch the image border (no forearm leaves
+    the image) or the cut would remove more than :data:`MAX_CUT_FRACTION` of it."""
+    depth = np.asarray(depth_mm, dtype=np.float64)
+    seen = depth > 0
+    border = seen & _ring(depth.shape)
+    if not border.any():
+        return depth_mm, 0
+    rows, cols = np.nonzero(seen)
+    z = depth[rows, cols]
+    points = np.stack([(cols - camera.cx) / camera.fx * z, (rows - camera.cy) / camera.fy * z, z], axis=1)
+    on_border = border[rows, cols]
+    exit_point = points[on_border].mean(axis=0)
+    reach = np.linalg.norm(points - exit_point, axis=1)
+    far = points[reach >= np.percentile(reach, 99.0)].mean(axis=0)  # the fingertips' end, robust to a stray pixel
+    axis = exit_point - far
+    length = float(np.linalg.norm(axis))
+    if length <= hand_length_mm + margin_mm:  # the whole blob is within one hand of its far end
+        return depth_mm, 0
+    beyond = (points - far) @ (axis / length) > hand_length_mm + margin_mm
+    removed = int(np.count_nonzero(beyond))
+    if removed > MAX_CUT_FRACTION * z.size:
+        return depth_mm, 0
+    out = np.array(depth_mm, copy=True)
+    out[rows[beyond], cols[beyond]] = 0
     return out, removed

@@ -145,7 +145,7 @@ def test_a_missing_package_says_how_to_install_it(monkeypatch):
 
 
 def test_unknown_names_are_refused():
-    assert foreign.FOREIGN_SEQUENCES == ("shadow-hand", "shadow-hand-noisy")
+    assert foreign.FOREIGN_SEQUENCES == ("shadow-hand", "shadow-hand-noisy", "shadow-hand+arm", "shadow-hand+arm-noisy")
     assert foreign.is_foreign_name("shadow-hand-noisy") and not foreign.is_foreign_name("paper-synthetic")
     with pytest.raises(ValueError, match="unknown foreign-hand sequence"):
         foreign.foreign_hand_sequence("mano-hand")

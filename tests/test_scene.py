@@ -1,0 +1,189 @@
+"""The scene around the hand: scene sequences (a forearm, a body behind, a table), the forearm cut, and the plane
+removal before the depth band. Small images (160 x 120 unless said), the ray caster on one thread."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from helpers import SMALL
+
+import hand_fit_env
+import optimizers
+from hand_fit_env import HandModel
+from hand_fit_env.evaluation import frame_evaluator
+from hand_fit_env.forearm import MAX_CUT_FRACTION, beyond_plane, cut_at_hand_length, cut_forearm, wrist_plane
+from hand_fit_env.planes import find_plane, remove_planes
+from hand_fit_env.scene import Scene
+from hand_fit_env.sequences import SCENE_SUITE, is_suite_name, make_sequence
+from hand_fit_env.settings import EnvSettings
+
+FAST = {"backend": "raycast", "threads": 1, "camera": SMALL}
+
+
+@pytest.fixture(scope="module")
+def model():
+    return HandModel()
+
+
+def env_of(name: str, **settings):
+    return gym.make("HandFit-v0", sequence=name, **(FAST | settings))
+
+
+def hand_alone_mask(env, t: int) -> np.ndarray:
+    """Frame ``t``'s pixels of the drawing hand without its scene (bool ``(H, W)``)."""
+    base = env.unwrapped
+    alone = base.config.draw_model.with_shape(base.config.draw_model.shape)
+    drawer = frame_evaluator(alone, base.camera, base.settings)
+    try:
+        return drawer.draw_observation(base.sequence.ground_truth[t]) > 0
+    finally:
+        drawer.close()
+
+
+# ------------------------------------------------------------------------------------------------ names
+def test_scene_names_are_one_grammar(model):
+    for name in ("paper-synthetic+arm", "wrist-turn+arm+body", "fast-motion+arm+body150-noisy",
+                 "crossing-fingers@shape2+arm+body-noisy", "paper-synthetic+table", "wrist-turn+body500"):
+        assert is_suite_name(name), name
+    for name in ("paper-synthetic+body+arm", "paper-synthetic+arm+table", "paper-synthetic+leg",
+                 "paper-synthetic-noisy+arm", "paper-synthetic+arm@shape1"):
+        assert not is_suite_name(name), name
+    assert len(SCENE_SUITE) == 24 and len(set(SCENE_SUITE)) == 24 and all(is_suite_name(n) for n in SCENE_SUITE)
+    with pytest.raises(ValueError, match=r"\+body<mm>.*150..500"):
+        make_sequence("paper-synthetic+body100", model)
+    sequence = make_sequence("wrist-turn@shape1+arm+body200-noisy", model)
+    assert sequence.name == "wrist-turn@shape1+arm+body200-noisy" and sequence.noise is not None
+    first_depth = sequence.ground_truth[0, model.index("global_tz")]
+    assert sequence.scene == Scene(forearm=True, body_depth_mm=first_depth + 200.0)
+
+
+def test_the_table_touches_the_lowest_keypoint(model):
+    sequence = make_sequence("paper-synthetic+table", model)
+    lowest = model.keypoints(sequence.ground_truth)[..., 1].max()
+    assert sequence.scene.table_height_mm == pytest.approx(lowest + 6.0) and not sequence.scene.forearm
+
+
+def test_a_scene_is_checked():
+    with pytest.raises(ValueError, match="wrist_radius_mm must be a finite number > 0"):
+        Scene(forearm=True, wrist_radius_mm=0.0)
+    with pytest.raises(TypeError, match="scene must be"):
+        HandModel(scene="arm")
+    assert Scene().is_empty and HandModel().with_shape(None, Scene()) is not None
+
+
+# ------------------------------------------------------------------------------------------------ drawing
+def test_the_forearm_leaves_the_image_and_the_tracker_stays_the_hand_alone():
+    with env_of("paper-synthetic+arm", segment_band_mm=None, forearm_cut_mm=None) as env:
+        obs, _ = env.reset(seed=0)
+        base = env.unwrapped
+        assert base.model.scene is None and base.config.draw_model.scene.forearm
+        hand = hand_alone_mask(env, 0)
+        depth = obs["depth"]
+        assert np.all(depth[hand] > 0) and np.count_nonzero(depth > 0) > 1.5 * np.count_nonzero(hand)
+        assert np.count_nonzero(depth[-1] > 0) >= 5  # the arm reaches the lower edge
+
+
+def test_egl_draws_the_scene_as_the_ray_caster_does(model):
+    """EGL is the reference: the ray caster's frame of a forearm, a body and a table agrees with it."""
+    scene = Scene(forearm=True, body_depth_mm=900.0, table_height_mm=80.0)
+    drawing = model.with_shape(None, scene)
+    frames = []
+    for backend in ("egl", "raycast"):
+        settings = EnvSettings(backend=backend, threads=1 if backend == "raycast" else None)
+        evaluator = frame_evaluator(drawing, SMALL, settings)
+        try:
+            frames.append(evaluator.draw_observation(model.rest_pose))
+        finally:
+            evaluator.close()
+    egl, ray = frames
+    assert np.mean((egl > 0) == (ray > 0)) > 0.995
+    both = (egl > 0) & (ray > 0)
+    assert np.median(np.abs(egl[both] - ray[both])) < 0.5 and np.any(np.isclose(egl, 900.0, atol=1.0))
+
+
+# ------------------------------------------------------------------------------------------------ the cut
+def test_the_forearm_cut_keeps_the_hand_and_drops_the_arm():
+    with env_of("paper-synthetic+arm") as env:
+        obs, _ = env.reset(seed=0)
+        assert env.unwrapped.config.forearm_cut_mm == 15.0 and env.unwrapped.segment_band_mm == 150.0
+        hand = hand_alone_mask(env, 0)
+        kept = obs["depth"] > 0
+        assert np.mean(kept[hand]) > 0.99  # the hand is kept
+        assert np.count_nonzero(kept & ~hand) < 0.05 * np.count_nonzero(hand)  # the arm is gone but its stub
+        uncut = env.unwrapped.observed_frame(0) > 0
+        assert np.count_nonzero(uncut & ~hand) > 0.5 * np.count_nonzero(hand)
+        _, _, _, _, info = env.step(env.unwrapped.sequence.ground_truth[0])
+        assert info["next_observed_pixels"] < np.count_nonzero(env.unwrapped.observed_frame(1))
+
+
+def test_the_hand_alone_is_neither_cut_nor_segmented():
+    with env_of("paper-synthetic") as env:
+        assert env.unwrapped.config.forearm_cut_mm is None and env.unwrapped.segment_band_mm is None
+    with pytest.raises(ValueError, match="forearm_cut_mm must be 'auto', None or a number"):
+        env_of("paper-synthetic", forearm_cut_mm="wrist")
+
+
+def test_the_cut_plane_is_the_wrist_s(model):
+    keypoints = model.keypoints(model.rest_pose)[0]
+    point, normal = wrist_plane(keypoints, model.keypoint_names)
+    assert np.allclose(point, [0.0, 47.0, 600.0]) and np.allclose(normal, [0.0, 1.0, 0.0])
+    depth = np.full(SMALL.shape, 600.0, np.float32)
+    rows = np.arange(SMALL.height)
+    beyond = beyond_plane(depth, SMALL, point, normal, 15.0)
+    y = (rows - SMALL.cy) / SMALL.fy * 600.0  # each row's y on the plane z = 600
+    assert np.array_equal(beyond[:, 0], y > 62.0) and np.array_equal(beyond.all(axis=1), beyond.any(axis=1))
+
+
+def test_a_cut_that_would_take_most_of_the_hand_is_not_made(model, caplog):
+    keypoints = model.keypoints(model.rest_pose)[0]
+    depth = np.zeros(SMALL.shape, np.float32)
+    depth[SMALL.height // 2 + 30:, :] = 600.0  # everything is beyond the wrist
+    with caplog.at_level("WARNING", logger="hand_fit_env.forearm"):
+        cut, removed = cut_forearm(depth, SMALL, keypoints, model.keypoint_names, 15.0, frame=7)
+    assert removed == 0 and cut is depth and "frame 7" in caplog.text
+    assert MAX_CUT_FRACTION == 0.75
+
+
+def test_a_first_frame_without_a_pose_is_cut_one_hand_from_its_far_end():
+    with env_of("paper-synthetic+arm", segment_band_mm=None, forearm_cut_mm=None) as env:
+        obs, _ = env.reset(seed=0)
+        hand = hand_alone_mask(env, 0)
+    depth = obs["depth"]
+    cut, removed = cut_at_hand_length(depth, SMALL, 185.0, 15.0)
+    assert removed > 0 and np.mean(cut[hand] > 0) > 0.99
+    assert np.count_nonzero((cut > 0) & ~hand) < 0.25 * np.count_nonzero(hand)
+    alone = np.where(hand, depth, 0.0)  # no forearm leaves the image: nothing to cut
+    assert cut_at_hand_length(alone, SMALL, 185.0, 15.0)[1] == 0
+
+
+# ------------------------------------------------------------------------------------------------ planes
+def test_a_table_the_hand_touches_is_removed_and_the_hand_kept():
+    with env_of("paper-synthetic+table", segment_band_mm=None, forearm_cut_mm=None) as env:
+        obs, _ = env.reset(seed=0)
+        raw, hand = obs["depth"], hand_alone_mask(env, 0)
+    without, planes = remove_planes(raw, SMALL)
+    assert len(planes) == 1 and abs(planes[0].normal[1]) > 0.999  # the table's plane is horizontal
+    assert np.mean(without[hand] > 0) > 0.9 and np.count_nonzero((without > 0) & ~hand) < 0.02 * hand.sum()
+    with env_of("paper-synthetic+table") as env:  # the environment's own segmentation
+        obs, _ = env.reset(seed=0)
+        observed = obs["depth"] > 0
+    assert np.mean(observed[hand]) > 0.9 and np.count_nonzero(observed & ~hand) <= 0.05 * observed.sum()
+
+
+def test_a_hand_alone_has_no_plane():
+    with env_of("crossing-fingers", segment_band_mm=None) as env:
+        obs, _ = env.reset(seed=0)
+    assert find_plane(obs["depth"], SMALL) is None
+    assert np.array_equal(remove_planes(obs["depth"], SMALL)[0], obs["depth"])
+
+
+@pytest.mark.slow
+def test_a_body_behind_and_the_forearm_do_not_move_the_track():
+    """psopf on 6 frames of +arm+body at 160 x 120: the fingertips within 1.25x of the same frames without."""
+    errors = {}
+    for name in ("paper-synthetic", "paper-synthetic+arm+body"):
+        with env_of(name) as env:
+            result = hand_fit_env.track(env, optimizers.make("psopf"), 300, seed=3, max_frames=6)
+        errors[name] = result.summary()["tip_error_mm_mean"]
+    assert errors["paper-synthetic+arm+body"] <= 1.25 * errors["paper-synthetic"] + 0.5, errors
