@@ -285,6 +285,19 @@ class HandFitEnv(gym.Env, EzPickle):
             drawer = self._drawer
         return self._observations.frame(t, drawer.draw_observation, self._noise_seed)
 
+    def relocate(self) -> np.ndarray | None:
+        """The track is lost: the current frame observed again without the cut at the previous estimate's wrist
+        (one hand length from the blob's far end instead, where the forearm cut is on) and scored from now on
+        without ``Em`` (no previous estimate, as on a first frame: the lost one would pull the search back);
+        returns the rest pose at the observed hand's 3-D centroid, a guess for a wide search, or ``None`` where
+        no hand pixel is observed (the hand is out of view). ``step`` then commits as usual."""
+        self._check_running()
+        self._observed = self._cut_at_hand_length(self._load_frame(self._t))
+        self._ready_evaluator().set_frame(self._observed, None)
+        if not np.any(self._observed > 0):
+            return None
+        return self.model.pose_at_centroid(self._observed, self.camera)
+
     def cut_forearm(self, observed: np.ndarray, pose: np.ndarray, t: int) -> np.ndarray:
         """Frame ``t``'s ``observed`` ``(H, W)`` mm without the pixels beyond ``pose``'s (``(D,)``, mm and
         degrees) wrist plane (:func:`~hand_fit_env.forearm.cut_forearm`), where the forearm cut is on

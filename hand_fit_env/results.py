@@ -25,6 +25,7 @@ _FILE_KEYS = {
     "evaluations": "evaluations",
     "wall_time_s": "wall_time_s",
     "keypoint_errors_mm": "keypoint_errors_mm",
+    "relocated_frames": "relocated_frames",
 }
 
 #: thresholds (mm) of the fraction-of-frames curve (:meth:`TrackResult.fraction_within_mm`)
@@ -51,6 +52,8 @@ class TrackResult:
             estimate's and the true keypoints (the env's ``keypoint_errors_mm``), or ``None`` where the
             sequence has no keypoints.
         keypoint_names: the ``K`` keypoints' names (``[]`` without keypoints).
+        relocated_frames: ``(R,)`` int64 the frames re-initialised after a lost track, or ``None`` where the
+            tracking did not re-initialise (files without them read as ``None``).
     """
 
     method: str
@@ -66,6 +69,7 @@ class TrackResult:
     params: dict[str, Any] = field(default_factory=dict)
     keypoint_errors_mm: np.ndarray | None = None
     keypoint_names: list[str] = field(default_factory=list)
+    relocated_frames: np.ndarray | None = None
 
     @property
     def keypoint_error_mm(self) -> np.ndarray | None:
@@ -192,6 +196,8 @@ class TrackResult:
             params=dict(meta.get("params", {})),
             keypoint_errors_mm=optional("keypoint_errors_mm"),
             keypoint_names=list(meta.get("keypoint_names", [])),
+            relocated_frames=None if "relocated_frames" not in stored else np.asarray(stored["relocated_frames"],
+                                                                                      dtype=np.int64),
         )
 
 

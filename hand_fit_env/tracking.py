@@ -18,7 +18,7 @@ import numpy as np
 from hand_fit_env.actions import ActionChain
 from hand_fit_env.results import TrackResult
 from optimizers.protocol import Optimizer, SearchSpace
-from optimizers.tracking import FIRST_FRAME_ROUNDS, Progress, TrackRecord, check_arguments
+from optimizers.tracking import FIRST_FRAME_ROUNDS, LossTest, Progress, TrackRecord, check_arguments
 from optimizers.tracking import track as track_frames
 
 #: the coarse search, in two stages: the palm's place (offsets from the depth centroid, mm), then its
@@ -39,6 +39,7 @@ def track(
     progress: Progress | None = None,
     seed: int | None = None,
     max_frames: int | None = None,
+    reinitialise: bool | str | LossTest = "auto",
 ) -> TrackResult:
     """Track a whole sequence of ``env`` (a ``HandFit-v0`` env, wrapped or not) with ``optimizer``.
 
@@ -70,17 +71,42 @@ def track(
         seed: an integer >= 0, or ``None`` (fresh randomness).
         max_frames: stop after this many frames (default: the whole sequence, or the env's
             ``max_episode_steps`` where its spec has one).
+        reinitialise: re-initialise after a lost track (:class:`~optimizers.tracking.LossTest`: a frame whose
+            ``E`` jumps far above its recent median; the next frame is observed again without the cut at the
+            lost estimate's wrist and searched from the observed blob, half its budget on the coarse search).
+            ``"auto"`` (the default): on where the frames may show more than the tracker's own hand alone (the
+            forearm cut is on: recordings and sequences drawn with a scene; sequences with jumps), off for the
+            suite's hand-alone sequences, whose results are those of earlier versions; ``True``, ``False``, or a
+            ``LossTest`` with other thresholds.
 
     Returns:
         A :class:`~hand_fit_env.results.TrackResult` of ``T`` frames: estimates ``(T, D)`` (mm, degrees),
         ``matching_error`` ``(T,)``, ``joint_angle_error_deg`` ``(T,)`` (``None`` without ground truth),
         ``evaluations`` ``(T,)``, ``wall_time_s`` ``(T,)`` (seconds), and where the sequence has keypoints
-        ``keypoint_errors_mm`` ``(T, K)`` with ``keypoint_names``.
+        ``keypoint_errors_mm`` ``(T, K)`` with ``keypoint_names``; ``relocated_frames`` lists the re-initialised
+        frames (``None`` where re-initialisation was off).
     """
     check_arguments(optimizer, evaluations_per_frame, progress, seed, max_frames)  # before the env is read
     adapter = GymTracking(env)
-    record = track_frames(adapter, optimizer, evaluations_per_frame, progress, seed, max_frames)
-    return result_of(record, env)
+    loss_test = _loss_test(reinitialise, env)
+    record = track_frames(adapter, optimizer, evaluations_per_frame, progress, seed, max_frames, loss_test)
+    return result_of(record, env, loss_test is not None)
+
+
+def _loss_test(reinitialise: bool | str | LossTest, env: Any) -> LossTest | None:
+    """The :class:`~optimizers.tracking.LossTest` in force: ``"auto"`` -> the default one where the frames may
+    show more than a hand alone drawn by the tracker's model (``env``'s forearm cut is on, or the sequence has
+    jumps), else ``None``; ``True`` / ``False`` / a ``LossTest`` as given."""
+    if isinstance(reinitialise, LossTest):
+        return reinitialise
+    if reinitialise == "auto":
+        base = env.unwrapped
+        on = base.config.forearm_cut_mm is not None or bool(getattr(base.sequence, "jumps", ()))
+        return LossTest() if on else None
+    if isinstance(reinitialise, bool):
+        return LossTest() if reinitialise else None
+    raise ValueError(f"reinitialise must be 'auto', True, False or an optimizers.tracking.LossTest, got "
+                     f"{reinitialise!r}")
 
 
 class GymTracking:
@@ -121,15 +147,41 @@ class GymTracking:
         _, _, terminated, truncated, info = self.env.step(self._actions.to_actions(pose[None, :])[0])
         return float(info["matching_error"]), info, bool(terminated or truncated)
 
+    def relocate(self, budget: int) -> tuple[np.ndarray, int] | None:
+        """The track is lost: ``env.unwrapped.relocate()`` (the frame observed again without the cut at the lost
+        estimate's wrist; the rest pose at its centroid), then :func:`coarse_initial_pose` twice with half the
+        budget each: from that guess, and from the lost estimate moved to the centroid (a jump seldom changes
+        the whole orientation); the two bests scored beside the first with the lost estimate's fingers (a jump
+        seldom changes the grip) and the lost estimate itself (a hand that comes back where it left): the best
+        of them. ``None`` where no hand pixel is observed."""
+        last = np.asarray(self.env.unwrapped.previous_estimate, np.float64)
+        guess = self.env.unwrapped.relocate()
+        if guess is None:
+            return None
+        names = self._space.dof_names
+        place = [i for i, name in enumerate(names) if name in ("global_tx", "global_ty", "global_tz")]
+        fingers = [i for i, name in enumerate(names) if not name.startswith("global_")]
+        moved = last.copy()
+        moved[place] = guess[place]
+        half = max((budget - 4) // 2, 1)
+        rest_best, spent = coarse_initial_pose(self.score, self._space, guess, half)
+        last_best, more = coarse_initial_pose(self.score, self._space, moved, half)
+        if spent + more == 0:
+            return rest_best, 0
+        candidates = np.stack([rest_best, last_best, rest_best, last])
+        candidates[2, fingers] = last[fingers]
+        errors = np.asarray(self.score(candidates), dtype=np.float64)
+        return candidates[int(np.argmin(errors))], spent + more + len(candidates)
+
     def frame_note(self, info: dict[str, Any]) -> str:
         """``", joint error 3.12 deg"`` where the frame has ground truth, else ``""``."""
         error = info.get("joint_angle_error_deg")
         return "" if error is None or np.isnan(error) else f", joint error {error:.2f} deg"
 
 
-def result_of(record: TrackRecord, env: Any) -> TrackResult:
+def result_of(record: TrackRecord, env: Any, relocating: bool = False) -> TrackResult:
     """The :class:`TrackResult` of the loop's ``record`` on ``env`` (joint and keypoint errors ``None`` where no
-    frame had them)."""
+    frame had them; the relocated frames where ``relocating``, else ``None``)."""
     joint = np.asarray([info.get("joint_angle_error_deg", np.nan) for info in record.infos], dtype=np.float64)
     keypoints = [np.asarray(info["keypoint_errors_mm"], np.float64) for info in record.infos
                  if "keypoint_errors_mm" in info]
@@ -148,6 +200,7 @@ def result_of(record: TrackRecord, env: Any) -> TrackResult:
         params=record.params,
         keypoint_errors_mm=np.stack(keypoints) if has_keypoints else None,
         keypoint_names=list(getattr(env.unwrapped, "keypoint_names", ())) if has_keypoints else [],
+        relocated_frames=np.asarray(record.relocated, dtype=np.int64) if relocating else None,
     )
 
 

@@ -50,7 +50,7 @@ from optimizers.registry import (
     register_family,
     unregister,
 )
-from optimizers.tracking import TrackedEnv, TrackRecord, check_budget, track
+from optimizers.tracking import LossTest, TrackedEnv, TrackRecord, check_budget, track
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())  # a library's logger: the application shows it
 
@@ -85,6 +85,7 @@ __all__ = [
     "ESRefinedPSOPF",
     "ENTRY_POINT_GROUP",
     "GaussianPSO",
+    "LossTest",
     "ImprovedPSOPF",
     "MotionPrior",
     "NevergradOptimizer",

@@ -22,7 +22,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from optimizers.checks import REAL_KINDS, integer
+from optimizers.checks import REAL_KINDS, integer, number
 from optimizers.protocol import Optimizer, OptimizerError, SearchSpace
 
 logger = logging.getLogger(__name__)
@@ -61,12 +61,53 @@ class TrackedEnv(Protocol):
         """A wide search of the first frame from the guess ``pose`` with at most ``budget`` evaluations of
         :meth:`score`: the best pose and the evaluations spent (``(pose, 0)`` where there is none)."""
 
+    def relocate(self, budget: int) -> tuple[np.ndarray, int] | None:
+        """The track is lost: a wide search of the current frame from what is observed, ignoring the previous
+        estimate, with at most ``budget`` evaluations: the best pose and the evaluations spent; ``None`` where
+        nothing is observed to search from (the hand is out of view)."""
+
     def commit(self, pose: np.ndarray) -> tuple[float, dict[str, Any], bool]:
         """Commit the frame's estimate and move to the next frame: its objective value, what the environment
         records of the frame (a JSON-friendly dict), and whether the episode is over."""
 
     def frame_note(self, info: dict[str, Any]) -> str:
         """What the log line adds for a committed frame (e.g. ``", joint error 3.12 deg"``; ``""``: nothing)."""
+
+
+@dataclass(frozen=True)
+class LossTest:
+    """When :func:`track` takes the track for lost, and what it then spends (ours, not the paper's).
+
+    A committed frame's value above ``factor`` times the median of the last ``window`` frames that were not
+    lost, and above ``floor``, after at least ``min_frames`` such frames, marks the track lost. The next frame
+    is then re-initialised: :meth:`TrackedEnv.relocate` searches it widely with ``share`` of the frame's budget,
+    the method is started again there (``start()``, as on a new sequence) and searches the frame with the rest;
+    the frame after is searched by the method started again at that estimate with the whole budget. A frame's
+    evaluations never exceed its budget. Where ``relocate`` finds nothing to search from (the hand out of
+    view), the frame is committed at the last estimate with no evaluation and the next frame is tried again.
+    While the values stay above the line, a frame whose value is lower than the frame before is recovering and
+    is tracked on; one that is not is lost again. After ``window`` frames in a row above the line, the recent
+    values are forgotten (their level has changed, not the track) and relearnt.
+    """
+
+    factor: float = 3.0
+    window: int = 10
+    floor: float = 1.5
+    min_frames: int = 3
+    share: float = 0.5
+
+    def __post_init__(self) -> None:
+        number("factor", self.factor, 1.0, exclusive_minimum=True)
+        integer("window", self.window)
+        number("floor", self.floor, 0.0)
+        integer("min_frames", self.min_frames)
+        number("share", self.share, 0.0, 1.0, exclusive_minimum=True, exclusive_maximum=True)
+
+    def lost(self, history: list[float], value: float) -> bool:
+        """Whether ``value`` marks the track lost after ``history``, the values of the frames not lost."""
+        recent = history[-self.window:]
+        return len(recent) >= self.min_frames and value > self.floor and value > self.factor * float(
+            np.median(recent))
 
 
 @dataclass
@@ -80,6 +121,7 @@ class TrackRecord:
             (:meth:`TrackedEnv.commit`).
         evaluations: ``(T,)`` int64 evaluations spent per frame; wall_time_s: ``(T,)`` float64 seconds per frame.
         infos: ``T`` dicts, what the environment recorded of each frame.
+        relocated: the frames re-initialised after a lost track (:class:`LossTest`), in order.
     """
 
     method: str
@@ -92,6 +134,7 @@ class TrackRecord:
     evaluations: np.ndarray
     wall_time_s: np.ndarray
     infos: list[dict[str, Any]]
+    relocated: list[int] = field(default_factory=list)
 
     @property
     def num_frames(self) -> int:
@@ -108,6 +151,7 @@ class _Frames:
     evaluations: list[int] = field(default_factory=list)
     wall_time_s: list[float] = field(default_factory=list)
     infos: list[dict[str, Any]] = field(default_factory=list)
+    relocated: list[int] = field(default_factory=list)
 
     def add(self, pose: np.ndarray, value: float, spent: int, seconds: float, info: dict[str, Any]) -> None:
         for items, item in ((self.estimates, pose), (self.values, float(value)), (self.evaluations, spent),
@@ -118,7 +162,7 @@ class _Frames:
         return TrackRecord(optimizer.name, seed, budget, space, optimizer.params(),
                            np.asarray(self.estimates, dtype=np.float64).reshape(-1, space.dim),
                            np.asarray(self.values, dtype=np.float64), np.asarray(self.evaluations, dtype=np.int64),
-                           np.asarray(self.wall_time_s, dtype=np.float64), self.infos)
+                           np.asarray(self.wall_time_s, dtype=np.float64), self.infos, self.relocated)
 
 
 def track(
@@ -128,6 +172,7 @@ def track(
     progress: Progress | None = None,
     seed: int | None = None,
     max_frames: int | None = None,
+    loss_test: LossTest | None = None,
 ) -> TrackRecord:
     """Track the frames of ``env`` (a :class:`TrackedEnv`) with ``optimizer``.
 
@@ -146,8 +191,12 @@ def track(
         progress: ``None``, or a callable called as ``progress(frames_done, frames)`` after each frame.
         seed: an integer >= 0, or ``None`` (fresh randomness); also passed to :meth:`TrackedEnv.reset`.
         max_frames: stop after this many frames (default: :meth:`TrackedEnv.frames`).
+        loss_test: ``None`` (the default: never re-initialise), or a :class:`LossTest`: a frame after a lost
+            track is searched from :meth:`TrackedEnv.relocate` (``TrackRecord.relocated`` lists them).
     """
     budget, max_frames = check_arguments(optimizer, evaluations_per_frame, progress, seed, max_frames)
+    if loss_test is not None and not isinstance(loss_test, LossTest):
+        raise TypeError(f"loss_test must be None or an optimizers.tracking.LossTest, got {loss_test!r}")
     space = env.search_space()
     initial, known = env.reset(seed)
     frames = env.frames() if max_frames is None else min(max_frames, env.frames())
@@ -155,18 +204,26 @@ def track(
     initial, spent_before = np.asarray(initial, np.float64), 0
     if not known:  # a guess: search the first frame more widely
         initial, spent_before = env.initial_search(initial, budget)
-    optimizer.start(space, initial, budget, np.random.default_rng(seed))
-    frames_done = _Frames()
+    rng = np.random.default_rng(seed)
+    optimizer.start(space, initial, budget, rng)
+    frames_done, watch = _Frames(), _Watch(loss_test)
     for t in range(frames):
         if t > 0:
             started = time.perf_counter()
-        pose, spent = search_frame(optimizer, env.score, space, budget)
+        if watch.state == "lost":  # search from what is observed, the method started again there
+            pose, spent = _relocated(env, optimizer, space, budget, rng, loss_test, frames_done.estimates[-1])
+            frames_done.relocated.extend([t] if spent else [])
+        else:
+            if watch.state == "relocated":  # the method started again at the last estimate, with the whole budget
+                optimizer.start(space, frames_done.estimates[-1], budget, rng)
+            pose, spent = search_frame(optimizer, env.score, space, budget)
         if spent_before:  # the first frame's further rounds; the best estimate of them is committed
             pose, more = _more_rounds(optimizer, env.score, space, budget, pose)
             spent += more
         spent, spent_before = spent + spent_before, 0
         value, info, done = env.commit(pose)
         frames_done.add(pose, value, spent, time.perf_counter() - started, info)
+        watch.after(float(value), spent if watch.state == "lost" else None)
         if progress is not None:
             progress(t + 1, frames)
         if t % LOG_EVERY == 0 or t == frames - 1 or done:
@@ -174,6 +231,54 @@ def track(
         if done:
             break
     return frames_done.record(optimizer, seed, budget, space)  # params() after the run, as start() may size it
+
+
+def _relocated(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, budget: int, rng: np.random.Generator,
+               loss_test: LossTest, last: np.ndarray) -> tuple[np.ndarray, int]:
+    """A frame after a lost track: :meth:`TrackedEnv.relocate` with ``share`` of ``budget``, then the method
+    started there searches the frame with what is left; the estimate and the evaluations spent (at most
+    ``budget``). ``(last, 0)`` (the last estimate, nothing spent) where there is nothing to search from."""
+    found = env.relocate(max(1, int(budget * loss_test.share)))
+    if found is None:
+        return np.asarray(last, np.float64), 0
+    pose, spent = np.asarray(found[0], np.float64), int(found[1])
+    left = budget - spent
+    if left < 1:
+        return pose, spent
+    optimizer.start(space, pose, left, rng)
+    estimate, more = search_frame(optimizer, env.score, space, left)
+    return estimate, spent + more
+
+
+@dataclass
+class _Watch:
+    """The :class:`LossTest`'s state over a run: ``state`` is ``"tracking"``, ``"lost"`` (re-initialise the next
+    frame) or ``"relocated"`` (start the method again at the last estimate, which a re-initialisation found)."""
+
+    test: LossTest | None
+    state: str = "tracking"
+    kept: list[float] = field(default_factory=list)  # the values of the frames not lost
+    high: list[float] = field(default_factory=list)  # the values of the frames in a row above the test's line
+
+    def after(self, value: float, relocation: int | None) -> None:
+        """The committed ``value``; ``relocation``: ``None`` for a frame searched as usual, else what its
+        re-initialisation spent (0: nothing was in view)."""
+        if self.test is None:
+            return
+        if relocation == 0:  # nothing in view: try again on the next frame
+            self.state = "lost"
+            return
+        going_on = "tracking" if relocation is None else "relocated"
+        if not self.test.lost(self.kept, value):
+            self.kept.append(value)
+            self.state, self.high = going_on, []
+            return
+        recovering = bool(self.high) and value < self.high[-1]
+        self.high.append(value)
+        if len(self.high) >= self.test.window:  # the level has changed, not the track: relearn it
+            self.state, self.kept, self.high = going_on, [], []
+        else:
+            self.state = going_on if recovering else "lost"
 
 
 def _more_rounds(optimizer: Optimizer, score: Score, space: SearchSpace, budget: int,

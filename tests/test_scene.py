@@ -187,3 +187,58 @@ def test_a_body_behind_and_the_forearm_do_not_move_the_track():
             result = hand_fit_env.track(env, optimizers.make("psopf"), 300, seed=3, max_frames=6)
         errors[name] = result.summary()["tip_error_mm_mean"]
     assert errors["paper-synthetic+arm+body"] <= 1.25 * errors["paper-synthetic"] + 0.5, errors
+
+
+# ------------------------------------------------------------------------------------------ lost tracks
+def test_event_names_follow_the_scene_parts(model):
+    from hand_fit_env.sequences import EVENT_SUITE
+
+    for name in ("paper-synthetic+jump", "wrist-turn+arm+leave-noisy", "fast-motion@shape1+arm+body+jump"):
+        assert is_suite_name(name), name
+    for name in ("paper-synthetic+jump+arm", "paper-synthetic+table+jump", "paper-synthetic+jump+leave"):
+        assert not is_suite_name(name), name
+    assert len(EVENT_SUITE) == 16 and all(is_suite_name(n) for n in EVENT_SUITE)
+    plain = make_sequence("fast-motion+arm", model).ground_truth
+    jump = make_sequence("fast-motion+arm+jump", model)
+    middle = len(plain) // 2
+    assert jump.jumps == (middle,) and jump.absent == ()
+    assert np.array_equal(jump.ground_truth[:middle], plain[:middle])
+    moved = jump.ground_truth[middle:] - plain[middle:]
+    assert np.allclose(np.abs(moved[:, model.index("global_tx")]), 100.0)
+    assert np.allclose(moved[:, model.index("global_rz")], 60.0)
+    leave = make_sequence("fast-motion+arm+leave", model)
+    start = len(plain) // 3
+    assert leave.jumps == (start, start + 8) and leave.absent == tuple(range(start, start + 8))
+    assert np.array_equal(leave.ground_truth[start + 8:], plain[start + 8:])
+
+
+def test_frames_out_of_view_hold_no_hand():
+    with env_of("fast-motion+arm+leave") as env:
+        env.reset(seed=0)
+        base = env.unwrapped
+        start = base.sequence.absent[0]
+        assert np.count_nonzero(base.observed_frame(start)) == 0
+        assert np.count_nonzero(base.observed_frame(start - 1)) > 100
+
+
+@pytest.mark.slow
+def test_a_jump_is_found_again_and_the_frames_say_so(tmp_path):
+    """psopf-map at 160 x 120 over the frames around ``+jump``: the frame after the jump is re-initialised and
+    the frames after it are nearer the truth than without re-initialisation (how near, at 320 x 240 and full
+    budget: scripts/relocation.py)."""
+    errors = {}
+    for reinitialise in (True, False):
+        with env_of("fast-motion+arm+jump") as env:
+            result = hand_fit_env.track(env, optimizers.make("psopf-map"), 600, seed=3, max_frames=31,
+                                        reinitialise=reinitialise)
+        tips = [i for i, n in enumerate(result.keypoint_names) if n.endswith("_tip")]
+        errors[reinitialise] = result.keypoint_errors_mm[:, tips].mean(axis=1)
+        if reinitialise:
+            assert result.relocated_frames.tolist()[:1] == [26] and np.all(result.evaluations <= 600 * 8)
+            assert np.all(result.evaluations[1:] <= 600)
+            again = hand_fit_env.TrackResult.load(result.save(tmp_path / "run.npz"))
+            assert np.array_equal(again.relocated_frames, result.relocated_frames)
+        else:
+            assert result.relocated_frames is None
+    assert errors[True][25] > 30.0 and errors[True][:25].max() < 10.0, errors[True]  # lost at the jump
+    assert errors[True][27:31].mean() < 0.5 * errors[False][27:31].mean(), errors

@@ -18,8 +18,12 @@ class Quadratic:
     """A :class:`TrackedEnv` of ``frames`` frames: ``E(x) = |x - target_t|^2`` with a target that moves; the
     first pose is a guess (``known=False``) so the loop asks for the wide search."""
 
-    def __init__(self, frames: int = 3, known: bool = True) -> None:
+    def __init__(self, frames: int = 3, known: bool = True, jump_at: int | None = None,
+                 absent: tuple[int, ...] = ()) -> None:
         self.targets = np.linspace(0.0, 1.0, frames)[:, None] + np.array([1.0, -2.0, 0.5])
+        if jump_at is not None:  # the target jumps 5.7 units across: the method's small budget cannot follow
+            self.targets[jump_at:, :2] += np.array([-4.0, 4.0])
+        self.absent, self.relocations = absent, []
         self.known, self.t, self.wide_searches, self.scored = known, 0, [], 0
 
     def search_space(self) -> SearchSpace:
@@ -39,6 +43,12 @@ class Quadratic:
     def initial_search(self, pose, budget):
         self.wide_searches.append(budget)
         return self.targets[0].copy(), 7  # the answer, for 7 evaluations
+
+    def relocate(self, budget):
+        self.relocations.append((self.t, budget))
+        if self.t in self.absent:
+            return None
+        return self.targets[self.t].copy(), 5  # found, for 5 evaluations
 
     def commit(self, pose):
         value = float(self.score(pose[None])[0])
@@ -77,6 +87,53 @@ def test_the_log_line_carries_the_env_s_note(caplog):
         optimizers.track(Quadratic(frames=1), optimizers.make("pso", particles=10), evaluations_per_frame=20, seed=0)
     (line,) = [r.getMessage() for r in caplog.records]
     assert line.startswith("[pso] frame 1/1: E = ") and ", frame 0, " in line
+
+
+def _tracked(env, loss_test, budget=30):
+    return optimizers.track(env, optimizers.make("pso", particles=10), evaluations_per_frame=budget, seed=0,
+                            loss_test=loss_test)
+
+
+def test_a_lost_track_is_found_again_on_the_next_frame_within_its_budget():
+    env = Quadratic(frames=12, jump_at=8)
+    record = _tracked(env, optimizers.LossTest(min_frames=3))
+    assert record.values[8] > 1.5 and record.relocated == [9]  # frame 8 is lost, frame 9 searched anew
+    assert env.relocations == [(9, 15)]  # half the budget for the wide search
+    assert record.values[9] < 0.5 and np.all(record.values[10:] < 0.5)
+    assert np.all(record.evaluations <= 30) and 5 < record.evaluations[9] <= 30  # 5 found it, the method the rest
+
+
+def test_without_a_loss_test_the_track_stays_lost():
+    env = Quadratic(frames=12, jump_at=8)
+    record = _tracked(env, None)
+    assert env.relocations == [] and record.relocated == [] and record.values[9] > 1.5
+
+
+def test_a_hand_out_of_view_is_held_and_searched_for_until_it_is_back():
+    env = Quadratic(frames=14, jump_at=8, absent=(9, 10, 11))
+    record = _tracked(env, optimizers.LossTest(min_frames=3))
+    assert [t for t, _ in env.relocations] == [9, 10, 11, 12] and record.relocated == [12]
+    assert record.evaluations[9:12].tolist() == [0, 0, 0]  # nothing in view: the last estimate, no evaluation
+    assert np.array_equal(record.estimates[9], record.estimates[8]) and record.values[12] < 0.5
+
+
+def test_a_lasting_change_of_level_is_relearnt_not_relocated_for_ever():
+    class Offset(Quadratic):  # from frame 5 on the best value is 4, not 0: the level changed, not the track
+        def score(self, poses):
+            return super().score(poses) + (4.0 if self.t >= 5 else 0.0)
+
+    env = Offset(frames=30)
+    test = optimizers.LossTest(min_frames=3, window=4)
+    record = _tracked(env, test)
+    assert len(record.relocated) <= test.window and max(record.relocated) < 5 + test.window + 1
+    assert np.all(record.values[-10:] < 5.0)  # tracked at the new level
+
+
+@pytest.mark.parametrize("field, value", [("factor", 1.0), ("window", 0), ("floor", -1.0), ("share", 1.0),
+                                          ("share", 0.0), ("min_frames", 0)])
+def test_a_loss_test_out_of_range_is_refused(field, value):
+    with pytest.raises(ValueError, match=field):
+        optimizers.LossTest(**{field: value})
 
 
 def test_a_broken_optimizer_is_named_before_any_frame():

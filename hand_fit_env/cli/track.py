@@ -46,6 +46,9 @@ def add_track(command) -> argparse.ArgumentParser:
                        help="matching-error evaluations per frame (the search budget)")
     track.add_argument("--seed", type=non_negative_int, default=0, help="seed of the method and of sensor noise")
     track.add_argument("--frames", type=positive_int, default=None, help="track only the first N frames (default: all)")
+    track.add_argument("--reinitialise", default="auto", choices=("auto", "on", "off"),
+                       help="re-initialise a lost track from the observed blob (auto: on for recordings and "
+                            "sequences with a scene or a jump)")
     track.add_argument("--strip-frames", type=parse_int_list, default=None,
                        help="frames pictured in strip.png (default: 4 spread over the run)")
     track.add_argument("--no-video", action="store_true", help="skip the video")
@@ -157,13 +160,15 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     run = {"method": args.method, "method_params": params, "seed": args.seed,
-           "evaluations_per_frame": args.evaluations_per_frame, "frames": frames}
+           "evaluations_per_frame": args.evaluations_per_frame, "frames": frames, "reinitialise": args.reinitialise}
     try:
         base = env.unwrapped
         logger.info(f"{base.sequence.name}: tracking {frames} of {base.num_frames} frames at {base.camera.width}x"
                     f"{base.camera.height} with {args.method!r}, {args.evaluations_per_frame} evaluations per frame, "
                     f"seed {args.seed}")
-        result = track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames)
+        reinitialise = {"auto": "auto", "on": True, "off": False}[args.reinitialise]
+        result = track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames,
+                       reinitialise=reinitialise)
         pixels = [int(np.count_nonzero(base.observed_frame(t))) for t in range(result.num_frames)]
         written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,
                             observed_pixels=pixels)

@@ -19,6 +19,7 @@ from hand_fit_env.sequences.recorded import (
     save_png_folder,
 )
 from hand_fit_env.sequences.suite import (
+    EVENT_SUITE,
     SCENE_SUITE,
     SEQUENCE_GROUPS,
     SHAPE_SUITE,
@@ -89,6 +90,7 @@ __all__ = [
     "absolute_sequence_name",
     "split_encoding",
     "SEQUENCE_GROUPS",
+    "EVENT_SUITE",
     "SCENE_SUITE",
     "SHAPE_SUITE",
     "SUITE",

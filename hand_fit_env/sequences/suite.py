@@ -37,6 +37,11 @@ parts follow ``@shape<k>`` and come before ``-noisy``: ``wrist-turn@shape2+arm+b
 stays the hand alone, and the segmentation of a recording applies (the band of ``segment_band_mm="auto"``).
 :data:`SCENE_SUITE` (``--sequence scenes``) is every motion with ``+arm``, ``+arm+body`` and ``+table``, each
 clean and noisy.
+
+**Events.** ``+jump`` (the hand jumps 100 mm and 60 degrees in the middle frame) and ``+leave`` (it is out of
+view for 8 frames and comes back) come last among the parts (:mod:`~hand_fit_env.sequences.events`), not with
+``+table``: ``paper-synthetic+arm+jump-noisy``. :data:`EVENT_SUITE` (``--sequence events``) is every motion with
+``+arm+jump`` and ``+arm+leave``, clean and noisy.
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ import numpy as np
 from hand_fit_env.model import HandModel
 from hand_fit_env.noise import SensorNoise
 from hand_fit_env.scene import Scene
+from hand_fit_env.sequences.events import EVENT_PARTS, apply_event
 from hand_fit_env.sequences.foreign import FOREIGN_SEQUENCES
 from hand_fit_env.sequences.synthetic import PAPER_FRAMES_PER_SEGMENT, SyntheticSequence, paper_key_poses
 from hand_fit_env.shape import HandShape
@@ -122,16 +128,21 @@ class SuiteEntry:
     largest_step_mm: float
 
     def sequence(self, model: HandModel, noise: SensorNoise | None = None, member: int | None = None,
-                 scene_parts: tuple[str, ...] = ()) -> SyntheticSequence:
+                 scene_parts: tuple[str, ...] = (), event: str | None = None) -> SyntheticSequence:
         """The motion for ``model``'s DOF; with ``noise``, the noisy variant; with ``member``, drawn at
         :func:`population_shape` ``member``; with ``scene_parts`` (e.g. ``("+arm", "+body")``), drawn with that
-        scene (:func:`scene_of`)."""
+        scene (:func:`scene_of`); with ``event`` (``"+jump"``, ``"+leave"``), with that event
+        (:func:`~hand_fit_env.sequences.events.apply_event`)."""
         poses = SyntheticSequence.from_key_poses(self.key_poses(model), self.frames_per_segment).ground_truth
         name = self.name + ("" if member is None else f"{SHAPE_INFIX}{member}") + "".join(scene_parts)
-        name += "" if noise is None else NOISY_SUFFIX
+        name += ("" if event is None else event) + ("" if noise is None else NOISY_SUFFIX)
         shape = HandShape() if member is None else population_shape(member)  # the data do not follow the tracker
         scene = scene_of(scene_parts, poses, model.with_shape(shape)) if scene_parts else None
-        return SyntheticSequence(poses.copy(), name=name, noise=noise, shape=shape, scene=scene)
+        happened = None if event is None else apply_event(event, poses, model.dof_names)
+        if happened is None:
+            return SyntheticSequence(poses.copy(), name=name, noise=noise, shape=shape, scene=scene)
+        return SyntheticSequence(happened.poses, name=name, noise=noise, shape=shape, scene=scene,
+                                 jumps=happened.jumps, absent=happened.absent)
 
 
 def scene_of(parts: tuple[str, ...], poses: np.ndarray, hand: HandModel) -> Scene:
@@ -184,8 +195,13 @@ SHAPE_SUITE = tuple(name for k in range(POPULATION_SIZE)
 SCENE_SUITE = tuple(f"{entry.name}{parts}{noisy}" for entry in SUITE_ENTRIES
                     for parts in (ARM_PART, ARM_PART + BODY_PART, TABLE_PART) for noisy in ("", NOISY_SUFFIX))
 
+#: the event suite: every motion with a forearm and a jump, with a forearm leaving the view; clean then noisy
+EVENT_SUITE = tuple(f"{entry.name}{ARM_PART}{event}{noisy}" for entry in SUITE_ENTRIES
+                    for event in EVENT_PARTS for noisy in ("", NOISY_SUFFIX))
+
 #: names that stand for several sequences (``hand-fit bench --sequence suite``)
-SEQUENCE_GROUPS = {"suite": SUITE, "shapes": SHAPE_SUITE, "scenes": SCENE_SUITE, "foreign": FOREIGN_SEQUENCES}
+SEQUENCE_GROUPS = {"suite": SUITE, "shapes": SHAPE_SUITE, "scenes": SCENE_SUITE, "events": EVENT_SUITE,
+                   "foreign": FOREIGN_SEQUENCES}
 
 
 def population_shape(member: int) -> HandShape:
@@ -202,32 +218,35 @@ def population_shape(member: int) -> HandShape:
     return HandShape(lengths, widths, palm[0], palm[1], palm[2], rng.uniform(-5.0, 5.0, 3))
 
 
-def _scene_parts(base: str) -> tuple[str, tuple[str, ...]] | None:
-    """``(the name before its scene parts, the parts)``, or ``None`` where they are not written as the module
-    docstring says (``+arm``, then ``+body[<mm>]``, then ``+table``; ``+table`` without ``+arm``)."""
+def _scene_parts(base: str) -> tuple[str, tuple[str, ...], str | None] | None:
+    """``(the name before its scene parts, the parts, the event or None)``, or ``None`` where they are not
+    written as the module docstring says (``+arm``, then ``+body[<mm>]``, then ``+table``, then an event;
+    ``+table`` without ``+arm`` or an event)."""
     head, *rest = base.split("+")
     parts = tuple(f"+{part}" for part in rest)
+    event = parts[-1] if parts and parts[-1] in EVENT_PARTS else None
+    parts = parts[:-1] if event is not None else parts
     kinds = [ARM_PART if p == ARM_PART else TABLE_PART if p == TABLE_PART else BODY_PART
              if p.startswith(BODY_PART) else None for p in parts]
     order = [k for k in (ARM_PART, BODY_PART, TABLE_PART) if k in kinds]
-    if None in kinds or kinds != order or (ARM_PART in kinds and TABLE_PART in kinds):
+    if None in kinds or kinds != order or (TABLE_PART in kinds and (ARM_PART in kinds or event is not None)):
         return None
-    return head, parts
+    return head, parts, event
 
 
-def _parse(name: str) -> tuple[SuiteEntry, bool, int | None, tuple[str, ...]] | None:
-    """``(entry, noisy, member, scene parts)`` of a suite name, or ``None``."""
+def _parse(name: str) -> tuple[SuiteEntry, bool, int | None, tuple[str, ...], str | None] | None:
+    """``(entry, noisy, member, scene parts, event)`` of a suite name, or ``None``."""
     noisy = name.endswith(NOISY_SUFFIX)
     base = name[: -len(NOISY_SUFFIX)] if noisy else name
     split = _scene_parts(base)
     if split is None:
         return None
-    base, parts = split
+    base, parts, event = split
     motion, infix, member = base.partition(SHAPE_INFIX)
     if infix and not (member.isdigit() and str(int(member)) == member):
         return None
     entry = next((e for e in SUITE_ENTRIES if e.name == motion), None)
-    return None if entry is None else (entry, noisy, int(member) if infix else None, parts)
+    return None if entry is None else (entry, noisy, int(member) if infix else None, parts, event)
 
 
 def is_suite_name(name: str) -> bool:
@@ -242,8 +261,8 @@ def suite_sequence(name: str, model: HandModel) -> SyntheticSequence | None:
     parsed = _parse(name)
     if parsed is None:
         return None
-    entry, noisy, member, parts = parsed
-    return entry.sequence(model, SensorNoise() if noisy else None, member, parts)
+    entry, noisy, member, parts, event = parsed
+    return entry.sequence(model, SensorNoise() if noisy else None, member, parts, event)
 
 
 def largest_steps(poses: np.ndarray, model: HandModel) -> tuple[float, float]:

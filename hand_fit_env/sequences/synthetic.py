@@ -97,6 +97,8 @@ class SyntheticSequence:
             The suite's sequences are drawn by the bundled hand (``HandShape()``) or a population member.
         scene: a :class:`~hand_fit_env.scene.Scene` drawn around the hand (a forearm, a body behind, a table),
             or ``None``: the hand alone. The tracker's model stays the hand alone.
+        jumps: the frames the hand arrives at without a motion in between (``+jump``, ``+leave``), in order.
+        absent: the frames the hand is out of view (``+leave``); their errors say nothing of a tracker.
 
     Frames are rendered on demand with the environment's ``draw`` (one render per
     frame), so the observed depth comes from the same camera and renderer as the
@@ -106,7 +108,8 @@ class SyntheticSequence:
     camera = None
 
     def __init__(self, poses: np.ndarray, name: str = "synthetic", noise: SensorNoise | None = None,
-                 shape: HandShape | None = None, scene: Scene | None = None) -> None:
+                 shape: HandShape | None = None, scene: Scene | None = None, jumps: tuple[int, ...] = (),
+                 absent: tuple[int, ...] = ()) -> None:
         poses = np.asarray(poses, dtype=np.float64)
         if poses.ndim != 2 or poses.shape[0] == 0:
             raise ValueError(f"poses must be a non-empty (T, D) array, got shape {poses.shape}")
@@ -125,6 +128,12 @@ class SyntheticSequence:
             raise TypeError(f"scene must be a hand_fit_env.scene.Scene or None, got {type(scene).__name__}")
         #: what the frames show around the hand (a forearm, a body, a table), or ``None``: the hand alone
         self.scene = None if scene is None or scene.is_empty else scene
+        frames = poses.shape[0]
+        for label, values in (("jumps", jumps), ("absent", absent)):
+            if any(not isinstance(v, (int, np.integer)) or not 0 <= v < frames for v in values):
+                raise ValueError(f"{label} must be frame indices in 0..{frames - 1}, got {values!r}")
+        #: frames the hand arrives at without a motion in between; frames it is out of view
+        self.jumps, self.absent = tuple(int(v) for v in jumps), tuple(int(v) for v in absent)
 
     @classmethod
     def from_key_poses(
