@@ -71,9 +71,10 @@ def track(
         seed: an integer >= 0, or ``None`` (fresh randomness).
         max_frames: stop after this many frames (default: the whole sequence, or the env's
             ``max_episode_steps`` where its spec has one).
-        reinitialise: re-initialise after a lost track (:class:`~optimizers.tracking.LossTest`: a frame whose
-            ``E`` jumps far above its recent median; the next frame is observed again without the cut at the
-            lost estimate's wrist and searched from the observed blob, half its budget on the coarse search).
+        reinitialise: re-initialise a lost track (:class:`~optimizers.tracking.LossTest`: a frame whose first
+            batch's best ``E`` is far above its recent median is observed again without the cut at the last
+            estimate's wrist and searched from the observed blob with the rest of its budget, half of that on
+            the coarse searches of :meth:`GymTracking.relocate`).
             ``"auto"`` (the default): on where the frames may show more than the tracker's own hand alone (the
             forearm cut is on: recordings and sequences drawn with a scene; sequences with jumps), off for the
             suite's hand-alone sequences, whose results are those of earlier versions; ``True``, ``False``, or a

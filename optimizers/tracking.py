@@ -78,16 +78,18 @@ class TrackedEnv(Protocol):
 class LossTest:
     """When :func:`track` takes the track for lost, and what it then spends (ours, not the paper's).
 
-    A committed frame's value above ``factor`` times the median of the last ``window`` frames that were not
-    lost, and above ``floor``, after at least ``min_frames`` such frames, marks the track lost. The next frame
-    is then re-initialised: :meth:`TrackedEnv.relocate` searches it widely with ``share`` of the frame's budget,
-    the method is started again there (``start()``, as on a new sequence) and searches the frame with the rest;
-    the frame after is searched by the method started again at that estimate with the whole budget. A frame's
-    evaluations never exceed its budget. Where ``relocate`` finds nothing to search from (the hand out of
-    view), the frame is committed at the last estimate with no evaluation and the next frame is tried again.
-    While the values stay above the line, a frame whose value is lower than the frame before is recovering and
-    is tracked on; one that is not is lost again. After ``window`` frames in a row above the line, the recent
-    values are forgotten (their level has changed, not the track) and relearnt.
+    The test watches each frame's first batch: the best value of the first hypotheses the method asks for,
+    which lie about the previous estimate. Above ``factor`` times the median of that value over the last
+    ``window`` frames not lost, and above ``floor``, after at least ``min_frames`` such frames, the track is lost:
+    the rest of the frame's budget goes to re-initialising it. :meth:`TrackedEnv.relocate` searches the frame
+    widely with ``share`` of what is left, the method is started again there (``start()``, as on a new sequence)
+    and searches the frame with the rest; the next frame is searched by the method started again at that
+    estimate with the whole budget. A frame's evaluations never exceed its budget. Where ``relocate`` finds
+    nothing to search from (the hand out of view), the frame is committed at the last estimate and the next
+    frame is re-initialised at once. While the first-batch values stay above the line, a frame whose value is
+    lower than the frame before is recovering and is tracked on; one that is not is lost again. After
+    ``window`` frames in a row above the line, the recent values are forgotten (their level has changed, not
+    the track) and relearnt.
     """
 
     factor: float = 3.0
@@ -104,7 +106,8 @@ class LossTest:
         number("share", self.share, 0.0, 1.0, exclusive_minimum=True, exclusive_maximum=True)
 
     def lost(self, history: list[float], value: float) -> bool:
-        """Whether ``value`` marks the track lost after ``history``, the values of the frames not lost."""
+        """Whether ``value`` (a frame's first-batch best) is above the line after ``history``, the values of the
+        frames not lost."""
         recent = history[-self.window:]
         return len(recent) >= self.min_frames and value > self.floor and value > self.factor * float(
             np.median(recent))
@@ -210,20 +213,13 @@ def track(
     for t in range(frames):
         if t > 0:
             started = time.perf_counter()
-        if watch.state == "lost":  # search from what is observed, the method started again there
-            pose, spent = _relocated(env, optimizer, space, budget, rng, loss_test, frames_done.estimates[-1])
-            frames_done.relocated.extend([t] if spent else [])
-        else:
-            if watch.state == "relocated":  # the method started again at the last estimate, with the whole budget
-                optimizer.start(space, frames_done.estimates[-1], budget, rng)
-            pose, spent = search_frame(optimizer, env.score, space, budget)
+        pose, spent = _watched_frame(env, optimizer, space, budget, rng, watch, frames_done, t)
         if spent_before:  # the first frame's further rounds; the best estimate of them is committed
             pose, more = _more_rounds(optimizer, env.score, space, budget, pose)
             spent += more
         spent, spent_before = spent + spent_before, 0
         value, info, done = env.commit(pose)
         frames_done.add(pose, value, spent, time.perf_counter() - started, info)
-        watch.after(float(value), spent if watch.state == "lost" else None)
         if progress is not None:
             progress(t + 1, frames)
         if t % LOG_EVERY == 0 or t == frames - 1 or done:
@@ -233,52 +229,75 @@ def track(
     return frames_done.record(optimizer, seed, budget, space)  # params() after the run, as start() may size it
 
 
+def _watched_frame(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, budget: int, rng: np.random.Generator,
+                   watch: _Watch, done: _Frames, t: int) -> tuple[np.ndarray, int]:
+    """Frame ``t``'s search under the :class:`LossTest` (``watch``; none: :func:`search_frame`): the estimate and
+    the evaluations spent. A frame lost at its first batch, or after a frame with nothing in view, is
+    re-initialised (:func:`_relocated`) with what is left of ``budget``."""
+    if watch.test is None or t == 0:
+        return search_frame(optimizer, env.score, space, budget)
+    spent = 0
+    if watch.state != "lost":
+        if watch.state == "relocated":  # the method started again at the last estimate, with the whole budget
+            optimizer.start(space, done.estimates[-1], budget, rng)
+        pose, spent = _search(optimizer, env.score, space, budget, watch.lost_at)
+        if pose is not None:
+            watch.state = "tracking"
+            return pose, spent
+    found = _relocated(env, optimizer, space, budget - spent, rng, watch.test)
+    if found is None:  # nothing in view (or no budget left): the last estimate; the next frame tries again
+        watch.state = "lost"
+        return np.asarray(done.estimates[-1], np.float64), spent
+    done.relocated.append(t)
+    watch.state = "relocated"
+    return found[0], spent + found[1]
+
+
 def _relocated(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, budget: int, rng: np.random.Generator,
-               loss_test: LossTest, last: np.ndarray) -> tuple[np.ndarray, int]:
-    """A frame after a lost track: :meth:`TrackedEnv.relocate` with ``share`` of ``budget``, then the method
-    started there searches the frame with what is left; the estimate and the evaluations spent (at most
-    ``budget``). ``(last, 0)`` (the last estimate, nothing spent) where there is nothing to search from."""
+               loss_test: LossTest) -> tuple[np.ndarray, int] | None:
+    """A lost frame: :meth:`TrackedEnv.relocate` with ``share`` of ``budget``, then the method started there
+    searches the frame with what is left but two, which score its estimate beside the wide search's best: the
+    better of the two and the evaluations spent (at most ``budget``), or ``None`` where there is nothing to
+    search from or ``budget`` is below 2."""
+    if budget < 2:
+        return None
     found = env.relocate(max(1, int(budget * loss_test.share)))
     if found is None:
-        return np.asarray(last, np.float64), 0
+        return None
     pose, spent = np.asarray(found[0], np.float64), int(found[1])
-    left = budget - spent
+    left = budget - spent - 2  # the method's estimate and the wide search's best are scored side by side
     if left < 1:
         return pose, spent
     optimizer.start(space, pose, left, rng)
     estimate, more = search_frame(optimizer, env.score, space, left)
-    return estimate, spent + more
+    candidates = np.stack([estimate, pose])
+    values = np.asarray(env.score(candidates), dtype=np.float64)
+    return candidates[int(np.argmin(values))], spent + more + 2
 
 
 @dataclass
 class _Watch:
-    """The :class:`LossTest`'s state over a run: ``state`` is ``"tracking"``, ``"lost"`` (re-initialise the next
-    frame) or ``"relocated"`` (start the method again at the last estimate, which a re-initialisation found)."""
+    """The :class:`LossTest`'s state over a run: ``state`` is ``"tracking"``, ``"lost"`` (the last frame had
+    nothing in view: re-initialise this one at once) or ``"relocated"`` (the last frame was re-initialised:
+    start the method again at its estimate)."""
 
     test: LossTest | None
     state: str = "tracking"
-    kept: list[float] = field(default_factory=list)  # the values of the frames not lost
-    high: list[float] = field(default_factory=list)  # the values of the frames in a row above the test's line
+    kept: list[float] = field(default_factory=list)  # the first-batch values of the frames not lost
+    high: list[float] = field(default_factory=list)  # those of the frames in a row above the test's line
 
-    def after(self, value: float, relocation: int | None) -> None:
-        """The committed ``value``; ``relocation``: ``None`` for a frame searched as usual, else what its
-        re-initialisation spent (0: nothing was in view)."""
-        if self.test is None:
-            return
-        if relocation == 0:  # nothing in view: try again on the next frame
-            self.state = "lost"
-            return
-        going_on = "tracking" if relocation is None else "relocated"
+    def lost_at(self, value: float) -> bool:
+        """Whether a frame whose first batch's best is ``value`` is lost (:class:`LossTest`)."""
         if not self.test.lost(self.kept, value):
             self.kept.append(value)
-            self.state, self.high = going_on, []
-            return
+            self.high = []
+            return False
         recovering = bool(self.high) and value < self.high[-1]
         self.high.append(value)
         if len(self.high) >= self.test.window:  # the level has changed, not the track: relearn it
-            self.state, self.kept, self.high = going_on, [], []
-        else:
-            self.state = going_on if recovering else "lost"
+            self.kept, self.high = [], []
+            return False
+        return not recovering
 
 
 def _more_rounds(optimizer: Optimizer, score: Score, space: SearchSpace, budget: int,
@@ -334,12 +353,25 @@ def check_arguments(optimizer: object, evaluations_per_frame: object, progress: 
 # ------------------------------------------------------------------------------------- one frame's search
 def search_frame(optimizer: Optimizer, score: Score, space: SearchSpace, budget: int) -> tuple[np.ndarray, int]:
     """One frame's ask/tell search within ``budget``: the checked estimate ``(D,)`` and the evaluations spent."""
+    pose, spent = _search(optimizer, score, space, budget)
+    return pose, spent
+
+
+def _search(optimizer: Optimizer, score: Score, space: SearchSpace, budget: int,
+            first: Callable[[float], bool] | None = None) -> tuple[np.ndarray | None, int]:
+    """:func:`search_frame`; where ``first`` (called with the first batch's best value) says so, the search stops
+    there, nothing told: ``(None, the batch's size)``."""
     optimizer.begin_frame()
     spent = 0
     while spent < budget and not optimizer.frame_done():
         poses = _check_asked(optimizer.ask(), optimizer, space, budget - spent)
-        optimizer.tell(np.asarray(score(poses), dtype=np.float64).reshape(poses.shape[0]))
+        values = np.asarray(score(poses), dtype=np.float64).reshape(poses.shape[0])
         spent += poses.shape[0]
+        if first is not None:
+            if first(float(np.min(values))):
+                return None, spent
+            first = None
+        optimizer.tell(values)
     return _check_estimate(optimizer.estimate(), optimizer, space), spent
 
 

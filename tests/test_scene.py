@@ -223,9 +223,9 @@ def test_frames_out_of_view_hold_no_hand():
 
 @pytest.mark.slow
 def test_a_jump_is_found_again_and_the_frames_say_so(tmp_path):
-    """psopf-map at 160 x 120 over the frames around ``+jump``: the frame after the jump is re-initialised and
-    the frames after it are nearer the truth than without re-initialisation (how near, at 320 x 240 and full
-    budget: scripts/relocation.py)."""
+    """psopf-map at 160 x 120 over the frames around ``+jump``: the jump frame (25) is lost at its first batch
+    and re-initialised, and the frames after it are nearer the truth than without re-initialisation (how near,
+    at 320 x 240 and full budget: scripts/relocation.py)."""
     errors = {}
     for reinitialise in (True, False):
         with env_of("fast-motion+arm+jump") as env:
@@ -234,11 +234,11 @@ def test_a_jump_is_found_again_and_the_frames_say_so(tmp_path):
         tips = [i for i, n in enumerate(result.keypoint_names) if n.endswith("_tip")]
         errors[reinitialise] = result.keypoint_errors_mm[:, tips].mean(axis=1)
         if reinitialise:
-            assert result.relocated_frames.tolist()[:1] == [26] and np.all(result.evaluations <= 600 * 8)
+            assert result.relocated_frames.tolist()[:1] == [25] and np.all(result.evaluations <= 600 * 8)
             assert np.all(result.evaluations[1:] <= 600)
             again = hand_fit_env.TrackResult.load(result.save(tmp_path / "run.npz"))
             assert np.array_equal(again.relocated_frames, result.relocated_frames)
         else:
             assert result.relocated_frames is None
-    assert errors[True][25] > 30.0 and errors[True][:25].max() < 10.0, errors[True]  # lost at the jump
-    assert errors[True][27:31].mean() < 0.5 * errors[False][27:31].mean(), errors
+    assert errors[True][:25].max() < 10.0 and errors[False][25:31].min() > 30.0, errors  # lost without
+    assert errors[True][26:31].mean() < 0.5 * errors[False][26:31].mean(), errors

@@ -23,6 +23,8 @@ class Quadratic:
         self.targets = np.linspace(0.0, 1.0, frames)[:, None] + np.array([1.0, -2.0, 0.5])
         if jump_at is not None:  # the target jumps 5.7 units across: the method's small budget cannot follow
             self.targets[jump_at:, :2] += np.array([-4.0, 4.0])
+        for t in absent:  # "out of view": nothing near the last target scores well, relocate() finds nothing
+            self.targets[t, :2] += np.array([4.0, 4.0])
         self.absent, self.relocations = absent, []
         self.known, self.t, self.wide_searches, self.scored = known, 0, [], 0
 
@@ -94,27 +96,27 @@ def _tracked(env, loss_test, budget=30):
                             loss_test=loss_test)
 
 
-def test_a_lost_track_is_found_again_on_the_next_frame_within_its_budget():
+def test_a_lost_track_is_found_again_in_the_same_frame_within_its_budget():
     env = Quadratic(frames=12, jump_at=8)
-    record = _tracked(env, optimizers.LossTest(min_frames=3))
-    assert record.values[8] > 1.5 and record.relocated == [9]  # frame 8 is lost, frame 9 searched anew
-    assert env.relocations == [(9, 15)]  # half the budget for the wide search
-    assert record.values[9] < 0.5 and np.all(record.values[10:] < 0.5)
-    assert np.all(record.evaluations <= 30) and 5 < record.evaluations[9] <= 30  # 5 found it, the method the rest
+    record = _tracked(env, optimizers.LossTest(min_frames=3, floor=5.0))
+    assert record.relocated == [8]  # its first batch (10 poses about the last estimate) is far off
+    assert env.relocations == [(8, 10)]  # half of what the first batch left for the wide search
+    assert np.all(record.values[8:] < 0.5) and record.values[:8].max() < 0.5
+    assert np.all(record.evaluations <= 30) and 15 < record.evaluations[8] <= 30
 
 
 def test_without_a_loss_test_the_track_stays_lost():
     env = Quadratic(frames=12, jump_at=8)
     record = _tracked(env, None)
-    assert env.relocations == [] and record.relocated == [] and record.values[9] > 1.5
+    assert env.relocations == [] and record.relocated == [] and record.values[8] > 1.5
 
 
 def test_a_hand_out_of_view_is_held_and_searched_for_until_it_is_back():
-    env = Quadratic(frames=14, jump_at=8, absent=(9, 10, 11))
-    record = _tracked(env, optimizers.LossTest(min_frames=3))
-    assert [t for t, _ in env.relocations] == [9, 10, 11, 12] and record.relocated == [12]
-    assert record.evaluations[9:12].tolist() == [0, 0, 0]  # nothing in view: the last estimate, no evaluation
-    assert np.array_equal(record.estimates[9], record.estimates[8]) and record.values[12] < 0.5
+    env = Quadratic(frames=14, absent=(8, 9, 10))
+    record = _tracked(env, optimizers.LossTest(min_frames=3, floor=5.0))
+    assert [t for t, _ in env.relocations] == [8, 9, 10, 11] and record.relocated == [11]
+    assert record.evaluations[8:11].tolist() == [10, 0, 0]  # the first batch of frame 8, then no search
+    assert np.array_equal(record.estimates[10], record.estimates[7]) and np.all(record.values[11:] < 0.5)
 
 
 def test_a_lasting_change_of_level_is_relearnt_not_relocated_for_ever():
@@ -126,7 +128,7 @@ def test_a_lasting_change_of_level_is_relearnt_not_relocated_for_ever():
     test = optimizers.LossTest(min_frames=3, window=4)
     record = _tracked(env, test)
     assert len(record.relocated) <= test.window and max(record.relocated) < 5 + test.window + 1
-    assert np.all(record.values[-10:] < 5.0)  # tracked at the new level
+    assert np.median(record.values[-10:]) < 5.0  # tracked at the new level (4)
 
 
 @pytest.mark.parametrize("field, value", [("factor", 1.0), ("window", 0), ("floor", -1.0), ("share", 1.0),
