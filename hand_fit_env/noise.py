@@ -1,4 +1,4 @@
-"""A Kinect-like depth sensor noise model for synthetic frames.
+"""A Kinect-like depth sensor noise model for synthetic frames (other sensors: :mod:`hand_fit_env.sensors`).
 
 Applied to a clean depth frame (mm, 0 = no data), in this order:
 
@@ -30,9 +30,53 @@ import numpy as np
 
 from hand_fit_env.camera import Camera
 
+#: the Kinect v1's focal length at 640 x 480 (px): the sensor models' pixel sizes are given at it
+KINECT_FX = 575.8
+
+
+class DepthNoise:
+    """A depth sensor's noise model: :meth:`apply` gives the noisy version of a clean frame. The models are
+    :class:`SensorNoise` (Kinect v1) and those of :mod:`hand_fit_env.sensors` (time of flight, active stereo)."""
+
+    def apply(self, depth_mm: np.ndarray, camera: Camera, rng: np.random.Generator) -> np.ndarray:
+        """The noisy version of ``depth_mm`` ``(H, W)`` (mm, 0 = no data) as float32; the input is not changed.
+        Everything random comes from ``rng``."""
+        raise NotImplementedError
+
+    @staticmethod
+    def checked(depth_mm: np.ndarray) -> np.ndarray:
+        """``depth_mm`` as a float64 copy; ``ValueError`` unless one ``(H, W)`` frame."""
+        depth = np.array(depth_mm, dtype=np.float64)
+        if depth.ndim != 2:
+            raise ValueError(f"depth_mm must be one (H, W) frame, got shape {depth.shape}")
+        return depth
+
+
+def check_non_negative(model: object, names: tuple[str, ...]) -> None:
+    """``ValueError`` naming the first of ``model``'s fields ``names`` that is not a finite number >= 0."""
+    for name in names:
+        value = getattr(model, name)
+        if not np.isfinite(value) or value < 0:
+            raise ValueError(f"{type(model).__name__}.{name} must be a finite number >= 0, got {value!r}")
+
+
+def add_holes(out: np.ndarray, valid: np.ndarray, holes_per_frame: float, radius_px: tuple[int, int],
+              rng: np.random.Generator) -> np.ndarray:
+    """``out`` ``(H, W)`` with a Poisson number (mean ``holes_per_frame``) of discs of a radius drawn from
+    ``radius_px`` centred on random ``valid`` pixels set to 0 (in place; returned)."""
+    if holes_per_frame > 0 and valid.any():
+        rows, cols = np.nonzero(valid)
+        holes = np.zeros(out.shape, np.uint8)
+        for _ in range(int(rng.poisson(holes_per_frame))):
+            k = int(rng.integers(rows.size))
+            radius = int(rng.integers(radius_px[0], radius_px[1] + 1))
+            cv2.circle(holes, (int(cols[k]), int(rows[k])), radius, 1, thickness=-1)
+        out[holes.astype(bool)] = 0.0
+    return out
+
 
 @dataclass(frozen=True)
-class SensorNoise:
+class SensorNoise(DepthNoise):
     """Parameters of the noise model (defaults: Kinect v1). Set a term's size to 0 to switch it off."""
 
     axial_sigma_mm: float = 1.2
@@ -44,11 +88,8 @@ class SensorNoise:
     hole_radius_px: tuple[int, int] = (1, 3)
 
     def __post_init__(self) -> None:
-        for name in ("axial_sigma_mm", "axial_sigma_growth_mm_per_m2", "baseline_mm", "disparity_step_px",
-                     "holes_per_frame"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value < 0:
-                raise ValueError(f"SensorNoise.{name} must be a finite number >= 0, got {value!r}")
+        check_non_negative(self, ("axial_sigma_mm", "axial_sigma_growth_mm_per_m2", "baseline_mm",
+                                  "disparity_step_px", "holes_per_frame"))
         if not 0.0 <= self.edge_dropout <= 1.0:
             raise ValueError(f"SensorNoise.edge_dropout must be in [0, 1], got {self.edge_dropout!r}")
         low, high = self.hole_radius_px
@@ -57,9 +98,7 @@ class SensorNoise:
 
     def apply(self, depth_mm: np.ndarray, camera: Camera, rng: np.random.Generator) -> np.ndarray:
         """The noisy version of ``depth_mm`` ``(H, W)`` (mm, 0 = no data) as float32; the input is not changed."""
-        depth = np.asarray(depth_mm, dtype=np.float64)
-        if depth.ndim != 2:
-            raise ValueError(f"depth_mm must be one (H, W) frame, got shape {depth.shape}")
+        depth = self.checked(depth_mm)
         hand = depth > 0
         out = depth.copy()
         z_m = depth[hand] / 1000.0
@@ -77,12 +116,4 @@ class SensorNoise:
             edge = hand & ~inner
             lost = edge & (draws < self.edge_dropout)
             out[lost] = 0.0
-        if self.holes_per_frame > 0 and hand.any():
-            rows, cols = np.nonzero(hand)
-            holes = np.zeros(depth.shape, np.uint8)
-            for _ in range(int(rng.poisson(self.holes_per_frame))):
-                k = int(rng.integers(rows.size))
-                radius = int(rng.integers(self.hole_radius_px[0], self.hole_radius_px[1] + 1))
-                cv2.circle(holes, (int(cols[k]), int(rows[k])), radius, 1, thickness=-1)
-            out[holes.astype(bool)] = 0.0
-        return out.astype(np.float32)
+        return add_holes(out, hand, self.holes_per_frame, self.hole_radius_px, rng).astype(np.float32)

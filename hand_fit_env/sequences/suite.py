@@ -18,7 +18,9 @@ crossing-fingers    50      a fist closing with the thumb crossing in front of t
 The largest change is the largest ``|pose[t+1] - pose[t]|`` over the angle DOF (degrees)
 and over the translation DOF (millimetres). Each name with ``-noisy`` appended is the
 same ground truth with the default :class:`~hand_fit_env.noise.SensorNoise` (Kinect v1),
-seeded by the environment's ``reset(seed=...)``. All sequences are deterministic and
+seeded by the environment's ``reset(seed=...)``; with ``-tof`` or ``-stereo`` instead, with the
+time-of-flight or active-stereo model of :mod:`hand_fit_env.sensors` (any suite name, scenes and shapes
+included; the groups list the ``-noisy`` ones). All sequences are deterministic and
 within the bundled hand's joint limits; they are written for the bundled hand's DOF names.
 
 **Shape mismatch.** Every suite motion also exists drawn by another hand: ``<motion>@shape<k>`` (and
@@ -52,8 +54,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from hand_fit_env.model import HandModel
-from hand_fit_env.noise import SensorNoise
+from hand_fit_env.noise import DepthNoise
 from hand_fit_env.scene import Scene
+from hand_fit_env.sensors import NOISE_PRESETS
 from hand_fit_env.sequences.events import EVENT_PARTS, apply_event
 from hand_fit_env.sequences.foreign import FOREIGN_SEQUENCES
 from hand_fit_env.sequences.synthetic import PAPER_FRAMES_PER_SEGMENT, SyntheticSequence, paper_key_poses
@@ -61,6 +64,8 @@ from hand_fit_env.shape import HandShape
 from optimizers.checks import integer
 
 NOISY_SUFFIX = "-noisy"
+#: a suite name's last part names its sensor's noise (:data:`~hand_fit_env.sensors.NOISE_PRESETS`)
+NOISE_SUFFIXES = {NOISY_SUFFIX: "kinect-v1", "-tof": "tof", "-stereo": "stereo"}
 SHAPE_INFIX = "@shape"
 #: the scene parts of a suite name, in the order they are written
 ARM_PART, BODY_PART, TABLE_PART = "+arm", "+body", "+table"
@@ -127,7 +132,7 @@ class SuiteEntry:
     largest_step_deg: float
     largest_step_mm: float
 
-    def sequence(self, model: HandModel, noise: SensorNoise | None = None, member: int | None = None,
+    def sequence(self, model: HandModel, noise: DepthNoise | None = None, member: int | None = None,
                  scene_parts: tuple[str, ...] = (), event: str | None = None) -> SyntheticSequence:
         """The motion for ``model``'s DOF; with ``noise``, the noisy variant; with ``member``, drawn at
         :func:`population_shape` ``member``; with ``scene_parts`` (e.g. ``("+arm", "+body")``), drawn with that
@@ -135,7 +140,7 @@ class SuiteEntry:
         (:func:`~hand_fit_env.sequences.events.apply_event`)."""
         poses = SyntheticSequence.from_key_poses(self.key_poses(model), self.frames_per_segment).ground_truth
         name = self.name + ("" if member is None else f"{SHAPE_INFIX}{member}") + "".join(scene_parts)
-        name += ("" if event is None else event) + ("" if noise is None else NOISY_SUFFIX)
+        name += ("" if event is None else event) + _noise_suffix(noise)
         shape = HandShape() if member is None else population_shape(member)  # the data do not follow the tracker
         scene = scene_of(scene_parts, poses, model.with_shape(shape)) if scene_parts else None
         happened = None if event is None else apply_event(event, poses, model.dof_names)
@@ -234,10 +239,11 @@ def _scene_parts(base: str) -> tuple[str, tuple[str, ...], str | None] | None:
     return head, parts, event
 
 
-def _parse(name: str) -> tuple[SuiteEntry, bool, int | None, tuple[str, ...], str | None] | None:
-    """``(entry, noisy, member, scene parts, event)`` of a suite name, or ``None``."""
-    noisy = name.endswith(NOISY_SUFFIX)
-    base = name[: -len(NOISY_SUFFIX)] if noisy else name
+def _parse(name: str) -> tuple[SuiteEntry, str | None, int | None, tuple[str, ...], str | None] | None:
+    """``(entry, noise preset or None, member, scene parts, event)`` of a suite name, or ``None``."""
+    suffix = next((s for s in NOISE_SUFFIXES if name.endswith(s)), None)
+    noisy = None if suffix is None else NOISE_SUFFIXES[suffix]
+    base = name if suffix is None else name[: -len(suffix)]
     split = _scene_parts(base)
     if split is None:
         return None
@@ -247,6 +253,14 @@ def _parse(name: str) -> tuple[SuiteEntry, bool, int | None, tuple[str, ...], st
         return None
     entry = next((e for e in SUITE_ENTRIES if e.name == motion), None)
     return None if entry is None else (entry, noisy, int(member) if infix else None, parts, event)
+
+
+def _noise_suffix(noise: DepthNoise | None) -> str:
+    """The name's suffix for ``noise``: ``""`` clean, a preset's (:data:`NOISE_SUFFIXES`), ``-noisy`` for any
+    other model."""
+    if noise is None:
+        return ""
+    return next((s for s, preset in NOISE_SUFFIXES.items() if NOISE_PRESETS[preset] == noise), NOISY_SUFFIX)
 
 
 def is_suite_name(name: str) -> bool:
@@ -261,8 +275,8 @@ def suite_sequence(name: str, model: HandModel) -> SyntheticSequence | None:
     parsed = _parse(name)
     if parsed is None:
         return None
-    entry, noisy, member, parts, event = parsed
-    return entry.sequence(model, SensorNoise() if noisy else None, member, parts, event)
+    entry, preset, member, parts, event = parsed
+    return entry.sequence(model, None if preset is None else NOISE_PRESETS[preset], member, parts, event)
 
 
 def largest_steps(poses: np.ndarray, model: HandModel) -> tuple[float, float]:

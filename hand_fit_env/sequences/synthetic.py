@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hand_fit_env.model import HandModel
-from hand_fit_env.noise import SensorNoise
+from hand_fit_env.noise import DepthNoise
 from hand_fit_env.render.base import DepthRenderer
 from hand_fit_env.scene import Scene
 from hand_fit_env.sequences.base import DepthSequence, DrawPose
@@ -90,7 +90,8 @@ class SyntheticSequence:
     Args:
         poses: ``(T, D)`` ground truth, mm and degrees.
         name: shown in results.
-        noise: a :class:`~hand_fit_env.noise.SensorNoise` the environment applies to
+        noise: a :class:`~hand_fit_env.noise.DepthNoise` (:class:`~hand_fit_env.noise.SensorNoise`, Kinect v1, or a
+            model of :mod:`hand_fit_env.sensors`) the environment applies to
             each drawn frame, seeded by ``reset(seed=...)``; ``None`` for clean frames.
         shape: a :class:`~hand_fit_env.shape.HandShape` (or its file) the frames are drawn at, whatever the
             tracker's shape (a mismatch puts ``E = 0`` out of reach); ``None``: the environment's own hand.
@@ -107,7 +108,7 @@ class SyntheticSequence:
 
     camera = None
 
-    def __init__(self, poses: np.ndarray, name: str = "synthetic", noise: SensorNoise | None = None,
+    def __init__(self, poses: np.ndarray, name: str = "synthetic", noise: DepthNoise | None = None,
                  shape: HandShape | None = None, scene: Scene | None = None, jumps: tuple[int, ...] = (),
                  absent: tuple[int, ...] = ()) -> None:
         poses = np.asarray(poses, dtype=np.float64)
@@ -118,8 +119,9 @@ class SyntheticSequence:
         self.ground_truth = poses
         self.ground_truth.setflags(write=False)
         self.name = name
-        if noise is not None and not isinstance(noise, SensorNoise):
-            raise TypeError(f"noise must be a hand_fit_env.noise.SensorNoise or None, got {type(noise).__name__}")
+        if noise is not None and not isinstance(noise, DepthNoise):
+            raise TypeError(f"noise must be a hand_fit_env.noise.DepthNoise (SensorNoise, or a model of "
+                            f"hand_fit_env.sensors) or None, got {type(noise).__name__}")
         self.noise = noise
         #: the shape the frames are drawn at: ``HandShape()`` is the bundled hand as drawn, whatever shape the
         #: tracker has; ``None``: the environment's own hand, so ``E = 0`` is reachable
@@ -144,7 +146,7 @@ class SyntheticSequence:
 
     @classmethod
     def paper(cls, model: HandModel, frames_per_segment: int = PAPER_FRAMES_PER_SEGMENT,
-              noise: SensorNoise | None = None) -> SyntheticSequence:
+              noise: DepthNoise | None = None) -> SyntheticSequence:
         """``"paper-synthetic"``: 3 segments of 50 frames between :func:`paper_key_poses`;
         with ``noise``, ``"paper-synthetic-noisy"``."""
         poses = interpolate_key_poses(paper_key_poses(model), frames_per_segment)
