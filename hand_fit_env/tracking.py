@@ -149,12 +149,13 @@ class GymTracking:
         return float(info["matching_error"]), info, bool(terminated or truncated)
 
     def relocate(self, budget: int) -> tuple[np.ndarray, int] | None:
-        """The track is lost: ``env.unwrapped.relocate()`` (the frame observed again without the cut at the lost
+        """The track is lost: ``env.unwrapped.relocate()`` (the frame observed again without the cut at the last
         estimate's wrist; the rest pose at its centroid), then :func:`coarse_initial_pose` twice with half the
-        budget each: from that guess, and from the lost estimate moved to the centroid (a jump seldom changes
-        the whole orientation); the two bests scored beside the first with the lost estimate's fingers (a jump
-        seldom changes the grip) and the lost estimate itself (a hand that comes back where it left): the best
-        of them. ``None`` where no hand pixel is observed."""
+        budget each: from that guess, and from the last estimate moved to the centroid with its fingers kept (a
+        jump seldom changes the grip). The starts, ``(3, D)``: the two bests and the first with the last
+        estimate's fingers (the loop refines each and keeps the best: the coarse ``E`` alone often prefers a
+        wrong grip). The last estimate is the previous frame's, the last one not lost (the loss test watches a
+        frame's first batch). ``None`` where no hand pixel is observed."""
         last = np.asarray(self.env.unwrapped.previous_estimate, np.float64)
         guess = self.env.unwrapped.relocate()
         if guess is None:
@@ -164,15 +165,11 @@ class GymTracking:
         fingers = [i for i, name in enumerate(names) if not name.startswith("global_")]
         moved = last.copy()
         moved[place] = guess[place]
-        half = max((budget - 4) // 2, 1)
-        rest_best, spent = coarse_initial_pose(self.score, self._space, guess, half)
-        last_best, more = coarse_initial_pose(self.score, self._space, moved, half)
-        if spent + more == 0:
-            return rest_best, 0
-        candidates = np.stack([rest_best, last_best, rest_best, last])
-        candidates[2, fingers] = last[fingers]
-        errors = np.asarray(self.score(candidates), dtype=np.float64)
-        return candidates[int(np.argmin(errors))], spent + more + len(candidates)
+        rest_best, spent = coarse_initial_pose(self.score, self._space, guess, budget // 2)
+        last_best, more = coarse_initial_pose(self.score, self._space, moved, budget // 2, keep_fingers=True)
+        with_fingers = rest_best.copy()
+        with_fingers[fingers] = last[fingers]
+        return np.stack([rest_best, last_best, with_fingers]), spent + more
 
     def frame_note(self, info: dict[str, Any]) -> str:
         """``", joint error 3.12 deg"`` where the frame has ground truth, else ``""``."""
@@ -215,12 +212,13 @@ def _grid(pose: np.ndarray, axes: list[tuple[list[int], tuple[float, ...], bool]
     return np.asarray(grid)
 
 
-def coarse_grids(space: SearchSpace, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+def coarse_grids(space: SearchSpace, pose: np.ndarray,
+                 keep_fingers: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
     """The two stages' hypotheses around ``pose`` (the rest pose at the depth centroid), in bounds: ``(G1, D)``
     the palm moved by :data:`COARSE_SHIFT_MM` across and :data:`COARSE_DEPTH_MM` deeper; ``(G2, D)`` (from
     ``pose``: the caller moves it to the first stage's best) every :data:`COARSE_ROLL_DEG` x :data:`COARSE_TILT_DEG`
-    x :data:`COARSE_TILT_DEG` rotation (``global_rz, rx, ry``) with all fingers at each :data:`COARSE_FLEXION_DEG`.
-    ``None`` where the space lacks those DOF names."""
+    x :data:`COARSE_TILT_DEG` rotation (``global_rz, rx, ry``) with all fingers at each :data:`COARSE_FLEXION_DEG`
+    (with ``keep_fingers``, the fingers as ``pose`` has them). ``None`` where the space lacks those DOF names."""
     names = space.dof_names
     needed = ("global_tx", "global_ty", "global_tz", "global_rx", "global_ry", "global_rz")
     if not all(n in names for n in needed):
@@ -229,16 +227,16 @@ def coarse_grids(space: SearchSpace, pose: np.ndarray) -> tuple[np.ndarray, np.n
     flexion = [i for i, n in enumerate(names) if n.endswith("_flex")]
     place = _grid(pose, [([tx], COARSE_SHIFT_MM, True), ([ty], COARSE_SHIFT_MM, True), ([tz], COARSE_DEPTH_MM, True)])
     turn = _grid(pose, [([rz], COARSE_ROLL_DEG, True), ([rx], COARSE_TILT_DEG, True), ([ry], COARSE_TILT_DEG, True),
-                        (flexion, COARSE_FLEXION_DEG, False)])
+                        (flexion, (0.0,) if keep_fingers else COARSE_FLEXION_DEG, keep_fingers)])
     return np.clip(place, space.lower, space.upper), np.clip(turn, space.lower, space.upper)
 
 
 def coarse_initial_pose(score: Callable[[np.ndarray], np.ndarray], space: SearchSpace, pose: np.ndarray,
-                        budget: int) -> tuple[np.ndarray, int]:
+                        budget: int, keep_fingers: bool = False) -> tuple[np.ndarray, int]:
     """The best pose of the two stages of :func:`coarse_grids` (the second from the first's best; each evenly
     subsampled where larger, so that each stage scores at most ``budget // 2`` poses, the best so far
     included), scored by ``score``; returns it and the evaluations spent (at most ``budget``)."""
-    grids = coarse_grids(space, pose)
+    grids = coarse_grids(space, pose, keep_fingers)
     if grids is None or budget < 4:
         return pose.copy(), 0
     best, spent = pose.copy(), 0

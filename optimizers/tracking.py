@@ -62,9 +62,9 @@ class TrackedEnv(Protocol):
         :meth:`score`: the best pose and the evaluations spent (``(pose, 0)`` where there is none)."""
 
     def relocate(self, budget: int) -> tuple[np.ndarray, int] | None:
-        """The track is lost: a wide search of the current frame from what is observed, ignoring the previous
-        estimate, with at most ``budget`` evaluations: the best pose and the evaluations spent; ``None`` where
-        nothing is observed to search from (the hand is out of view)."""
+        """The track is lost: a wide search of the current frame from what is observed, with at most ``budget``
+        evaluations: the poses to start the method from (``(K, D)``, or one ``(D,)``) and the evaluations
+        spent; ``None`` where nothing is observed to search from (the hand is out of view)."""
 
     def commit(self, pose: np.ndarray) -> tuple[float, dict[str, Any], bool]:
         """Commit the frame's estimate and move to the next frame: its objective value, what the environment
@@ -82,9 +82,10 @@ class LossTest:
     which lie about the previous estimate. Above ``factor`` times the median of that value over the last
     ``window`` frames not lost, and above ``floor``, after at least ``min_frames`` such frames, the track is lost:
     the rest of the frame's budget goes to re-initialising it. :meth:`TrackedEnv.relocate` searches the frame
-    widely with ``share`` of what is left, the method is started again there (``start()``, as on a new sequence)
-    and searches the frame with the rest; the next frame is searched by the method started again at that
-    estimate with the whole budget. A frame's evaluations never exceed its budget. Where ``relocate`` finds
+    widely with ``share`` of what is left and proposes ``K`` starts; the method is started again at each
+    (``start()``, as on a new sequence) and searches the frame with an equal part of the rest, and the start or
+    estimate that scores lowest is the frame's; the next frame is searched by the method started again there
+    with the whole budget. A frame's evaluations never exceed its budget. Where ``relocate`` finds
     nothing to search from (the hand out of view), the frame is committed at the last estimate and the next
     frame is re-initialised at once. While the first-batch values stay above the line, a frame whose value is
     lower than the frame before is recovering and is tracked on; one that is not is lost again. After
@@ -255,24 +256,28 @@ def _watched_frame(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, bu
 
 def _relocated(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, budget: int, rng: np.random.Generator,
                loss_test: LossTest) -> tuple[np.ndarray, int] | None:
-    """A lost frame: :meth:`TrackedEnv.relocate` with ``share`` of ``budget``, then the method started there
-    searches the frame with what is left but two, which score its estimate beside the wide search's best: the
-    better of the two and the evaluations spent (at most ``budget``), or ``None`` where there is nothing to
-    search from or ``budget`` is below 2."""
+    """A lost frame: :meth:`TrackedEnv.relocate` with ``share`` of ``budget``, then the method started at each of
+    its ``K`` starts searches the frame with an equal part of what is left but ``2 K``, which score the starts
+    and the estimates side by side: the lowest and the evaluations spent (at most ``budget``), or ``None``
+    where there is nothing to search from or ``budget`` is below 2."""
     if budget < 2:
         return None
     found = env.relocate(max(1, int(budget * loss_test.share)))
     if found is None:
         return None
-    pose, spent = np.asarray(found[0], np.float64), int(found[1])
-    left = budget - spent - 2  # the method's estimate and the wide search's best are scored side by side
-    if left < 1:
-        return pose, spent
-    optimizer.start(space, pose, left, rng)
-    estimate, more = search_frame(optimizer, env.score, space, left)
-    candidates = np.stack([estimate, pose])
+    starts, spent = np.atleast_2d(np.asarray(found[0], np.float64)), int(found[1])
+    each = (budget - spent - 2 * starts.shape[0]) // starts.shape[0]
+    if each < 1:
+        return starts[0], spent
+    estimates = []
+    for start in starts:
+        optimizer.start(space, start, each, rng)
+        estimate, more = search_frame(optimizer, env.score, space, each)
+        estimates.append(estimate)
+        spent += more
+    candidates = np.vstack([np.stack(estimates), starts])
     values = np.asarray(env.score(candidates), dtype=np.float64)
-    return candidates[int(np.argmin(values))], spent + more + 2
+    return candidates[int(np.argmin(values))], spent + candidates.shape[0]
 
 
 @dataclass

@@ -28,7 +28,7 @@ EDGE_PX = 2
 def measure(name: str, scale: float, seed: int, frames: int | None) -> dict[str, float]:
     """Per-frame kept and foreign fractions of sequence ``name`` (the raycast backend, one thread)."""
     hand_only = re.sub(r"\+(arm|table|body\d*)", "", name)
-    clean = hand_only.removesuffix("-noisy")
+    clean = re.sub(r"-(noisy|tof|stereo)$", "", hand_only)
     envs = [EnvSettings(sequence=n, camera=hand_fit_env.Camera().scaled(scale), backend="raycast",
                         threads=1).make_env() for n in (name, hand_only, clean)]
     kept, foreign = [], []
