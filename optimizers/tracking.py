@@ -83,14 +83,14 @@ class LossTest:
     ``window`` frames not lost, and above ``floor``, after at least ``min_frames`` such frames, the track is lost:
     the rest of the frame's budget goes to re-initialising it. :meth:`TrackedEnv.relocate` searches the frame
     widely with ``share`` of what is left and proposes ``K`` starts; the method is started again at each
-    (``start()``, as on a new sequence) and searches the frame with an equal part of the rest, and the start or
-    estimate that scores lowest is the frame's; the next frame is searched by the method started again there
-    with the whole budget. A frame's evaluations never exceed its budget. Where ``relocate`` finds
-    nothing to search from (the hand out of view), the frame is committed at the last estimate and the next
-    frame is re-initialised at once. While the first-batch values stay above the line, a frame whose value is
-    lower than the frame before is recovering and is tracked on; one that is not is lost again. After
-    ``window`` frames in a row above the line, the recent values are forgotten (their level has changed, not
-    the track) and relearnt.
+    (``start()``, as on a new sequence) and searches the frame with an equal part of half the rest, the start or
+    estimate that scores lowest goes on, and the method started there searches the frame with the other half;
+    the next frame is searched by the method started again at its estimate with the whole budget. A frame's
+    evaluations never exceed its budget. Where ``relocate`` finds nothing to search from (the hand out of view),
+    the frame is committed at the last estimate and the next frame is re-initialised at once. While the
+    first-batch values stay above the line, a frame whose value is lower than the frame before is recovering
+    and is tracked on; one that is not is lost again. After ``window`` frames in a row above the line, the
+    recent values are forgotten (their level has changed, not the track) and relearnt.
     """
 
     factor: float = 3.0
@@ -256,20 +256,40 @@ def _watched_frame(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, bu
 
 def _relocated(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, budget: int, rng: np.random.Generator,
                loss_test: LossTest) -> tuple[np.ndarray, int] | None:
-    """A lost frame: :meth:`TrackedEnv.relocate` with ``share`` of ``budget``, then the method started at each of
-    its ``K`` starts searches the frame with an equal part of what is left but ``2 K``, which score the starts
-    and the estimates side by side: the lowest and the evaluations spent (at most ``budget``), or ``None``
-    where there is nothing to search from or ``budget`` is below 2."""
+    """A lost frame: :meth:`TrackedEnv.relocate` with ``share`` of ``budget``; with ``K > 1`` starts the method
+    started at each searches the frame with an equal part of half of what is left, and the start or estimate
+    that scores lowest goes on; the method started there searches the frame with the rest but two, which score
+    its estimate beside where it started. The lowest and the evaluations spent (at most ``budget``), or
+    ``None`` where there is nothing to search from or ``budget`` is below 2."""
     if budget < 2:
         return None
     found = env.relocate(max(1, int(budget * loss_test.share)))
     if found is None:
         return None
     starts, spent = np.atleast_2d(np.asarray(found[0], np.float64)), int(found[1])
-    each = (budget - spent - 2 * starts.shape[0]) // starts.shape[0]
+    if starts.shape[0] > 1:
+        best, more = _best_of(env, optimizer, space, starts, (budget - spent) // 2, rng)
+        spent += more
+    else:
+        best = starts[0]
+    left = budget - spent - 2
+    if left < 1:
+        return best, spent
+    optimizer.start(space, best, left, rng)
+    estimate, more = search_frame(optimizer, env.score, space, left)
+    candidates = np.stack([estimate, best])
+    values = np.asarray(env.score(candidates), dtype=np.float64)
+    return candidates[int(np.argmin(values))], spent + more + 2
+
+
+def _best_of(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, starts: np.ndarray, budget: int,
+             rng: np.random.Generator) -> tuple[np.ndarray, int]:
+    """The method started at each of ``starts`` ``(K, D)`` with an equal part of ``budget`` less ``2 K``, which
+    score the starts and the estimates side by side: the lowest and the evaluations spent."""
+    each = (budget - 2 * starts.shape[0]) // starts.shape[0]
     if each < 1:
-        return starts[0], spent
-    estimates = []
+        return starts[0], 0
+    estimates, spent = [], 0
     for start in starts:
         optimizer.start(space, start, each, rng)
         estimate, more = search_frame(optimizer, env.score, space, each)
