@@ -11,11 +11,13 @@ A run folder holds:
 - ``estimates.csv``: one row per frame, ``frame`` then the pose in the model's DOF names (mm, degrees);
 - ``errors.csv``: per frame ``matching_error``, ``joint_angle_error_deg`` (empty without ground
   truth), ``keypoint_error_mm`` (the mean 3-D error over the sequence's keypoints; empty without
-  them), ``evaluations``, ``wall_time_s``, ``observed_pixels`` (0: no hand seen in that frame);
+  them), ``evaluations``, ``wall_time_s``, ``observed_pixels`` (0: no hand seen in that frame), ``relocated``
+  (1: the frame was re-initialised after a lost track; empty where re-initialisation was off);
 - ``tracking.mp4`` (OpenCV ``mp4v``; ``tracking.avi`` with Motion-JPEG where no MP4 encoder
   exists) and ``strip.png``: observed depth with the estimate's contour | rendered estimate |
   silhouette overlay, under a header with column titles, the overlay legend, a depth colour bar and the
-  crop; the frame number on the first panel of each row (the paper's Fig. 8; ``docs/pictures.md``).
+  crop; the frame number on the first panel of each row, with "re-initialised" where it was (the paper's
+  Fig. 8; ``docs/pictures.md``).
 """
 
 from __future__ import annotations
@@ -49,22 +51,31 @@ def write_run(out: Path, env: Any, result: Any, settings: dict[str, Any], strip_
     write_atomic(out / "estimates.csv", _csv(["frame", *base.model.dof_names], poses))
     write_atomic(out / "errors.csv", _csv(ERRORS_COLUMNS, _error_rows(result, observed_pixels)))
     written = [out / RUN_FILE, out / "estimates.npz", out / "estimates.csv", out / "errors.csv"]
-    return written + write_pictures(out, env, result.estimates, strip_frames, video)
+    return written + write_pictures(out, env, result.estimates, strip_frames, video,
+                                    relocated=_relocated_of(result))
 
 
 #: the columns of ``errors.csv``
 ERRORS_COLUMNS = ("frame", "matching_error", "joint_angle_error_deg", "keypoint_error_mm", "evaluations",
-                  "wall_time_s", "observed_pixels")
+                  "wall_time_s", "observed_pixels", "relocated")
+
+
+def _relocated_of(result: Any) -> tuple[int, ...]:
+    """The frames ``result`` re-initialised (none where it has no such record)."""
+    frames = getattr(result, "relocated_frames", None)
+    return () if frames is None else tuple(int(t) for t in frames)
 
 
 def _error_rows(result: Any, observed_pixels: Sequence[int] | None):
     keypoints = result.keypoint_error_mm
+    relocated = None if getattr(result, "relocated_frames", None) is None else set(_relocated_of(result))
     for t in range(result.num_frames):
         joint = "" if result.joint_angle_error_deg is None else f"{result.joint_angle_error_deg[t]:.6f}"
         keypoint = "" if keypoints is None else f"{keypoints[t]:.4f}"
         wall = "" if result.wall_time_s is None else f"{result.wall_time_s[t]:.4f}"
         pixels = "" if observed_pixels is None else int(observed_pixels[t])
-        yield [t, f"{result.matching_error[t]:.6f}", joint, keypoint, int(result.evaluations[t]), wall, pixels]
+        again = "" if relocated is None else int(t in relocated)
+        yield [t, f"{result.matching_error[t]:.6f}", joint, keypoint, int(result.evaluations[t]), wall, pixels, again]
 
 
 def _csv(header: Sequence[str], rows) -> str:
@@ -115,8 +126,9 @@ def _even(picture: np.ndarray) -> np.ndarray:
 
 
 def write_pictures(out: Path, env: Any, estimates: np.ndarray, strip_frames: Sequence[int] | None = None,
-                   video: bool = True, fps: float = 30.0) -> list[Path]:
-    """``strip.png`` of ``strip_frames`` (default: 4 spread over the run) and, with ``video``, the video.
+                   video: bool = True, fps: float = 30.0, relocated: Sequence[int] = ()) -> list[Path]:
+    """``strip.png`` of ``strip_frames`` (default: 4 spread over the run) and, with ``video``, the video; the
+    frames in ``relocated`` are labelled as re-initialised.
 
     Both are :func:`~hand_fit_env.drawing.draw_rows` pictures (header with column titles, depth colour
     bar, overlay legend and the crop) sharing one view from :func:`run_view`: one depth range and one
@@ -131,13 +143,16 @@ def write_pictures(out: Path, env: Any, estimates: np.ndarray, strip_frames: Seq
         raise ValueError(f"strip frames {bad} are not in 0..{frames - 1}")
     view, drawn = run_view(env, estimates, strip_frames)
 
+    def label(t: int) -> str:
+        return f"frame {t}, re-initialised" if t in relocated else f"frame {t}"
+
     def picture(t: int) -> np.ndarray:
-        return _even(draw_rows([(base.observed_frame(t), base.render_pose(estimates[t]), f"frame {t}")], view))
+        return _even(draw_rows([(base.observed_frame(t), base.render_pose(estimates[t]), label(t))], view))
 
     written = []
     if video:
         written.append(_write_video(out, (picture(t) for t in range(frames)), fps))
-    strip = draw_rows([(*drawn[t], f"frame {t}") for t in strip_frames], view)
+    strip = draw_rows([(*drawn[t], label(t)) for t in strip_frames], view)
     ok, png = cv2.imencode(".png", strip[..., ::-1])
     if not ok:
         raise OSError(f"could not encode {out / 'strip.png'}")
@@ -190,6 +205,6 @@ def show_run(run: Path, out: Path | None = None, strip_frames: Sequence[int] | N
         env.reset(seed=settings.get("seed"))  # noisy sequences draw their frames from the seed
         target = out or run
         target.mkdir(parents=True, exist_ok=True)
-        return write_pictures(target, env, result.estimates, strip_frames, video)
+        return write_pictures(target, env, result.estimates, strip_frames, video, relocated=_relocated_of(result))
     finally:
         env.close()

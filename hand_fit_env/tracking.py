@@ -153,9 +153,9 @@ class GymTracking:
         estimate's wrist; the rest pose at its centroid), then :func:`coarse_initial_pose` twice with half the
         budget each: from that guess, and from the last estimate moved to the centroid with its fingers kept (a
         jump seldom changes the grip). The starts, ``(3, D)``: the two bests and the first with the last
-        estimate's fingers (the loop refines each and keeps the best: the coarse ``E`` alone often prefers a
-        wrong grip). The last estimate is the previous frame's, the last one not lost (the loss test watches a
-        frame's first batch). ``None`` where no hand pixel is observed."""
+        estimate's fingers (the loop refines each a little and goes on from the best: the coarse ``E``
+        alone often prefers a wrong grip). The last estimate is the previous frame's, the last one not lost
+        (the loss test watches a frame's first batch). ``None`` where no hand pixel is observed."""
         last = np.asarray(self.env.unwrapped.previous_estimate, np.float64)
         guess = self.env.unwrapped.relocate()
         if guess is None:

@@ -195,8 +195,9 @@ def track(
         progress: ``None``, or a callable called as ``progress(frames_done, frames)`` after each frame.
         seed: an integer >= 0, or ``None`` (fresh randomness); also passed to :meth:`TrackedEnv.reset`.
         max_frames: stop after this many frames (default: :meth:`TrackedEnv.frames`).
-        loss_test: ``None`` (the default: never re-initialise), or a :class:`LossTest`: a frame after a lost
-            track is searched from :meth:`TrackedEnv.relocate` (``TrackRecord.relocated`` lists them).
+        loss_test: ``None`` (the default: never re-initialise), or a :class:`LossTest`: a frame lost at its
+            first batch is re-initialised from :meth:`TrackedEnv.relocate` with the rest of its budget
+            (``TrackRecord.relocated`` lists those frames).
     """
     budget, max_frames = check_arguments(optimizer, evaluations_per_frame, progress, seed, max_frames)
     if loss_test is not None and not isinstance(loss_test, LossTest):
@@ -260,7 +261,9 @@ def _relocated(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, budget
     started at each searches the frame with an equal part of half of what is left, and the start or estimate
     that scores lowest goes on; the method started there searches the frame with the rest but two, which score
     its estimate beside where it started. The lowest and the evaluations spent (at most ``budget``), or
-    ``None`` where there is nothing to search from or ``budget`` is below 2."""
+    ``None`` where there is nothing to search from or ``budget`` is below 2. A search the method refuses at
+    its budget (``start()`` raises ``ValueError``: too small for one iteration) is left out: the starts are
+    then scored as they are."""
     if budget < 2:
         return None
     found = env.relocate(max(1, int(budget * loss_test.share)))
@@ -272,30 +275,43 @@ def _relocated(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, budget
         spent += more
     else:
         best = starts[0]
-    left = budget - spent - 2
-    if left < 1:
+    refined = _refined(env, optimizer, space, best, budget - spent - 2, rng)
+    if refined is None:
         return best, spent
-    optimizer.start(space, best, left, rng)
-    estimate, more = search_frame(optimizer, env.score, space, left)
-    candidates = np.stack([estimate, best])
+    candidates = np.stack([refined[0], best])
     values = np.asarray(env.score(candidates), dtype=np.float64)
-    return candidates[int(np.argmin(values))], spent + more + 2
+    return candidates[int(np.argmin(values))], spent + refined[1] + 2
+
+
+def _refined(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, start: np.ndarray, budget: int,
+             rng: np.random.Generator) -> tuple[np.ndarray, int] | None:
+    """The method started at ``start`` searches the frame with ``budget``: its estimate and the evaluations
+    spent, or ``None`` where ``budget`` is below 1 or ``start()`` refuses it (``ValueError``)."""
+    if budget < 1:
+        return None
+    try:
+        optimizer.start(space, start, budget, rng)
+    except ValueError:  # e.g. less than one iteration of its swarm
+        return None
+    return search_frame(optimizer, env.score, space, budget)
 
 
 def _best_of(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, starts: np.ndarray, budget: int,
              rng: np.random.Generator) -> tuple[np.ndarray, int]:
     """The method started at each of ``starts`` ``(K, D)`` with an equal part of ``budget`` less ``2 K``, which
-    score the starts and the estimates side by side: the lowest and the evaluations spent."""
-    each = (budget - 2 * starts.shape[0]) // starts.shape[0]
-    if each < 1:
+    score the starts and the estimates side by side: the lowest and the evaluations spent (where the method
+    refuses so small a part, the starts alone are scored; with ``budget`` below ``K``, the first start)."""
+    if budget < starts.shape[0]:
         return starts[0], 0
     estimates, spent = [], 0
     for start in starts:
-        optimizer.start(space, start, each, rng)
-        estimate, more = search_frame(optimizer, env.score, space, each)
-        estimates.append(estimate)
-        spent += more
-    candidates = np.vstack([np.stack(estimates), starts])
+        refined = _refined(env, optimizer, space, start, (budget - 2 * starts.shape[0]) // starts.shape[0], rng)
+        if refined is None:
+            estimates = []
+            break
+        estimates.append(refined[0])
+        spent += refined[1]
+    candidates = np.vstack(estimates + [starts]) if estimates else starts
     values = np.asarray(env.score(candidates), dtype=np.float64)
     return candidates[int(np.argmin(values))], spent + candidates.shape[0]
 

@@ -242,3 +242,23 @@ def test_a_jump_is_found_again_and_the_frames_say_so(tmp_path):
             assert result.relocated_frames is None
     assert errors[True][:25].max() < 10.0 and errors[False][25:31].min() > 30.0, errors  # lost without
     assert errors[True][26:31].mean() < 0.5 * errors[False][26:31].mean(), errors
+
+
+@pytest.mark.slow
+def test_a_run_folder_names_the_re_initialised_frames(tmp_path):
+    from hand_fit_env.cli import main
+
+    out = tmp_path / "run"
+    assert main(["track", "--sequence", "fast-motion+arm+jump", "--method", "psopf-map", "--evaluations-per-frame",
+                 "300", "--frames", "28", "--scale", "0.25", "--backend", "raycast", "--threads", "1", "--no-video",
+                 "--quiet", "--strip-frames", "25", "--out", str(out)]) == 0
+    rows = (out / "errors.csv").read_text().splitlines()
+    column = rows[0].split(",").index("relocated")
+    flags = [row.split(",")[column] for row in rows[1:]]
+    assert flags[25] == "1" and flags.count("1") >= 1 and set(flags) <= {"0", "1"}
+    assert hand_fit_env.TrackResult.load(out / "estimates.npz").relocated_frames.tolist()[0] == 25
+    off = tmp_path / "off"
+    assert main(["track", "--sequence", "fast-motion+arm", "--method", "pso", "--evaluations-per-frame", "60",
+                 "--frames", "2", "--scale", "0.25", "--backend", "raycast", "--threads", "1", "--no-video",
+                 "--quiet", "--reinitialise", "off", "--out", str(off)]) == 0
+    assert {row.split(",")[-1] for row in (off / "errors.csv").read_text().splitlines()[1:]} == {""}

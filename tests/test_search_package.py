@@ -119,6 +119,23 @@ def test_a_hand_out_of_view_is_held_and_searched_for_until_it_is_back():
     assert np.array_equal(record.estimates[10], record.estimates[7]) and np.all(record.values[11:] < 0.5)
 
 
+@pytest.mark.parametrize("budget", [11, 14, 20, 30, 45, 100])
+def test_several_starts_are_refined_within_the_frame_s_budget(budget):
+    class ThreeStarts(Quadratic):  # the target among two decoys, for 2 evaluations at most
+        def relocate(self, budget):
+            self.relocations.append((self.t, budget))
+            decoys = self.targets[self.t] + np.array([[3.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -3.0, 0.0]])
+            return decoys, min(2, budget)
+
+    env = ThreeStarts(frames=12, jump_at=8)
+    record = _tracked(env, optimizers.LossTest(min_frames=3, floor=5.0), budget=budget)
+    assert np.all(record.evaluations <= budget)
+    if budget >= 20:  # room for the three starts to be scored: the one on the target wins
+        assert record.relocated == [8] and record.values[8] < 0.5
+    else:  # 11: one evaluation left after the first batch, so frame 9 is re-initialised; 14: too few to compare
+        assert record.relocated == ([9] if budget == 11 else [8])
+
+
 def test_a_lasting_change_of_level_is_relearnt_not_relocated_for_ever():
     class Offset(Quadratic):  # from frame 5 on the best value is 4, not 0: the level changed, not the track
         def score(self, poses):

@@ -51,7 +51,7 @@ def add_bench(command) -> None:
     add_method_param_option(parser, "every method")
     add("--sequence", default="paper-synthetic",
         help="comma-separated sequence names or recordings; 'suite' stands for the benchmark suite "
-             f"({', '.join(SUITE)})")
+             f"({', '.join(SUITE)}), 'shapes', 'scenes', 'events' and 'foreign' for theirs (docs/scenes.md)")
     add("--seeds", type=positive_int, default=3, help="number of seeds per method (0 .. N-1)")
     add("--evaluations-per-frame", type=parse_int_list, default=[1800],
         help="budget per frame; a comma-separated list runs a budget sweep (default: 1800)")

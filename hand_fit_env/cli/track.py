@@ -31,8 +31,9 @@ from hand_fit_env.tracking import track
 
 logger = logging.getLogger(__name__)
 
-SEQUENCE_HELP = ("a suite name (paper-synthetic, fast-motion, wrist-turn, crossing-fingers, each also with -noisy, "
-                 "and as <name>@shape<k> drawn by member k of the shape population), "
+SEQUENCE_HELP = ("a suite name (paper-synthetic, fast-motion, wrist-turn, crossing-fingers, each also as "
+                 "<name>@shape<k> drawn by member k of the shape population, with scene parts +arm, +body[<mm>], "
+                 "+table and an event +jump or +leave, and ending -noisy (Kinect v1), -tof or -stereo), "
                  "a PNG folder, a .npy/.npz file, or nyu:FOLDER")
 
 
