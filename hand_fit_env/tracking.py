@@ -101,8 +101,9 @@ def _loss_test(reinitialise: bool | str | LossTest, env: Any) -> LossTest | None
     if isinstance(reinitialise, LossTest):
         return reinitialise
     if reinitialise == "auto":
-        base = env.unwrapped
-        on = base.config.forearm_cut_mm is not None or bool(getattr(base.sequence, "jumps", ()))
+        base = env.unwrapped  # another env than HandFit-v0 (a user's double) may have neither
+        cut = getattr(getattr(base, "config", None), "forearm_cut_mm", None)
+        on = cut is not None or bool(getattr(getattr(base, "sequence", None), "jumps", ()))
         return LossTest() if on else None
     if isinstance(reinitialise, bool):
         return LossTest() if reinitialise else None
