@@ -18,7 +18,8 @@ simplified models written for this benchmark from the cited measurements, not a 
 3. **Multipath near concave corners**: light bounced off one surface onto another lengthens the path
    (Fuchs 2010), so a pixel deeper than its neighbourhood's mean (a concave corner: between curled fingers and
    the palm, where the hand meets a table) is pushed back by ``multipath_gain`` times the difference, at most
-   ``multipath_max_mm``; the neighbourhood is ``multipath_window_px`` wide.
+   ``multipath_max_mm``; the neighbourhood is ``multipath_window_px`` wide, and one whose depths span more than
+   ``multipath_span_mm`` holds a depth edge (a background beside a silhouette), not a corner, and is left out.
 4. **Flying pixels**: a pixel on a depth edge (a 4-neighbour nearer or farther by more than ``edge_jump_mm``)
    mixes both sides' returns with probability ``flying_probability``: its depth becomes ``a z + (1 - a) z'``
    with ``a ~ U(0, 1)`` and ``z'`` the other side's depth; where the other side returns nothing (empty space
@@ -101,13 +102,14 @@ class TimeOfFlightNoise(DepthNoise):
     multipath_gain: float = 0.5
     multipath_max_mm: float = 15.0
     multipath_window_px: int = 9
+    multipath_span_mm: float = 40.0
     flying_probability: float = 0.5
     flying_tail_mm: float = 300.0
     edge_jump_mm: float = EDGE_JUMP_MM
 
     def __post_init__(self) -> None:
-        check_non_negative(self, ("sigma_1m_mm", "multipath_gain", "multipath_max_mm", "flying_tail_mm",
-                                  "edge_jump_mm"))
+        check_non_negative(self, ("sigma_1m_mm", "multipath_gain", "multipath_max_mm", "multipath_span_mm",
+                                  "flying_tail_mm", "edge_jump_mm"))
         for name in ("cos_min", "grazing_dropout", "flying_probability"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"TimeOfFlightNoise.{name} must be in [0, 1], got {getattr(self, name)!r}")
@@ -125,7 +127,12 @@ class TimeOfFlightNoise(DepthNoise):
         window = max(1, round(_scaled_px(self.multipath_window_px, camera))) | 1
         weight = cv2.blur(valid.astype(np.float64), (window, window))
         mean = cv2.blur(depth, (window, window)) / np.maximum(weight, 1e-9)
-        out[valid] += np.minimum(self.multipath_gain * np.maximum(depth - mean, 0.0), self.multipath_max_mm)[valid]
+        kernel = np.ones((window, window), np.uint8)
+        highest = cv2.dilate(np.where(valid, depth, 0.0).astype(np.float32), kernel)  # over the valid pixels
+        lowest = cv2.erode(np.where(valid, depth, 1e9).astype(np.float32), kernel)
+        smooth = (highest - lowest) <= self.multipath_span_mm  # no depth edge in the neighbourhood
+        corner = valid & smooth & (depth > mean)
+        out[corner] += np.minimum(self.multipath_gain * (depth - mean), self.multipath_max_mm)[corner]
         # 4. flying pixels along edges: both sides' returns mixed
         other = np.zeros_like(depth)
         for near in _neighbours(depth):

@@ -86,6 +86,8 @@ def test_time_of_flight_pushes_a_concave_corner_back():
     out = model.apply(groove, CAMERA, rng()) - groove
     assert out[:, W // 2].mean() > 0.5 and out.max() <= 15.0 + 1e-4
     assert np.abs(out[:, 100:200]).max() < 1e-3  # flat away from the corner
+    wall = model.apply(square_before_wall(), CAMERA, rng()) - square_before_wall()
+    assert np.abs(wall).max() < 1e-3  # a background beside a silhouette is an edge, not a corner
 
 
 def test_stereo_noise_is_the_disparity_rms_formula():
