@@ -311,7 +311,7 @@ def _load_numpy(path: Path, camera: Camera | None, name: str | None,
                 data = {k: npz[k] for k in npz.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
         raise SequenceFileError(f"{path}: not a readable NumPy file, truncated or damaged? ({type(exc).__name__}: "
-                                f"{exc}); write it again (np.savez or save_recording)") from None
+                                f"{exc}); write it again (np.savez, or hand_fit_env.sequences.save_npz)") from None
     if "depth" not in data:
         raise SequenceFileError(f"{path}: an .npz sequence needs a 'depth' array (T, H, W); found {sorted(data)}")
     depth = data["depth"]
