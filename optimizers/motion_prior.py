@@ -1,7 +1,7 @@
 """Ours, beyond the paper: a motion prior on any ask/tell method (a MAP tracker), ``"prior:<name>"``.
 
 Under sensor noise the matching error of eq. (1) is flat near the true pose: poses several degrees apart
-score within the noise's own fluctuation of each other (docs/noise-diagnosis.md), so the pose with the
+score within the noise's own fluctuation of each other (docs/results/noise-diagnosis.md), so the pose with the
 lowest ``E`` jitters from frame to frame. :class:`MotionPrior` has the method it wraps minimise
 
     ``E(x) + weight * mean_j rho(((x_j - c_j) / Sigma_j)^2)``
@@ -13,7 +13,7 @@ deviations of :mod:`optimizers.common` (those of the swarms, the paper's ``Sigma
 ``rho(s) = log(1 + s)`` (``robust=True``, a Cauchy prior whose pull stops growing for large moves, so a
 fast motion is held back less than by a Gaussian prior) or ``rho(s) = s`` (a Gaussian prior). Centred on
 the previous estimate, it holds back joints that move steadily while the depth barely constrains them
-(docs/benchmark.md: crossing-fingers); the damped centre holds them back less. ``weight`` is in units of
+(docs/results/benchmark.md: crossing-fingers); the damped centre holds them back less. ``weight`` is in units of
 ``E``: a pose ``Sigma`` away in every DOF costs ``weight * log 2`` (robust) or ``weight``. The first
 frame of a sequence has no motion prior.
 
@@ -165,7 +165,7 @@ def with_motion_prior(member: str, prior_weight: float = 0.3, prior_velocity: fl
     """The family ``"prior:<member>"``: the method ``member`` (made with ``params``) in a :class:`MotionPrior` of
     ``prior_weight``, ``prior_velocity``, ``prior_robust``, ``prior_sigma``, ``prior_smoothing`` and the
     ``prior_coupling*`` arguments (``coupling*``). The defaults
-    were chosen with ``psopf-es`` on the tuning seeds (docs/benchmark.md)."""
+    were chosen with ``psopf-es`` on the tuning seeds (docs/results/benchmark.md)."""
     return MotionPrior(make(member, **params), weight=prior_weight, velocity=prior_velocity, robust=prior_robust,
                        sigma=prior_sigma, smoothing=prior_smoothing, coupling=prior_coupling,
                        coupling_ratio=prior_coupling_ratio, coupling_sigma=prior_coupling_sigma)

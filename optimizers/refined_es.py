@@ -2,7 +2,7 @@
 
 :class:`~optimizers.refined.RefinedPSOPF`'s per-DOF parabolas fit three values each; sensor noise makes the
 matching error rugged at that scale, and on the noisy sequences the parabolic refinement gains almost nothing
-(docs/noise-diagnosis.md). :class:`ESRefinedPSOPF` splits each frame's budget in three:
+(docs/results/noise-diagnosis.md). :class:`ESRefinedPSOPF` splits each frame's budget in three:
 
 1. the swarm (``swarm_share``): the paper's improved PSOPF (section 4.3) with the two elite particles of
    :class:`~optimizers.refined.RefinedPSOPF`;

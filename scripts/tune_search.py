@@ -7,7 +7,7 @@ the benchmark reports seeds 0 onwards), the command line's environment with the 
 evaluations per frame, and the other settings as ``--env KEY=VALUE`` give them (``gym.make`` keywords, JSON
 values; the paper's objective by default). It prints the mean joint-angle error (deg) per sequence and variant,
 and their mean. The defaults of ``psopf-es`` were chosen on these seeds and frames (before this script), the
-objective variant's ``dropout_rim_px = 2`` with it (docs/benchmark.md).
+objective variant's ``dropout_rim_px = 2`` with it (docs/results/benchmark.md).
 
     MUJOCO_GL=egl python scripts/tune_search.py psopf-es psopf-es:popsize=24 --jobs 2
     MUJOCO_GL=egl python scripts/tune_search.py psopf-es cma --env dropout_rim_px=2

@@ -90,7 +90,7 @@ class EGLDepthRenderer:
             builds for spheres, capsules and ellipsoids; ``None`` keeps the MJCF's
             ``<visual><quality>`` (MuJoCo's default 28 x 16). Fewer triangles render
             faster on a software rasteriser and move depth by under a millimetre at
-            (12, 6); the numbers are in ``docs/egl-throughput.md`` and ``docs/benchmark.md``.
+            (12, 6); the numbers are in ``docs/results/egl-throughput.md`` and ``docs/results/benchmark.md``.
 
     The renderer works on its own copy of ``model.mj_model`` and owns an EGL
     context; call :meth:`close` (or use ``with``) to free it.
