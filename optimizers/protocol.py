@@ -12,7 +12,8 @@ a batch of hypotheses is scored (one render call, several processes, a GPU)::
         env.step(optimizer.estimate())             # (D,)
 
 Five methods are required (``start``, ``begin_frame``, ``ask``, ``tell``, ``estimate``);
-``frame_done`` (default: never, the budget ends the frame) and ``params`` are optional.
+``frame_done`` (default: never, the budget ends the frame) and ``params`` are optional; what a method was
+made with is recorded by the base class (:meth:`Optimizer.configuration`).
 :func:`optimizers.tracking.track` runs this loop: it checks what a method returns (shapes,
 finite values, bounds, batch sizes), raising :class:`OptimizerError`, and hands ``tell`` a
 ``(k,)`` float64 array for the last ``ask``, so a method need not.
@@ -87,6 +88,12 @@ class Optimizer(ABC):
     #: name shown in results; the registry name when made with :func:`~optimizers.registry.make`
     name: str = "optimizer"
 
+    def __new__(cls, *args: Any, **kwargs: Any) -> Optimizer:
+        # the constructor's call, for :meth:`configuration`: what a method was made with needs no params()
+        instance = super().__new__(cls)
+        instance._constructor_call = (args, dict(kwargs))
+        return instance
+
     @abstractmethod
     def start(self, space: SearchSpace, initial_pose: np.ndarray, budget: int, rng: np.random.Generator) -> None:
         """Once per sequence: the search space, the initial pose ``(D,)``, the evaluations each frame
@@ -114,9 +121,19 @@ class Optimizer(ABC):
     def estimate(self) -> np.ndarray:
         """``(D,)`` the pose to commit for this frame."""
 
+    def configuration(self) -> dict[str, Any]:
+        """``{"class": ..., "arguments": ...}``: this method's class and its constructor's arguments, bound,
+        with the defaults, JSON values (:func:`optimizers.configuration.configuration`). What decides a
+        bench job's identity; a subclass need not override it."""
+        from optimizers.configuration import configuration
+
+        return configuration(self)
+
     def params(self) -> dict[str, Any]:
-        """Constructor parameters, for results files (JSON-friendly)."""
-        return {}
+        """Parameters shown in results files (JSON-friendly); by default the constructor's arguments
+        (:meth:`configuration`). A method may add what it derives (sizes that follow the budget). Results
+        files show them; a bench job's identity does not read them."""
+        return dict(self.configuration()["arguments"] or {})
 
 
 class OptimizerError(RuntimeError):

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.benchmarks.jobs import job_stem
+from hand_fit_env.benchmarks.jobs import job_files, job_stem
 from hand_fit_env.cli.options import method_params, parse_method_param
 from hand_fit_env.settings import CLI_DEFAULTS
 
@@ -126,8 +126,11 @@ def main(argv: list[str] | None = None) -> None:
     for name in args.sequences:
         estimates = None
         if args.at == "estimate":
-            job = args.estimates / f"{job_stem(name, args.method, args.budget, args.seed)}.npz"
-            estimates = np.load(job)["estimates"]
+            found = job_files(args.estimates, job_stem(name, args.method, args.budget, args.seed))
+            if len(found) != 1:
+                raise SystemExit(f"{args.estimates}: {len(found)} job files of {name}, {args.method}, budget "
+                                 f"{args.budget}, seed {args.seed} (expected one): {[p.name for p in found]}")
+            estimates = np.load(found[0])["estimates"]
         result = slice_sequence(name, args.group, offsets, args.seed, estimates, env_kwargs, args.frames)
         saved.update({f"{name}/{k}": v for k, v in result.items()})
         rise = result["rise"]

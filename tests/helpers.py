@@ -160,3 +160,18 @@ def help_options(text: str) -> list[HelpOption]:
             group = line[:-1]
     close()
     return options
+
+
+def readable(name: str) -> str:
+    """A bench job file's name (or key) without its record digest: ``a__pso__e60__seed0__3f2a0c19be.npz`` ->
+    ``a__pso__e60__seed0.npz``."""
+    import re
+
+    return re.sub(r"__[0-9a-f]{10}(?=\.|$|\s|:)", "", name)
+
+
+def job_file(out, stem: str, suffix: str = ".npz"):
+    """The one file ``out/jobs/<stem>__<digest><suffix>`` (a bench job's, found by its readable stem)."""
+    found = sorted((out / "jobs").glob(f"{stem}__??????????{suffix}"))
+    assert len(found) == 1, f"{stem}: {[p.name for p in found]}"
+    return found[0]

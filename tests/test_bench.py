@@ -13,7 +13,7 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 import pytest
-from helpers import install_fake_plugin
+from helpers import install_fake_plugin, job_file, readable
 
 import hand_fit_env
 from hand_fit_env.benchmarks.jobs import BenchJob, job_stem
@@ -33,7 +33,8 @@ def bench(out: Path, *extra: str) -> int:
 
 
 def job_files(out: Path) -> dict[str, bytes]:
-    return {p.name: p.read_bytes() for p in sorted((out / "jobs").glob("*.npz"))}
+    """Each job file's bytes by its readable name (the record digest left out)."""
+    return {readable(p.name): p.read_bytes() for p in sorted((out / "jobs").glob("*.npz"))}
 
 
 def deterministic_rows(out: Path) -> list[dict]:
@@ -58,7 +59,7 @@ def test_every_job_has_a_file_and_the_summary_is_table_1(serial_run):
     assert [(r["method"], r["evaluations_per_frame"]) for r in rows] == [
         ("pso", 60), ("psopf", 60), ("pso", 120), ("psopf", 120)]
     # recompute one row from the per-job results
-    results = [hand_fit_env.TrackResult.load(serial_run / "jobs" / f"paper-synthetic__psopf__e120__seed{k}.npz")
+    results = [hand_fit_env.TrackResult.load(job_file(serial_run, f"paper-synthetic__psopf__e120__seed{k}"))
                for k in (0, 1)]
     means = [np.mean(r.joint_angle_error_deg) for r in results]
     maxes = [np.max(r.joint_angle_error_deg) for r in results]
@@ -96,9 +97,9 @@ def test_plots_are_written(serial_run):
 def test_rerun_skips_finished_jobs_and_redoes_only_missing_ones(serial_run, tmp_path, capsys):
     out = tmp_path / "resume"
     (out / "jobs").mkdir(parents=True)
-    for name, data in job_files(serial_run).items():
-        (out / "jobs" / name).write_bytes(data)
-    missing = "paper-synthetic__pso__e60__seed1.npz"
+    for path in (serial_run / "jobs").glob("*.npz"):
+        (out / "jobs" / path.name).write_bytes(path.read_bytes())
+    missing = job_file(out, "paper-synthetic__pso__e60__seed1").name
     (out / "jobs" / missing).unlink()
     kept = {p.name: p.stat().st_mtime_ns for p in (out / "jobs").glob("*.npz")}
     capsys.readouterr()
@@ -109,16 +110,58 @@ def test_rerun_skips_finished_jobs_and_redoes_only_missing_ones(serial_run, tmp_
     assert deterministic_rows(out) == deterministic_rows(serial_run)
 
 
-def test_results_from_other_settings_are_not_reused(serial_run, tmp_path, capsys):
-    out = tmp_path / "stale"
+def test_jobs_of_other_settings_run_apart_in_one_folder_and_are_never_reused(serial_run, tmp_path, capsys):
+    out = tmp_path / "other"
     (out / "jobs").mkdir(parents=True)
-    for name, data in job_files(serial_run).items():
-        (out / "jobs" / name).write_bytes(data)
+    for path in (serial_run / "jobs").iterdir():
+        (out / "jobs" / path.name).write_bytes(path.read_bytes())
+    before = {p.name: p.read_bytes() for p in (out / "jobs").iterdir()}
+    capsys.readouterr()
+    assert main(["bench", *TINY[:-2], "--evaluations-per-frame", "60", "--tessellation", "default",
+                 "--no-plots", "--out", str(out)]) == 0
+    assert "4 jobs: 0 already finished" in capsys.readouterr().err  # the same names, other records
+    assert {p.name: p.read_bytes() for p in (out / "jobs").iterdir() if p.name in before} == before
+    assert len(list((out / "jobs").glob("*.npz"))) == 12
+    rows = json.loads((out / "summary.json").read_text())["rows"]
+    assert [(r["method"], r["evaluations_per_frame"]) for r in rows] == [("pso", 60), ("psopf", 60)]
+    first = [r for r in json.loads((serial_run / "summary.json").read_text())["rows"]
+             if r["evaluations_per_frame"] == 60]
+    assert [r["matching_error_mean"] for r in rows] != [r["matching_error_mean"] for r in first]
+
+
+def test_a_job_file_of_format_1_is_refused_naming_the_version(serial_run, tmp_path, capsys):
+    out = tmp_path / "old"
+    (out / "jobs").mkdir(parents=True)
+    path = next((serial_run / "jobs").glob("*.npz"))
+    (out / "jobs" / readable(path.name)).write_bytes(path.read_bytes())  # a name as format 1 wrote them
     with pytest.raises(SystemExit):
-        main(["bench", *TINY[:-2], "--evaluations-per-frame", "60", "--tessellation", "default",
-              "--out", str(out)])
+        bench(out, "--no-plots")
     err = capsys.readouterr().err
-    assert "other settings" in err and "tessellation" in err
+    assert "is a job file of format 1" in err and "reads format 2 only" in err and "fresh --out" in err
+
+
+def test_a_job_file_whose_record_was_altered_is_refused_and_a_later_format_named(tmp_path):
+    from hand_fit_env.benchmarks.jobs import (
+        BenchJob,
+        JobFormatError,
+        StaleResultError,
+        finished,
+        result_path,
+        run_job,
+        write_output,
+    )
+
+    job = BenchJob("pso", 0, 60, CLI_DEFAULTS.replace(camera=Camera().scaled(0.25)), frames=1)
+    write_output(tmp_path, run_job(job))
+    path = result_path(tmp_path, job)
+    assert finished(tmp_path, job)
+    result = hand_fit_env.TrackResult.load(path)
+    result.save(path, timing=False, extra_meta={"bench_job": {**job.config(), "seed": 5}})
+    with pytest.raises(StaleResultError, match="another job's record.*seed=5 there, 0 now"):
+        finished(tmp_path, job)
+    result.save(path, timing=False, extra_meta={"bench_job": {**job.config(), "format": 3}})
+    with pytest.raises(JobFormatError, match="format 3 .*reads format 2 only"):
+        finished(tmp_path, job)
 
 
 def damage_an_array(path: Path) -> None:
@@ -132,12 +175,9 @@ def damage_an_array(path: Path) -> None:
 def test_a_damaged_job_file_is_set_aside_and_the_job_run_again(serial_run, tmp_path, capsys, damage):
     out = tmp_path / "damaged"
     (out / "jobs").mkdir(parents=True)
-    for name, data in job_files(serial_run).items():
-        (out / "jobs" / name).write_bytes(data)
-        timing = name.replace(".npz", ".timing.json")
-        (out / "jobs" / timing).write_bytes((serial_run / "jobs" / timing).read_bytes())
-    stem = "paper-synthetic__pso__e60__seed0"
-    bad = out / "jobs" / (f"{stem}.timing.json" if damage == "timing" else f"{stem}.npz")
+    for path in (serial_run / "jobs").iterdir():
+        (out / "jobs" / path.name).write_bytes(path.read_bytes())
+    bad = job_file(out, "paper-synthetic__pso__e60__seed0", ".timing.json" if damage == "timing" else ".npz")
     if damage == "truncated":
         bad.write_bytes(bad.read_bytes()[:-100])
     elif damage == "inside an array":
@@ -180,14 +220,21 @@ def test_a_family_method_s_digest_covers_the_code_of_the_method_it_wraps(monkeyp
     assert before["prior:psopf-es"] != before["prior:pso"]  # the same wrapper, other inner methods
     source = inspect.getsource
 
-    def edited(obj):  # as if refined_es.py had been edited
-        text = source(obj)
-        return text + "\n# edited\n" if getattr(obj, "__name__", "") == "optimizers.refined_es" else text
+    def edited(edit):  # as if refined_es.py had been edited
+        def getsource(obj):
+            text = source(obj)
+            return edit(text) if getattr(obj, "__name__", "") == "optimizers.refined_es" else text
+        return getsource
 
-    monkeypatch.setattr(jobs.inspect, "getsource", edited)
+    monkeypatch.setattr(jobs.inspect, "getsource", edited(lambda text: text + "\n_EDITED = 1\n"))
     after = {name: jobs.method_digest(name, {}) for name in before}
     assert after["prior:psopf-es"] != before["prior:psopf-es"] and after["psopf-es"] != before["psopf-es"]
     assert after["prior:pso"] == before["prior:pso"]
+    # a comment, a docstring, the layout: not code
+    for edit in (lambda t: t + "\n# a comment\n", lambda t: t.replace('"""', '"""Reworded. ', 1),
+                 lambda t: t.replace("\n\n\n", "\n\n\n\n")):
+        monkeypatch.setattr(jobs.inspect, "getsource", edited(edit))
+        assert jobs.method_digest("psopf-es", {}) == before["psopf-es"]
 
 
 def test_recordings_of_one_folder_name_keep_their_own_jobs_and_a_changed_one_runs_again(tmp_path, capsys):
@@ -318,42 +365,29 @@ def test_bench_runs_on_a_recorded_sequence(tmp_path, hand, renderer):
     assert rows[0]["sequence"] == str(path) and rows[0]["frames"] == 2 and rows[0]["joint_angle_error_deg_mean"] >= 0
     from hand_fit_env.benchmarks.jobs import sequence_stem
 
-    assert (out / "jobs" / f"{sequence_stem(str(path))}__pso__e60__seed0.npz").exists()
+    assert job_file(out, f"{sequence_stem(str(path))}__pso__e60__seed0").exists()
     assert sequence_stem(str(path)).startswith("rec.npz-")
 
 
-def test_raycast_jobs_record_their_backend_and_refuse_other_settings(tmp_path):
+def test_raycast_jobs_record_their_backend_and_other_backends_run_apart(tmp_path):
     pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
     out = tmp_path / "raycast"
     small = ["bench", "--methods", "pso", "--seeds", "1", "--frames", "2", "--scale", "0.25",
              "--evaluations-per-frame", "60", "--no-plots", "--quiet", "--out", str(out)]
     assert main([*small, "--backend", "raycast", "--threads", "1"]) == 0
-    meta = hand_fit_env.TrackResult.load_meta(out / "jobs" / "paper-synthetic__pso__e60__seed0.npz")
+    meta = hand_fit_env.TrackResult.load_meta(job_file(out, "paper-synthetic__pso__e60__seed0"))
     assert meta["bench_job"]["backend"] == "raycast" and meta["bench_job"]["tessellation"] is None
     assert "threads" not in meta["bench_job"]  # speed only: results do not depend on it
     summary = json.loads((out / "summary.json").read_text())
     assert summary["bench"]["backend"] == "raycast" and [r["backend"] for r in summary["rows"]] == ["raycast"]
     assert "| raycast |" in (out / "summary.md").read_text()
     assert main([*small, "--backend", "raycast", "--threads", "2"]) == 0  # threads: the same job, reused
-    with pytest.raises(SystemExit):  # an EGL bench into the same folder: the files were made otherwise
-        main([*small, "--backend", "egl"])
+    assert len(list((out / "jobs").glob("*.npz"))) == 1
+    assert main([*small, "--backend", "egl"]) == 0  # an EGL bench into the same folder: its own job beside it
+    assert len(list((out / "jobs").glob("*.npz"))) == 2
+    assert [r["backend"] for r in json.loads((out / "summary.json").read_text())["rows"]] == ["egl"]
     with pytest.raises(SystemExit):
         main([*small, "--backend", "egl", "--threads", "2"])  # threads are raycast's
-
-
-def test_job_files_from_before_the_backend_setting_count_as_egl(tmp_path):
-    from hand_fit_env.benchmarks.jobs import BenchJob, finished, result_path, run_job, write_output
-
-    env = CLI_DEFAULTS.replace(camera=Camera().scaled(0.25))
-    job = BenchJob("pso", 0, 60, env, frames=1)
-    write_output(tmp_path, run_job(job))
-    path = result_path(tmp_path, job)
-    result = hand_fit_env.TrackResult.load(path)
-    old = {k: v for k, v in job.config().items() if k != "backend"}
-    result.save(path, timing=False, extra_meta={"bench_job": old})
-    assert finished(tmp_path, job)
-    with pytest.raises(ValueError, match="backend"):
-        finished(tmp_path, BenchJob("pso", 0, 60, env.replace(tessellation=None, backend="raycast"), frames=1))
 
 
 # ------------------------------------------------------- the log without a terminal; job file names and modes
@@ -371,7 +405,7 @@ def test_bench_log_without_a_terminal_plan_estimate_and_file_modes(tmp_path, cap
     err = captured.err.splitlines()
     keys = ["paper-synthetic__pso__e60__seed0", "paper-synthetic__pso__e60__seed1"]
     done = [line for line in err if line.startswith("done ")]
-    assert sorted(line.split(":")[0] for line in done) == [f"done {key}" for key in keys], err
+    assert sorted(readable(line.split(":")[0]) for line in done) == [f"done {key}" for key in keys], err
     plan = [i for i, line in enumerate(err) if line.startswith("2 jobs: 0 already finished in ")]
     assert len(plan) == 1 and "2 to run (4 frames, 240 evaluations)" in err[plan[0]], err
     assert plan[0] < min(err.index(line) for line in done)
@@ -382,7 +416,8 @@ def test_bench_log_without_a_terminal_plan_estimate_and_file_modes(tmp_path, cap
     summary_mode = os.stat(out / "summary.csv").st_mode & 0o777
     assert summary_mode == 0o664
     files = sorted((out / "jobs").iterdir())
-    assert [f.name for f in files] == sorted(f"{key}{suffix}" for key in keys for suffix in (".npz", ".timing.json"))
+    assert [readable(f.name) for f in files] == sorted(f"{key}{suffix}" for key in keys
+                                                       for suffix in (".npz", ".timing.json"))
     assert {f.name: os.stat(f).st_mode & 0o777 for f in files} == {f.name: summary_mode for f in files}
 
     # rerun: everything is finished, no estimate
@@ -400,7 +435,7 @@ def test_bench_job_files_of_a_family_method_have_no_colon(tmp_path, capsys):
     assert main(["bench", "--backend", "raycast", "--threads", "1", "--methods", "ng:OnePlusOne", "--seeds", "1",
                  "--frames", "1", "--evaluations-per-frame", "60", "--no-plots", "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    names = sorted(f.name for f in (out / "jobs").iterdir())
+    names = sorted(readable(f.name) for f in (out / "jobs").iterdir())
     assert names == ["paper-synthetic__ng_OnePlusOne__e60__seed0.npz",
                      "paper-synthetic__ng_OnePlusOne__e60__seed0.timing.json"]
     assert not any(":" in name for name in names)
@@ -592,5 +627,6 @@ def test_a_job_that_kills_its_worker_fails_alone_and_the_others_finish(tmp_path,
     err = capsys.readouterr().err
     assert "a worker process died; running its" in err and "one at a time (lost before)" in err
     for seed in (0, 1):
-        assert f"job paper-synthetic__deadly__e60__seed{seed} failed: its worker process died while it ran alone" in err
+        assert f"job paper-synthetic__deadly__e60__seed{seed} failed: its worker process died while it ran alone" in \
+            readable(err)
     assert sorted(job_files(out)) == ["paper-synthetic__pso__e60__seed0.npz", "paper-synthetic__pso__e60__seed1.npz"]

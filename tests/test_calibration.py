@@ -8,7 +8,7 @@ import importlib.util
 import gymnasium as gym
 import numpy as np
 import pytest
-from helpers import SMALL
+from helpers import SMALL, job_file, readable
 
 import hand_fit_env
 from hand_fit_env import CLI_DEFAULTS, HandModel, HandShape, calibrate
@@ -79,14 +79,14 @@ def test_bench_calibrate_adds_calibrated_rows_and_reuses_the_shape(tmp_path, cap
     assert main(argv) == 0
     shape_file = tmp_path / "calibration" / "fast-motion_shape1.json"
     shape = HandShape.load(shape_file)
-    jobs = sorted(p.name for p in (tmp_path / "jobs").glob("*.npz"))
+    jobs = sorted(readable(p.name) for p in (tmp_path / "jobs").glob("*.npz"))
     assert jobs == ["fast-motion_shape1__calibrated__pso__e60__seed0.npz", "fast-motion_shape1__pso__e60__seed0.npz"]
     import json
 
     rows = json.loads((tmp_path / "summary.json").read_text())["rows"]
     assert [r["sequence"] for r in rows] == ["fast-motion@shape1", "fast-motion@shape1 [calibrated]"]
 
-    meta = hand_fit_env.TrackResult.load_meta(tmp_path / "jobs" / jobs[0])["bench_job"]
+    meta = hand_fit_env.TrackResult.load_meta(job_file(tmp_path, jobs[0].removesuffix(".npz")))["bench_job"]
     assert meta["variant"] == "calibrated" and HandShape.from_json(meta["shape"]) == shape
     before = shape_file.stat().st_mtime_ns
     assert main(argv) == 0  # a rerun reuses the shape and the jobs

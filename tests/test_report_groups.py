@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import job_file
 
 import hand_fit_env
 from hand_fit_env.benchmarks import report
@@ -79,8 +80,8 @@ def test_group_errors_recomputed_from_the_saved_estimates_and_the_ground_truth(t
     truth = make_sequence("paper-synthetic", HandModel()).ground_truth
     names = list(hand.dof_names)
     for row in rows:
-        results = [hand_fit_env.TrackResult.load(tiny_run / "jobs" / f"paper-synthetic__{row['method']}__e60__seed{k}"
-                                               ".npz") for k in (0, 1)]
+        results = [hand_fit_env.TrackResult.load(job_file(tiny_run, f"paper-synthetic__{row['method']}__e60__seed{k}"))
+                   for k in (0, 1)]
         for group, column in COLUMNS.items():
             columns = [names.index(n) for n in EXPECTED[group]]
             per_seed = []
@@ -132,7 +133,7 @@ def _without_ground_truth(result):
 
 
 def test_results_without_ground_truth_give_nan_and_null(tiny_run, tmp_path, hand):
-    loaded = hand_fit_env.TrackResult.load(tiny_run / "jobs" / "paper-synthetic__pso__e60__seed0.npz")
+    loaded = hand_fit_env.TrackResult.load(job_file(tiny_run, "paper-synthetic__pso__e60__seed0"))
     result = _without_ground_truth(loaded)
     job = BenchJob("pso", 0, 60, EnvSettings(sequence="recording", backend="raycast"), frames=2)
     rows = report.summary_rows([(job, result)], ["pso"], ground_truth={"recording": None}, model=hand)

@@ -15,6 +15,7 @@ import re
 import mujoco
 import numpy as np
 import pytest
+from helpers import readable
 
 import hand_fit_env.sequences.suite as suite
 from hand_fit_env.benchmarks import bench
@@ -254,7 +255,7 @@ def test_bench_runs_the_whole_suite(tmp_path):
     argv = ["--sequence", "suite", "--frames", "1", "--seeds", "1", "--methods", "pso", "--evaluations-per-frame",
             "60", "--backend", "raycast", "--scale", "0.25", "--no-plots", "--quiet", "--out", str(tmp_path)]
     assert main(["bench", *argv]) == 0
-    files = sorted(p.name for p in (tmp_path / "jobs").glob("*.npz"))
+    files = sorted(readable(p.name) for p in (tmp_path / "jobs").glob("*.npz"))
     assert files == sorted(f"{name}__pso__e60__seed0.npz" for name in SUITE)
     rows = json.loads((tmp_path / "summary.json").read_text())["rows"]
     assert sorted(row["sequence"] for row in rows) == sorted(SUITE)

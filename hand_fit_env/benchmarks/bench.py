@@ -45,6 +45,7 @@ from hand_fit_env.benchmarks.jobs import (
     BenchJob,
     JobOutput,
     StaleResultError,
+    check_folder_format,
     finished,
     load_result,
     method_digest,
@@ -62,6 +63,7 @@ from hand_fit_env.sequences.suite import SEQUENCE_GROUPS
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 from hand_fit_env.shape import HandShape
 from optimizers.checks import integer
+from optimizers.configuration import method_label, parse_method_spec
 
 logger = logging.getLogger(__name__)
 
@@ -134,8 +136,10 @@ class BenchPlan:
         """The jobs without a finished result file in :attr:`out`.
 
         Raises:
-            StaleResultError: a result file there was made with other settings.
+            JobFormatError: a job file there is of another format (:data:`~hand_fit_env.benchmarks.jobs.JOB_FORMAT`).
+            StaleResultError: a result file there holds another job's record.
         """
+        check_folder_format(self.out)
         return [job for job in self.all_jobs() if not finished(self.out, job)]
 
 
@@ -156,7 +160,10 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     """Check everything that can fail before work starts and list the jobs.
 
     Args:
-        methods: optimizer names (``optimizers.available()``, families such as ``ng:NGOpt``).
+        methods: method specs: optimizer names (``optimizers.available()``, families such as ``ng:NGOpt``),
+            each optionally with its own keyword arguments, ``"psopf-map(prior_weight=0)"``
+            (:func:`optimizers.configuration.parse_method_spec`); one name may appear with several argument
+            sets, each its own rows (named by its canonical spec, :func:`~optimizers.configuration.method_label`).
         sequences: suite names or recordings; ``"suite"`` stands for the whole suite, ``"shapes"`` for
             the shape-mismatch suite.
         seeds: seeds ``0 .. seeds - 1`` per method.
@@ -164,7 +171,7 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
         env: the environment (its ``sequence`` is replaced by each of ``sequences``). A raycast
             environment without ``threads`` gets none here: :func:`run` leaves that to the runner.
         frames: track only the first ``frames`` frames of each sequence.
-        params: keyword arguments for every method.
+        params: keyword arguments for every method (a spec's own win where both name one).
         out: the results folder (made if missing; must be writable).
         reference: the method the summary compares every other with (default: ``psopf`` where present).
         plots: whether :func:`summarise` draws PNG plots (needs matplotlib).
@@ -177,7 +184,8 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     Raises:
         ValueError: with a message that says what was wrong and what was expected.
     """
-    methods = _check_methods(methods, reference)
+    specs = _check_methods(methods, reference, dict(params or {}))
+    methods = list(specs)
     if metric not in report.METRICS:
         raise ValueError(f"metric {metric!r}: expected one of {', '.join(report.METRICS)}")
     integer("seeds", seeds)
@@ -196,31 +204,49 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     for name in names:
         envs[name], lengths[name], truths[name], data[name] = _sequence_env(env.replace(sequence=name), model,
                                                                             frames)
-    _check_budgets(methods, budgets, params, model)
-    code = {m: method_digest(m, params) for m in methods}
+    _check_budgets(specs, budgets, model)
+    code = {label: method_digest(name, kwargs) for label, (name, kwargs) in specs.items()}
     folder = _writable_folder(out)
+    check_folder_format(folder)
     if plots:
         from hand_fit_env.benchmarks.plots import check_available
 
         check_available()
-    reference = reference or (report.DEFAULT_REFERENCE if report.DEFAULT_REFERENCE in methods else None)
-    jobs = [BenchJob(m, seed, b, envs[name], frames, params, content={"sequence": data[name], "method": code[m]})
+    reference = (method_label(*parse_method_spec(reference)) if reference
+                 else report.DEFAULT_REFERENCE if report.DEFAULT_REFERENCE in methods else None)
+    jobs = [BenchJob(m, seed, b, envs[name], frames, specs[m][1], content={"sequence": data[name], "method": code[m]})
             for name in names for b in budgets for seed in range(seeds) for m in methods]
     return BenchPlan(jobs, lengths, folder, methods, names, seeds, budgets, env, reference, plots, metric,
                      bool(calibrate), truths)
 
 
-def _check_methods(methods: Sequence[str], reference: str | None) -> list[str]:
-    methods = [m.strip() for m in methods if m.strip()]
-    unknown = [m for m in methods if not optimizers.is_known(m)]
-    if not methods or unknown:
+def _check_methods(methods: Sequence[str], reference: str | None,
+                   params: dict[str, Any]) -> dict[str, tuple[str, dict[str, Any]]]:
+    """Each method spec's canonical label -> (registry name, every keyword argument: ``params`` and the
+    spec's own, the spec's winning); ``ValueError`` for an unknown name, a spec that does not parse, a
+    method given twice, or a reference not among them."""
+    specs: dict[str, tuple[str, dict[str, Any]]] = {}
+    unknown, twice = [], []
+    for text in (m.strip() for m in methods):
+        if not text:
+            continue
+        name, own = parse_method_spec(text)
+        if not optimizers.is_known(name):
+            unknown.append(name)
+        label = method_label(name, own)
+        if label in specs:
+            twice.append(label)
+        specs[label] = (name, {**params, **own})
+    if not specs or unknown:
         names = optimizers.available() + [f"{prefix}:<name>" for prefix in optimizers.families()]
         raise ValueError(f"methods: unknown {unknown or 'empty list'}; available: {', '.join(names)}")
-    if len(set(methods)) != len(methods):
-        raise ValueError(f"methods lists a method twice: {methods}")
-    if reference is not None and reference not in methods:
-        raise ValueError(f"reference {reference}: not among the methods {','.join(methods)}")
-    return methods
+    if twice:
+        raise ValueError(f"methods lists a method twice: {twice}")
+    if reference is not None:
+        reference_label = method_label(*parse_method_spec(reference))
+        if reference_label not in specs:
+            raise ValueError(f"reference {reference}: not among the methods {','.join(specs)}")
+    return specs
 
 
 def _sequence_env(settings: EnvSettings, model: HandModel, frames: int | None):
@@ -240,20 +266,21 @@ def _sequence_env(settings: EnvSettings, model: HandModel, frames: int | None):
     return settings.for_sequence(sequence), frames or length, sequence.ground_truth, sequence_digest(sequence)
 
 
-def _check_budgets(methods: list[str], budgets: list[int], params: dict[str, Any], model: HandModel) -> None:
-    """Each method must be made with ``params`` and run at each budget (:func:`optimizers.check_budget`)."""
-    with_params = f" with parameters {params}" if params else ""
+def _check_budgets(specs: dict[str, tuple[str, dict[str, Any]]], budgets: list[int], model: HandModel) -> None:
+    """Each method must be made with its parameters and run at each budget (:func:`optimizers.check_budget`)."""
     space = optimizers.SearchSpace.of(model)
-    for method in methods:
+    for label, (method, params) in specs.items():
+        with_params = f" with parameters {params}" if params else ""
         try:
             optimizers.make(method, **params)
         except ImportError as exc:
-            raise ValueError(f"method {method}: {exc}") from exc
+            raise ValueError(f"method {label}: {exc}") from exc
         except (ValueError, TypeError) as exc:
-            raise ValueError(f"method {method}{with_params}: {exc}") from exc
+            raise ValueError(f"method {label}{with_params}: {exc}") from exc
         for budget in budgets:
             try:
-                optimizers.check_budget(lambda m=method: optimizers.make(m, **params), space, budget, model.rest_pose)
+                optimizers.check_budget(lambda m=method, p=params: optimizers.make(m, **p), space, budget,
+                                        model.rest_pose)
             except ValueError as exc:
                 raise ValueError(f"method {exc}") from exc
 
@@ -322,7 +349,8 @@ def run(plan: BenchPlan, runner: Runner, pending: list[BenchJob] | None = None) 
 
     Raises:
         KeyboardInterrupt: Ctrl-C, SIGTERM or SIGHUP; the jobs finished until then are saved.
-        StaleResultError: a result file in ``out`` was made with other settings.
+        JobFormatError: a job file in ``out`` is of another format.
+        StaleResultError: a result file in ``out`` holds another job's record.
         ResultWriteError: a job's files could not be written (a full disk).
     """
     if plan.calibrate:

@@ -2,12 +2,17 @@
 
 A job is a small frozen dataclass, so it pickles to any executor (local processes,
 Dask workers on other machines). :func:`run_job` builds its own environment and
-renderer, tracks, and returns the result as bytes; the process that owns ``--out``
-writes them (workers need no shared file system). Per-job files:
+renderer, checks that the sequence it loaded is the one planned, tracks, and returns the
+result as bytes; the process that owns ``--out`` writes them (workers need no shared file
+system). A job is a record (:meth:`BenchJob.record`): a canonical JSON of everything that
+decides its result (the job file format :data:`JOB_FORMAT`, the method as written, the made
+method's class and constructor arguments, the environment's identity, seed, budget, frames,
+variant), and its file is named by the readable part and a digest of that record
+(:attr:`BenchJob.key`). Per-job files:
 
 - ``jobs/<key>.npz``: the result without wall times (:meth:`TrackResult.save` with
-  ``timing=False``), byte-identical for the same job whatever ran it, with the job's
-  settings in its metadata under ``"bench_job"``;
+  ``timing=False``), byte-identical for the same job whatever ran it, with the record and the
+  content digests (the sequence's data, the method's code) in its metadata under ``"bench_job"``;
 - ``jobs/<key>.timing.json``: wall time per frame, host, process.
 
 Both are written atomically (:func:`~hand_fit_env.files.write_atomic`), the timing first; a job
@@ -16,6 +21,8 @@ counts as finished when its ``.npz`` exists, reads whole and matches the job (:f
 
 from __future__ import annotations
 
+import ast
+import glob
 import hashlib
 import inspect
 import json
@@ -41,16 +48,24 @@ from hand_fit_env.results import TrackResult
 from hand_fit_env.sequences import is_foreign_name, is_suite_name
 from hand_fit_env.settings import EnvSettings
 from hand_fit_env.tracking import track
+from optimizers.configuration import canonical_json, configuration
 
 JOBS_FOLDER = "jobs"
+#: the job file format this version writes and reads: 2 (a record keyed by its digest); files without a
+#: ``"format"`` in their ``bench_job`` metadata are format 1 (before job records) and are refused
+JOB_FORMAT = 2
+#: a format-2 file name ends with ``__`` and the record digest's first 10 hex digits
+_KEYED = re.compile(r"__[0-9a-f]{10}$")
 logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
 class BenchJob:
-    """One tracking run: ``method`` (with ``params``, its keyword arguments: ``optimizers.make(method,
-    **params)``, JSON values; ``hand-fit bench --method-param``) at ``evaluations_per_frame`` with ``seed``
-    on the environment ``env`` (whose ``sequence`` is a name: a suite name or a recording's path).
+    """One tracking run: ``method`` (a method spec, ``"psopf-map"`` or ``"psopf-map(prior_weight=0)"``, the
+    summary's name for it) made with ``params``, all its keyword arguments (``optimizers.make(method_name,
+    **params)``, JSON values: the spec's own and ``hand-fit bench --method-param``'s) at
+    ``evaluations_per_frame`` with ``seed`` on the environment ``env`` (whose ``sequence`` is a name: a suite
+    name or a recording's path).
     ``frames=None`` tracks the whole sequence. ``variant`` ``"calibrated"``: ``env.shape`` is the shape
     :func:`~hand_fit_env.calibration.calibrate` found on the sequence (its own rows in the summary)."""
 
@@ -76,34 +91,67 @@ class BenchJob:
         return self.env.sequence
 
     @property
+    def method_name(self) -> str:
+        """The registry name of the method (``method`` without its own arguments)."""
+        return self.method.partition("(")[0]
+
+    @property
     def key(self) -> str:
-        """File-name stem per (sequence, method, budget, seed), portable: characters other than
-        letters, digits, ``_ . -`` become ``_`` (``ng:NGOpt`` -> ``ng_NGOpt``); a recording's part is its
-        name and a digest of its whole path (:func:`sequence_stem`). Two method names that differ only in
-        those characters share a file, and :func:`finished` then refuses the other's settings."""
-        return job_stem(self.sequence, self.method, self.evaluations_per_frame, self.seed, self.variant)
+        """File-name stem: the readable part (:func:`job_stem`: sequence, method, budget, seed, made
+        portable) and the first 10 hex digits of SHA-256 over :meth:`record`, e.g.
+        ``paper-synthetic__psopf-map_prior_weight_0___e1800__seed0__3f2a0c19be``. Two jobs whose records
+        differ in anything (a constructor argument, a setting, a method name the portable part makes alike)
+        have different files."""
+        readable = job_stem(self.sequence, self.method, self.evaluations_per_frame, self.seed, self.variant)
+        return f"{readable}__{record_digest(self.record())}"
+
+    def record(self) -> dict[str, Any]:
+        """Everything that decides the job's result, JSON data: ``format`` (:data:`JOB_FORMAT`), ``method``
+        (the spec as the summary names it), ``configuration`` (the made method's class and constructor
+        arguments with their defaults, :func:`optimizers.configuration.configuration`), ``params`` (the
+        keyword arguments given), ``seed``, ``evaluations_per_frame``, ``frames``, ``variant`` and the
+        environment's :meth:`EnvSettings.identity` (what can change results: not the threads, nor how many
+        jobs run at once)."""
+        return {"format": JOB_FORMAT, "method": self.method,
+                "configuration": method_configuration(self.method_name, self.params), "params": dict(self.params),
+                "seed": self.seed, "evaluations_per_frame": self.evaluations_per_frame, "frames": self.frames,
+                "variant": self.variant, **self.env.identity()}
 
     def config(self) -> dict[str, Any]:
-        """The job's identity, JSON-friendly: a finished job is reused only when these are equal. The
-        environment's part is :meth:`EnvSettings.identity` (what can change results: not the threads,
-        nor how many jobs run at once)."""
-        config = {"method": self.method, "seed": self.seed, "evaluations_per_frame": self.evaluations_per_frame,
-                  "frames": self.frames, **self.env.identity()}
-        if self.params:  # absent, as in files written before jobs had parameters
-            config["params"] = self.params
-        if self.variant:
-            config["variant"] = self.variant
-        if self.content:
-            config["content"] = dict(self.content)
-        return config
+        """What the job file's metadata holds under ``"bench_job"``: :meth:`record` and ``content`` (the
+        digests of the sequence's data and the method's code, :attr:`content`)."""
+        return {**self.record(), "content": dict(self.content)}
+
+
+def record_digest(record: dict[str, Any]) -> str:
+    """The first 10 hex digits of SHA-256 over ``record``'s canonical JSON (sorted keys, no spaces)."""
+    return hashlib.sha256(canonical_json(record).encode()).hexdigest()[:10]
+
+
+def method_configuration(method: str, params: dict[str, Any]) -> dict[str, Any]:
+    """The class and constructor arguments of ``optimizers.make(method, **params)`` (made once per
+    (method, parameters) in a process)."""
+    return json.loads(_method_configuration_json(method, canonical_json(params)))
+
+
+@lru_cache(maxsize=256)
+def _method_configuration_json(method: str, params_json: str) -> str:
+    return canonical_json(configuration(optimizers.make(method, **json.loads(params_json))))
 
 
 def job_stem(sequence: str, method: str, evaluations_per_frame: int, seed: int, variant: str = "") -> str:
-    """The file-name stem of a bench job (:attr:`BenchJob.key`),
+    """The readable part of a bench job's file name (:attr:`BenchJob.key` adds the record's digest),
     ``<sequence>[__<variant>]__<method>__e<budget>__seed<seed>`` made portable, e.g.
-    ``fast-motion_shape1-noisy__prior_psopf-es__e1800__seed0`` (its ``.npz`` holds the result)."""
+    ``fast-motion_shape1-noisy__prior_psopf-es__e1800__seed0``; :func:`job_files` finds a job's files by it."""
     variant = f"__{variant}" if variant else ""
     return f"{sequence_stem(sequence)}{variant}__{_portable(method)}__e{evaluations_per_frame}__seed{seed}"
+
+
+def job_files(folder: Path, readable: str) -> list[Path]:
+    """The result files in ``folder`` (a bench's ``jobs/``) whose readable part is ``readable`` (a
+    :func:`job_stem`): one per record that shares it (other method arguments, other settings), sorted."""
+    return sorted(path for path in Path(folder).glob(f"{glob.escape(readable)}__*.npz")
+                  if _KEYED.search(path.stem) and path.stem[: -len("__0123456789")] == readable)
 
 
 def sequence_stem(sequence: str) -> str:
@@ -139,8 +187,9 @@ def method_digest(method: str, params: dict[str, Any]) -> str:
     class and its bases (and the modules of their own package they take names from), the same for every
     optimizer it wraps (a family's inner method, e.g. ``psopf-es`` in ``prior:psopf-es``), and the
     ``__version__`` of each library module these optimizers hold (pycma, nevergrad), as this process has them.
-    A change to the method's own code gives another digest; a change elsewhere (the tracking loop, the
-    renderer) does not: use a fresh ``--out`` after upgrading the package."""
+    The source is read as code (:func:`code_digest`): a docstring, a comment or the layout changed does not
+    change the digest, a statement does. A change to the method's own code gives another digest; a change
+    elsewhere (the tracking loop, the renderer) does not: use a fresh ``--out`` after upgrading the package."""
     modules: dict[str, ModuleType] = {}
     libraries: list[str] = []
     pending = [optimizers.make(method, **params)]
@@ -164,12 +213,29 @@ def method_digest(method: str, params: dict[str, Any]) -> str:
     digest = hashlib.sha256()
     for name in sorted(modules):
         try:
-            digest.update(inspect.getsource(modules[name]).encode())
+            digest.update(code_digest(inspect.getsource(modules[name])).encode())
         except (OSError, TypeError):  # no source on disk: the name alone
             digest.update(name.encode())
     for library in libraries:
         digest.update(library.encode())
     return digest.hexdigest()[:16]
+
+
+def code_digest(source: str) -> str:
+    """SHA-256 hex of Python ``source`` as code: its syntax tree without docstrings (a module's, a class's,
+    a function's first string statement), so comments, docstrings and layout do not count; the text
+    itself where it does not parse."""
+    try:
+        tree = ast.parse(source)
+    except SyntaxError:
+        return hashlib.sha256(source.encode()).hexdigest()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(getattr(body[0], "value", None), ast.Constant) \
+                    and isinstance(body[0].value.value, str):
+                node.body = body[1:] or [ast.Pass()]
+    return hashlib.sha256(ast.dump(tree, annotate_fields=False).encode()).hexdigest()
 
 
 def _portable(text: str) -> str:
@@ -191,12 +257,22 @@ FrameProgress = Callable[[str, int, int], None]
 
 def run_job(job: BenchJob, progress: FrameProgress | None = None) -> JobOutput:
     """Track ``job`` in this process with a fresh environment; deterministic for its seed.
-    ``progress(key, frames_done, frames)`` is called after each frame."""
+    ``progress(key, frames_done, frames)`` is called after each frame.
+
+    Raises:
+        ValueError: the sequence this process loads is not the planned one (its :func:`sequence_digest`
+            differs from ``job.content["sequence"]``: a recording changed, or another on a worker's disk).
+    """
     report = None if progress is None else partial(progress, job.key)
     env = job.env.make_env()
     try:
-        result = track(env, optimizers.make(job.method, **job.params), job.evaluations_per_frame,
-                                  seed=job.seed, max_frames=job.frames, progress=report)
+        planned = job.content.get("sequence")
+        loaded = sequence_digest(env.unwrapped.sequence) if planned else None
+        if planned and loaded != planned:
+            raise ValueError(f"job {job.key}: the sequence {job.sequence} this worker loaded (digest {loaded}) is not "
+                             f"the one planned ({planned}): its files differ on this machine")
+        result = track(env, optimizers.make(job.method_name, **job.params), job.evaluations_per_frame,
+                       seed=job.seed, max_frames=job.frames, progress=report)
     finally:
         env.close()
     data = result.npz_bytes(timing=False, extra_meta={"bench_job": job.config()})
@@ -228,17 +304,21 @@ class StaleResultError(ValueError):
     """A file in ``--out`` was made by a job with other settings."""
 
 
+class JobFormatError(ValueError):
+    """A job file in ``--out`` of a format this version does not read."""
+
+
 def finished(out: Path, job: BenchJob) -> bool:
-    """True if ``job``'s result file exists, reads whole, and was made with the same settings and content.
+    """True if ``job``'s result file exists, reads whole, and was made by the same record and content.
 
     A result whose content digests (:attr:`BenchJob.content`: the sequence's data, the method's code) differ
-    from the job's, or that has none (written before jobs recorded them), is not finished: the job runs
-    again and its files are replaced (a warning says why). A result file or timing file that cannot be read
-    whole (a damaged archive, bad JSON) is renamed ``<name>.corrupt`` (kept to look at) and the job runs
-    again.
+    from the job's is not finished: the job runs again and its files are replaced (a warning says why). A
+    result file or timing file that cannot be read whole (a damaged archive, bad JSON) is renamed
+    ``<name>.corrupt`` (kept to look at) and the job runs again.
 
     Raises:
-        StaleResultError: the file was made with other settings (another ``--out`` is wanted).
+        JobFormatError: the file is of another job file format (:data:`JOB_FORMAT`).
+        StaleResultError: the file's record is not the job's (the file was renamed or altered).
     """
     path = result_path(out, job)
     if not path.exists():
@@ -246,25 +326,47 @@ def finished(out: Path, job: BenchJob) -> bool:
     meta = _readable_meta(path, timing_path(out, job))
     if meta is None:
         return False
-    then, now = dict(meta.get("bench_job") or {}), job.config()
-    then_content, now_content = then.pop("content", None), now.pop("content", None)
-    for config in (then, now):  # parameters given as their defaults are the same method
-        config["params"] = _effective_params(config.get("method"), config.get("params") or {})
-    then.setdefault("backend", "egl")  # files written before the backend was a setting were all EGL
-    if now.get("scale") is None and then.get("scale") is not None and not _is_named(now.get("sequence", "")):
-        then["scale"] = None  # a recording keeps its own camera; files written before stored the unused --scale
+    then = dict(meta.get("bench_job") or {})
+    check_format(path, then)
+    then_content = then.pop("content", None) or {}
+    now = job.record()
     if then != now:
         changed = ", ".join(_difference(k, then.get(k), now.get(k))
                             for k in sorted(set(then) | set(now)) if then.get(k) != now.get(k))
-        raise StaleResultError(f"{path} was made with other settings ({changed}); "
-                               "use another --out folder or the same settings")
-    changed = [k for k in sorted(now_content or {}) if (then_content or {}).get(k) != now_content[k]]
+        raise StaleResultError(f"{path} holds another job's record ({changed}): it was renamed or altered; "
+                               "remove it")
+    changed = [k for k in sorted(job.content) if then_content.get(k) != job.content[k]]
     if changed:
-        what = (" and ".join(f"the {k} changed" for k in changed) if then_content
-                else "it was written before jobs recorded their content")
-        logger.warning(f"running {job.key} again: {what} since {path} was written")
+        logger.warning(f"running {job.key} again: {' and '.join(f'the {k} changed' for k in changed)} since "
+                       f"{path} was written")
         return False
     return True
+
+
+def check_format(path: Path, bench_job: dict[str, Any]) -> None:
+    """``JobFormatError`` naming the version unless ``bench_job`` (a job file's metadata) is of format
+    :data:`JOB_FORMAT`."""
+    version = bench_job.get("format", 1)
+    if version != JOB_FORMAT:
+        raise JobFormatError(f"{path} is a job file of format {version!r} ({_FORMAT_NAMES.get(version, 'unknown')}); "
+                             f"this version reads format {JOB_FORMAT} only: use a fresh --out folder (that "
+                             "folder's summary files stay as they are)")
+
+
+_FORMAT_NAMES = {1: "written before job records, hand-fit-env 0.x", JOB_FORMAT: "job records keyed by digest"}
+
+
+def check_folder_format(out: Path) -> None:
+    """``JobFormatError`` where ``out/jobs/`` holds a job file of another format: a format-1 file is known by
+    its name (no record digest at its end; nothing is read), a later one by its metadata."""
+    folder = out / JOBS_FOLDER
+    if not folder.is_dir():
+        return
+    for path in sorted(folder.glob("*.npz")):
+        if not _KEYED.search(path.stem):
+            raise JobFormatError(f"{path} is a job file of format 1 ({_FORMAT_NAMES[1]}); this version reads "
+                                 f"format {JOB_FORMAT} only: use a fresh --out folder (that folder's summary "
+                                 "files stay as they are)")
 
 
 def _difference(key: str, then: Any, now: Any) -> str:
@@ -273,21 +375,6 @@ def _difference(key: str, then: Any, now: Any) -> str:
         return ", ".join(_difference(f"{key}.{k}", then.get(k), now.get(k))
                          for k in sorted(set(then) | set(now)) if then.get(k) != now.get(k))
     return f"{key}={then!r} there, {now!r} now"
-
-
-def _effective_params(method: Any, params: dict[str, Any]) -> Any:
-    """``method``'s full parameters (:meth:`Optimizer.params`, defaults included) when made with ``params``,
-    JSON-normalised; ``params`` as they are where the method cannot be made so. Made once per (method,
-    parameters) in a process, not for every job file read."""
-    try:
-        return json.loads(_effective_params_json(method, json.dumps(params, sort_keys=True)))
-    except Exception:  # an old file's method or parameters that no longer exist: compare them as written
-        return params
-
-
-@lru_cache(maxsize=256)
-def _effective_params_json(method: str, params_json: str) -> str:
-    return json.dumps(optimizers.make(method, **json.loads(params_json)).params(), sort_keys=True)
 
 
 def _readable_meta(path: Path, timing: Path) -> dict[str, Any] | None:
@@ -317,10 +404,6 @@ def _set_aside(damaged: Path, exc: Exception, files: tuple[Path, ...]) -> None:
             os.replace(file, file.with_name(file.name + ".corrupt"))
     logger.warning(f"{damaged} cannot be read ({type(exc).__name__}: {exc}); kept as {damaged.name}.corrupt, "
                    "running the job again")
-
-
-def _is_named(sequence: str) -> bool:
-    return is_suite_name(sequence) or is_foreign_name(sequence)
 
 
 def load_result(out: Path, job: BenchJob):

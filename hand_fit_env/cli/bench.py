@@ -23,6 +23,7 @@ from hand_fit_env.cli.options import (
     positive_int,
 )
 from hand_fit_env.sequences.suite import SUITE
+from optimizers.configuration import split_methods
 
 logger = logging.getLogger(__name__)
 
@@ -47,8 +48,11 @@ def add_bench(command) -> None:
     add("--list", nargs="?", const="all", choices=("all", *LISTED_FAMILIES), default=None,
         help="list the registered optimizers (with plugins) and exit; '--list ng' lists every nevergrad optimizer "
              "usable as ng:NAME")
-    add("--methods", default="pf,pso,psopf", help="comma-separated optimizer names (see --list)")
-    add_method_param_option(parser, "every method")
+    add("--methods", default="pf,pso,psopf",
+        help="comma-separated optimizer names (see --list), each optionally with its own keyword arguments "
+             "(JSON values): 'psopf-map,psopf-map(prior_weight=0),cma(popsize=20)' puts both psopf-map "
+             "variants on one leaderboard")
+    add_method_param_option(parser, "every method (a method's own arguments win)")
     add("--sequence", default="paper-synthetic",
         help="comma-separated sequence names or recordings; 'suite' stands for the benchmark suite "
              f"({', '.join(SUITE)}), 'shapes', 'scenes', 'events' and 'foreign' for theirs (docs/scenes.md)")
@@ -107,7 +111,7 @@ def describe_optimizers(which: str = "all") -> str:
 def _plan(parser: argparse.ArgumentParser, args: argparse.Namespace) -> library.BenchPlan:
     try:
         the_plan = library.plan(
-            args.methods.split(","), args.sequence.split(","), seeds=args.seeds,
+            split_methods(args.methods), args.sequence.split(","), seeds=args.seeds,
             evaluations_per_frame=args.evaluations_per_frame, env=env_settings(args, "paper-synthetic"),
             frames=args.frames, params=method_params(args.method_param), out=args.out, reference=args.reference,
             plots=not args.no_plots, metric=args.rank_by, calibrate=args.calibrate)
