@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import threading
 from typing import Any
 
 import gymnasium as gym
@@ -58,6 +59,7 @@ class HandFitEnv(gym.Env, EzPickle):
     def __init__(self, sequence: str | FrameSequence = "paper-synthetic", **settings: Any) -> None:
         EzPickle.__init__(self, sequence, **settings)
         self._evaluator: Evaluator | None = None
+        self._scoring = threading.Lock()  # held while a batch is scored: evaluate() is not re-entrant
         self._closed = False
         self.config = c = EnvConfig.build(EnvSettings.from_kwargs(sequence, **settings))
         self.settings = s = c.settings
@@ -206,12 +208,24 @@ class HandFitEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------ batched evaluation
     def evaluate_terms(self, poses: np.ndarray) -> ErrorTerms:
-        """``E, Ed, Es, Em`` (each ``(N,)``) of ``poses`` ``(N, D)`` against the current frame; counts ``N``."""
+        """``E, Ed, Es, Em`` (each ``(N,)``) of ``poses`` ``(N, D)`` against the current frame; counts ``N``.
+
+        Raises:
+            RuntimeError: another thread is scoring a batch on this environment at the same moment (its
+                renderer's buffers are shared; one environment per thread, or a vector env).
+        """
         self._check_running()
         batch = self.model.check_poses(poses, name="poses", out_of_bounds=self.out_of_bounds)
-        terms = self._ready_evaluator().terms(batch)
-        self._frame_evaluations += batch.shape[0]
-        self._total_evaluations += batch.shape[0]
+        if not self._scoring.acquire(blocking=False):
+            raise RuntimeError("evaluate() was called on this environment while another thread was scoring a batch "
+                               "on it: an environment scores one batch at a time (its renderer's buffers are "
+                               "shared); make one environment per thread, or use a vector env")
+        try:
+            terms = self._ready_evaluator().terms(batch)
+            self._frame_evaluations += batch.shape[0]
+            self._total_evaluations += batch.shape[0]
+        finally:
+            self._scoring.release()
         return terms
 
     def evaluate(self, poses: np.ndarray) -> np.ndarray:

@@ -143,3 +143,15 @@ def test_a_worker_refuses_a_sequence_other_than_the_planned_one():
     job = BenchJob("pso", 0, 60, env, frames=1, content={"sequence": "0" * 16, "method": "x"})
     with pytest.raises(ValueError, match="is not the one planned"):
         run_job(job)
+
+
+def test_the_summary_names_each_method_s_parameters(tmp_path):
+    pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
+    out = tmp_path / "out"
+    assert main(["bench", "--methods", "pso,pso(particles=12)", "--method-param", "iterations=5",
+                 "--evaluations-per-frame", "60", *SMALL, "--quiet", "--out", str(out)]) == 0
+    rows = json.loads((out / "summary.json").read_text())["rows"]
+    assert [json.loads(r["method_params"]) for r in rows] == [{"iterations": 5}, {"iterations": 5, "particles": 12}]
+    text = (out / "summary.md").read_text()
+    assert '- `pso(particles=12)`: `{"iterations": 5, "particles": 12}`' in text
+    assert "method_params" in (out / "summary.csv").read_text().splitlines()[0]

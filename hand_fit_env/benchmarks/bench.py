@@ -29,7 +29,7 @@ import platform
 import signal
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Future, wait
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -140,7 +140,7 @@ class BenchPlan:
             StaleResultError: a result file there holds another job's record.
         """
         check_folder_format(self.out)
-        return [job for job in self.all_jobs() if not finished(self.out, job)]
+        return [job for job in self.all_jobs() if not finished(self.out, job, self.frames[job.sequence])]
 
 
 @dataclass
@@ -448,6 +448,11 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
                 failures.append((job, exc))
                 logger.error(f"job {job.key} failed: {type(exc).__name__}: {exc}")
                 continue
+            refused = _not_its_output(job, output)
+            if refused is not None:
+                failures.append((job, refused))
+                logger.error(f"job {job.key} failed: {refused}")
+                continue
             _write(plan, output)
             walls = output.timing["wall_time_s"]
             per_frame = sum(walls) / max(len(walls), 1)
@@ -462,6 +467,58 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
                 raise KeyboardInterrupt
             _retry_lost(runner, lost + [in_flight.pop(f) for f in list(in_flight)], queue, losses, alone, failures)
     return failures
+
+
+class FolderBusyError(RuntimeError):
+    """Another bench holds the lock on ``--out``."""
+
+
+#: the lock file a running bench holds in its ``--out`` folder (:func:`folder_lock`)
+LOCK_FILE = ".bench.lock"
+
+
+@contextmanager
+def folder_lock(out: Path) -> Iterator[None]:
+    """Hold ``out/.bench.lock`` (an exclusive ``flock``, released when the process ends, however it ends) while
+    the block runs, so that two benches never write one folder at once; the file names the holder (process,
+    host, start time) for the message the other one gets.
+
+    Raises:
+        FolderBusyError: another process holds it (the message names that process).
+    """
+    import fcntl
+
+    path = Path(out) / LOCK_FILE
+    descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(descriptor, 512, 0).decode(errors="replace").strip() or "a process"
+            raise FolderBusyError(f"{out} is in use by another hand-fit bench ({holder}); wait for it to end, or "
+                                  "give this one another --out") from None
+        os.ftruncate(descriptor, 0)
+        os.pwrite(descriptor, f"pid {os.getpid()} on {platform.node()}, since "
+                              f"{time.strftime('%Y-%m-%d %H:%M:%S')}\n".encode(), 0)
+        yield
+    finally:
+        os.close(descriptor)
+
+
+def _not_its_output(job: BenchJob, output: Any) -> ValueError | None:
+    """Why ``output`` (what a worker sent back) is not ``job``'s result, or ``None`` where it is: a
+    :class:`JobOutput` of this very job, its ``.npz`` as bytes, its timing with one wall time per frame."""
+    if not isinstance(output, JobOutput):
+        return ValueError(f"its worker returned a {type(output).__name__}, not the job's result")
+    if not isinstance(output.job, BenchJob) or output.job.key != job.key:
+        return ValueError(f"its worker returned the result of another job "
+                          f"({getattr(output.job, 'key', type(output.job).__name__)})")
+    timing = output.timing if isinstance(output.timing, dict) else {}
+    walls = timing.get("wall_time_s")
+    if not isinstance(output.result_npz, bytes) or not isinstance(walls, list) or \
+            not all(isinstance(v, float) for v in walls):
+        return ValueError("its worker returned a result whose files are not bytes and a list of wall times")
+    return None
 
 
 def _submit(runner: Runner, queue: list[BenchJob], in_flight: dict[Future, BenchJob], alone: set[str]) -> bool:

@@ -308,13 +308,17 @@ class JobFormatError(ValueError):
     """A job file in ``--out`` of a format this version does not read."""
 
 
-def finished(out: Path, job: BenchJob) -> bool:
-    """True if ``job``'s result file exists, reads whole, and was made by the same record and content.
+def finished(out: Path, job: BenchJob, frames: int | None = None) -> bool:
+    """True if ``job``'s result file exists, reads whole, holds a whole result, and was made by the same record
+    and content. ``frames``: the frames the job tracks (``job.frames``, else the sequence's length, which
+    the plan knows).
 
     A result whose content digests (:attr:`BenchJob.content`: the sequence's data, the method's code) differ
     from the job's is not finished: the job runs again and its files are replaced (a warning says why). A
-    result file or timing file that cannot be read whole (a damaged archive, bad JSON) is renamed
-    ``<name>.corrupt`` (kept to look at) and the job runs again.
+    result file or timing file that cannot be read whole (a damaged archive, bad JSON), or whose result is
+    not whole (another number of frames than ``frames``, estimates or errors that are not finite, per-frame
+    arrays of other lengths, a timing file with another number of frames) is renamed ``<name>.corrupt``
+    (kept to look at) and the job runs again.
 
     Raises:
         JobFormatError: the file is of another job file format (:data:`JOB_FORMAT`).
@@ -323,7 +327,7 @@ def finished(out: Path, job: BenchJob) -> bool:
     path = result_path(out, job)
     if not path.exists():
         return False
-    meta = _readable_meta(path, timing_path(out, job))
+    meta = _readable_meta(path, timing_path(out, job), job.frames if frames is None else frames)
     if meta is None:
         return False
     then = dict(meta.get("bench_job") or {})
@@ -377,21 +381,48 @@ def _difference(key: str, then: Any, now: Any) -> str:
     return f"{key}={then!r} there, {now!r} now"
 
 
-def _readable_meta(path: Path, timing: Path) -> dict[str, Any] | None:
-    """The metadata of the result at ``path`` after reading every array (checking each member's CRC) and the
-    timing file; ``None`` where one cannot be read: then both files are renamed ``.corrupt`` (kept to look
-    at, the job runs again) and a warning names the damaged one."""
+def _readable_meta(path: Path, timing: Path, frames: int | None) -> dict[str, Any] | None:
+    """The metadata of the result at ``path`` after reading every array (checking each member's CRC), checking
+    that it is whole (:func:`whole_result_problem`) and reading the timing file; ``None`` where one cannot be
+    read or is not whole: then both files are renamed ``.corrupt`` (kept to look at, the job runs again) and a
+    warning names the damaged one."""
     try:
-        TrackResult.load(path)
+        result = TrackResult.load(path)
         meta = TrackResult.load_meta(path)
+        problem = whole_result_problem(result, frames)
+        if problem:
+            raise ValueError(problem)
     except DAMAGED as exc:  # damaged: keep it aside, never overwrite it unseen (an OSError is not damage: raised)
         return _set_aside(path, exc, (path, timing))
     if timing.exists():
         try:
-            [float(v) for v in json.loads(timing.read_text())["wall_time_s"]]
+            walls = [float(v) for v in json.loads(timing.read_text())["wall_time_s"]]
+            if len(walls) != result.num_frames:
+                raise ValueError(f"{len(walls)} wall times for {result.num_frames} frames")
         except DAMAGED as exc:
             return _set_aside(timing, exc, (path, timing))
     return meta
+
+
+def whole_result_problem(result: TrackResult, frames: int | None) -> str | None:
+    """What makes ``result`` not a whole job result, or ``None``: another number of frames than ``frames``
+    (where given), per-frame arrays of other lengths than its estimates ``(T, D)``, or estimates, matching
+    errors or evaluations that are not finite (evaluations below 0)."""
+    estimates = np.asarray(result.estimates)
+    if estimates.ndim != 2 or estimates.shape[1] != len(result.dof_names):
+        return f"estimates of shape {estimates.shape} for {len(result.dof_names)} DOF"
+    count = estimates.shape[0]
+    if frames is not None and count != frames:
+        return f"{count} frames where the job tracks {frames}"
+    for name in ("matching_error", "evaluations"):
+        values = np.asarray(getattr(result, name))
+        if values.shape != (count,):
+            return f"{name} of shape {values.shape} for {count} frames"
+        if not np.all(np.isfinite(values)) or (name == "evaluations" and np.any(values < 0)):
+            return f"{name} holds values that are not finite (or below 0)"
+    if not np.all(np.isfinite(estimates)):
+        return "estimates hold values that are not finite"
+    return None
 
 
 #: what reading a damaged result or timing file raises (a truncated or altered archive, bad JSON, missing keys)

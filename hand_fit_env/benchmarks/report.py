@@ -176,6 +176,7 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
             "sequence": sequence, "method": method, "backend": members[0][0].env.backend,
             "objective": objective_label(members[0][0].env.weights), "evaluations_per_frame": budget,
             "seeds": len(members), "frames": members[0][1].num_frames,
+            "method_params": json.dumps(members[0][0].params, sort_keys=True),
         }
         scores = _statistics(row, summaries, metric)
         row["_per_seed"] = dict(zip([job.seed for job, _ in members], scores.tolist(), strict=True))
@@ -438,6 +439,16 @@ def _ci(mean: float, halfwidth: float, digits: int = 2, signed: bool = False) ->
     return f"{mean:{sign}.{digits}f} [{low:{sign}.{digits}f}, {mean + halfwidth:{sign}.{digits}f}]"
 
 
+def method_params_markdown(rows: list[dict[str, Any]]) -> str:
+    """Below the tables of ``summary.md``: each method's keyword arguments (its own and ``--method-param``'s),
+    one line per method that has any; ``""`` where none has."""
+    given = {row["method"]: row.get("method_params", "{}") for row in rows}
+    lines = [f"- `{method}`: `{params}`" for method, params in given.items() if params not in ("{}", None)]
+    if not lines:
+        return ""
+    return "\n\nMethod parameters (keyword arguments the methods were made with):\n\n" + "\n".join(lines)
+
+
 def write_summary(out: Path, rows: list[dict[str, Any]], header: dict[str, Any]) -> list[Path]:
     """Write ``summary.csv``, ``summary.json`` (``{"bench": header, "rows": rows, "leaderboard": ...}``,
     NaN as ``null``), ``summary.md`` and ``leaderboard.csv``."""
@@ -450,6 +461,6 @@ def write_summary(out: Path, rows: list[dict[str, Any]], header: dict[str, Any])
 
     document = {"bench": header, "rows": safe(rows), "leaderboard": safe(board)}
     write_atomic(paths[1], json.dumps(document, indent=1, allow_nan=False) + "\n")
-    write_atomic(paths[2], markdown(rows) + "\n")
+    write_atomic(paths[2], markdown(rows) + method_params_markdown(rows) + "\n")
     write_atomic(paths[3], csv_text(board))
     return paths

@@ -94,9 +94,12 @@ def describe_optimizers(which: str = "all") -> str:
         return "\n".join(f"ng:{name}" for name in nevergrad_names())
     lines = []
     for name in optimizers.available():
+        text = ""
         try:
             text = optimizers.describe(name)
             optimizers.make(name)
+        except optimizers.PluginLoadError as exc:  # a plugin whose module cannot be imported: listed with it
+            text = f"cannot be loaded: {exc}"
         except ImportError as exc:  # a missing extra
             text += f" [unavailable: {exc}]"
         except Exception as exc:  # a broken plugin is worth showing, not hiding
@@ -170,6 +173,15 @@ def run_bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             parser.error(str(exc))
         return 0
     the_plan = _plan(parser, args)
+    try:
+        with library.folder_lock(the_plan.out):
+            return _run_locked(parser, args, the_plan)
+    except library.FolderBusyError as exc:
+        parser.error(str(exc))
+
+
+def _run_locked(parser: argparse.ArgumentParser, args: argparse.Namespace, the_plan: library.BenchPlan) -> int:
+    """The bench's run and summary, with its ``--out`` folder locked (no other bench writes there meanwhile)."""
     try:
         if the_plan.calibrate:  # first, so that the progress bars count the calibrated jobs too
             library.calibrate_sequences(the_plan)

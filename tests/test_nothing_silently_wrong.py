@@ -1,0 +1,155 @@
+"""Nothing silently wrong: two benches on one folder, threads on one env, tampered job files, a rogue worker."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import Executor, Future
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from helpers import SMALL
+
+import hand_fit_env
+from hand_fit_env.benchmarks import bench as library
+from hand_fit_env.benchmarks.executors import Runner
+from hand_fit_env.benchmarks.jobs import BenchJob, finished, result_path, run_job, write_output
+from hand_fit_env.camera import Camera
+from hand_fit_env.cli import main
+from hand_fit_env.settings import CLI_DEFAULTS
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY_ENV = CLI_DEFAULTS.replace(camera=Camera().scaled(0.25), backend="raycast", tessellation=None, threads=1)
+
+
+def test_a_second_bench_on_a_locked_folder_is_refused_naming_the_holder(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from pathlib import Path; from hand_fit_env.benchmarks.bench import folder_lock\n"
+        "with folder_lock(Path(sys.argv[1])):\n    print('locked', flush=True); time.sleep(60)\n"), str(out)],
+        stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(SystemExit):
+            main(["bench", "--methods", "pso", "--seeds", "1", "--frames", "1", "--evaluations-per-frame", "60",
+                  "--scale", "0.25", "--backend", "raycast", "--no-plots", "--out", str(out)])
+        err = capsys.readouterr().err
+        assert "is in use by another hand-fit bench" in err and f"pid {holder.pid}" in err
+        assert not (out / "jobs").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    with library.folder_lock(out):  # the holder's end released it, however it ended
+        pass
+
+
+def test_evaluate_from_a_second_thread_while_one_scores_is_refused_and_the_first_answer_is_right():
+    env = gym.make("HandFit-v0", camera=SMALL, backend="raycast", threads=1)
+    try:
+        env.reset(seed=0)
+        base = env.unwrapped
+        poses = np.repeat(base.sequence.ground_truth[:1], 4, axis=0) + np.linspace(0, 3, 4)[:, None]
+        serial = base.evaluate(poses).copy()
+        evaluator = base._ready_evaluator()
+        inside, proceed, answers = threading.Event(), threading.Event(), []
+        original = evaluator.terms
+
+        def slow_terms(batch):
+            inside.set()
+            proceed.wait(10)
+            return original(batch)
+
+        evaluator.terms = slow_terms
+        worker = threading.Thread(target=lambda: answers.append(base.evaluate(poses)))
+        worker.start()
+        assert inside.wait(10)
+        with pytest.raises(RuntimeError, match="while another thread was scoring a batch"):
+            base.evaluate(poses)
+        proceed.set()
+        worker.join(10)
+        evaluator.terms = original
+        np.testing.assert_array_equal(answers[0], serial)
+        np.testing.assert_array_equal(base.evaluate(poses), serial)  # free again afterwards
+    finally:
+        env.close()
+
+
+@pytest.fixture()
+def one_job(tmp_path):
+    job = BenchJob("pso", 0, 60, TINY_ENV, frames=2)
+    write_output(tmp_path, run_job(job))
+    assert finished(tmp_path, job, 2)
+    return tmp_path, job
+
+
+@pytest.mark.parametrize("tamper", ["nan", "three rows", "one row", "negative evaluations", "short timing"])
+def test_a_tampered_job_file_is_set_aside_and_the_job_run_again(one_job, caplog, tamper):
+    out, job = one_job
+    path = result_path(out, job)
+    result = hand_fit_env.TrackResult.load(path)
+    meta = hand_fit_env.TrackResult.load_meta(path)
+    if tamper == "nan":
+        result.estimates[1, 3] = np.nan
+    elif tamper == "negative evaluations":
+        result.evaluations[0] = -1
+    elif tamper == "short timing":
+        timing = path.with_name(path.name.replace(".npz", ".timing.json"))
+        timing.write_text(json.dumps({"wall_time_s": [0.1]}))
+    else:
+        keep = 3 if tamper == "three rows" else 1
+        for name in ("estimates", "matching_error", "evaluations"):
+            values = getattr(result, name)
+            setattr(result, name, np.concatenate([values, values])[:keep] if keep > len(values) else values[:keep])
+    if tamper != "short timing":
+        result.save(path, timing=False, extra_meta={"bench_job": meta["bench_job"]})
+    assert not finished(out, job, 2)
+    assert "cannot be read" in caplog.text and ".corrupt" in caplog.text
+    assert not path.exists() and path.with_name(path.name + ".corrupt").exists()
+
+
+def test_a_worker_that_returns_something_else_fails_that_job_with_a_message(tmp_path, caplog):
+    the_plan = library.plan(["pso"], ["paper-synthetic"], seeds=2, evaluations_per_frame=[60],
+                            env=TINY_ENV, frames=1, out=tmp_path, plots=False)
+    first, second = the_plan.jobs
+    good = run_job(second)
+
+    class Rogue(Executor):  # a worker that sends back something else for the first job
+        def submit(self, fn, job, *args, **kwargs):
+            future: Future = Future()
+            future.set_result(None if job == first else good)
+            return future
+
+    outcome = library.run(the_plan, Runner(Rogue(), 2, None, "a rogue worker"))
+    assert [job for job, _ in outcome.failures] == [first]
+    assert "returned a NoneType, not the job's result" in str(outcome.failures[0][1])
+    assert finished(tmp_path, second, 1) and not result_path(tmp_path, first).exists()
+    assert f"job {first.key} failed" in caplog.text
+
+
+def test_the_lock_is_free_after_a_bench_and_a_quick_second_bench_reuses_its_jobs(tmp_path, capsys):
+    argv = ["bench", "--methods", "pso", "--seeds", "1", "--frames", "1", "--evaluations-per-frame", "60",
+            "--scale", "0.25", "--backend", "raycast", "--threads", "1", "--no-plots", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    start = time.perf_counter()
+    assert main(argv) == 0
+    assert "1 jobs: 1 already finished" in capsys.readouterr().err
+    assert time.perf_counter() - start < 60
+
+
+def test_list_shows_a_plugin_that_cannot_be_imported_with_its_error_and_every_other_method(tmp_path, monkeypatch,
+                                                                                          capsys):
+    from helpers import install_fake_plugin
+
+    install_fake_plugin(tmp_path, monkeypatch, "broken_plug", "import not_a_module_anywhere\n",
+                        "broken = broken_plug:make")
+    assert main(["bench", "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    broken = [line for line in lines if line.startswith("broken ")]
+    assert len(broken) == 1 and "cannot be loaded" in broken[0] and "not_a_module_anywhere" in broken[0]
+    assert any(line.startswith("psopf-map ") for line in lines) and any(line.startswith("pso ") for line in lines)
