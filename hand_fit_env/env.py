@@ -18,14 +18,14 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from hand_fit_env.drawing import draw_frame
-from hand_fit_env.env_config import RENDER_MODES, EnvConfig, make_drawer
+from hand_fit_env.env_config import EnvConfig, make_drawer
 from hand_fit_env.evaluation import Evaluator
 from hand_fit_env.forearm import cut_at_hand_length, cut_forearm
 from hand_fit_env.keypoints import keypoint_indices
 from hand_fit_env.objective import ErrorTerms, likelihood
 from hand_fit_env.observation import Observations
 from hand_fit_env.sequences import FrameSequence
-from hand_fit_env.settings import EnvSettings
+from hand_fit_env.settings import RENDER_MODES, EnvSettings
 
 logger = logging.getLogger(__name__)
 

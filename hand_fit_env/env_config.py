@@ -16,16 +16,12 @@ from hand_fit_env.camera import Camera
 from hand_fit_env.evaluation import Evaluator, frame_evaluator
 from hand_fit_env.forearm import resolve_forearm_cut
 from hand_fit_env.keypoints import KeypointReader
-from hand_fit_env.model import OUT_OF_BOUNDS_POLICIES, HandModel
+from hand_fit_env.model import HandModel
 from hand_fit_env.objective import ObjectiveWeights
 from hand_fit_env.observation import resolve_segment_band
 from hand_fit_env.parallel import ParallelEvaluator
-from hand_fit_env.render import check_renderer_options
 from hand_fit_env.sequences import FrameSequence
 from hand_fit_env.settings import EnvSettings
-from optimizers.checks import integer, positive_number
-
-RENDER_MODES = ("rgb_array",)
 
 logger = logging.getLogger(__name__)
 
@@ -65,8 +61,7 @@ class EnvConfig:
     def build(cls, settings: EnvSettings) -> EnvConfig:
         """Check ``settings`` and resolve the dependent defaults; ``ValueError``/``TypeError`` say what
         was expected."""
-        check_settings(settings)
-        weights = settings.weights
+        weights = settings.weights  # the settings checked themselves (EnvSettings._check)
         model = HandModel(settings.model_path, settings.shape)
         frames = settings.load_sequence(model)
         if not isinstance(frames, FrameSequence) or len(frames) == 0:
@@ -135,24 +130,3 @@ def _true_keypoints(sequence: FrameSequence, draw_model: HandModel) -> tuple[tup
         except ValueError:  # a model without the bundled hand's names has no keypoints
             return (), None
     return (), None
-
-
-def check_settings(s: EnvSettings) -> None:
-    """Every check of ``s`` that needs nothing loaded (:meth:`EnvConfig.build` makes them first);
-    ``ValueError``/``TypeError`` say what was expected."""
-    if s.render_mode is not None and s.render_mode not in RENDER_MODES:
-        raise ValueError(f"render_mode must be None or 'rgb_array', got {s.render_mode!r}")
-    if s.out_of_bounds not in OUT_OF_BOUNDS_POLICIES:
-        raise ValueError(f"out_of_bounds must be one of {OUT_OF_BOUNDS_POLICIES}, got {s.out_of_bounds!r}")
-    if s.camera is not None and not isinstance(s.camera, Camera):
-        raise TypeError(f"camera must be a hand_fit_env.Camera (e.g. Camera() for the Kinect v1 at 640x480, "
-                        f"Camera().scaled(0.5) for 320x240) or None, got {s.camera!r}")
-    if s.camera is not None:
-        s.camera.check_plausible()
-    positive_number("max_depth_mm", s.max_depth_mm)
-    integer("eval_workers", s.eval_workers)
-    integer("roi_margin_px", s.roi_margin_px, allow_none=True)
-    check_renderer_options(s.backend, s.tessellation, s.threads)
-    s.weights  # noqa: B018  (ObjectiveWeights checks the constants)
-    resolve_segment_band(s.segment_band_mm, recorded=True)
-    resolve_forearm_cut(s.forearm_cut_mm, True)

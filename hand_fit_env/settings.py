@@ -19,10 +19,20 @@ from typing import Any
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
+from hand_fit_env.forearm import resolve_forearm_cut
+from hand_fit_env.model import OUT_OF_BOUNDS_POLICIES
 from hand_fit_env.objective import ObjectiveWeights
+from hand_fit_env.observation import resolve_segment_band
+from hand_fit_env.render import check_renderer_options, check_tessellation
 from hand_fit_env.sequences import apply_mask, make_sequence
 from hand_fit_env.shape import HandShape, resolve_shape
-from optimizers.checks import integer
+from optimizers.checks import integer, positive_number
+
+#: the range of a positive float32 (normal numbers): frames are float32 millimetres
+_FLOAT32_TINY, _FLOAT32_MAX = 1.1754944e-38, 3.4028235e38
+
+#: the render modes besides ``None``
+RENDER_MODES = ("rgb_array",)
 
 #: settings that change the speed or how a run is watched, never its numbers (left out of a job's identity)
 RESULT_NEUTRAL = ("threads", "render_mode")
@@ -99,20 +109,40 @@ class EnvSettings:
     render_mode: str | None = None
 
     def __post_init__(self) -> None:
-        if self.tessellation is not None:
-            try:
-                tessellation = tuple(integer("tessellation", v, whole_floats=True) for v in self.tessellation)
-            except (TypeError, ValueError):
-                tessellation = None
-            if tessellation is None or len(tessellation) != 2:
-                raise ValueError(f"tessellation must be (slices, stacks), two integers >= 1, or None, got "
-                                 f"{self.tessellation!r}")
-            object.__setattr__(self, "tessellation", tessellation)
+        object.__setattr__(self, "tessellation", check_tessellation(self.tessellation))
         if self.model_path is not None:
             object.__setattr__(self, "model_path", str(self.model_path))
         if isinstance(self.sequence, os.PathLike):  # a recording as a pathlib.Path
             object.__setattr__(self, "sequence", os.fspath(self.sequence))
         object.__setattr__(self, "shape", resolve_shape(self.shape))
+        self._check()
+
+    def _check(self) -> None:
+        """Every check of these settings that needs nothing loaded, in one place: settings that exist are
+        valid (``gym.make``, the command line, bench jobs, ``replace`` all end here); ``ValueError`` or
+        ``TypeError`` say what was expected. What needs the sequence or the model loaded (a recording's
+        camera, the shape against the model) is checked by :meth:`~hand_fit_env.env_config.EnvConfig.build`."""
+        if self.render_mode is not None and self.render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {self.render_mode!r}")
+        if self.out_of_bounds not in OUT_OF_BOUNDS_POLICIES:
+            raise ValueError(f"out_of_bounds must be one of {OUT_OF_BOUNDS_POLICIES}, got {self.out_of_bounds!r}")
+        if self.camera is not None and not isinstance(self.camera, Camera):
+            raise TypeError(f"camera must be a hand_fit_env.Camera (e.g. Camera() for the Kinect v1 at 640x480, "
+                            f"Camera().scaled(0.5) for 320x240) or None, got {self.camera!r}")
+        if self.camera is not None:
+            self.camera.check_plausible()
+        positive_number("max_depth_mm", self.max_depth_mm)
+        if self.depth_scale is not None:
+            scale = positive_number("depth_scale", self.depth_scale)
+            if not _FLOAT32_TINY <= scale <= _FLOAT32_MAX:  # frames are float32 mm: 1e-300 would make every one 0
+                raise ValueError(f"depth_scale must be within {_FLOAT32_TINY:.3g}..{_FLOAT32_MAX:.3g} mm per stored "
+                                 f"unit (what float32 depth frames hold), got {self.depth_scale!r}")
+        integer("eval_workers", self.eval_workers)
+        integer("roi_margin_px", self.roi_margin_px, allow_none=True)
+        check_renderer_options(self.backend, self.tessellation, self.threads)
+        self.weights  # noqa: B018  (ObjectiveWeights checks the constants)
+        resolve_segment_band(self.segment_band_mm, recorded=True)
+        resolve_forearm_cut(self.forearm_cut_mm, True)
 
     @classmethod
     def from_kwargs(cls, sequence: Any = "paper-synthetic", **kwargs: Any) -> EnvSettings:

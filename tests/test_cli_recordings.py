@@ -224,6 +224,6 @@ def test_a_method_param_given_as_its_default_reuses_the_jobs(tmp_path, capsys):
     capsys.readouterr()
     assert main([*bench, "--method-param", "particles=60"]) == 0  # pso's default
     assert "1 already finished" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main([*bench, "--method-param", "particles=30"])
-    assert "params.particles=60 there, 30 now" in capsys.readouterr().err
+    assert main([*bench, "--method-param", "particles=30"]) == 0  # another configuration: a job of its own
+    assert "0 already finished" in capsys.readouterr().err
+    assert len(list((tmp_path / "out" / "jobs").glob("*.npz"))) == 2

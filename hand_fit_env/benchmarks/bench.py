@@ -55,7 +55,6 @@ from hand_fit_env.benchmarks.jobs import (
     write_output,
 )
 from hand_fit_env.calibration import calibrate
-from hand_fit_env.env_config import check_settings
 from hand_fit_env.files import ResultWriteError, write_atomic
 from hand_fit_env.model import HandModel
 from hand_fit_env.sequences import absolute_sequence_name
@@ -194,7 +193,6 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
         raise ValueError(f"evaluations_per_frame must be distinct integers >= 1, got {list(evaluations_per_frame)}")
     integer("frames", frames, allow_none=True, none_means="every frame")
     params = dict(params or {})
-    check_settings(env)
     # a recording by its absolute path: its job files are keyed by it, the same from any folder
     names = list(dict.fromkeys(absolute_sequence_name(n) for s in sequences for n in SEQUENCE_GROUPS.get(s, (s,))))
     if not names:

@@ -108,19 +108,20 @@ class BenchJob:
     def record(self) -> dict[str, Any]:
         """Everything that decides the job's result, JSON data: ``format`` (:data:`JOB_FORMAT`), ``method``
         (the spec as the summary names it), ``configuration`` (the made method's class and constructor
-        arguments with their defaults, :func:`optimizers.configuration.configuration`), ``params`` (the
-        keyword arguments given), ``seed``, ``evaluations_per_frame``, ``frames``, ``variant`` and the
+        arguments with their defaults, :func:`optimizers.configuration.configuration`: an argument given as
+        its default is the same job), ``seed``, ``evaluations_per_frame``, ``frames``, ``variant`` and the
         environment's :meth:`EnvSettings.identity` (what can change results: not the threads, nor how many
         jobs run at once)."""
         return {"format": JOB_FORMAT, "method": self.method,
-                "configuration": method_configuration(self.method_name, self.params), "params": dict(self.params),
-                "seed": self.seed, "evaluations_per_frame": self.evaluations_per_frame, "frames": self.frames,
+                "configuration": method_configuration(self.method_name, self.params), "seed": self.seed,
+                "evaluations_per_frame": self.evaluations_per_frame, "frames": self.frames,
                 "variant": self.variant, **self.env.identity()}
 
     def config(self) -> dict[str, Any]:
-        """What the job file's metadata holds under ``"bench_job"``: :meth:`record` and ``content`` (the
-        digests of the sequence's data and the method's code, :attr:`content`)."""
-        return {**self.record(), "content": dict(self.content)}
+        """What the job file's metadata holds under ``"bench_job"``: :meth:`record`, ``params`` (the keyword
+        arguments as given) and ``content`` (the digests of the sequence's data and the method's code,
+        :attr:`content`)."""
+        return {**self.record(), "params": dict(self.params), "content": dict(self.content)}
 
 
 def record_digest(record: dict[str, Any]) -> str:
@@ -333,6 +334,7 @@ def finished(out: Path, job: BenchJob, frames: int | None = None) -> bool:
     then = dict(meta.get("bench_job") or {})
     check_format(path, then)
     then_content = then.pop("content", None) or {}
+    then.pop("params", None)  # as given: the configuration is what counts
     now = job.record()
     if then != now:
         changed = ", ".join(_difference(k, then.get(k), now.get(k))

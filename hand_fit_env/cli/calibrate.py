@@ -10,7 +10,6 @@ from pathlib import Path
 from hand_fit_env.calibration import DEFAULT_FRAMES, DEFAULT_SPAN, DEFAULT_SWEEPS, calibrate
 from hand_fit_env.cli.options import add_env_options, check_scale_applies, env_settings, non_negative_int, positive_int
 from hand_fit_env.cli.track import SEQUENCE_HELP
-from hand_fit_env.env_config import check_settings
 from hand_fit_env.model import HandModel
 from hand_fit_env.sequences import MaskError, absolute_sequence_name
 from hand_fit_env.settings import CLI_DEFAULTS
@@ -18,7 +17,7 @@ from hand_fit_env.settings import CLI_DEFAULTS
 logger = logging.getLogger(__name__)
 
 #: calibration scores thousands of candidate shapes: the ray caster is its default backend
-CALIBRATE_DEFAULTS = CLI_DEFAULTS.replace(backend="raycast")
+CALIBRATE_DEFAULTS = CLI_DEFAULTS.replace(backend="raycast", tessellation=None)
 
 
 def add_calibrate(command) -> None:
@@ -43,8 +42,7 @@ def add_calibrate(command) -> None:
 
 def run_calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     try:
-        settings = env_settings(args, absolute_sequence_name(args.sequence))
-        check_settings(settings)
+        settings = env_settings(args, absolute_sequence_name(args.sequence))  # checked as it is made
         check_scale_applies(args, settings.load_sequence(HandModel(settings.model_path, settings.shape)))
     except MaskError as exc:
         parser.error(f"--mask {args.mask}: {exc}")

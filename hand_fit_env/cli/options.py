@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from hand_fit_env.camera import Camera
-from hand_fit_env.render import BACKENDS
+from hand_fit_env.render import BACKENDS, check_tessellation
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 from hand_fit_env.shape import HandShape
 
@@ -76,6 +76,24 @@ def _bounded_float(text: str, inclusive: bool) -> float:
     return value
 
 
+def number_text(text: str) -> float:
+    """A number as text (argparse type for the environment's options: its range is
+    :class:`~hand_fit_env.settings.EnvSettings`' to check, with the same message as ``gym.make``'s)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def integer_text(text: str) -> int:
+    """An integer as text (argparse type for the environment's options; the range is
+    :class:`~hand_fit_env.settings.EnvSettings`' to check)."""
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+
+
 def parse_scale(text: str) -> float:
     """An image scale of the 640x480 Kinect camera that gives whole pixels (``0.5`` -> 320x240)."""
     value = positive_float(text)
@@ -87,14 +105,15 @@ def parse_scale(text: str) -> float:
 
 
 def parse_tessellation(text: str) -> tuple[int, int] | None:
-    """``"12x6"`` -> ``(12, 6)``; ``"default"`` -> ``None`` (the model's own meshes)."""
+    """``"12x6"`` -> ``(12, 6)``; ``"default"`` -> ``None`` (the model's own meshes); the rules are
+    :func:`~hand_fit_env.render.check_tessellation`'s, as for every other way of giving it."""
     if text in ("", "default", "none"):
         return None
     try:
-        slices, stacks = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected SLICESxSTACKS such as 12x6, or 'default'; got {text!r}") from None
-    return slices, stacks
+        return check_tessellation(tuple(int(v) for v in text.lower().split("x")))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected SLICESxSTACKS such as 12x6 (slices >= 3, stacks >= 2), or "
+                                         f"'default'; got {text!r} ({exc})") from None
 
 
 def parse_band(text: str) -> float | str | None:
@@ -229,11 +248,12 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
     add("--backend", default=d.backend, choices=BACKENDS,
         help="renderer: egl (MuJoCo's OpenGL renderer, the reference), warp (the [warp] extra) or raycast "
              "(analytic ray casting, the [raycast] extra; much the fastest on a CPU)")
-    add("--tessellation", type=parse_tessellation, default=Default(d.tessellation),
+    meshes = d.tessellation if d.backend == "egl" else CLI_DEFAULTS.tessellation  # what egl gets unless given
+    add("--tessellation", type=parse_tessellation, default=Default(meshes),
         help=f"egl only (refused with the ray-tracing backends): primitive meshes SLICESxSTACKS, or 'default' for "
-             f"MuJoCo's 28x16 (default: {_shown(d.tessellation)})")
+             f"MuJoCo's 28x16 (default: {_shown(meshes)}, with --backend egl)")
     add("--threads", type=positive_int, default=d.threads, help=f"raycast only: {threads_help}")
-    add("--eval-workers", type=positive_int, default=d.eval_workers,
+    add("--eval-workers", type=integer_text, default=d.eval_workers,
         help="processes that score each batch, each with its own renderer")
     add("--roi-margin-px", type=parse_margin, default=d.roi_margin_px,
         help="egl: pixels around the observed hand that hypotheses are rendered in, or 'none' for the full frame "
@@ -245,9 +265,9 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
         help="observed pixels beyond the previous estimate's wrist plane moved this far towards the forearm are not "
              "the hand, or 'none' (never cut); 'auto': 15 for recordings and sequences drawn with a scene, a "
              "synthetic hand alone is not cut")
-    add("--max-depth-mm", type=positive_float, default=d.max_depth_mm,
+    add("--max-depth-mm", type=number_text, default=d.max_depth_mm,
         help="observed pixels farther than this are no data")
-    add("--depth-scale", type=positive_float, default=d.depth_scale,
+    add("--depth-scale", type=number_text, default=d.depth_scale,
         help="recordings only: millimetres per stored depth unit, e.g. 1000 for depth in metres (default: the "
              "recording's intrinsics.json value, else 1)")
     add("--mask", default=d.mask, metavar="FILE",
@@ -265,8 +285,8 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
                             ("lambda_m", "weight of the smoothness term Em (eq. 1)"),
                             ("depth_clamp_mm", "depth difference clamp T_d of Ed, in mm (eq. 1)"),
                             ("lambda_e", "likelihood exp(-lambda_e E) scale (eq. 2)")):
-        add("--" + name.replace("_", "-"), type=non_negative_float, default=getattr(d, name), help=help_text)
-    add("--dropout-rim-px", type=non_negative_int, default=d.dropout_rim_px,
+        add("--" + name.replace("_", "-"), type=number_text, default=getattr(d, name), help=help_text)
+    add("--dropout-rim-px", type=integer_text, default=d.dropout_rim_px,
         help="ours, not the paper's: observed no-data pixels within this many pixels (4-neighbour steps) of the "
              "observed hand add to no sum of E, as depth sensors lose silhouette edges; 0: the paper's objective")
 

@@ -20,7 +20,6 @@ from hand_fit_env.cli.options import (
     parse_scale,
     positive_int,
 )
-from hand_fit_env.env_config import check_settings
 from hand_fit_env.files import ResultWriteError
 from hand_fit_env.model import HandModel
 from hand_fit_env.render import BACKENDS
@@ -128,8 +127,7 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     try:
         params = method_params(args.method_param)
         # a recording by absolute path, so that hand-fit show works from any folder
-        settings = env_settings(args, absolute_sequence_name(args.sequence))
-        check_settings(settings)
+        settings = env_settings(args, absolute_sequence_name(args.sequence))  # checked as it is made
     except ValueError as exc:
         parser.error(str(exc))
     optimizer = make_optimizer(parser, args.method, params)

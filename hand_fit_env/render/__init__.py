@@ -48,4 +48,4 @@ def make_renderer(
 
 
 __all__ = ["BACKENDS", "DepthRenderer", "EGLDepthRenderer", "EGL_HELP", "FusedDepthRenderer", "RAYCAST_HELP",
-           "RendererError", "check_renderer_options", "make_renderer"]
+           "RendererError", "check_renderer_options", "check_tessellation", "make_renderer"]
