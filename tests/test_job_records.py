@@ -155,3 +155,20 @@ def test_the_summary_names_each_method_s_parameters(tmp_path):
     text = (out / "summary.md").read_text()
     assert '- `pso(particles=12)`: `{"iterations": 5, "particles": 12}`' in text
     assert "method_params" in (out / "summary.csv").read_text().splitlines()[0]
+
+
+def test_seeds_as_a_count_or_as_the_seeds_themselves():
+    from hand_fit_env.benchmarks.bench import seed_list
+    from hand_fit_env.cli.options import parse_seeds
+
+    assert seed_list(3) == [0, 1, 2] and seed_list([101, 100]) == [100, 101]
+    assert parse_seeds("3") == 3 and parse_seeds("100,101") == [100, 101] and parse_seeds("100-103,7") == [
+        100, 101, 102, 103, 7]
+    for bad in ([], [1, 1], [-1]):
+        with pytest.raises(ValueError):
+            seed_list(bad)
+    import argparse
+
+    for bad in ("0", "a", "5-3", "1,1", "-2"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            parse_seeds(bad)

@@ -79,16 +79,22 @@ def test_the_tuning_script_parses_its_variants_and_refuses_the_reported_seeds():
 
 
 @pytest.mark.slow
-def test_the_tuning_script_tracks_each_variant_on_the_tuning_seeds():
+def test_the_tuning_script_tracks_each_variant_on_the_tuning_seeds_through_the_bench(tmp_path):
     pytest.importorskip("numba")
-    done = subprocess.run([sys.executable, str(SCRIPTS / "tune_search.py"), "pso:particles=10", "--sequences",
-                           "paper-synthetic-noisy", "--seeds", "100", "--frames", "2", "--budget", "20", "--jobs", "1",
-                           "--env", "dropout_rim_px=2"],
-                          capture_output=True, text=True, timeout=600, env=os.environ | {"MUJOCO_GL": "egl"})
+    command = [sys.executable, str(SCRIPTS / "tune_search.py"), "pso:particles=10", "pso(particles=12)",
+               "--sequences", "paper-synthetic-noisy", "--seeds", "100", "--frames", "2", "--budget", "20",
+               "--jobs", "1", "--env", "dropout_rim_px=2", "--out", str(tmp_path / "tuning")]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=600, env=os.environ | {"MUJOCO_GL": "egl"})
     assert done.returncode == 0, done.stderr
-    row = re.search(r"^\| pso:particles=10 \| ([0-9.]+) \| ([0-9.]+) \|$", done.stdout, re.M)
-    assert row is not None and row.group(1) == row.group(2) and float(row.group(1)) > 0, done.stdout
+    for variant in (r"pso:particles=10", r"pso\(particles=12\)"):
+        row = re.search(rf"^\| {variant} \| ([0-9.]+) \| ([0-9.]+) \|$", done.stdout, re.M)
+        assert row is not None and row.group(1) == row.group(2) and float(row.group(1)) > 0, done.stdout
     assert "env {'dropout_rim_px': 2}" in done.stdout
+    jobs = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "tuning" / "jobs").glob("*.npz")}
+    assert len(jobs) == 2 and all("seed100" in name for name in jobs)  # bench job files, the tuning seed
+    again = subprocess.run(command, capture_output=True, text=True, timeout=600, env=os.environ | {"MUJOCO_GL": "egl"})
+    assert again.returncode == 0 and again.stdout.split("wall time")[0] == done.stdout.split("wall time")[0]
+    assert {p.name: p.stat().st_mtime_ns for p in (tmp_path / "tuning" / "jobs").glob("*.npz")} == jobs  # read back
 
 
 def test_the_joint_slice_refuses_bad_offsets_and_groups():

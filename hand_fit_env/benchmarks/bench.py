@@ -80,7 +80,8 @@ class BenchPlan:
         jobs: every job, in order (sequence, budget, seed, method).
         frames: frames each sequence's jobs track.
         out: the results folder.
-        methods, sequences, seeds, budgets: as asked (``suite`` expanded).
+        methods, sequences, budgets: as asked (``suite`` expanded).
+        seeds: the seeds each method runs with, sorted (``plan(seeds=3)``: ``[0, 1, 2]``).
         env: the environment of every job, but for its sequence.
         reference: the method others are compared with in the summary, or ``None``.
         plots: whether :func:`summarise` draws the plots.
@@ -96,7 +97,7 @@ class BenchPlan:
     out: Path
     methods: list[str]
     sequences: list[str]
-    seeds: int
+    seeds: list[int]
     budgets: list[int]
     env: EnvSettings
     reference: str | None
@@ -152,7 +153,7 @@ class BenchOutcome:
     failures: list[tuple[BenchJob, BaseException]] = field(default_factory=list)
 
 
-def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",), *, seeds: int = 3,
+def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",), *, seeds: int | Sequence[int] = 3,
          evaluations_per_frame: Sequence[int] = (1800,), env: EnvSettings = CLI_DEFAULTS, frames: int | None = None,
          params: dict[str, Any] | None = None, out: str | os.PathLike[str] = "results", reference: str | None = None,
          plots: bool = True, metric: str = report.DEFAULT_METRIC, calibrate: bool = False) -> BenchPlan:
@@ -165,7 +166,8 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
             sets, each its own rows (named by its canonical spec, :func:`~optimizers.configuration.method_label`).
         sequences: suite names or recordings; ``"suite"`` stands for the whole suite, ``"shapes"`` for
             the shape-mismatch suite.
-        seeds: seeds ``0 .. seeds - 1`` per method.
+        seeds: a count ``N`` (seeds ``0 .. N - 1`` per method) or the seeds themselves (``[100, 101]``:
+            tuning seeds kept apart from the reported ones; distinct integers >= 0).
         evaluations_per_frame: budgets per frame (several: a budget sweep).
         env: the environment (its ``sequence`` is replaced by each of ``sequences``). A raycast
             environment without ``threads`` gets none here: :func:`run` leaves that to the runner.
@@ -187,7 +189,7 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     methods = list(specs)
     if metric not in report.METRICS:
         raise ValueError(f"metric {metric!r}: expected one of {', '.join(report.METRICS)}")
-    integer("seeds", seeds)
+    seeds = seed_list(seeds)
     budgets = [integer("evaluations_per_frame", b) for b in evaluations_per_frame]
     if not budgets or len(set(budgets)) != len(budgets):
         raise ValueError(f"evaluations_per_frame must be distinct integers >= 1, got {list(evaluations_per_frame)}")
@@ -213,9 +215,19 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
     reference = (method_label(*parse_method_spec(reference)) if reference
                  else report.DEFAULT_REFERENCE if report.DEFAULT_REFERENCE in methods else None)
     jobs = [BenchJob(m, seed, b, envs[name], frames, specs[m][1], content={"sequence": data[name], "method": code[m]})
-            for name in names for b in budgets for seed in range(seeds) for m in methods]
+            for name in names for b in budgets for seed in seeds for m in methods]
     return BenchPlan(jobs, lengths, folder, methods, names, seeds, budgets, env, reference, plots, metric,
                      bool(calibrate), truths)
+
+
+def seed_list(seeds: int | Sequence[int]) -> list[int]:
+    """``3`` -> ``[0, 1, 2]``; a list of distinct integers >= 0 -> sorted; ``ValueError`` otherwise."""
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        return list(range(integer("seeds", seeds)))
+    values = [integer("seed", s, minimum=0) for s in seeds]
+    if not values or len(set(values)) != len(values):
+        raise ValueError(f"seeds must be a count >= 1 or distinct integers >= 0, got {list(seeds)}")
+    return sorted(values)
 
 
 def _check_methods(methods: Sequence[str], reference: str | None,

@@ -20,6 +20,7 @@ from hand_fit_env.cli.options import (
     given,
     method_params,
     parse_int_list,
+    parse_seeds,
     positive_int,
 )
 from hand_fit_env.sequences.suite import SUITE
@@ -56,7 +57,9 @@ def add_bench(command) -> None:
     add("--sequence", default="paper-synthetic",
         help="comma-separated sequence names or recordings; 'suite' stands for the benchmark suite "
              f"({', '.join(SUITE)}), 'shapes', 'scenes', 'events' and 'foreign' for theirs (docs/scenes.md)")
-    add("--seeds", type=positive_int, default=3, help="number of seeds per method (0 .. N-1)")
+    add("--seeds", type=parse_seeds, default=3,
+        help="seeds per method: a count N (seeds 0 .. N-1), or the seeds themselves, e.g. 100,101 or 100-104 "
+             "(tuning seeds kept apart from the reported 0 .. N-1)")
     add("--evaluations-per-frame", type=parse_int_list, default=[1800],
         help="budget per frame; a comma-separated list runs a budget sweep (default: 1800)")
     add("--frames", type=positive_int, default=None,

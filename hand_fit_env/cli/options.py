@@ -163,6 +163,24 @@ def parse_int_list(text: str) -> list[int]:
     return values
 
 
+def parse_seeds(text: str) -> int | list[int]:
+    """``"3"`` -> ``3`` (seeds 0, 1, 2); ``"100,101"`` -> ``[100, 101]``; ``"100-103"`` -> ``[100, 101, 102, 103]``."""
+    text = text.strip()
+    try:
+        if "," not in text and "-" not in text:
+            return positive_int(text)
+        seeds: list[int] = []
+        for part in filter(None, (p.strip() for p in text.split(","))):
+            first, dash, last = part.partition("-")
+            seeds += list(range(int(first), int(last) + 1)) if dash else [int(first)]
+    except (ValueError, argparse.ArgumentTypeError):
+        raise argparse.ArgumentTypeError(f"expected a count such as 3, or seeds such as 100,101 or 100-104; got "
+                                         f"{text!r}") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"expected distinct seeds >= 0, got {text!r}")
+    return seeds
+
+
 def positive_int_list(text: str) -> list[int]:
     """``"1,2"`` -> ``[1, 2]``: comma-separated integers >= 1."""
     values = parse_int_list(text)
