@@ -7,7 +7,8 @@ A run folder holds:
   threads, segmentation band, maximum depth, depth scale, mask file) and the run (method and its
   parameters, seed, evaluations per frame, frames);
 - ``estimates.npz``: the :class:`~hand_fit_env.results.TrackResult` (poses, per-frame errors,
-  evaluations, wall times);
+  evaluations, wall times) with the run's job record in its metadata (``"bench_job"``, the format of a bench
+  job file: :mod:`hand_fit_env.benchmarks.jobs`);
 - ``estimates.csv``: one row per frame, ``frame`` then the pose in the model's DOF names (mm, degrees);
 - ``errors.csv``: per frame ``matching_error``, ``joint_angle_error_deg`` (empty without ground
   truth), ``keypoint_error_mm`` (the mean 3-D error over the sequence's keypoints; empty without
@@ -41,11 +42,14 @@ RUN_FILE = "run.json"
 
 
 def write_run(out: Path, env: Any, result: Any, settings: dict[str, Any], strip_frames: Sequence[int] | None = None,
-              video: bool = True, observed_pixels: Sequence[int] | None = None) -> list[Path]:
-    """Write a run folder for ``result`` (tracked on ``env``), every file atomically; returns the files written."""
+              video: bool = True, observed_pixels: Sequence[int] | None = None,
+              record: dict[str, Any] | None = None) -> list[Path]:
+    """Write a run folder for ``result`` (tracked on ``env``), every file atomically; returns the files written.
+    ``record``: the run's job record (:meth:`~hand_fit_env.benchmarks.jobs.BenchJob.config`), kept in
+    ``estimates.npz``'s metadata under ``"bench_job"`` as a bench job file keeps it."""
     out.mkdir(parents=True, exist_ok=True)
     base = env.unwrapped
-    result.save(out / "estimates.npz")
+    result.save(out / "estimates.npz", extra_meta=None if record is None else {"bench_job": record})
     write_atomic(out / RUN_FILE, json.dumps(settings, indent=1) + "\n")
     poses = ([t, *(f"{v:.6f}" for v in pose)] for t, pose in enumerate(result.estimates))
     write_atomic(out / "estimates.csv", _csv(["frame", *base.model.dof_names], poses))

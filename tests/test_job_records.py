@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from helpers import install_fake_plugin, readable
 
@@ -172,3 +173,20 @@ def test_seeds_as_a_count_or_as_the_seeds_themselves():
     for bad in ("0", "a", "5-3", "1,1", "-2"):
         with pytest.raises(argparse.ArgumentTypeError):
             parse_seeds(bad)
+
+
+def test_a_track_run_and_a_bench_job_share_one_record_and_one_result(tmp_path):
+    pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
+    from hand_fit_env import TrackResult
+
+    common = ["--scale", "0.25", "--backend", "raycast", "--threads", "1", "--evaluations-per-frame", "60",
+              "--frames", "2"]
+    assert main(["track", "--method", "pso", "--seed", "0", "--reinitialise", "auto", *common, "--no-video",
+                 "--quiet", "--out", str(tmp_path / "run")]) == 0
+    assert main(["bench", "--methods", "pso", "--seeds", "1", *common, "--no-plots", "--quiet",
+                 "--out", str(tmp_path / "bench")]) == 0
+    run = tmp_path / "run" / "estimates.npz"
+    (job,) = (tmp_path / "bench" / "jobs").glob("*.npz")
+    ran, benched = TrackResult.load_meta(run)["bench_job"], TrackResult.load_meta(job)["bench_job"]
+    assert ran["format"] == 2 and ran == benched  # the record, the arguments given, the content digests
+    np.testing.assert_array_equal(TrackResult.load(run).estimates, TrackResult.load(job).estimates)

@@ -54,6 +54,8 @@ JOBS_FOLDER = "jobs"
 #: the job file format this version writes and reads: 2 (a record keyed by its digest); files without a
 #: ``"format"`` in their ``bench_job`` metadata are format 1 (before job records) and are refused
 JOB_FORMAT = 2
+#: ``BenchJob.reinitialise`` -> :func:`~hand_fit_env.tracking.track`'s ``reinitialise``
+REINITIALISE = {"auto": "auto", "on": True, "off": False}
 #: a format-2 file name ends with ``__`` and the record digest's first 10 hex digits
 _KEYED = re.compile(r"__[0-9a-f]{10}$")
 logger = logging.getLogger(__name__)
@@ -76,6 +78,8 @@ class BenchJob:
     frames: int | None = None
     params: dict[str, Any] = field(default_factory=dict, hash=False)
     variant: str = ""
+    #: :func:`~hand_fit_env.tracking.track`'s ``reinitialise``: ``"auto"`` (the bench's), ``"on"`` or ``"off"``
+    reinitialise: str = "auto"
     #: digests of what the job reads beyond its settings (``"sequence"``: :func:`sequence_digest`,
     #: ``"method"``: :func:`method_digest`), filled by :func:`~hand_fit_env.benchmarks.bench.plan`
     content: dict[str, str] = field(default_factory=dict, hash=False, compare=False)
@@ -111,11 +115,12 @@ class BenchJob:
         arguments with their defaults, :func:`optimizers.configuration.configuration`: an argument given as
         its default is the same job), ``seed``, ``evaluations_per_frame``, ``frames``, ``variant`` and the
         environment's :meth:`EnvSettings.identity` (what can change results: not the threads, nor how many
-        jobs run at once)."""
+        jobs run at once), ``reinitialise``. ``hand-fit track`` writes the same record into its run's
+        ``estimates.npz``: a run and a bench job share one format."""
         return {"format": JOB_FORMAT, "method": self.method,
                 "configuration": method_configuration(self.method_name, self.params), "seed": self.seed,
                 "evaluations_per_frame": self.evaluations_per_frame, "frames": self.frames,
-                "variant": self.variant, **self.env.identity()}
+                "variant": self.variant, "reinitialise": self.reinitialise, **self.env.identity()}
 
     def config(self) -> dict[str, Any]:
         """What the job file's metadata holds under ``"bench_job"``: :meth:`record`, ``params`` (the keyword
@@ -273,7 +278,8 @@ def run_job(job: BenchJob, progress: FrameProgress | None = None) -> JobOutput:
             raise ValueError(f"job {job.key}: the sequence {job.sequence} this worker loaded (digest {loaded}) is not "
                              f"the one planned ({planned}): its files differ on this machine")
         result = track(env, optimizers.make(job.method_name, **job.params), job.evaluations_per_frame,
-                       seed=job.seed, max_frames=job.frames, progress=report)
+                       seed=job.seed, max_frames=job.frames, progress=report,
+                       reinitialise=REINITIALISE[job.reinitialise])
     finally:
         env.close()
     data = result.npz_bytes(timing=False, extra_meta={"bench_job": job.config()})

@@ -25,7 +25,7 @@ from hand_fit_env.model import HandModel
 from hand_fit_env.render import BACKENDS
 from hand_fit_env.runs import default_strip_frames, show_run, write_run
 from hand_fit_env.sequences import MaskError, absolute_sequence_name
-from hand_fit_env.settings import CLI_DEFAULTS
+from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 from hand_fit_env.tracking import track
 
 logger = logging.getLogger(__name__)
@@ -121,6 +121,16 @@ def _frames_to_track(parser: argparse.ArgumentParser, args: argparse.Namespace, 
     return frames, strip
 
 
+def _job_record(args: argparse.Namespace, params: dict, settings: EnvSettings, frames: int, base) -> dict:
+    """The run as a bench job's record (:meth:`BenchJob.config`): the same format as a bench job file."""
+    from hand_fit_env.benchmarks.jobs import BenchJob, method_digest, sequence_digest
+
+    job = BenchJob(args.method, args.seed, args.evaluations_per_frame, settings, frames, params,
+                   reinitialise=args.reinitialise,
+                   content={"sequence": sequence_digest(base.sequence), "method": method_digest(args.method, params)})
+    return job.config()
+
+
 def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     import optimizers
 
@@ -170,7 +180,7 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                        reinitialise=reinitialise)
         pixels = [int(np.count_nonzero(base.observed_frame(t))) for t in range(result.num_frames)]
         written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,
-                            observed_pixels=pixels)
+                            observed_pixels=pixels, record=_job_record(args, params, settings, frames, base))
     except OSError as exc:  # a full disk, a folder gone: the run is lost, say where and why
         parser.exit(1, f"{parser.prog}: error: {ResultWriteError(out, exc)}\n")
     finally:
