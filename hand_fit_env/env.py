@@ -154,7 +154,7 @@ class HandFitEnv(gym.Env, EzPickle):
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         self._check_running()
         pose = self._check_pose(action, "action")
-        terms = self._ready_evaluator().terms(pose[None, :])
+        terms = self._score(pose[None, :])
         info = self._get_info(matching_error=float(terms.E[0]), Ed=float(terms.Ed[0]), Es=float(terms.Es[0]),
                               Em=float(terms.Em[0]))
         if self.sequence.ground_truth is not None:
@@ -173,7 +173,7 @@ class HandFitEnv(gym.Env, EzPickle):
             self._evaluator.set_frame(self._observed, self._previous)
             info["next_frame"] = self._t
             info["next_observed_pixels"] = int(np.count_nonzero(self._observed))
-        return self._observation(), -float(terms.E[0]), terminated, False, info
+        return self._observation(), 0.0 - float(terms.E[0]), terminated, False, info  # 0.0, not -0.0, for E = 0
 
     def render(self) -> np.ndarray | None:
         """``rgb_array``: :func:`~hand_fit_env.drawing.draw_frame` of the current frame and estimate, uint8
@@ -216,17 +216,22 @@ class HandFitEnv(gym.Env, EzPickle):
         """
         self._check_running()
         batch = self.model.check_poses(poses, name="poses", out_of_bounds=self.out_of_bounds)
+        terms = self._score(batch)
+        self._frame_evaluations += batch.shape[0]
+        self._total_evaluations += batch.shape[0]
+        return terms
+
+    def _score(self, batch: np.ndarray) -> ErrorTerms:
+        """The evaluator's terms of ``batch`` ``(N, D)``, one batch at a time (``RuntimeError`` for a second
+        thread while one scores)."""
         if not self._scoring.acquire(blocking=False):
             raise RuntimeError("evaluate() was called on this environment while another thread was scoring a batch "
                                "on it: an environment scores one batch at a time (its renderer's buffers are "
                                "shared); make one environment per thread, or use a vector env")
         try:
-            terms = self._ready_evaluator().terms(batch)
-            self._frame_evaluations += batch.shape[0]
-            self._total_evaluations += batch.shape[0]
+            return self._ready_evaluator().terms(batch)
         finally:
             self._scoring.release()
-        return terms
 
     def evaluate(self, poses: np.ndarray) -> np.ndarray:
         """Matching errors ``E`` ``(N,)`` float64 of ``poses`` ``(N, D)`` (mm, degrees)."""

@@ -444,9 +444,14 @@ def _check_asked(poses: object, optimizer: Optimizer, space: SearchSpace, left: 
 
 
 def _check_estimate(pose: object, optimizer: Optimizer, space: SearchSpace) -> np.ndarray:
-    """``estimate()``'s pose as a finite float64 ``(D,)`` in bounds; else OptimizerError."""
-    arr = np.asarray(pose, dtype=np.float64) if np.asarray(pose).dtype != object else None
-    if arr is None or arr.shape != space.lower.shape or not np.all(np.isfinite(arr)):
+    """``estimate()``'s pose as a finite float64 ``(D,)`` in bounds (real numbers, as :func:`_check_asked`
+    wants them: a complex pose is refused, not cast); else OptimizerError."""
+    given = np.asarray(pose)
+    if given.dtype.kind not in REAL_KINDS:
+        raise OptimizerError(f"{_who(optimizer)}: estimate() returned dtype {given.dtype}; expected a real "
+                             f"({space.dim},) pose")
+    arr = given.astype(np.float64, copy=False)
+    if arr.shape != space.lower.shape or not np.all(np.isfinite(arr)):
         raise OptimizerError(f"{_who(optimizer)}: estimate() must return a finite ({space.dim},) pose, got "
                              f"{pose!r}")
     if np.any(arr < space.lower) or np.any(arr > space.upper):

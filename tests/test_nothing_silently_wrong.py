@@ -153,3 +153,50 @@ def test_list_shows_a_plugin_that_cannot_be_imported_with_its_error_and_every_ot
     broken = [line for line in lines if line.startswith("broken ")]
     assert len(broken) == 1 and "cannot be loaded" in broken[0] and "not_a_module_anywhere" in broken[0]
     assert any(line.startswith("psopf-map ") for line in lines) and any(line.startswith("pso ") for line in lines)
+
+
+def test_a_usage_error_is_one_line_and_no_command_shows_the_usage(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["track", "--frames", "x"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and "usage:" not in err
+    assert "argument --frames" in err and "hand-fit track --help" in err
+    with pytest.raises(SystemExit):
+        main([])
+    assert "usage: hand-fit" in capsys.readouterr().err
+
+
+def test_a_perfect_step_is_rewarded_0_not_minus_0():
+    env = gym.make("HandFit-v0", camera=SMALL, backend="raycast", threads=1)
+    try:
+        _, info = env.reset(seed=0)
+        _, reward, *_ = env.step(info["initial_pose"])
+        assert reward == 0.0 and str(reward) == "0.0"
+    finally:
+        env.close()
+
+
+def test_a_recording_folder_sorts_tied_names_by_name_refuses_a_fifo_and_unknown_intrinsics(tmp_path, caplog):
+    import os
+
+    import cv2
+
+    from hand_fit_env.sequences import load_recording
+    from hand_fit_env.sequences.recorded import SequenceFileError
+
+    folder = tmp_path / "rec"
+    folder.mkdir()
+    frame = np.full((120, 160), 700, np.uint16)
+    for name, value in (("f01.png", 701), ("f1.png", 702), ("f2.png", 703)):  # f01 and f1 tie as numbers
+        cv2.imwrite(str(folder / name), frame * 0 + value)
+    loaded = load_recording(folder)
+    assert [Path(p).name for p in loaded.files] == ["f01.png", "f1.png", "f2.png"]
+    assert "no intrinsics.json; assuming the Kinect v1 camera scaled to 160 x 120" in caplog.text
+    (folder / "intrinsics.json").write_text(json.dumps({"fx": 143.9, "fy": 143.9, "cx": 80, "cy": 60, "width": 160,
+                                                         "height": 120, "distortion": [0.1, 0, 0, 0]}))
+    with pytest.raises(SequenceFileError, match="unknown keys \\['distortion'\\].*without distortion"):
+        load_recording(folder)
+    (folder / "intrinsics.json").unlink()
+    os.mkfifo(folder / "f3.png")
+    with pytest.raises(SequenceFileError, match="not regular files"):
+        load_recording(folder)

@@ -180,3 +180,27 @@ def test_importing_the_environment_loads_no_search_method():
     assert {m for m in loaded if m.startswith("optimizers.")} <= {
         "optimizers.builtins", "optimizers.checks", "optimizers.protocol", "optimizers.registry",
         "optimizers.tracking"}
+
+
+def test_an_estimate_of_complex_numbers_is_refused_as_ask_refuses_them():
+
+    import optimizers
+
+    class Complex(optimizers.Optimizer):
+        def start(self, space, initial_pose, budget, rng):
+            self.pose = np.asarray(initial_pose, dtype=float)
+
+        def begin_frame(self):
+            pass
+
+        def ask(self):
+            return self.pose[None, :]
+
+        def tell(self, errors):
+            pass
+
+        def estimate(self):
+            return self.pose + 0j
+
+    with pytest.raises(optimizers.OptimizerError, match="estimate\\(\\) returned dtype complex128"):
+        optimizers.track(Quadratic(), Complex(), 4, seed=0)

@@ -538,6 +538,7 @@ def _submit(runner: Runner, queue: list[BenchJob], in_flight: dict[Future, Bench
         if any(job.key in alone for job in in_flight.values()) or (queue[0].key in alone and in_flight):
             return False
         job = queue.pop(0)
+        logger.info(f"start {job.key}")  # a job that kills the process it runs in is named before it does
         try:
             future = runner.executor.submit(run_job, dataclasses.replace(job, env=threads_per_job(job.env, runner)),
                                             runner.progress)

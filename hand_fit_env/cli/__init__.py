@@ -18,10 +18,20 @@ from hand_fit_env.cli.messages import messages_to_stderr
 from hand_fit_env.cli.options import HelpFormatter
 
 
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (and a pointer to ``--help``), not the usage text
+    first; the usage is shown where no command was given at all."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        if "the following arguments are required: command" in message:
+            super().error(message)
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``hand-fit`` parser; each subcommand's ``func(parser, args)`` is in its defaults."""
-    parser = argparse.ArgumentParser(prog="hand-fit", description="hand-fit-env: hand tracking from depth",
-                                     formatter_class=HelpFormatter)
+    parser = Parser(prog="hand-fit", description="hand-fit-env: hand tracking from depth",
+                    formatter_class=HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
 
     def command(name: str, func, **kwargs) -> argparse.ArgumentParser:

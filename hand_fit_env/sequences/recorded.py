@@ -40,6 +40,7 @@ file; a bad ``depth_scale`` argument is a plain ``ValueError``.
 from __future__ import annotations
 
 import json
+import logging
 import re
 import zipfile
 import zlib
@@ -53,11 +54,15 @@ from hand_fit_env.camera import Camera
 from hand_fit_env.keypoints import keypoint_indices
 from hand_fit_env.sequences.base import DepthSequence
 
+logger = logging.getLogger(__name__)
+
 #: the NYU hand pose dataset's depth camera (Tompson et al. 2014), 640 x 480
 NYU_CAMERA = Camera(fx=588.036865, fy=587.075073, cx=320.0, cy=240.0, width=640, height=480)
 ENCODINGS = ("mm16", "nyu")
 #: the keys of ``intrinsics.json`` that give the camera (all of them or none)
 CAMERA_KEYS = ("fx", "fy", "cx", "cy", "width", "height")
+#: every key ``intrinsics.json`` may hold
+INTRINSICS_KEYS = (*CAMERA_KEYS, "depth_scale", "encoding")
 #: float depth (after ``depth_scale``) with most valid values below this many mm is refused as metres-like
 MIN_PLAUSIBLE_MM = 10.0
 
@@ -66,9 +71,10 @@ class SequenceFileError(ValueError):
     """A recorded sequence could not be read; the message names the file and the problem."""
 
 
-def natural_key(path: Path) -> list[Any]:
-    """Sort key: digit runs compare as numbers (``f2`` < ``f10``)."""
-    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", path.name)]
+def natural_key(path: Path) -> tuple[list[Any], str]:
+    """Sort key: digit runs compare as numbers (``f2`` < ``f10``); names that tie so (``f1``, ``f01``) in the
+    order of their full names, never the directory's."""
+    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", path.name)], path.name
 
 
 def load_recording(path: str | Path, encoding: str | None = None, camera: Camera | None = None,
@@ -109,6 +115,10 @@ def _read_intrinsics(folder: Path) -> dict[str, Any] | None:
         raise SequenceFileError(f"{path}: not readable JSON ({exc})") from None
     if not isinstance(data, dict):
         raise SequenceFileError(f"{path}: expected a JSON object with fx, fy, cx, cy, width, height")
+    unknown = sorted(set(data) - set(INTRINSICS_KEYS))
+    if unknown:
+        raise SequenceFileError(f"{path}: unknown keys {unknown}; the keys are {', '.join(INTRINSICS_KEYS)} (the "
+                                "camera model is a pinhole without distortion: undistort the frames first)")
     return data
 
 
@@ -151,6 +161,9 @@ def _camera_from(intrinsics: dict[str, Any] | None, source: Path, shape: tuple[i
                 "camera only scales to 4:3 sizes. Add intrinsics.json (fx, fy, cx, cy, width, height)"
             ) from None
         origin = "the default Kinect v1 camera"
+        logger.warning(f"{source}: no intrinsics.json; assuming the Kinect v1 camera scaled to {width} x {height} "
+                       f"(fx = fy = {camera.fx:.1f}, cx = {camera.cx:.1f}, cy = {camera.cy:.1f}); a recording made "
+                       "with another focal length needs its own intrinsics.json")
     if camera.shape != (height, width):
         raise SequenceFileError(
             f"{source}: frames are {width} x {height} but {origin} is {camera.width} x {camera.height}; "
@@ -280,6 +293,10 @@ def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name
     files = sorted((p for p in folder.iterdir() if p.suffix.lower() == ".png"), key=natural_key)
     if not files:
         raise SequenceFileError(f"{folder}: no .png frames in this folder")
+    irregular = [p.name for p in files if not p.is_file()]  # a FIFO would block the read forever
+    if irregular:
+        raise SequenceFileError(f"{folder}: {irregular[:3]} are not regular files (a pipe, a device or a folder); "
+                                "a recording's frames are PNG files")
     scale = _depth_scale(intrinsics, folder / "intrinsics.json", depth_scale)
     frames = []
     for path in files:
