@@ -152,6 +152,9 @@ def calibrate(settings: EnvSettings, frames: int = DEFAULT_FRAMES, *, span: int 
     for name, value in (("frames", frames), ("span", span), ("sweeps", sweeps),
                         ("evaluations_per_frame", evaluations_per_frame)):
         integer(name, value)
+    if frames > span:
+        raise ValueError(f"frames {frames} > span {span}: the frames are chosen among the first span frames; give "
+                         f"--frames at most {span}, or a longer --span")
     started = time.perf_counter()
     chosen, tracked, frame_set = _initial_poses(settings, frames, span, evaluations_per_frame, seed)
     shape = settings.shape or HandShape()

@@ -200,3 +200,52 @@ def test_a_recording_folder_sorts_tied_names_by_name_refuses_a_fifo_and_unknown_
     os.mkfifo(folder / "f3.png")
     with pytest.raises(SequenceFileError, match="not regular files"):
         load_recording(folder)
+
+
+def _interrupted(argv: list[str], after: str, tmp_path: Path) -> subprocess.CompletedProcess:
+    """``hand-fit argv`` in a process of its own, sent SIGINT once a stderr line holds ``after``."""
+    import os
+    import signal
+
+    process = subprocess.Popen([sys.executable, "-m", "hand_fit_env", *argv], stderr=subprocess.PIPE, text=True,
+                               cwd=tmp_path, env=os.environ | {"MUJOCO_GL": "egl"})
+    lines = []
+    for line in process.stderr:
+        lines.append(line)
+        if after in line:
+            process.send_signal(signal.SIGINT)
+            break
+    rest = process.communicate(timeout=120)[1]
+    return subprocess.CompletedProcess(argv, process.returncode, "", "".join(lines) + rest)
+
+
+@pytest.mark.slow
+def test_an_interrupted_track_says_so_in_one_line_and_writes_no_half_run(tmp_path):
+    pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
+    done = _interrupted(["track", "--backend", "raycast", "--threads", "1", "--scale", "0.25", "--method", "pso",
+                         "--evaluations-per-frame", "600", "--out", "run"], "frame 11/", tmp_path)
+    assert done.returncode == 130, done.stderr
+    assert "interrupted after" in done.stderr and "nothing was written" in done.stderr
+    assert "Traceback" not in done.stderr and not (tmp_path / "run" / "estimates.npz").exists()
+
+
+@pytest.mark.slow
+def test_an_interrupted_calibration_says_so_in_one_line(tmp_path):
+    pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
+    done = _interrupted(["calibrate", "--sequence", "fast-motion@shape1", "--scale", "0.25", "--threads", "1",
+                         "--out", "shape.json"], "frame 1/", tmp_path)
+    assert done.returncode == 130, done.stderr
+    assert "interrupted while calibrating" in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "shape.json").exists()
+
+
+def test_calibrate_refuses_more_frames_than_its_span_and_an_unwritable_out_before_it_runs(tmp_path, capsys):
+    not_a_folder = tmp_path / "a-file"
+    not_a_folder.write_text("")  # a folder no one can write in, even as root
+    for argv, message in ((["--frames", "50", "--span", "40", "--out", str(tmp_path / "s.json")],
+                           "frames 50 > span 40"),
+                          (["--out", str(not_a_folder / "s.json")], "cannot write in")):
+        start = time.perf_counter()
+        with pytest.raises(SystemExit):
+            main(["calibrate", "--scale", "0.25", "--threads", "1", *argv])
+        assert message in capsys.readouterr().err and time.perf_counter() - start < 30

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
+import tempfile
 from pathlib import Path
 
 from hand_fit_env.calibration import DEFAULT_FRAMES, DEFAULT_SPAN, DEFAULT_SWEEPS, calibrate
@@ -40,6 +42,17 @@ def add_calibrate(command) -> None:
     add_env_options(parser, CALIBRATE_DEFAULTS)
 
 
+def _check_writable(parser: argparse.ArgumentParser, out: Path) -> None:
+    """``parser.error`` unless a file can be written where ``out`` goes (checked before the calibration runs)."""
+    folder = out.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-check-"):
+            pass
+    except OSError as exc:
+        parser.error(f"--out {out}: cannot write in {folder} ({exc.strerror or exc})")
+
+
 def run_calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     try:
         settings = env_settings(args, absolute_sequence_name(args.sequence))  # checked as it is made
@@ -51,6 +64,7 @@ def run_calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     out = Path(args.out)
     if out.suffix != ".json":
         parser.error(f"--out {args.out}: a shape file is JSON; name it e.g. shape.json")
+    _check_writable(parser, out)
     try:
         result = calibrate(settings, args.frames, span=args.span, sweeps=args.sweeps,
                            evaluations_per_frame=args.evaluations_per_frame, seed=args.seed)
@@ -58,6 +72,9 @@ def run_calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
         parser.error(f"--mask {args.mask}: {exc}")
     except (ValueError, OSError) as exc:
         parser.error(str(exc))
+    except KeyboardInterrupt:
+        print(f"\ninterrupted while calibrating; nothing was written to {out}", file=sys.stderr)
+        return 130
     try:
         result.shape.save(out)
     except OSError as exc:

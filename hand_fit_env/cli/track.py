@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
+import sys
+import threading
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -121,6 +125,21 @@ def _frames_to_track(parser: argparse.ArgumentParser, args: argparse.Namespace, 
     return frames, strip
 
 
+@contextmanager
+def _interrupts_held():
+    """Within the block, SIGINT is noted, not raised (the list it yields gets the signal); the handler before
+    is restored after. In a thread other than the main one (where handlers cannot be set) nothing is held."""
+    held: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield held
+        return
+    before = signal.signal(signal.SIGINT, lambda number, frame: held.append(number))
+    try:
+        yield held
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
 def _job_record(args: argparse.Namespace, params: dict, settings: EnvSettings, frames: int, base) -> dict:
     """The run as a bench job's record (:meth:`BenchJob.config`): the same format as a bench job file."""
     from hand_fit_env.benchmarks.jobs import BenchJob, method_digest, sequence_digest
@@ -176,11 +195,21 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                     f"{base.camera.height} with {args.method!r}, {args.evaluations_per_frame} evaluations per frame, "
                     f"seed {args.seed}")
         reinitialise = {"auto": "auto", "on": True, "off": False}[args.reinitialise]
-        result = track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames,
-                       reinitialise=reinitialise)
+        done = [0]
+        try:
+            result = track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames,
+                           reinitialise=reinitialise, progress=lambda k, _: done.__setitem__(0, k))
+        except KeyboardInterrupt:
+            print(f"\ninterrupted after {done[0]} of {frames} frames; nothing was written to {out} (a run folder is "
+                  "written whole or not at all): run the same command again", file=sys.stderr)
+            return 130
         pixels = [int(np.count_nonzero(base.observed_frame(t))) for t in range(result.num_frames)]
-        written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,
-                            observed_pixels=pixels, record=_job_record(args, params, settings, frames, base))
+        with _interrupts_held() as held:  # a Ctrl-C while the files are written waits for the last one
+            written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,
+                                observed_pixels=pixels, record=_job_record(args, params, settings, frames, base))
+        if held:
+            print(f"\ninterrupted; the run was written whole to {out} first", file=sys.stderr)
+            return 130
     except OSError as exc:  # a full disk, a folder gone: the run is lost, say where and why
         parser.exit(1, f"{parser.prog}: error: {ResultWriteError(out, exc)}\n")
     finally:
