@@ -159,28 +159,47 @@ class TrackResult:
 
     @staticmethod
     def load_meta(path: str | Path) -> dict[str, Any]:
-        """The metadata of a saved result (method, sequence, seed, params, extra_meta) without its arrays."""
+        """The metadata of a saved result (method, sequence, seed, params, extra_meta) without its arrays.
+
+        Raises:
+            ResultFileError: the file is not a readable result (named, with the cause).
+        """
         path = Path(path)
         if path.suffix == ".json":
-            data = json.loads(path.read_text())
-            return {k: v for k, v in data.items() if k not in _FILE_KEYS.values()}
-        with np.load(path, allow_pickle=False) as npz:
-            return json.loads(str(npz["meta"]))
+            return {k: v for k, v in _read_json_result(path).items() if k not in _FILE_KEYS.values()}
+        return _read_npz(path, arrays=False)[0]
 
     @classmethod
     def load(cls, path: str | Path) -> TrackResult:
-        """Read a file written by :meth:`save` (by this version or an earlier one: the file names are the same)."""
+        """Read a file written by :meth:`save` (by this version or an earlier one: the file names are the same).
+
+        Raises:
+            ResultFileError: the file is not a readable result: damaged, cut, an array header that claims more
+                values than the file holds (checked before anything is allocated), metadata that is not a JSON
+                object or nests too deep, a missing array or key (named, with the cause).
+            ValueError: not a ``.json`` or ``.npz`` name.
+        """
         path = Path(path)
         if path.suffix == ".json":
-            data = json.loads(path.read_text())
-            stored = {attribute: np.asarray(data.pop(key)) for attribute, key in _FILE_KEYS.items() if key in data}
+            data = _read_json_result(path)
+            try:
+                stored = {attribute: np.asarray(data.pop(key)) for attribute, key in _FILE_KEYS.items()
+                          if key in data}
+            except Exception as exc:  # a value numpy cannot make an array of
+                raise ResultFileError(f"{path}: not a readable result file ({type(exc).__name__}: {exc})") from exc
             meta = data
         elif path.suffix == ".npz":
-            with np.load(path, allow_pickle=False) as npz:
-                meta = json.loads(str(npz["meta"]))
-                stored = {attribute: npz[key] for attribute, key in _FILE_KEYS.items() if key in npz.files}
+            meta, stored = _read_npz(path, arrays=True)
         else:
             raise ValueError(f"load() reads .json or .npz files, got {path.name!r}")
+        try:
+            return cls._from_stored(meta, stored)
+        except Exception as exc:  # a key missing, a value of the wrong kind: the file is not a result
+            raise ResultFileError(f"{path}: not a readable result file ({type(exc).__name__}: {exc})") from exc
+
+    @classmethod
+    def _from_stored(cls, meta: dict[str, Any], stored: dict[str, np.ndarray]) -> TrackResult:
+        """The result of a file's metadata and arrays (``KeyError``, ``TypeError``... where they are not one)."""
 
         def optional(attribute: str) -> np.ndarray | None:
             return np.asarray(stored[attribute], dtype=np.float64) if attribute in stored else None
@@ -199,6 +218,71 @@ class TrackResult:
             relocated_frames=None if "relocated_frames" not in stored else np.asarray(stored["relocated_frames"],
                                                                                       dtype=np.int64),
         )
+
+
+class ResultFileError(ValueError):
+    """A result file that cannot be read as one; the message names the file and the cause."""
+
+
+#: the largest metadata a result file may hold (bytes of JSON)
+_MAX_META_BYTES = 16 * 1024 * 1024
+
+
+def _read_json_result(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError:
+        raise
+    except Exception as exc:  # bad UTF-8, bad JSON, nesting too deep (RecursionError)
+        raise ResultFileError(f"{path}: not a readable result file ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(data, dict):
+        raise ResultFileError(f"{path}: not a readable result file (expected a JSON object, got {type(data).__name__})")
+    return data
+
+
+def _read_npz(path: Path, arrays: bool) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """``(meta, stored arrays)`` of a result ``.npz``; every member's header checked against the bytes it holds
+    before its array is read (a header that claims 5e9 values is damage, not a 37 GiB allocation)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = {info.filename: info for info in archive.infolist()}
+            for info in members.values():
+                _check_member(archive, info)
+            with archive.open("meta.npy") as member:
+                text = str(np.lib.format.read_array(member, allow_pickle=False))
+            if len(text) > _MAX_META_BYTES:
+                raise ValueError(f"metadata of {len(text)} bytes")
+            meta = json.loads(text)
+            if not isinstance(meta, dict):
+                raise ValueError(f"metadata is a {type(meta).__name__}, not a JSON object")
+            stored = {}
+            if arrays:
+                for attribute, key in _FILE_KEYS.items():
+                    if f"{key}.npy" in members:
+                        with archive.open(f"{key}.npy") as member:
+                            stored[attribute] = np.lib.format.read_array(member, allow_pickle=False)
+    except OSError:  # not damage: a missing file, the disk or the permissions (raised as they are)
+        raise
+    except Exception as exc:  # anything a damaged archive, header or metadata raises
+        raise ResultFileError(f"{path}: not a readable result file ({type(exc).__name__}: {exc})") from exc
+    return meta, stored
+
+
+def _check_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo) -> None:
+    """``ValueError`` unless ``info`` is an ``.npy`` member whose header's shape and dtype fit the bytes it holds
+    (no object arrays)."""
+    if not info.filename.endswith(".npy"):
+        raise ValueError(f"member {info.filename!r} is not an array")
+    with archive.open(info) as member:
+        version = np.lib.format.read_magic(member)
+        shape, _, dtype = (np.lib.format.read_array_header_1_0(member) if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0(member))
+        header = member.tell()
+    if dtype.hasobject:
+        raise ValueError(f"member {info.filename!r} holds Python objects")
+    claimed = int(np.prod(shape, dtype=np.float64) * dtype.itemsize) if shape else dtype.itemsize
+    if claimed > info.file_size - header:
+        raise ValueError(f"member {info.filename!r} claims {claimed} bytes of data but holds {info.file_size - header}")
 
 
 def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:

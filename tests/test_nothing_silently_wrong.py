@@ -249,3 +249,51 @@ def test_calibrate_refuses_more_frames_than_its_span_and_an_unwritable_out_befor
         with pytest.raises(SystemExit):
             main(["calibrate", "--scale", "0.25", "--threads", "1", *argv])
         assert message in capsys.readouterr().err and time.perf_counter() - start < 30
+
+
+def _crafted_result(path: Path, kind: str, good: Path) -> None:
+    """A copy of the result ``good`` at ``path``, damaged as ``kind`` says."""
+    import io
+    import zipfile
+
+    members = {}
+    with zipfile.ZipFile(good) as archive:
+        for info in archive.infolist():
+            members[info.filename] = archive.read(info)
+
+    def array(value) -> bytes:
+        buffer = io.BytesIO()
+        np.lib.format.write_array(buffer, np.asarray(value), allow_pickle=False)
+        return buffer.getvalue()
+
+    if kind == "zero bytes":
+        path.write_bytes(b"")
+        return
+    if kind == "bad header":
+        data = members["estimates.npy"]
+        members["estimates.npy"] = data.replace(b"'descr'", b"'descr\x00(", 1)
+    elif kind == "5e9 values":
+        data = members["estimates.npy"]
+        start, end = data.index(b"'shape': (") + 10, data.index(b")", data.index(b"'shape': ("))
+        members["estimates.npy"] = data[:start] + b"5000000000, 26" + data[end:]
+    elif kind == "metadata 5":
+        members["meta.npy"] = array("5")
+    elif kind == "nested metadata":
+        members["meta.npy"] = array("[" * 100_000 + "]" * 100_000)
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+
+
+@pytest.mark.parametrize("kind", ["zero bytes", "bad header", "5e9 values", "metadata 5", "nested metadata"])
+def test_a_crafted_result_file_is_named_as_damage_never_an_allocation_or_a_crash(one_job, tmp_path, kind):
+    out, job = one_job
+    crafted = tmp_path / "crafted.npz"
+    _crafted_result(crafted, kind, result_path(out, job))
+    with pytest.raises(hand_fit_env.results.ResultFileError, match=f"{crafted}: not a readable result file"):
+        hand_fit_env.TrackResult.load(crafted)
+    with pytest.raises(hand_fit_env.results.ResultFileError):
+        hand_fit_env.TrackResult.load_meta(crafted)
+    crafted.replace(result_path(out, job))  # in a bench folder: set aside, the job runs again
+    assert not finished(out, job, 2)
+    assert result_path(out, job).with_name(result_path(out, job).name + ".corrupt").exists()
