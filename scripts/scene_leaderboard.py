@@ -24,17 +24,17 @@ SCENE = re.compile(r"(\+(arm|body\d*|table))+")
 def read(folders: list[str]) -> dict[tuple[str, str], list[tuple[float, float]]]:
     """``(sequence, method) -> [(fingertip mm, joint deg) per seed]`` of every job file in ``folders``: the
     method as the bench names it (``psopf-map(prior_weight=0)``), the sequence with `` [calibrated]`` for
-    that variant."""
-    runs: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
+    that variant. A (sequence, method, seed) found in several folders counts once (the last folder's)."""
+    by_seed: dict[tuple[str, str], dict[int, tuple[float, float]]] = defaultdict(dict)
     for folder in folders:
         for path in sorted(Path(folder, "jobs").glob("*.npz")):
             result = TrackResult.load(path)
             job = TrackResult.load_meta(path).get("bench_job") or {}
             sequence = result.sequence + (f" [{job['variant']}]" if job.get("variant") else "")
             summary = result.summary()
-            runs[sequence, job.get("method", result.method)].append(
-                (summary["tip_error_mm_mean"], summary.get("joint_angle_error_deg_mean", float("nan"))))
-    return runs
+            by_seed[sequence, job.get("method", result.method)][result.seed] = (
+                summary["tip_error_mm_mean"], summary.get("joint_angle_error_deg_mean", float("nan")))
+    return {key: [seeds[s] for s in sorted(seeds)] for key, seeds in by_seed.items()}
 
 
 def table(runs: dict[tuple[str, str], list[tuple[float, float]]], methods: list[str]) -> str:

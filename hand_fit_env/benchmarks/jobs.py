@@ -308,7 +308,8 @@ def write_output(out: Path, output: JobOutput) -> Path:
 
 
 class StaleResultError(ValueError):
-    """A file in ``--out`` was made by a job with other settings."""
+    """A file in ``--out`` that does not belong to this run: a job file whose record is not its name's (renamed
+    or altered), a calibration made with other settings."""
 
 
 class JobFormatError(ValueError):
