@@ -297,3 +297,31 @@ def test_a_crafted_result_file_is_named_as_damage_never_an_allocation_or_a_crash
     crafted.replace(result_path(out, job))  # in a bench folder: set aside, the job runs again
     assert not finished(out, job, 2)
     assert result_path(out, job).with_name(result_path(out, job).name + ".corrupt").exists()
+
+
+def test_a_failed_job_s_traceback_is_kept_in_the_folder(tmp_path, monkeypatch, capsys):
+    from helpers import install_fake_plugin
+
+    source = ("from optimizers.pso import GaussianPSO\n\nclass Broken(GaussianPSO):\n"
+              "    def tell(self, errors):\n        raise RuntimeError('broken on purpose')\n\n"
+              "def make(**params):\n    return Broken(**params)\n")
+    install_fake_plugin(tmp_path, monkeypatch, "broken_ask", source, "broken-ask = broken_ask:make")
+    out = tmp_path / "out"
+    assert main(["bench", "--methods", "broken-ask", "--seeds", "1", "--frames", "1", "--evaluations-per-frame",
+                 "60", "--scale", "0.25", "--backend", "raycast", "--threads", "1", "--no-plots", "--out",
+                 str(out)]) == 1
+    assert "tracebacks in" in capsys.readouterr().err
+    log = (out / "failures.log").read_text()
+    assert "Traceback" in log and "broken on purpose" in log and "broken_ask.py" in log
+
+
+def test_a_stopped_bench_s_temporary_files_go_and_a_bar_in_a_name_stays_in_its_cell(tmp_path):
+    from hand_fit_env.benchmarks.report import cell
+
+    (tmp_path / "jobs").mkdir()
+    left = tmp_path / "jobs" / ".paper-synthetic__pso__e60__seed0__0123456789.abc.part.npz"
+    left.write_bytes(b"half")
+    with library.folder_lock(tmp_path):
+        pass
+    assert not left.exists()
+    assert cell("rec|1") == "rec\\|1"

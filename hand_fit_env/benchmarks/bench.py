@@ -27,8 +27,10 @@ import logging
 import os
 import platform
 import signal
+import tempfile
 import threading
 import time
+import traceback
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Future, wait
 from contextlib import contextmanager
@@ -299,9 +301,8 @@ def _writable_folder(out: str | os.PathLike[str]) -> Path:
     folder = Path(out)
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):  # a name of its own: two benches
+            pass                                                             # starting at once do not race
     except OSError as exc:
         raise ValueError(f"out {out}: not a writable folder ({exc.strerror or exc})") from exc
     return folder
@@ -479,6 +480,20 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
     return failures
 
 
+#: where :func:`write_failures` puts the tracebacks of the jobs that failed
+FAILURES_FILE = "failures.log"
+
+
+def write_failures(out: Path, failures: list[tuple[BenchJob, BaseException]]) -> Path:
+    """Write each failed job's key and whole traceback (a worker process's included) to ``out/failures.log``
+    (replaced at each run that has failures); returns its path."""
+    blocks = []
+    for job, exc in failures:
+        trace = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+        blocks.append(f"job {job.key} ({job.method}, {job.sequence}, seed {job.seed}):\n{trace}")
+    return write_atomic(Path(out) / FAILURES_FILE, "\n".join(blocks))
+
+
 class FolderBusyError(RuntimeError):
     """Another bench holds the lock on ``--out``."""
 
@@ -491,7 +506,8 @@ LOCK_FILE = ".bench.lock"
 def folder_lock(out: Path) -> Iterator[None]:
     """Hold ``out/.bench.lock`` (an exclusive ``flock``, released when the process ends, however it ends) while
     the block runs, so that two benches never write one folder at once; the file names the holder (process,
-    host, start time) for the message the other one gets.
+    host, start time) for the message the other one gets. Once it is held, the temporary ``.part`` files a
+    killed bench left in ``out/jobs/`` are removed (no writer can be using them).
 
     Raises:
         FolderBusyError: another process holds it (the message names that process).
@@ -510,6 +526,11 @@ def folder_lock(out: Path) -> Iterator[None]:
         os.ftruncate(descriptor, 0)
         os.pwrite(descriptor, f"pid {os.getpid()} on {platform.node()}, since "
                               f"{time.strftime('%Y-%m-%d %H:%M:%S')}\n".encode(), 0)
+        left = sorted((Path(out) / "jobs").glob(".*.part*"))
+        for part in left:
+            part.unlink(missing_ok=True)
+        if left:
+            logger.info(f"removed {len(left)} temporary files a stopped bench left in {Path(out) / 'jobs'}")
         yield
     finally:
         os.close(descriptor)

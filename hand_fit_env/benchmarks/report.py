@@ -302,14 +302,14 @@ def leaderboard_markdown(rows: list[dict[str, Any]]) -> str:
             f"sequence (score: {unit}, mean over seeds); "
             "methods ordered by mean rank.",
             "",
-            "| # | method | mean rank | " + " | ".join(sequences) + " |",
+            "| # | method | mean rank | " + " | ".join(map(cell, sequences)) + " |",
             "| --- " * (3 + len(sequences)) + "|",
         ]
         entries = [e for e in board if e["evaluations_per_frame"] == budget]
         for place, e in enumerate(entries, start=1):
             cells = ["-" if np.isnan(e[f"rank:{s}"]) else f"{e[f'rank:{s}']:g} ({e[f'score:{s}']:.{digits}f})"
                      for s in sequences]
-            lines.append(f"| {place} | {e['method']} | {e['mean_rank']:.2f} | " + " | ".join(cells) + " |")
+            lines.append(f"| {place} | {cell(e['method'])} | {e['mean_rank']:.2f} | " + " | ".join(cells) + " |")
         parts.append("\n".join(lines))
     return "\n\n".join(parts)
 
@@ -350,8 +350,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             better = f"{r['vs_reference_better']}/{r['vs_reference_seeds']}"
         energy = _pm(r["matching_error_mean"], r["matching_error_mean_spread"], 3, seeds)
         lines.append(
-            f"| {r['sequence']} | {r['method']} | {r['backend']} | {r['evaluations_per_frame']} | {seeds} | "
-            f"{mean} | {' | '.join(spread)} | {energy} | {versus} | {p_value} | {better} | "
+            f"| {cell(r['sequence'])} | {cell(r['method'])} | {r['backend']} | {r['evaluations_per_frame']} | "
+            f"{seeds} | {mean} | {' | '.join(spread)} | {energy} | {versus} | {p_value} | {better} | "
             f"{r['seconds_per_frame']:.2f} | {paper_text} |"
         )
     label, unit, _ = METRICS[rows[0]["score_metric"]] if rows else METRICS[DEFAULT_METRIC]
@@ -391,7 +391,7 @@ def keypoint_markdown(rows: list[dict[str, Any]]) -> str:
                  *(_pm(r[f"{t}_error_mm_mean"], r[f"{t}_error_mm_mean_spread"], 1, r["seeds"]) for t in tips),
                  _pm(r["keypoint_error_mm_max"], r["keypoint_error_mm_max_spread"], 1, r["seeds"]),
                  *(f"{100 * curve[x]:.0f} %" for x in (10, 20, 40))]
-        lines.append(f"| {r['sequence']} | {r['method']} | {r['evaluations_per_frame']} | {r['seeds']} | "
+        lines.append(f"| {cell(r['sequence'])} | {cell(r['method'])} | {r['evaluations_per_frame']} | {r['seeds']} | "
                      + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -414,7 +414,7 @@ def group_markdown(rows: list[dict[str, Any]]) -> str:
     ]
     for r in rows:
         cells = [_pm(r[c], r[f"{c}_spread"], seeds=r["seeds"]) for c in columns]
-        lines.append(f"| {r['sequence']} | {r['method']} | {r['backend']} | {r['evaluations_per_frame']} | "
+        lines.append(f"| {cell(r['sequence'])} | {cell(r['method'])} | {r['backend']} | {r['evaluations_per_frame']} | "
                      f"{r['seeds']} | {' | '.join(cells)} |")
     return "\n".join(lines)
 
@@ -437,6 +437,11 @@ def _ci(mean: float, halfwidth: float, digits: int = 2, signed: bool = False) ->
         return f"{mean:{sign}.{digits}f} [n/a]"
     low = mean - halfwidth if signed else max(mean - halfwidth, 0.0)
     return f"{mean:{sign}.{digits}f} [{low:{sign}.{digits}f}, {mean + halfwidth:{sign}.{digits}f}]"
+
+
+def cell(text: object) -> str:
+    """``text`` for a Markdown table cell: a ``|`` in a name (a recording's folder) escaped, not a new column."""
+    return str(text).replace("|", "\\|")
 
 
 def method_params_markdown(rows: list[dict[str, Any]]) -> str:

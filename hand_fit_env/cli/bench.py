@@ -217,8 +217,9 @@ def _run_locked(parser: argparse.ArgumentParser, args: argparse.Namespace, the_p
     for job, exc in outcome.failures:
         logger.error(f"job {job.key} failed: {type(exc).__name__}: {exc}")
     if outcome.failures:
-        logger.error(f"{len(outcome.failures)} of {len(the_plan.all_jobs())} jobs failed; no summary written. Fix the "
-                     "cause and rerun: finished jobs are kept.")
+        log = library.write_failures(the_plan.out, outcome.failures)
+        logger.error(f"{len(outcome.failures)} of {len(the_plan.all_jobs())} jobs failed (tracebacks in {log}); no "
+                     "summary written. Fix the cause and rerun: finished jobs are kept.")
         return 1
     try:
         rows, written = library.summarise(the_plan, outcome)
