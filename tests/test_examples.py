@@ -58,3 +58,31 @@ def test_third_party_optimizer_on_the_real_environment(random_search):
         env.close()
     assert result.num_frames == 2 and result.sequence == "paper-synthetic"
     assert np.all(np.isfinite(result.matching_error)) and result.joint_angle_error_deg.shape == (2,)
+
+
+def test_the_rl_example_s_environment_is_the_documented_one():
+    spec = importlib.util.spec_from_file_location("rl_sac", ROOT / "examples" / "rl_sac.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # importing it needs no stable-baselines3
+    env = module.make_env(0.25, 64)
+    try:
+        from gymnasium.utils.env_checker import check_env
+
+        check_env(env, skip_render_check=True)
+        obs, _ = env.reset(seed=0)
+        assert obs["depth"].shape == (64, 64) and env.action_space.low.min() == -1.0
+        assert sum(v.nbytes for v in obs.values()) == 16_608  # the bytes docs/rl.md gives
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_the_rl_example_learns_with_stable_baselines3_where_it_is_installed():
+    pytest.importorskip("stable_baselines3", reason="an optional tool of the RL example, not a dependency")
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, str(ROOT / "examples" / "rl_sac.py"), "--steps", "40"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert "40 steps in" in done.stdout and "observation 16608 bytes" in done.stdout
