@@ -305,7 +305,7 @@ def test_an_interrupted_bench_resumes_where_it_stopped(serial_run, tmp_path):
     (["--evaluations-per-frame", "60,60"], "must be distinct integers >= 1"),
     (["--evaluations-per-frame", "abc"], "comma-separated integers"),
     (["--methods", "pso", "--evaluations-per-frame", "30"], "less than one iteration"),
-    (["--seeds", "0"], "argument --seeds: expected an integer >= 1, got 0"),
+    (["--seeds", "0"], "argument --seeds: expected a count such as 3, or seeds such as 100,101"),
     (["--jobs", "0"], "argument --jobs: expected an integer >= 1, got 0"),
     (["--method-param", "particles"], "expected NAME=VALUE"),
     (["--methods", "pso", "--method-param", "particles=0"], "particles must be an integer >= 1"),

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -317,7 +318,7 @@ def env_settings(args: argparse.Namespace, sequence: Any) -> EnvSettings:
     if args.backend != "egl" and given(args.tessellation):
         raise ValueError(f"--tessellation {_shown(args.tessellation)} applies to --backend egl only; {args.backend} "
                          "traces exact primitives (leave --tessellation out)")
-    return EnvSettings(
+    kwargs = dict(
         sequence=sequence, camera=Camera().scaled(value_of(args.scale)),
         model_path=str(Path(args.model_path).resolve()) if args.model_path else None, shape=args.shape,
         backend=args.backend,
@@ -327,6 +328,14 @@ def env_settings(args: argparse.Namespace, sequence: Any) -> EnvSettings:
         mask=str(Path(args.mask).resolve()) if args.mask else None, out_of_bounds=args.out_of_bounds,
         lambda_d=args.lambda_d, lambda_s=args.lambda_s, lambda_m=args.lambda_m,
         depth_clamp_mm=args.depth_clamp_mm, lambda_e=args.lambda_e, dropout_rim_px=args.dropout_rim_px)
+    try:
+        return EnvSettings(**kwargs)
+    except (ValueError, TypeError) as exc:  # the settings' own message, with the option it came from
+        field = re.match(r"\w+", str(exc))
+        if field is None or field.group() not in kwargs or field.group() == "sequence":
+            raise
+        option = "--model" if field.group() == "model_path" else "--" + field.group().replace("_", "-")
+        raise type(exc)(f"{option} {_shown(kwargs[field.group()])}: {exc}") from None
 
 
 def check_scale_applies(args: argparse.Namespace, sequence: Any) -> None:
