@@ -40,8 +40,9 @@ BUILT_IN_FAMILIES = (
     ("ng", LazyFactory("optimizers.nevergrad_family:NevergradOptimizer"),
      "any nevergrad optimizer by its registry name, e.g. ng:NGOpt, ng:TwoPointsDE (the [baselines] extra)"),
     ("prior", LazyFactory("optimizers.motion_prior:with_motion_prior"),
-     "ours: any method minimising E plus a robust motion prior towards the previous estimate (and with "
-     "prior_coupling= a DIP-PIP coupling prior), e.g. prior:psopf-es, prior:cma (prior_weight= etc.)"),
+     "ours: any method minimising E plus a robust motion prior towards a damped extrapolation of its last two "
+     "estimates (and with prior_coupling= a DIP-PIP coupling prior), e.g. prior:psopf-es, prior:cma "
+     "(prior_weight= etc.)"),
 )
 
 

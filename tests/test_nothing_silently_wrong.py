@@ -325,3 +325,14 @@ def test_a_stopped_bench_s_temporary_files_go_and_a_bar_in_a_name_stays_in_its_c
         pass
     assert not left.exists()
     assert cell("rec|1") == "rec\\|1"
+
+
+def test_a_sequence_typo_is_shown_as_typed_and_a_thread_list_error_shows_threads(capsys):
+    with pytest.raises(SystemExit):
+        main(["track", "--sequence", "paper-synthetc", "--out", "unused-run"])
+    err = capsys.readouterr().err
+    assert "unknown sequence 'paper-synthetc'" in err and "did you mean 'paper-synthetic'" in err
+    assert str(ROOT) not in err
+    with pytest.raises(SystemExit):
+        main(["speed", "--threads", "two"])
+    assert "such as 1,2; got 'two'" in capsys.readouterr().err

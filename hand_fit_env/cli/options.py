@@ -152,12 +152,12 @@ def parse_shape(text: str) -> HandShape | None:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def parse_int_list(text: str) -> list[int]:
-    """``"300,900,1800"`` -> ``[300, 900, 1800]``; at least one integer."""
+def parse_int_list(text: str, example: str = "300,900,1800") -> list[int]:
+    """``"300,900,1800"`` -> ``[300, 900, 1800]``; at least one integer (the error shows ``example``)."""
     try:
         values = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 300,900,1800; got {text!r}") \
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as {example}; got {text!r}") \
             from None
     if not values:
         raise argparse.ArgumentTypeError("expected at least one integer")
@@ -184,7 +184,7 @@ def parse_seeds(text: str) -> int | list[int]:
 
 def positive_int_list(text: str) -> list[int]:
     """``"1,2"`` -> ``[1, 2]``: comma-separated integers >= 1."""
-    values = parse_int_list(text)
+    values = parse_int_list(text, example="1,2")
     if min(values) < 1:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers >= 1, got {text!r}")
     return values

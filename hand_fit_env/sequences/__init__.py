@@ -47,10 +47,13 @@ def split_encoding(name: str) -> tuple[str | None, str]:
 
 def absolute_sequence_name(name: str) -> str:
     """``name`` as :func:`make_sequence` reads it from any folder: a suite name unchanged, a recording's
-    path made absolute (keeping an ``nyu:``/``mm16:`` prefix)."""
+    path made absolute (keeping an ``nyu:``/``mm16:`` prefix); a name that is neither (a typo) unchanged,
+    so that the error shows it as it was typed."""
     if is_suite_name(name) or is_foreign_name(name):
         return name
     encoding, path = split_encoding(name)
+    if not Path(path).exists():
+        return name
     return f"{encoding}:{Path(path).resolve()}" if encoding else str(Path(path).resolve())
 
 
@@ -77,7 +80,8 @@ def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = No
         close = difflib.get_close_matches(Path(name).name, SUITE + FOREIGN_SEQUENCES, n=1, cutoff=0.75)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ValueError(f"unknown sequence {name!r}: not one of {', '.join(SUITE + FOREIGN_SEQUENCES)} (or "
-                         f"<name>@shape<k>) and no such file or folder{hint}")
+                         f"<name>@shape<k>, scene parts +arm, +body[<mm>], +table, events +jump, +leave, sensors "
+                         f"-noisy, -tof, -stereo: docs/scenes.md) and no such file or folder{hint}")
     return load_recording(path, encoding=encoding, depth_scale=depth_scale)
 
 
