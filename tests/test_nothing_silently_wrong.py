@@ -336,3 +336,16 @@ def test_a_sequence_typo_is_shown_as_typed_and_a_thread_list_error_shows_threads
     with pytest.raises(SystemExit):
         main(["speed", "--threads", "two"])
     assert "such as 1,2; got 'two'" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_scheduler_address_of_an_unknown_protocol_is_one_line_and_no_late_traceback(tmp_path):
+    pytest.importorskip("distributed")
+    import os
+
+    done = subprocess.run([sys.executable, "-m", "hand_fit_env", "bench", "--scheduler", "foo://bar", "--methods",
+                           "pso", "--seeds", "1", "--frames", "1", "--scale", "0.25", "--backend", "raycast",
+                           "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=120,
+                          env=os.environ | {"MUJOCO_GL": "egl"})
+    assert done.returncode == 2 and "has the protocol 'foo'" in done.stderr
+    assert "Traceback" not in done.stderr and done.stderr.count("\n") == 1

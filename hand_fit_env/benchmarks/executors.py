@@ -184,6 +184,7 @@ def _dask_runner(scheduler: str | None, dask_local: int | None) -> Iterator[Runn
     cluster = None
     try:
         if scheduler is not None:
+            _check_address(scheduler)  # before a Client exists: a half-made one prints a traceback when collected
             try:
                 client = Client(scheduler, timeout=5, set_as_default=False)
             except (OSError, TimeoutError, ValueError) as exc:
@@ -203,6 +204,20 @@ def _dask_runner(scheduler: str | None, dask_local: int | None) -> Iterator[Runn
     finally:
         if cluster is not None:
             cluster.close()
+
+
+def _check_address(scheduler: str) -> None:
+    """``ExecutorError`` for a scheduler address whose protocol Dask does not know (``foo://bar``)."""
+    from distributed.comm import registry
+    from distributed.comm.addressing import parse_address
+
+    try:
+        scheme, _ = parse_address(scheduler)
+    except (TypeError, ValueError) as exc:
+        raise ExecutorError(f"cannot read the Dask scheduler address {scheduler!r}: {exc}") from None
+    if scheme not in registry.backends:
+        raise ExecutorError(f"the Dask scheduler address {scheduler!r} has the protocol {scheme!r}; Dask knows "
+                            f"{', '.join(sorted(registry.backends))} (e.g. tcp://host:8786)")
 
 
 class _WorkerWatch:
