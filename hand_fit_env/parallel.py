@@ -29,7 +29,9 @@ from optimizers.checks import integer
 
 
 def _serve(connection, camera: Camera, settings: EnvSettings) -> None:
-    """A worker: build an evaluator, then answer ("frame", ...), ("sums", poses), ("close",)."""
+    """A worker: build an evaluator, then answer ("frame", ...), ("sums", poses), ("close",). A parent that
+    went away (its end of the pipe closed: EOFError, ConnectionResetError, BrokenPipeError) ends the worker
+    quietly, as ("close",) does."""
     try:
         evaluator = frame_evaluator(HandModel(settings.model_path, settings.shape), camera, settings)
     except Exception as exc:  # report why, then stop
@@ -49,6 +51,8 @@ def _serve(connection, camera: Camera, settings: EnvSettings) -> None:
                 connection.send(("sums", (evaluator.sums(message[1]), evaluator.full_frame_renders - before)))
             except Exception as exc:
                 connection.send(("error", f"{type(exc).__name__}: {exc}"))
+    except (EOFError, ConnectionResetError, BrokenPipeError):  # the parent is gone: nothing to answer
+        pass
     finally:
         evaluator.close()
 
