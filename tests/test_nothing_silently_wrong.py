@@ -349,3 +349,21 @@ def test_a_scheduler_address_of_an_unknown_protocol_is_one_line_and_no_late_trac
                           env=os.environ | {"MUJOCO_GL": "egl"})
     assert done.returncode == 2 and "has the protocol 'foo'" in done.stderr
     assert "Traceback" not in done.stderr and done.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("gone", [EOFError, ConnectionResetError, BrokenPipeError])
+def test_an_evaluation_worker_whose_parent_is_gone_ends_quietly(gone):
+    from hand_fit_env.parallel import _serve
+
+    class Pipe:
+        sent: list = []
+
+        def send(self, message):
+            self.sent.append(message)
+
+        def recv(self):
+            raise gone("the parent went away")
+
+    pipe = Pipe()
+    _serve(pipe, SMALL, TINY_ENV)  # returns: no traceback, no exception
+    assert pipe.sent == [("ready", None)]
