@@ -367,3 +367,37 @@ def test_an_evaluation_worker_whose_parent_is_gone_ends_quietly(gone):
     pipe = Pipe()
     _serve(pipe, SMALL, TINY_ENV)  # returns: no traceback, no exception
     assert pipe.sent == [("ready", None)]
+
+
+HANGING = ("import time\nfrom optimizers.pso import GaussianPSO\n\nclass Hanging(GaussianPSO):\n"
+           "    def tell(self, errors):\n        time.sleep(3600)  # never returns in a test's time\n\n"
+           "def make(**params):\n    return Hanging(**params)\n")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_a_job_that_never_returns_fails_at_the_job_timeout_and_the_others_finish(tmp_path, monkeypatch, capsys,
+                                                                                 jobs):
+    from helpers import install_fake_plugin, readable
+
+    install_fake_plugin(tmp_path, monkeypatch, "hanging_plugin", HANGING, "hanging = hanging_plugin:make")
+    out = tmp_path / "out"
+    start = time.perf_counter()
+    assert main(["bench", "--methods", "hanging,pso", "--seeds", "1", "--frames", "1", "--scale", "0.25",
+                 "--evaluations-per-frame", "60", "--backend", "raycast", "--threads", "1", "--jobs", jobs,
+                 "--job-timeout", "8", "--no-plots", "--out", str(out)]) == 1
+    assert time.perf_counter() - start < 120
+    err = readable(capsys.readouterr().err)
+    assert "job paper-synthetic__hanging__e60__seed0 failed" in err and "longer than --job-timeout (8 s)" in err
+    assert [readable(p.name) for p in (out / "jobs").glob("*.npz")] == ["paper-synthetic__pso__e60__seed0.npz"]
+
+
+def test_a_job_still_running_past_the_stall_line_is_named_once(monkeypatch, caplog):
+    watch = library._JobWatch(type("Plan", (), {"frames": {"paper-synthetic": 10}})(), None)
+    job = BenchJob("pso", 0, 60, TINY_ENV, frames=1)
+    future: Future = Future()
+    watch.started(future)
+    monkeypatch.setattr(library.time, "monotonic", lambda: time.monotonic_ns() / 1e9 + library.STALL_WARNING_S + 1)
+    assert watch.overdue({future: job}, [], {}) == []
+    assert watch.overdue({future: job}, [], {}) == []
+    assert caplog.text.count(f"job {job.key} has run for") == 1

@@ -349,7 +349,8 @@ def threads_per_job(env: EnvSettings, runner: Runner) -> EnvSettings:
     return env.replace(threads=max(1, (os.cpu_count() or 1) // runner.capacity))
 
 
-def run(plan: BenchPlan, runner: Runner, pending: list[BenchJob] | None = None) -> BenchOutcome:
+def run(plan: BenchPlan, runner: Runner, pending: list[BenchJob] | None = None,
+        job_timeout_s: float | None = None) -> BenchOutcome:
     """Run the plan's pending jobs on ``runner``, ``runner.capacity`` at a time, writing each as it finishes;
     frame progress goes to the runner's ``frame_progress``, and one line per job, the estimates of the time
     left and each failure to this module's logger (INFO, ERROR).
@@ -357,6 +358,13 @@ def run(plan: BenchPlan, runner: Runner, pending: list[BenchJob] | None = None) 
     With ``plan.calibrate``, each sequence without a calibrated shape in ``out/calibration/`` is calibrated
     first, in this process. ``pending``: :meth:`BenchPlan.pending` where the caller has it already (each
     call reads every finished file whole).
+
+    A job still running after :data:`STALL_WARNING_S` seconds, or after 5 times what its method's first
+    finished job took (whichever is longer), is named in a warning (once): a method that never returns would
+    otherwise hang the bench without a word. ``job_timeout_s``: a job running longer fails with
+    :class:`JobTimeout`; in this process it is interrupted by ``SIGALRM`` (in the main thread), in local
+    processes its pool is stopped (the other jobs of the pool run again, not counted as failed), on Dask its
+    future is cancelled (Dask cannot stop a task that runs: the worker stays busy with it).
 
     Raises:
         KeyboardInterrupt: Ctrl-C, SIGTERM or SIGHUP; the jobs finished until then are saved.
@@ -377,7 +385,7 @@ def run(plan: BenchPlan, runner: Runner, pending: list[BenchJob] | None = None) 
     started = time.perf_counter()
     interrupts = _Interrupts()
     with interrupts.watching():
-        failures = _run_pending(runner, pending, plan, interrupts)
+        failures = _run_pending(runner, pending, plan, interrupts, job_timeout_s)
     return BenchOutcome(len(pending), runner.description, time.perf_counter() - started, failures)
 
 
@@ -431,10 +439,12 @@ def _load_calibration(plan: BenchPlan, sequence: str) -> HandShape | None:
     return shape
 
 
-def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, interrupts: _Interrupts):
+def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, interrupts: _Interrupts,
+                 job_timeout_s: float | None = None):
     """Keep ``runner.capacity`` jobs in flight; write each as it finishes; returns the failures."""
     queue = list(pending)
     in_flight: dict[Future, BenchJob] = {}
+    watch = _JobWatch(plan, job_timeout_s)
     failures: list[tuple[BenchJob, BaseException]] = []
     losses: dict[str, int] = {}  # how often each job's worker died under it
     alone: set[str] = set()  # jobs lost twice: run one at a time, so the one that kills its worker is found
@@ -442,8 +452,11 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
     while queue or in_flight:
         if interrupts.seen:
             raise KeyboardInterrupt
-        broken = _submit(runner, queue, in_flight, alone)
+        broken = _submit(runner, queue, in_flight, alone, watch)
         finished_now = [] if broken else wait(list(in_flight), timeout=0.25, return_when=FIRST_COMPLETED)[0]
+        overdue = watch.overdue(in_flight, finished_now, timed)
+        if overdue:
+            _stop_overdue(runner, overdue, in_flight, queue, failures, job_timeout_s)
         runner.poll()
         lost: list[BenchJob] = []
         for future in finished_now:
@@ -478,6 +491,82 @@ def _run_pending(runner: Runner, pending: list[BenchJob], plan: BenchPlan, inter
                 raise KeyboardInterrupt
             _retry_lost(runner, lost + [in_flight.pop(f) for f in list(in_flight)], queue, losses, alone, failures)
     return failures
+
+
+class JobTimeout(TimeoutError):
+    """A job ran longer than ``--job-timeout``."""
+
+
+#: a job still running after this many seconds (or 5 times its method's first job, if longer) is named
+STALL_WARNING_S = 300.0
+
+
+class _JobWatch:
+    """When each job in flight started; which ran past ``timeout_s`` (to stop) or past the stall warning."""
+
+    def __init__(self, plan: BenchPlan, timeout_s: float | None) -> None:
+        self.plan, self.timeout_s = plan, timeout_s
+        self._started: dict[Future, float] = {}
+        self._warned: set[Future] = set()
+
+    def started(self, future: Future) -> None:
+        self._started[future] = time.monotonic()
+
+    def overdue(self, in_flight: dict[Future, BenchJob], finished_now: Any,
+                timed: dict[tuple[str, int], float]) -> list[Future]:
+        """The futures in flight past the timeout (to stop); a warning for each past the stall line."""
+        now, late = time.monotonic(), []
+        for future, job in in_flight.items():
+            if future in finished_now or future not in self._started:
+                continue
+            ran = now - self._started[future]
+            if self.timeout_s is not None and ran > self.timeout_s:
+                late.append(future)
+                continue
+            per_frame = timed.get((job.method, job.evaluations_per_frame))
+            line = max(STALL_WARNING_S, 5 * per_frame * self.plan.frames[job.sequence] if per_frame else 0.0)
+            if ran > line and future not in self._warned:
+                self._warned.add(future)
+                logger.warning(f"job {job.key} has run for {_duration(ran)} without finishing; a method that never "
+                               "returns holds the bench: Ctrl-C keeps the finished jobs, --job-timeout stops such "
+                               "a job")
+        return late
+
+
+def _stop_overdue(runner: Runner, overdue: list[Future], in_flight: dict[Future, BenchJob], queue: list[BenchJob],
+                  failures: list[tuple[BenchJob, BaseException]], seconds: float) -> None:
+    """Fail the overdue jobs (:class:`JobTimeout`); a local pool is stopped and made anew, its other jobs queued
+    again first; a Dask future is cancelled."""
+    for future in overdue:
+        job = in_flight.pop(future)
+        error = JobTimeout(f"it ran longer than --job-timeout ({seconds:g} s)")
+        failures.append((job, error))
+        logger.error(f"job {job.key} failed: {error}")
+        future.cancel()
+    if runner.fresh is not None:  # a local pool: its stuck process is stopped with the pool
+        queue[:0] = list(in_flight.values())
+        in_flight.clear()
+        runner.kill()
+
+
+@contextmanager
+def _alarm(seconds: float | None, job: BenchJob) -> Iterator[None]:
+    """In the main thread, ``SIGALRM`` after ``seconds`` raises :class:`JobTimeout` in the job running in this
+    process; nothing where ``seconds`` is ``None`` or this is not the main thread."""
+    if seconds is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(number, frame):
+        raise JobTimeout(f"job {job.key} ran longer than --job-timeout ({seconds:g} s)")
+
+    before = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, before)
 
 
 #: where :func:`write_failures` puts the tracebacks of the jobs that failed
@@ -552,21 +641,26 @@ def _not_its_output(job: BenchJob, output: Any) -> ValueError | None:
     return None
 
 
-def _submit(runner: Runner, queue: list[BenchJob], in_flight: dict[Future, BenchJob], alone: set[str]) -> bool:
+def _submit(runner: Runner, queue: list[BenchJob], in_flight: dict[Future, BenchJob], alone: set[str],
+            watch: _JobWatch | None = None) -> bool:
     """Submit queued jobs up to the runner's capacity (a job in ``alone`` only into an empty pool, and nothing
     beside it); True where the pool turned out broken (the job stays queued)."""
+    inline = runner.fresh is None and getattr(runner.executor, "runs_inline", False)
     while queue and len(in_flight) < runner.capacity:
         if any(job.key in alone for job in in_flight.values()) or (queue[0].key in alone and in_flight):
             return False
         job = queue.pop(0)
         logger.info(f"start {job.key}")  # a job that kills the process it runs in is named before it does
         try:
-            future = runner.executor.submit(run_job, dataclasses.replace(job, env=threads_per_job(job.env, runner)),
-                                            runner.progress)
+            with _alarm(watch.timeout_s if inline and watch is not None else None, job):
+                future = runner.executor.submit(run_job, dataclasses.replace(job, env=threads_per_job(job.env, runner)),
+                                                runner.progress)
         except BrokenExecutor:  # its worker died just now, before the futures said so
             queue.insert(0, job)
             return True
         in_flight[future] = job
+        if watch is not None:
+            watch.started(future)
     return False
 
 

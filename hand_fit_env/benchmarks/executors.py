@@ -39,6 +39,9 @@ class ExecutorError(RuntimeError):
 class InlineExecutor(Executor):
     """Runs each submitted call at once in the calling thread (exceptions land in the future)."""
 
+    #: the call runs inside ``submit`` (a time limit there is a signal, not a watch from outside)
+    runs_inline = True
+
     def submit(self, fn, /, *args, **kwargs) -> Future:
         future: Future = Future()
         try:
@@ -74,6 +77,15 @@ class Runner:
     frame_progress: FrameProgress | None = None
     fresh: Callable[[], Executor] | None = None
     health: Callable[[], None] | None = None
+
+    def kill(self) -> None:
+        """Stop a local pool's worker processes now (a job that never returns holds one) and make a fresh pool;
+        ``ExecutorError`` where this runner has no pool of its own."""
+        if self.fresh is None:
+            raise ExecutorError(f"{self.description} cannot be stopped")
+        for process in list(getattr(self.executor, "_processes", {}).values()):  # the pool's own processes
+            process.terminate()
+        self.renew()
 
     def renew(self) -> None:
         """Replace a broken executor (a local pool whose worker died) by a fresh one; ``ExecutorError``

@@ -21,6 +21,7 @@ from hand_fit_env.cli.options import (
     method_params,
     parse_int_list,
     parse_seeds,
+    positive_float,
     positive_int,
 )
 from hand_fit_env.sequences.suite import SUITE
@@ -64,6 +65,10 @@ def add_bench(command) -> None:
         help="budget per frame; a comma-separated list runs a budget sweep (default: 1800)")
     add("--frames", type=positive_int, default=None,
         help="track only the first N frames (default: every frame of each sequence)")
+    add("--job-timeout", type=positive_float, default=None, metavar="SECONDS",
+        help="a job running longer fails (its local pool is stopped and its other jobs run again; on Dask the "
+             "task is cancelled but its worker stays busy); without it a job still running after 5 min (or 5 "
+             "times its method's first job) is named in a warning (default: no limit)")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--jobs", type=positive_int, default=1,
                        help="jobs run at once in local processes, each with its own renderer")
@@ -199,7 +204,7 @@ def _run_locked(parser: argparse.ArgumentParser, args: argparse.Namespace, the_p
     try:
         with through_tqdm(bars is not None), open_runner(args.jobs, args.scheduler, args.dask_local,
                                                          frame_progress=bars) as runner:
-            outcome = library.run(the_plan, runner, pending)
+            outcome = library.run(the_plan, runner, pending, job_timeout_s=args.job_timeout)
     except ExecutorError as exc:
         parser.error(str(exc))
     except library.ResultWriteError as exc:  # a full disk while writing a job's files
