@@ -401,3 +401,30 @@ def test_a_job_still_running_past_the_stall_line_is_named_once(monkeypatch, capl
     assert watch.overdue({future: job}, [], {}) == []
     assert watch.overdue({future: job}, [], {}) == []
     assert caplog.text.count(f"job {job.key} has run for") == 1
+
+
+@pytest.mark.slow
+def test_a_job_that_ends_the_bench_s_own_process_is_named_by_the_next_bench(tmp_path):
+    import os
+
+    plugin = tmp_path / "plugins"
+    plugin.mkdir()
+    from helpers import install_fake_plugin
+
+    class Patch:  # install_fake_plugin's monkeypatch: the subprocesses get the folder through PYTHONPATH
+        def syspath_prepend(self, path):
+            pass
+
+    install_fake_plugin(plugin, Patch(), "exiting_plugin",
+                        "import os\nfrom optimizers.pso import GaussianPSO\n\nclass Exiting(GaussianPSO):\n"
+                        "    def tell(self, errors):\n        os._exit(3)\n\ndef make(**params):\n"
+                        "    return Exiting(**params)\n", "exiting = exiting_plugin:make")
+    argv = [sys.executable, "-m", "hand_fit_env", "bench", "--seeds", "1", "--frames", "1", "--scale", "0.25",
+            "--evaluations-per-frame", "60", "--backend", "raycast", "--threads", "1", "--no-plots", "--out",
+            str(tmp_path / "out")]
+    env = os.environ | {"MUJOCO_GL": "egl", "PYTHONPATH": f"{plugin}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    died = subprocess.run([*argv, "--methods", "exiting"], capture_output=True, text=True, timeout=300, env=env)
+    assert died.returncode == 3 and "start paper-synthetic__exiting__e60__seed0" in died.stderr
+    again = subprocess.run([*argv, "--methods", "pso"], capture_output=True, text=True, timeout=300, env=env)
+    assert again.returncode == 0, again.stderr
+    assert "ended while it ran job paper-synthetic__exiting__e60__seed0" in again.stderr

@@ -589,6 +589,8 @@ class FolderBusyError(RuntimeError):
 
 #: the lock file a running bench holds in its ``--out`` folder (:func:`folder_lock`)
 LOCK_FILE = ".bench.lock"
+#: names the job running in the bench's own process (``--jobs 1``) while it runs; left behind if the process dies
+RUNNING_FILE = ".bench-running"
 
 
 @contextmanager
@@ -615,6 +617,12 @@ def folder_lock(out: Path) -> Iterator[None]:
         os.ftruncate(descriptor, 0)
         os.pwrite(descriptor, f"pid {os.getpid()} on {platform.node()}, since "
                               f"{time.strftime('%Y-%m-%d %H:%M:%S')}\n".encode(), 0)
+        running = Path(out) / RUNNING_FILE
+        if running.exists():  # a bench in this folder ended while a job ran in its own process
+            logger.warning(f"the last bench on {out} ended while it ran {running.read_text().strip()} in its own "
+                           "process (killed, or the method ended the process); if it happens again, that method "
+                           "kills its process: run it with --jobs 2 to have it named as a failure")
+            running.unlink()
         left = sorted((Path(out) / "jobs").glob(".*.part*"))
         for part in left:
             part.unlink(missing_ok=True)
@@ -651,6 +659,9 @@ def _submit(runner: Runner, queue: list[BenchJob], in_flight: dict[Future, Bench
             return False
         job = queue.pop(0)
         logger.info(f"start {job.key}")  # a job that kills the process it runs in is named before it does
+        running = watch.plan.out / RUNNING_FILE if inline and watch is not None else None
+        if running is not None:  # if the job ends this process, the next bench here names it
+            running.write_text(f"job {job.key}\n")
         try:
             with _alarm(watch.timeout_s if inline and watch is not None else None, job):
                 future = runner.executor.submit(run_job, dataclasses.replace(job, env=threads_per_job(job.env, runner)),
@@ -658,6 +669,9 @@ def _submit(runner: Runner, queue: list[BenchJob], in_flight: dict[Future, Bench
         except BrokenExecutor:  # its worker died just now, before the futures said so
             queue.insert(0, job)
             return True
+        finally:
+            if running is not None:
+                running.unlink(missing_ok=True)
         in_flight[future] = job
         if watch is not None:
             watch.started(future)
