@@ -3,11 +3,15 @@ one, never half of one."""
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
+import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+import numpy as np
 
 
 def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> Path:
@@ -51,3 +55,61 @@ class ResultWriteError(RuntimeError):
         where = f" ({cause.filename})" if cause.filename else ""
         super().__init__(f"could not write to {out}{where}: {cause.strerror or cause}")
         self.cause = cause
+
+
+class FileContentError(ValueError):
+    """A file whose content cannot be read as what it should be; the message names the cause (the caller
+    names the file)."""
+
+
+def read_json(path: str | os.PathLike[str]) -> object:
+    """The JSON value in ``path`` (UTF-8). Anything its content raises (bad UTF-8, bad JSON, nesting 100,000
+    deep: ``RecursionError``, a 5,000-digit number) is a :class:`FileContentError`; an ``OSError`` (missing,
+    unreadable, a symlink loop) is raised as it is."""
+    text = _read_text(path)
+    try:
+        return json.loads(text)
+    except Exception as exc:  # noqa: BLE001  (whatever the content raises is damage, named by the caller)
+        raise FileContentError(f"{type(exc).__name__}: {exc}") from None
+
+
+def _read_text(path: str | os.PathLike[str]) -> str:
+    data = Path(path).read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise FileContentError(f"not UTF-8 text ({exc})") from None
+
+
+def read_npy(path: str | os.PathLike[str], files: zipfile.ZipFile | None = None, member: str = "") -> np.ndarray:
+    """The array in the ``.npy`` file ``path`` (or the ``member`` of the open archive ``files``), its header
+    checked against the bytes the file holds before anything is allocated (a header claiming 5e9 values is
+    damage, not a 37 GiB allocation); no object arrays. Anything the content raises is a
+    :class:`FileContentError`; an ``OSError`` is raised as it is."""
+    try:
+        if files is None:
+            size = os.path.getsize(path)
+            opened = open(path, "rb")  # noqa: SIM115  (closed below)
+        else:
+            info = files.getinfo(member)
+            size, opened = info.file_size, files.open(info)
+    except OSError:
+        raise
+    except Exception as exc:  # noqa: BLE001  (a damaged archive)
+        raise FileContentError(f"{type(exc).__name__}: {exc}") from None
+    with opened as handle:
+        try:
+            version = np.lib.format.read_magic(handle)
+            shape, _, dtype = (np.lib.format.read_array_header_1_0(handle) if version == (1, 0)
+                               else np.lib.format.read_array_header_2_0(handle))
+            if dtype.hasobject:
+                raise ValueError("it holds Python objects")
+            claimed = int(np.prod(shape, dtype=np.float64) * dtype.itemsize)
+            if claimed > size - handle.tell():
+                raise ValueError(f"its header claims {claimed} bytes of data, the file holds {size - handle.tell()}")
+            handle.seek(0)
+            return np.lib.format.read_array(handle, allow_pickle=False)
+        except OSError:
+            raise
+        except Exception as exc:  # noqa: BLE001  (whatever a damaged header or body raises)
+            raise FileContentError(f"{type(exc).__name__}: {exc}") from None

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.files import write_atomic
+from hand_fit_env.files import read_json, write_atomic
 from optimizers.checks import float_array, number
 
 FINGERS = ("thumb", "index", "middle", "ring", "little")
@@ -173,8 +173,8 @@ class HandShape:
         """A shape from a JSON file; ``ValueError`` naming the file for anything unreadable."""
         path = Path(path)
         try:
-            data = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
+            data = read_json(path)
+        except (OSError, ValueError) as exc:
             raise ValueError(f"{path}: not a readable hand-shape JSON file ({exc})") from exc
         try:
             return cls.from_json(data)

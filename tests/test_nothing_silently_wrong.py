@@ -428,3 +428,55 @@ def test_a_job_that_ends_the_bench_s_own_process_is_named_by_the_next_bench(tmp_
     again = subprocess.run([*argv, "--methods", "pso"], capture_output=True, text=True, timeout=300, env=env)
     assert again.returncode == 0, again.stderr
     assert "ended while it ran job paper-synthetic__exiting__e60__seed0" in again.stderr
+
+
+def _huge_npy(path: Path) -> None:
+    """An .npy whose header claims 5e9 values and holds 16 bytes."""
+    import io
+
+    buffer = io.BytesIO()
+    np.lib.format.write_array(buffer, np.zeros((2, 1), np.float64))
+    data = buffer.getvalue().replace(b"(2, 1)", b"(5000000000, 1)".ljust(6), 1)
+    path.write_bytes(data)
+
+
+@pytest.mark.parametrize("case", ["zero-byte mask", "huge recording", "deep intrinsics", "deep shape",
+                                  "long number in intrinsics", "bad utf-8 keypoint names", "zero-byte poses"])
+def test_a_crafted_input_file_is_refused_naming_it(tmp_path, case):
+    import cv2
+
+    from hand_fit_env.sequences import apply_mask, load_recording
+    from hand_fit_env.sequences.mask import MaskError
+    from hand_fit_env.sequences.recorded import SequenceFileError
+    from hand_fit_env.shape import HandShape
+
+    folder = tmp_path / "rec"
+    folder.mkdir()
+    for t in range(2):
+        cv2.imwrite(str(folder / f"f{t}.png"), np.full((120, 160), 700, np.uint16))
+    if case == "zero-byte mask":
+        (tmp_path / "mask.npy").write_bytes(b"")
+        with pytest.raises(MaskError, match="mask.npy is not a readable .npy file"):
+            apply_mask(load_recording(folder), tmp_path / "mask.npy")
+    elif case == "huge recording":
+        _huge_npy(tmp_path / "depth.npy")
+        with pytest.raises(SequenceFileError, match="depth.npy: not a readable NumPy file.*claims"):
+            load_recording(tmp_path / "depth.npy")
+    elif case in ("deep intrinsics", "long number in intrinsics"):
+        text = "[" * 100_000 + "]" * 100_000 if case == "deep intrinsics" else '{"fx": ' + "9" * 5000 + "}"
+        (folder / "intrinsics.json").write_text(text)
+        with pytest.raises(SequenceFileError, match="intrinsics.json: not readable JSON"):
+            load_recording(folder)
+    elif case == "deep shape":
+        (tmp_path / "shape.json").write_text("{" + '"a":{' * 50_000 + "}" * 50_001)
+        with pytest.raises(ValueError, match="shape.json: not a readable hand-shape JSON file"):
+            HandShape.load(tmp_path / "shape.json")
+    elif case == "bad utf-8 keypoint names":
+        np.save(folder / "keypoints.npy", np.zeros((2, 1, 3)))
+        (folder / "keypoints.json").write_bytes(b'{"names": ["\xff"]}')
+        with pytest.raises(SequenceFileError, match="keypoints.json: keypoints need their names"):
+            load_recording(folder)
+    else:
+        (folder / "poses.npy").write_bytes(b"")
+        with pytest.raises(SequenceFileError, match="poses.npy: not a readable .npy file"):
+            load_recording(folder)

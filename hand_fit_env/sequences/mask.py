@@ -7,6 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from hand_fit_env.files import read_npy
 from hand_fit_env.sequences.base import DepthSequence
 
 
@@ -27,7 +28,10 @@ def apply_mask(sequence: object, path: str | Path) -> DepthSequence:
     file = Path(path)
     if not file.is_file():
         raise MaskError(f"no such mask file: {file}")
-    mask = np.load(file, allow_pickle=False) if file.suffix == ".npy" else cv2.imread(str(file), cv2.IMREAD_UNCHANGED)
+    try:
+        mask = read_npy(file) if file.suffix == ".npy" else cv2.imread(str(file), cv2.IMREAD_UNCHANGED)
+    except (OSError, ValueError) as exc:  # a zero-byte or damaged .npy
+        raise MaskError(f"{file} is not a readable .npy file ({exc})") from None
     if mask is None:
         raise MaskError(f"{file} is not a readable .npy or image file")
     mask = np.asarray(mask)

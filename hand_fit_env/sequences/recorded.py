@@ -51,6 +51,7 @@ import cv2
 import numpy as np
 
 from hand_fit_env.camera import Camera
+from hand_fit_env.files import read_json, read_npy
 from hand_fit_env.keypoints import keypoint_indices
 from hand_fit_env.sequences.base import DepthSequence
 
@@ -110,8 +111,8 @@ def _read_intrinsics(folder: Path) -> dict[str, Any] | None:
     if not path.exists():
         return None
     try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+        data = read_json(path)
+    except (OSError, ValueError) as exc:
         raise SequenceFileError(f"{path}: not readable JSON ({exc})") from None
     if not isinstance(data, dict):
         raise SequenceFileError(f"{path}: expected a JSON object with fx, fy, cx, cy, width, height")
@@ -244,8 +245,8 @@ def _load_ground_truth(path: Path, frames: int) -> np.ndarray | None:
     if not path.exists():
         return None
     try:
-        poses = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
+        poses = read_npy(path)
+    except (OSError, ValueError) as exc:
         raise SequenceFileError(f"{path}: not a readable .npy file ({exc})") from None
     if poses.ndim != 2 or poses.shape[0] != frames:
         raise SequenceFileError(f"{path}: ground truth must be (T, D) with T = {frames} frames, got {poses.shape}")
@@ -260,12 +261,12 @@ def _load_keypoints(folder: Path, frames: int) -> tuple[np.ndarray | None, tuple
             raise SequenceFileError(f"{names_path}: names without keypoints.npy beside them")
         return None, None
     try:
-        points = np.load(array_path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
+        points = read_npy(array_path)
+    except (OSError, ValueError) as exc:
         raise SequenceFileError(f"{array_path}: not a readable .npy file ({exc})") from None
     try:
-        names = json.loads(names_path.read_text())["names"]
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        names = read_json(names_path)["names"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
         raise SequenceFileError(f"{names_path}: keypoints need their names, a JSON object {{\"names\": [...]}} "
                                 f"({type(exc).__name__}: {exc})") from None
     _check_keypoints(points, names, frames, array_path, names_path)
@@ -322,10 +323,10 @@ def _load_numpy(path: Path, camera: Camera | None, name: str | None,
                 depth_scale: float | None = None) -> DepthSequence:
     try:
         if path.suffix == ".npy":
-            data = {"depth": np.load(path, allow_pickle=False)}
+            data = {"depth": read_npy(path)}
         else:
-            with np.load(path, allow_pickle=False) as npz:
-                data = {k: npz[k] for k in npz.files}
+            with zipfile.ZipFile(path) as archive:
+                data = {name.removesuffix(".npy"): read_npy(path, archive, name) for name in archive.namelist()}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
         raise SequenceFileError(f"{path}: not a readable NumPy file, truncated or damaged? ({type(exc).__name__}: "
                                 f"{exc}); write it again (np.savez, or hand_fit_env.sequences.save_npz)") from None
