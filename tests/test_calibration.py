@@ -4,6 +4,7 @@ deterministic, and ``hand-fit calibrate`` writes a shape file that ``--shape`` r
 from __future__ import annotations
 
 import importlib.util
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -59,7 +60,11 @@ def test_the_command_writes_a_shape_file_that_track_reads(tmp_path, capsys):
     assert main(["calibrate", "--sequence", "paper-synthetic@shape1", "--frames", "2", "--span", "4", "--sweeps",
                  "1", "--scale", "0.25", "--threads", "1", "--evaluations-per-frame", "120", "--quiet",
                  "--out", str(out)]) == 0
-    assert "summed E" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "summed E" in printed
+    keypoints = re.search(r"keypoints at those frames, at the calibrated shape: mean ([0-9.]+) mm, worst ([0-9.]+)",
+                          printed)
+    assert keypoints is not None and 0 < float(keypoints.group(1)) <= float(keypoints.group(2)), printed
     shape = HandShape.load(out)
     env = gym.make("HandFit-v0", shape=str(out), camera=SMALL, backend="raycast", threads=1)
     try:

@@ -9,6 +9,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from hand_fit_env.calibration import DEFAULT_FRAMES, DEFAULT_SPAN, DEFAULT_SWEEPS, calibrate
 from hand_fit_env.cli.options import add_env_options, check_scale_applies, env_settings, non_negative_int, positive_int
 from hand_fit_env.cli.track import SEQUENCE_HELP
@@ -40,6 +42,20 @@ def add_calibrate(command) -> None:
     parser.add_argument("--out", default="shape.json", help="the shape file to write")
     parser.add_argument("--quiet", action="store_true", help="print nothing but the result, warnings and errors")
     add_env_options(parser, CALIBRATE_DEFAULTS)
+
+
+def _keypoint_errors(settings, result) -> np.ndarray | None:
+    """``(K, keypoints)`` mm: the calibrated poses' keypoints against the sequence's at the chosen frames, at
+    the calibrated shape; ``None`` where the sequence has no keypoints."""
+    env = settings.replace(shape=result.shape).make_env()
+    try:
+        base = env.unwrapped
+        if not base.keypoint_names:
+            return None
+        return np.stack([base.keypoint_errors_mm(pose, int(t)) for pose, t in zip(result.poses, result.frames,
+                                                                                 strict=True)])
+    finally:
+        env.close()
 
 
 def _check_writable(parser: argparse.ArgumentParser, out: Path) -> None:
@@ -81,5 +97,9 @@ def run_calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
         parser.error(f"--out {args.out}: {exc}")
     print(f"frames {result.frames.tolist()}: summed E {result.error_before:.3f} -> {result.error_after:.3f}, "
           f"{result.shape_evaluations} shapes scored in {result.seconds:.1f} s")
+    errors = _keypoint_errors(settings, result)
+    if errors is not None:
+        print(f"keypoints at those frames, at the calibrated shape: mean {np.mean(errors):.1f} mm, worst "
+              f"{np.max(errors):.1f} mm (the sequence's {errors.shape[1]} known keypoints)")
     logger.info(f"wrote {out}; use it with --shape {out}")
     return 0
