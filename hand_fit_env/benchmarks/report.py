@@ -355,10 +355,12 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             f"{r['seconds_per_frame']:.2f} | {paper_text} |"
         )
     label, unit, _ = METRICS[rows[0]["score_metric"]] if rows else METRICS[DEFAULT_METRIC]
-    notes = [f"Confidence intervals: Student t across seeds. vs {reference}: paired difference of the per-seed "
-             f"{label}{f' ({unit})' if unit else ''}, negative is better; p: exact two-sided Wilcoxon "
-             "signed-rank test on the same seeds."] if reference else []
-    parts = ["\n".join(lines + [""] + notes) if notes else "\n".join(lines)]
+    notes = ["Confidence intervals: Student t across seeds; an error cannot be negative, so an interval's low end "
+             "below 0 is shown as 0 (summary.json keeps the symmetric half-width)."]
+    if reference:
+        notes.append(f"vs {reference}: paired difference of the per-seed {label}{f' ({unit})' if unit else ''}, "
+                     "negative is better; p: exact two-sided Wilcoxon signed-rank test on the same seeds.")
+    parts = ["\n".join(lines + [""] + [" ".join(notes)])]
     for table in (keypoint_markdown(rows), group_markdown(rows)):
         if table:
             parts.append(table)
