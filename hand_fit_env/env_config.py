@@ -69,7 +69,9 @@ class EnvConfig:
                              f"got {settings.sequence!r}")
         truth = frames.ground_truth
         if truth is not None and np.shape(truth)[1] != model.dim:
-            raise ValueError(f"sequence ground truth has {np.shape(truth)[1]} DOF, the model has {model.dim}")
+            where = settings.sequence if isinstance(settings.sequence, str) else getattr(frames, "name", "the sequence")
+            raise ValueError(f"{where}: its ground truth has {np.shape(truth)[1]} DOF per frame, the model has "
+                             f"{model.dim} ({', '.join(model.dof_names[:3])}, ...): poses must be in the model's DOF")
         own_camera, camera = frames.camera, settings.camera
         if own_camera is not None and camera is not None and camera != own_camera:
             raise ValueError(f"camera={camera} differs from the sequence's own camera {own_camera}")

@@ -480,3 +480,16 @@ def test_a_crafted_input_file_is_refused_naming_it(tmp_path, case):
         (folder / "poses.npy").write_bytes(b"")
         with pytest.raises(SequenceFileError, match="poses.npy: not a readable .npy file"):
             load_recording(folder)
+
+
+def test_string_intrinsics_and_ground_truth_of_other_dof_name_the_file(tmp_path):
+    from hand_fit_env.sequences import load_recording
+    from hand_fit_env.sequences.recorded import SequenceFileError
+
+    path = tmp_path / "rec.npz"
+    np.savez(path, depth=np.full((2, 120, 160), 700, np.float32), intrinsics=np.array(["a", "b", "c", "d"]))
+    with pytest.raises(SequenceFileError, match="rec.npz: intrinsics must be four numbers"):
+        load_recording(path)
+    np.savez(path, depth=np.full((2, 120, 160), 700, np.float32), poses=np.zeros((2, 20)))
+    with pytest.raises(ValueError, match="rec.npz: its ground truth has 20 DOF per frame, the model has 26"):
+        gym.make("HandFit-v0", sequence=str(path), backend="raycast", threads=1)

@@ -337,7 +337,10 @@ def _load_numpy(path: Path, camera: Camera | None, name: str | None,
         raise SequenceFileError(f"{path}: depth must be a non-empty (T, H, W) stack, got shape {depth.shape}")
     intrinsics = _read_intrinsics(path.parent)
     if "intrinsics" in data:
-        values = np.asarray(data["intrinsics"], dtype=np.float64).ravel()
+        try:
+            values = np.asarray(data["intrinsics"], dtype=np.float64).ravel()
+        except (TypeError, ValueError) as exc:
+            raise SequenceFileError(f"{path}: intrinsics must be four numbers [fx, fy, cx, cy] ({exc})") from None
         if values.shape != (4,):
             raise SequenceFileError(f"{path}: intrinsics must be [fx, fy, cx, cy], got {values.tolist()}")
         intrinsics = {"fx": values[0], "fy": values[1], "cx": values[2], "cy": values[3],
