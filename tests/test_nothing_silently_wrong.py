@@ -321,6 +321,9 @@ def test_a_stopped_bench_s_temporary_files_go_and_a_bar_in_a_name_stays_in_its_c
     (tmp_path / "jobs").mkdir()
     left = tmp_path / "jobs" / ".paper-synthetic__pso__e60__seed0__0123456789.abc.part.npz"
     left.write_bytes(b"half")
+    from hand_fit_env.benchmarks.jobs import check_folder_format
+
+    check_folder_format(tmp_path)  # a temporary file is not a job file of another format
     with library.folder_lock(tmp_path):
         pass
     assert not left.exists()

@@ -376,6 +376,8 @@ def check_folder_format(out: Path) -> None:
     if not folder.is_dir():
         return
     for path in sorted(folder.glob("*.npz")):
+        if path.name.startswith("."):  # a temporary file a stopped bench left (removed under the lock)
+            continue
         if not _KEYED.search(path.stem):
             raise JobFormatError(f"{path} is a job file of format 1 ({_FORMAT_NAMES[1]}); this version reads "
                                  f"format {JOB_FORMAT} only: use a fresh --out folder (that folder's summary "
