@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 
 from hand_fit_env.drawing import View, draw_rows, make_view
-from hand_fit_env.files import atomic_path, write_atomic
+from hand_fit_env.files import atomic_path, read_json, write_atomic
 from hand_fit_env.results import TrackResult
 from hand_fit_env.settings import EnvSettings
 
@@ -198,7 +198,12 @@ def show_run(run: Path, out: Path | None = None, strip_frames: Sequence[int] | N
     settings_path = run / RUN_FILE
     if not settings_path.exists():
         raise FileNotFoundError(f"{run} is not a run folder: no {RUN_FILE} (made by hand-fit track)")
-    settings = json.loads(settings_path.read_text())
+    try:
+        settings = read_json(settings_path)
+    except ValueError as exc:
+        raise ValueError(f"{settings_path}: not a readable run file ({exc})") from None
+    if not isinstance(settings, dict):
+        raise ValueError(f"{settings_path}: not a readable run file (a JSON object was expected)")
     result = TrackResult.load(run / "estimates.npz")
     sequence = settings.get("sequence")
     if isinstance(sequence, str) and Path(sequence).is_absolute() and not Path(sequence).exists():
