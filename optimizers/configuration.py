@@ -81,28 +81,42 @@ def canonical_json(value: Any) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
 
 
-def split_methods(text: str) -> list[str]:
-    """``"a,b(x=1,y=[2,3]),c"`` -> ``["a", "b(x=1,y=[2,3])", "c"]``: commas inside brackets stay with
-    their spec; empty entries are dropped.
+def split_top_level(text: str) -> list[str]:
+    """``text`` split at the commas outside brackets and double-quoted strings, each part as it is (empty ones
+    kept): ``'a=1,b=[1,2],c="x,y"'`` -> ``["a=1", "b=[1,2]", 'c="x,y"']``.
 
     Raises:
-        ValueError: the brackets do not match.
+        ValueError: a closing bracket that opens nothing (unbalanced), or a bracket or string not closed.
     """
-    specs, depth, start = [], 0, 0
+    parts, depth, quoted, start = [], 0, False, 0
     for index, char in enumerate(text):
-        if char in "([{":
+        if quoted:
+            quoted = char != '"' or text[index - 1] == "\\"
+        elif char == '"':
+            quoted = True
+        elif char in "([{":
             depth += 1
         elif char in ")]}":
             depth -= 1
             if depth < 0:
-                raise ValueError(f"methods {text!r}: a closing bracket at position {index} opens nothing")
+                raise ValueError(f"{text!r}: a closing {char!r} at position {index} opens nothing (unbalanced)")
         elif char == "," and depth == 0:
-            specs.append(text[start:index])
+            parts.append(text[start:index])
             start = index + 1
-    if depth:
-        raise ValueError(f"methods {text!r}: a bracket is not closed")
-    specs.append(text[start:])
-    return [spec.strip() for spec in specs if spec.strip()]
+    if depth or quoted:
+        what = "string" if quoted else "bracket"
+        raise ValueError(f"{text!r}: a {what} is not closed (unclosed {what})")
+    return [*parts, text[start:]]
+
+
+def split_methods(text: str) -> list[str]:
+    """``"a,b(x=1,y=[2,3]),c"`` -> ``["a", "b(x=1,y=[2,3])", "c"]``: commas inside brackets and strings stay
+    with their spec (:func:`split_top_level`); empty entries are dropped.
+
+    Raises:
+        ValueError: the brackets or quotes do not match.
+    """
+    return [spec.strip() for spec in split_top_level(text) if spec.strip()]
 
 
 def parse_method_spec(spec: str) -> tuple[str, dict[str, Any]]:

@@ -28,7 +28,7 @@ import numpy as np
 from hand_fit_env.benchmarks import bench
 from hand_fit_env.benchmarks.executors import open_runner
 from hand_fit_env.cli.options import method_params, parse_method_param
-from optimizers.configuration import method_label, parse_method_spec
+from optimizers.configuration import method_label, parse_method_spec, split_top_level
 
 TUNING_SEQUENCES = ("paper-synthetic", "wrist-turn", "fast-motion-noisy", "wrist-turn-noisy")
 TUNING_SEEDS = (100, 101)
@@ -54,30 +54,7 @@ def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
     name, colon, rest = text.rpartition(":")
     if not colon or ("=" not in rest and optimizers.is_known(text)):
         return text, {}
-    return name, parse_params(text, split_params(rest))
-
-
-def split_params(text: str) -> list[str]:
-    """``a=1,b=[1,2],c="x,y"`` -> ``["a=1", "b=[1,2]", 'c="x,y"']``: split at the commas outside JSON lists,
-    objects and strings; ``ValueError`` for unbalanced brackets or quotes."""
-    items, depth, quoted, start = [], 0, False, 0
-    for i, char in enumerate(text):
-        if quoted:
-            quoted = char != '"' or text[i - 1] == "\\"
-        elif char == '"':
-            quoted = True
-        elif char in "[{":
-            depth += 1
-        elif char in "]}":
-            depth -= 1
-            if depth < 0:
-                raise ValueError(f"{text!r}: unbalanced {char!r}")
-        elif char == "," and depth == 0:
-            items.append(text[start:i])
-            start = i + 1
-    if depth or quoted:
-        raise ValueError(f"{text!r}: unclosed {'string' if quoted else 'bracket'}")
-    return [*items, text[start:]]
+    return name, parse_params(text, split_top_level(rest))
 
 
 def tune(variants: list[str], sequences: list[str], seeds: list[int], frames: int, budget: int,
