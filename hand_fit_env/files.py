@@ -10,6 +10,7 @@ import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -81,6 +82,19 @@ def _read_text(path: str | os.PathLike[str]) -> str:
         raise FileContentError(f"not UTF-8 text ({exc})") from None
 
 
+def check_npy_header(handle: Any, size: int) -> None:
+    """``ValueError`` unless the ``.npy`` data ``handle`` starts (``size`` bytes in all) has a header whose shape and
+    dtype fit the bytes after it, and no object dtype; reads the header, so the handle is past it after."""
+    version = np.lib.format.read_magic(handle)
+    shape, _, dtype = (np.lib.format.read_array_header_1_0(handle) if version == (1, 0)
+                       else np.lib.format.read_array_header_2_0(handle))
+    if dtype.hasobject:
+        raise ValueError("it holds Python objects")
+    claimed = int(np.prod(shape, dtype=np.float64) * dtype.itemsize)
+    if claimed > size - handle.tell():
+        raise ValueError(f"its header claims {claimed} bytes of data, the file holds {size - handle.tell()}")
+
+
 def read_npy(path: str | os.PathLike[str], files: zipfile.ZipFile | None = None, member: str = "") -> np.ndarray:
     """The array in the ``.npy`` file ``path`` (or the ``member`` of the open archive ``files``), its header
     checked against the bytes the file holds before anything is allocated (a header claiming 5e9 values is
@@ -99,14 +113,7 @@ def read_npy(path: str | os.PathLike[str], files: zipfile.ZipFile | None = None,
         raise FileContentError(f"{type(exc).__name__}: {exc}") from None
     with opened as handle:
         try:
-            version = np.lib.format.read_magic(handle)
-            shape, _, dtype = (np.lib.format.read_array_header_1_0(handle) if version == (1, 0)
-                               else np.lib.format.read_array_header_2_0(handle))
-            if dtype.hasobject:
-                raise ValueError("it holds Python objects")
-            claimed = int(np.prod(shape, dtype=np.float64) * dtype.itemsize)
-            if claimed > size - handle.tell():
-                raise ValueError(f"its header claims {claimed} bytes of data, the file holds {size - handle.tell()}")
+            check_npy_header(handle, size)
             handle.seek(0)
             return np.lib.format.read_array(handle, allow_pickle=False)
         except OSError:

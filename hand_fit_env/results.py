@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from hand_fit_env.files import write_atomic
+from hand_fit_env.files import check_npy_header, write_atomic
 
 #: attribute of :class:`TrackResult` -> the name of its member in saved files (``.json`` key, ``.npz``
 #: member), in the order written. The attributes were renamed (one name per quantity, as the env's
@@ -171,7 +171,13 @@ class TrackResult:
 
     @classmethod
     def load(cls, path: str | Path) -> TrackResult:
-        """Read a file written by :meth:`save` (by this version or an earlier one: the file names are the same).
+        """Read a file written by :meth:`save` (by this version or an earlier one: the file names are the same);
+        :meth:`load_with_meta` explains the errors."""
+        return cls.load_with_meta(path)[0]
+
+    @classmethod
+    def load_with_meta(cls, path: str | Path) -> tuple[TrackResult, dict[str, Any]]:
+        """The result in ``path`` and its whole metadata (what :meth:`load_meta` gives), read once.
 
         Raises:
             ResultFileError: the file is not a readable result: damaged, cut, an array header that claims more
@@ -193,7 +199,7 @@ class TrackResult:
         else:
             raise ValueError(f"load() reads .json or .npz files, got {path.name!r}")
         try:
-            return cls._from_stored(meta, stored)
+            return cls._from_stored(meta, stored), meta
         except Exception as exc:  # a key missing, a value of the wrong kind: the file is not a result
             raise ResultFileError(f"{path}: not a readable result file ({type(exc).__name__}: {exc})") from exc
 
@@ -269,20 +275,15 @@ def _read_npz(path: Path, arrays: bool) -> tuple[dict[str, Any], dict[str, np.nd
 
 
 def _check_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo) -> None:
-    """``ValueError`` unless ``info`` is an ``.npy`` member whose header's shape and dtype fit the bytes it holds
-    (no object arrays)."""
+    """``ValueError`` unless ``info`` is an ``.npy`` member whose header fits the bytes it holds
+    (:func:`~hand_fit_env.files.check_npy_header`)."""
     if not info.filename.endswith(".npy"):
         raise ValueError(f"member {info.filename!r} is not an array")
     with archive.open(info) as member:
-        version = np.lib.format.read_magic(member)
-        shape, _, dtype = (np.lib.format.read_array_header_1_0(member) if version == (1, 0)
-                           else np.lib.format.read_array_header_2_0(member))
-        header = member.tell()
-    if dtype.hasobject:
-        raise ValueError(f"member {info.filename!r} holds Python objects")
-    claimed = int(np.prod(shape, dtype=np.float64) * dtype.itemsize) if shape else dtype.itemsize
-    if claimed > info.file_size - header:
-        raise ValueError(f"member {info.filename!r} claims {claimed} bytes of data but holds {info.file_size - header}")
+        try:
+            check_npy_header(member, info.file_size)
+        except ValueError as exc:
+            raise ValueError(f"member {info.filename!r}: {exc}") from None
 
 
 def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:

@@ -28,8 +28,8 @@ def read(folders: list[str]) -> dict[tuple[str, str], list[tuple[float, float]]]
     by_seed: dict[tuple[str, str], dict[int, tuple[float, float]]] = defaultdict(dict)
     for folder in folders:
         for path in sorted(Path(folder, "jobs").glob("*.npz")):
-            result = TrackResult.load(path)
-            job = TrackResult.load_meta(path).get("bench_job") or {}
+            result, meta = TrackResult.load_with_meta(path)
+            job = meta.get("bench_job") or {}
             sequence = result.sequence + (f" [{job['variant']}]" if job.get("variant") else "")
             summary = result.summary()
             by_seed[sequence, job.get("method", result.method)][result.seed] = (

@@ -31,8 +31,6 @@ import os
 import platform
 import re
 import sys
-import zipfile
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache, partial
@@ -43,7 +41,7 @@ from typing import Any
 import numpy as np
 
 import optimizers
-from hand_fit_env.files import write_atomic
+from hand_fit_env.files import read_json, write_atomic
 from hand_fit_env.results import TrackResult
 from hand_fit_env.sequences import is_foreign_name, is_suite_name
 from hand_fit_env.settings import EnvSettings
@@ -398,8 +396,7 @@ def _readable_meta(path: Path, timing: Path, frames: int | None) -> dict[str, An
     read or is not whole: then both files are renamed ``.corrupt`` (kept to look at, the job runs again) and a
     warning names the damaged one."""
     try:
-        result = TrackResult.load(path)
-        meta = TrackResult.load_meta(path)
+        result, meta = TrackResult.load_with_meta(path)
         problem = whole_result_problem(result, frames)
         if problem:
             raise ValueError(problem)
@@ -407,7 +404,7 @@ def _readable_meta(path: Path, timing: Path, frames: int | None) -> dict[str, An
         return _set_aside(path, exc, (path, timing))
     if timing.exists():
         try:
-            walls = [float(v) for v in json.loads(timing.read_text())["wall_time_s"]]
+            walls = [float(v) for v in read_json(timing)["wall_time_s"]]
             if len(walls) != result.num_frames:
                 raise ValueError(f"{len(walls)} wall times for {result.num_frames} frames")
         except DAMAGED as exc:
@@ -436,8 +433,9 @@ def whole_result_problem(result: TrackResult, frames: int | None) -> str | None:
     return None
 
 
-#: what reading a damaged result or timing file raises (a truncated or altered archive, bad JSON, missing keys)
-DAMAGED = (zipfile.BadZipFile, zlib.error, EOFError, ValueError, KeyError, TypeError, IndexError)
+#: what reading a damaged result or timing file raises: a ResultFileError or FileContentError (both ValueError,
+#: whatever the content raised), or a timing record without its list of numbers
+DAMAGED = (ValueError, KeyError, TypeError)
 
 
 def _set_aside(damaged: Path, exc: Exception, files: tuple[Path, ...]) -> None:
