@@ -42,6 +42,16 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         raise
 
 
+def writable_folder(path: str | os.PathLike[str]) -> Path:
+    """``path`` made if missing and probed with a temporary file of its own name (two processes starting at
+    once do not race); ``OSError`` where nothing can be written there."""
+    folder = Path(path)
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
+        pass
+    return folder
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

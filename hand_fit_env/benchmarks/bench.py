@@ -27,7 +27,6 @@ import logging
 import os
 import platform
 import signal
-import tempfile
 import threading
 import time
 import traceback
@@ -57,7 +56,7 @@ from hand_fit_env.benchmarks.jobs import (
     write_output,
 )
 from hand_fit_env.calibration import calibrate
-from hand_fit_env.files import ResultWriteError, write_atomic
+from hand_fit_env.files import ResultWriteError, writable_folder, write_atomic
 from hand_fit_env.model import HandModel
 from hand_fit_env.sequences import absolute_sequence_name
 from hand_fit_env.sequences.suite import SEQUENCE_GROUPS
@@ -138,10 +137,9 @@ class BenchPlan:
         """The jobs without a finished result file in :attr:`out`.
 
         Raises:
-            JobFormatError: a job file there is of another format (:data:`~hand_fit_env.benchmarks.jobs.JOB_FORMAT`).
-            StaleResultError: a result file there holds another job's record.
+            StaleResultError: a result file there holds another job's record. (A folder of job files of
+                another format was refused by :func:`plan`.)
         """
-        check_folder_format(self.out)
         return [job for job in self.all_jobs() if not finished(self.out, job, self.frames[job.sequence])]
 
 
@@ -298,14 +296,10 @@ def _check_budgets(specs: dict[str, tuple[str, dict[str, Any]]], budgets: list[i
 
 
 def _writable_folder(out: str | os.PathLike[str]) -> Path:
-    folder = Path(out)
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):  # a name of its own: two benches
-            pass                                                             # starting at once do not race
+        return writable_folder(out)
     except OSError as exc:
         raise ValueError(f"out {out}: not a writable folder ({exc.strerror or exc})") from exc
-    return folder
 
 
 # ----------------------------------------------------------------------------- running
@@ -653,7 +647,7 @@ def _submit(runner: Runner, queue: list[BenchJob], in_flight: dict[Future, Bench
             watch: _JobWatch | None = None) -> bool:
     """Submit queued jobs up to the runner's capacity (a job in ``alone`` only into an empty pool, and nothing
     beside it); True where the pool turned out broken (the job stays queued)."""
-    inline = runner.fresh is None and getattr(runner.executor, "runs_inline", False)
+    inline = getattr(runner.executor, "runs_inline", False)
     while queue and len(in_flight) < runner.capacity:
         if any(job.key in alone for job in in_flight.values()) or (queue[0].key in alone and in_flight):
             return False

@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +13,7 @@ import numpy as np
 from hand_fit_env.calibration import DEFAULT_FRAMES, DEFAULT_SPAN, DEFAULT_SWEEPS, calibrate
 from hand_fit_env.cli.options import add_env_options, check_scale_applies, env_settings, non_negative_int, positive_int
 from hand_fit_env.cli.track import SEQUENCE_HELP
+from hand_fit_env.files import writable_folder
 from hand_fit_env.model import HandModel
 from hand_fit_env.sequences import MaskError, absolute_sequence_name
 from hand_fit_env.settings import CLI_DEFAULTS
@@ -60,13 +60,10 @@ def _keypoint_errors(settings, result) -> np.ndarray | None:
 
 def _check_writable(parser: argparse.ArgumentParser, out: Path) -> None:
     """``parser.error`` unless a file can be written where ``out`` goes (checked before the calibration runs)."""
-    folder = out.parent
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-check-"):
-            pass
+        writable_folder(out.parent)
     except OSError as exc:
-        parser.error(f"--out {out}: cannot write in {folder} ({exc.strerror or exc})")
+        parser.error(f"--out {out}: cannot write in {out.parent} ({exc.strerror or exc})")
 
 
 def run_calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
