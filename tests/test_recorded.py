@@ -98,7 +98,9 @@ def write(path, image):
     (lambda d: (write(d / "a.png", np.ones((120, 160), np.uint16)), write(d / "b.png", np.ones((60, 80), np.uint16))),
      "b.png: frame is 80 x 60 but a.png is 160 x 120"),
     (lambda d: (write(d / "a.png", np.ones((120, 160), np.uint16)),
-                (d / "b.png").write_bytes((d / "a.png").read_bytes()[:40])), "b.png: not a readable image"),
+                (d / "b.png").write_bytes(b"\x89PNG\r\n\x1a\n")), "b.png: not a PNG file"),
+    (lambda d: (write(d / "b.png", np.ones((120, 160), np.uint16)),
+                (d / "a.png").write_bytes((d / "b.png").read_bytes()[:40])), "a.png: not a readable image"),
     (lambda d: (write(d / "a.png", np.ones((120, 160), np.uint16)), (d / "intrinsics.json").write_text(
         json.dumps({"fx": 5, "fy": 5, "cx": 1, "cy": 1, "width": 640, "height": 480}))),
      "frames are 160 x 120 but"),
@@ -255,3 +257,62 @@ def test_intrinsics_json_may_hold_only_the_depth_scale(tmp_path):
 def test_gym_make_refuses_implausible_intrinsics(camera):
     with pytest.raises(ValueError, match="lies far outside|field of view"):
         gym.make("HandFit-v0", camera=camera)
+
+
+def test_a_png_folder_is_read_one_frame_at_a_time(tmp_path):
+    """Loading decodes frame 0 and checks every header; a frame is decoded when observed, one is kept; the
+    digest (which decides a bench job's reuse) is the one of the same frames held in memory."""
+    import tracemalloc
+
+    from hand_fit_env.benchmarks.jobs import sequence_digest
+
+    frames = np.arange(12 * 240 * 320, dtype=np.uint32).reshape(12, 240, 320) % 3000 + 300
+    for t, frame in enumerate(frames):
+        write(tmp_path / f"f{t:02d}.png", frame.astype(np.uint16))
+    frame_bytes = 240 * 320 * 4
+    tracemalloc.start()
+    sequence = load_recording(tmp_path)
+    loaded_peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.reset_peak()
+    seventh, eleventh = sequence.observed_depth(7), sequence.observed_depth(11)
+    read_peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    np.testing.assert_array_equal(seventh, frames[7])
+    np.testing.assert_array_equal(eleventh, frames[11])
+    assert sequence.lazy and len(sequence) == 12 and sequence.stack_shape == (12, 240, 320)
+    assert loaded_peak < 3 * frame_bytes and read_peak < 4 * frame_bytes  # the 12-frame stack is 12 frame_bytes
+    assert sequence.files[3].endswith("f03.png")
+    held = DepthSequence(frames, sequence.camera, name=sequence.name)
+    assert sequence_digest(sequence) == sequence_digest(held)
+    np.testing.assert_array_equal(sequence.frames, held.frames)
+
+
+def test_a_frame_damaged_after_its_header_is_named_when_it_is_read(tmp_path, capsys):
+    for name in ("a.png", "b.png"):
+        write(tmp_path / name, np.full((120, 160), 500, np.uint16))
+    (tmp_path / "b.png").write_bytes((tmp_path / "b.png").read_bytes()[:60])  # header intact, data cut
+    sequence = load_recording(tmp_path)
+    np.testing.assert_array_equal(sequence.observed_depth(0), 500)
+    with pytest.raises(SequenceFileError, match="b.png: not a readable image"):
+        sequence.observed_depth(1)
+    with pytest.raises(SystemExit) as exc:
+        main(["track", "--sequence", str(tmp_path), "--method", "pso", "--evaluations-per-frame", "60",
+              "--quiet", "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "Traceback" not in err
+    assert "b.png: not a readable image" in err.splitlines()[-1] and "nothing was written" in err.splitlines()[-1]
+    assert not (tmp_path / "run" / "estimates.npz").exists()
+
+
+def test_a_mask_on_a_folder_keeps_it_read_on_demand(tmp_path):
+    from hand_fit_env.sequences import apply_mask
+
+    for t in range(3):
+        write(tmp_path / f"f{t}.png", np.full((120, 160), 600 + t, np.uint16))
+    mask = np.zeros((120, 160), bool)
+    mask[10:20, 30:50] = True
+    np.save(tmp_path.parent / "mask.npy", mask)
+    masked = apply_mask(load_recording(tmp_path), tmp_path.parent / "mask.npy")
+    assert masked.lazy and masked.masks.strides[0] == 0  # one (H, W) mask, not T copies
+    frame = masked.observed_depth(2)
+    assert (frame > 0).sum() == 200 and frame[15, 40] == 602

@@ -172,7 +172,16 @@ def sequence_digest(sequence: Any) -> str:
     scale and mask), ground truth, keypoints, camera, masks, a synthetic sequence's noise model and shape.
     A recording changed in place gets another digest, so its finished jobs are run again."""
     digest = hashlib.sha256(type(sequence).__name__.encode())
+    lazy = getattr(sequence, "lazy", False)
     for name in ("frames", "ground_truth", "keypoints", "masks"):
+        if lazy and name in ("frames", "masks"):  # frame by frame: the same bytes as the whole stack's
+            value = sequence.iter_frames() if name == "frames" else sequence.masks
+            if value is not None:
+                dtype = np.dtype(np.float32 if name == "frames" else bool)
+                digest.update(f"{name}{dtype}{sequence.stack_shape}".encode())
+                for frame in value:
+                    digest.update(memoryview(np.ascontiguousarray(frame)).cast("B"))
+            continue
         value = getattr(sequence, name, None)
         if value is not None:
             array = np.ascontiguousarray(value)

@@ -28,7 +28,7 @@ from hand_fit_env.files import ResultWriteError
 from hand_fit_env.model import HandModel
 from hand_fit_env.render import BACKENDS
 from hand_fit_env.runs import default_strip_frames, show_run, write_run
-from hand_fit_env.sequences import MaskError, absolute_sequence_name
+from hand_fit_env.sequences import MaskError, SequenceFileError, absolute_sequence_name
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 from hand_fit_env.tracking import track
 
@@ -203,6 +203,9 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             print(f"\ninterrupted after {done[0]} of {frames} frames; nothing was written to {out} (a run folder is "
                   "written whole or not at all): run the same command again", file=sys.stderr)
             return 130
+        except SequenceFileError as exc:  # a frame read on demand turned out damaged
+            parser.exit(2, f"{parser.prog}: error: --sequence {args.sequence}: {exc} (after {done[0]} of {frames} "
+                           f"frames; nothing was written to {out})\n")
         pixels = [int(np.count_nonzero(base.observed_frame(t))) for t in range(result.num_frames)]
         with _interrupts_held() as held:  # a Ctrl-C while the files are written waits for the last one
             written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,

@@ -35,18 +35,15 @@ def apply_mask(sequence: object, path: str | Path) -> DepthSequence:
     if mask is None:
         raise MaskError(f"{file} is not a readable .npy or image file")
     mask = np.asarray(mask)
-    frames = sequence.frames
-    if mask.ndim == 3 and mask.shape != frames.shape and mask.shape[2] in (3, 4):
+    shape = sequence.stack_shape
+    if mask.ndim == 3 and mask.shape != shape and mask.shape[2] in (3, 4):
         mask = mask[..., 0]  # a colour image: its first channel
-    if mask.shape == frames.shape[1:]:
-        mask = np.broadcast_to(mask, frames.shape)
-    if mask.shape != frames.shape:
-        raise MaskError(f"mask of shape {mask.shape}; expected the frames' (H, W) = {frames.shape[1:]} or "
-                         f"(T, H, W) = {frames.shape}")
+    if mask.shape != shape[1:] and mask.shape != shape:
+        raise MaskError(f"mask of shape {mask.shape}; expected the frames' (H, W) = {shape[1:]} or "
+                         f"(T, H, W) = {shape}")
     if not (mask.dtype == bool or np.issubdtype(mask.dtype, np.integer)):
         raise MaskError(f"mask of dtype {mask.dtype}; expected bool or integers (non-zero = hand may be here)")
-    allowed = mask.astype(bool)
+    allowed = np.broadcast_to(mask.astype(bool), shape)  # one (H, W) mask stays one in memory
     if sequence.masks is not None:
         allowed = allowed & sequence.masks
-    return DepthSequence(frames, sequence.camera, sequence.ground_truth, sequence.name, masks=allowed,
-                         keypoints=sequence.keypoints, keypoint_names=sequence.keypoint_names)
+    return sequence.with_masks(allowed)

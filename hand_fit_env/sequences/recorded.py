@@ -14,10 +14,13 @@ checked.
 Formats:
 
 - **PNG folder**: 16-bit single-channel PNGs, the usual Kinect / RealSense / OpenNI dump,
-  in natural file-name order (``frame2.png`` before ``frame10.png``).
+  in natural file-name order (``frame2.png`` before ``frame10.png``). Read on demand
+  (:class:`PngFrames`): loading checks every file's PNG header (size, bit depth, channels) and
+  decodes the first frame; each other frame is decoded when it is observed, so memory does not
+  grow with the recording's length, and a frame whose data is damaged is named when it is read.
 - **NYU hand pose dataset**: RGB PNGs with depth in mm stored as ``(G << 8) | B``; the
   camera is the dataset's 640 x 480 Kinect (:data:`NYU_CAMERA`).
-- **NumPy**: a ``.npy`` stack ``(T, H, W)``, or an ``.npz`` with ``depth (T, H, W)`` and
+- **NumPy** (held in memory): a ``.npy`` stack ``(T, H, W)``, or an ``.npz`` with ``depth (T, H, W)`` and
   optionally ``intrinsics`` (``[fx, fy, cx, cy]``), ``poses (T, D)`` and ``masks (T, H, W)``.
 
 Beside the frames (in the folder, or next to the ``.npy``/``.npz`` file):
@@ -285,8 +288,81 @@ def _check_keypoints(points: np.ndarray, names: Any, frames: int, array_source: 
         raise SequenceFileError(f"{names_source}: {exc}") from None
 
 
+#: PNG's colour types (PNG specification, section 11.2.2 IHDR): 0 grey, 2 RGB, 4 grey + alpha, 6 RGBA
+PNG_GREY, PNG_RGB, PNG_RGBA = 0, 2, 6
+PNG_CHANNELS = {0: "1 channel", 2: "3 channels", 3: "a palette", 4: "2 channels", 6: "4 channels"}
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def png_header(path: Path) -> tuple[int, int, int, int]:
+    """``(width, height, bit depth, colour type)`` from a PNG's IHDR chunk (its first 26 bytes), without
+    decoding the image."""
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(26)
+    except OSError as exc:
+        raise SequenceFileError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if len(head) < 26 or head[:8] != PNG_SIGNATURE or head[12:16] != b"IHDR":
+        raise SequenceFileError(f"{path}: not a PNG file (no PNG signature and IHDR header)")
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big"), head[24], head[25]
+
+
+def _check_png_kind(path: Path, header: tuple[int, int, int, int], encoding: str) -> None:
+    """The depth formats: mm16 = 16-bit grey; NYU = 8-bit RGB(A) with depth = (G << 8) | B."""
+    width, height, bits, colour = header
+    if width == 0 or height == 0:
+        raise SequenceFileError(f"{path}: PNG header gives an empty {width} x {height} image")
+    if encoding == "nyu":
+        if bits != 8 or colour not in (PNG_RGB, PNG_RGBA):
+            raise SequenceFileError(f"{path}: NYU depth is an 8-bit RGB PNG with depth = (G << 8) | B; got a "
+                                    f"{bits}-bit PNG with {PNG_CHANNELS.get(colour, f'colour type {colour}')}")
+    elif colour != PNG_GREY:
+        raise SequenceFileError(f"{path}: expected a single-channel 16-bit depth PNG, got "
+                                f"{PNG_CHANNELS.get(colour, f'colour type {colour}')} (a colour image; NYU-encoded "
+                                "depth needs encoding='nyu')")
+    elif bits != 16:
+        raise SequenceFileError(f"{path}: expected 16-bit depth in mm, got a {bits}-bit PNG (an 8-bit image "
+                                "cannot hold depth in mm)")
+
+
+class PngFrames:
+    """A PNG folder's frames, each decoded when it is read (a :class:`~hand_fit_env.sequences.base.FrameSource`).
+
+    Every file's header (size, bit depth, colour type) is checked when the source is made; a frame
+    whose data is damaged is a :class:`SequenceFileError` naming it when it is read.
+    """
+
+    def __init__(self, files: list[Path], encoding: str, scale: float) -> None:
+        headers = [png_header(path) for path in files]
+        for path, header in zip(files, headers, strict=True):
+            _check_png_kind(path, header, encoding)
+            if header[:2] != headers[0][:2]:
+                raise SequenceFileError(
+                    f"{path}: frame is {header[0]} x {header[1]} but {files[0].name} is {headers[0][0]} x "
+                    f"{headers[0][1]}; all frames must have one size")
+        self._paths = list(files)
+        self.files = [str(path) for path in files]
+        self.encoding = encoding
+        self.scale = scale
+        self.shape = (headers[0][1], headers[0][0])
+
+    def __len__(self) -> int:
+        return len(self._paths)
+
+    def read(self, t: int) -> np.ndarray:
+        """Frame ``t``, ``(H, W)`` float32 mm (stored values times ``depth_scale``)."""
+        path = self._paths[t]
+        frame = _read_png(path, self.encoding)
+        if frame.shape != self.shape:
+            raise SequenceFileError(f"{path}: decoded as {frame.shape[1]} x {frame.shape[0]}, but its header and the "
+                                    f"other frames give {self.shape[1]} x {self.shape[0]}")
+        return frame * np.float32(self.scale) if self.scale != 1.0 else frame
+
+
 def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name: str | None,
                  depth_scale: float | None = None) -> DepthSequence:
+    """A PNG folder as a sequence read on demand: headers checked now, frame 0 decoded now, every other
+    frame when it is observed."""
     intrinsics = _read_intrinsics(folder)
     encoding = encoding or (intrinsics or {}).get("encoding", "mm16")
     if encoding not in ENCODINGS:
@@ -299,24 +375,14 @@ def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name
         raise SequenceFileError(f"{folder}: {irregular[:3]} are not regular files (a pipe, a device or a folder); "
                                 "a recording's frames are PNG files")
     scale = _depth_scale(intrinsics, folder / "intrinsics.json", depth_scale)
-    frames = []
-    for path in files:
-        frame = _read_png(path, encoding)
-        if frames and frame.shape != frames[0].shape:
-            raise SequenceFileError(
-                f"{path}: frame is {frame.shape[1]} x {frame.shape[0]} but {files[0].name} is "
-                f"{frames[0].shape[1]} x {frames[0].shape[0]}; all frames must have one size"
-            )
-        frames.append(frame * np.float32(scale) if scale != 1.0 else frame)
-    stack = np.stack(frames)
+    source_frames = PngFrames(files, encoding, scale)
+    source_frames.read(0)  # a folder whose first frame cannot be decoded is refused now
     source = folder / "intrinsics.json" if intrinsics is not None else folder
-    cam = _camera_from(intrinsics, source, stack.shape[1:], NYU_CAMERA if encoding == "nyu" else None, camera)
+    cam = _camera_from(intrinsics, source, source_frames.shape, NYU_CAMERA if encoding == "nyu" else None, camera)
     truth = _load_ground_truth(folder / "poses.npy", len(files))
     keypoints, names = _load_keypoints(folder, len(files))
-    sequence = DepthSequence(stack, cam, ground_truth=truth, name=name or folder.name, keypoints=keypoints,
-                             keypoint_names=names)
-    sequence.files = [str(p) for p in files]
-    return sequence
+    return DepthSequence(source_frames, cam, ground_truth=truth, name=name or folder.name, keypoints=keypoints,
+                         keypoint_names=names)
 
 
 def _load_numpy(path: Path, camera: Camera | None, name: str | None,
