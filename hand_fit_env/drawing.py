@@ -69,13 +69,21 @@ def side_by_side(observed_mm: np.ndarray, rendered_mm: np.ndarray, label: str | 
     return image
 
 
+def contour_width_px(panel_height: int) -> int:
+    """The estimate contour's white line width in px on a panel ``panel_height`` px tall: 2 px up to 480 px
+    tall, one more per further 240 px (with a 1 px dark rim on each side)."""
+    return max(2, int(panel_height) // 240)
+
+
 def _three_panels(observed_mm: np.ndarray, rendered_mm: np.ndarray, near_mm: float | None,
                   far_mm: float | None) -> list[np.ndarray]:
     """Observed depth with the estimate's contour (white), the rendered estimate, the silhouette overlay:
     three ``(H, W, 3)`` uint8 RGB panels of ``(H, W)`` mm frames, depth coloured over ``[near_mm, far_mm]``."""
     observed_panel = np.ascontiguousarray(colorize_depth(observed_mm, near_mm, far_mm))
     contours, _ = cv2.findContours((rendered_mm > 0).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    cv2.drawContours(observed_panel, contours, -1, (255, 255, 255), 1)
+    width = contour_width_px(observed_mm.shape[0])
+    cv2.drawContours(observed_panel, contours, -1, (0, 0, 0), width + 2)  # a dark rim keeps it seen on any colour
+    cv2.drawContours(observed_panel, contours, -1, _WHITE, width)
     return [observed_panel, colorize_depth(rendered_mm, near_mm, far_mm), silhouette_overlay(observed_mm, rendered_mm)]
 
 

@@ -174,12 +174,17 @@ def test_side_by_side_is_observed_depth_with_contour_then_estimate_then_overlay(
     # one depth range for both depth panels: the near (500) and far (600) ends of what the two frames hold
     np.testing.assert_array_equal(estimate, colorize_depth(rendered, 500.0, 600.0))
     np.testing.assert_array_equal(overlay, drawing.silhouette_overlay(observed, rendered))
-    # the observed panel: its depth, with the estimate's silhouette outline (its border pixels) in white
+    # the observed panel: its depth, with the estimate's silhouette outline (its border pixels) as a white line
+    # at least 2 px wide with a dark rim, and untouched farther than the rim from it
     hand = rendered > 0
     inside = hand & np.roll(hand, 1, 0) & np.roll(hand, -1, 0) & np.roll(hand, 1, 1) & np.roll(hand, -1, 1)
     outline = hand & ~inside
     assert (first[outline] == 255).all()
-    np.testing.assert_array_equal(first[~outline], colorize_depth(observed, 500.0, 600.0)[~outline])
+    white, black = (first == 255).all(axis=2), (first == 0).all(axis=2)
+    assert white.sum() >= 2 * outline.sum() and black.sum() >= outline.sum()
+    reach = drawing.contour_width_px(30) // 2 + 2
+    near_line = cv2.dilate(outline.astype(np.uint8), np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)) > 0
+    np.testing.assert_array_equal(first[~near_line], colorize_depth(observed, 500.0, 600.0)[~near_line])
     assert tuple(first[6, 6]) == tuple(TURBO[255]) and tuple(estimate[11, 11]) == tuple(TURBO[40])  # near, far
     # a label goes on each panel, top left; below it the panels are unchanged
     labelled = side_by_side(observed, rendered, "frame 0")
