@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import stat
 import tempfile
 import zipfile
 from collections.abc import Iterator
@@ -86,7 +87,15 @@ def read_json(path: str | os.PathLike[str]) -> object:
         raise FileContentError(f"{type(exc).__name__}: {exc}") from None
 
 
+def check_regular_file(path: str | os.PathLike[str]) -> None:
+    """``FileContentError`` unless ``path`` (symlinks followed) is a regular file: a pipe would block a read
+    forever, a device could be endless; ``OSError`` where it cannot be looked at (missing, a symlink loop)."""
+    if not stat.S_ISREG(os.stat(path).st_mode):
+        raise FileContentError("not a regular file (a pipe, a device or a folder)")
+
+
 def _read_text(path: str | os.PathLike[str]) -> str:
+    check_regular_file(path)
     data = Path(path).read_bytes()
     try:
         return data.decode("utf-8")
@@ -114,6 +123,7 @@ def read_npy(path: str | os.PathLike[str], files: zipfile.ZipFile | None = None,
     :class:`FileContentError`; an ``OSError`` is raised as it is."""
     try:
         if files is None:
+            check_regular_file(path)
             size = os.path.getsize(path)
             opened = open(path, "rb")  # noqa: SIM115  (closed below)
         else:

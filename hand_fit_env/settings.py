@@ -25,11 +25,9 @@ from hand_fit_env.objective import ObjectiveWeights
 from hand_fit_env.observation import resolve_segment_band
 from hand_fit_env.render import check_renderer_options, check_tessellation
 from hand_fit_env.sequences import apply_mask, make_sequence
+from hand_fit_env.sequences.recorded import check_depth_scale
 from hand_fit_env.shape import HandShape, resolve_shape
 from optimizers.checks import integer, positive_number
-
-#: the range of a positive float32 (normal numbers): frames are float32 millimetres
-_FLOAT32_TINY, _FLOAT32_MAX = 1.1754944e-38, 3.4028235e38
 
 #: the render modes besides ``None``
 RENDER_MODES = ("rgb_array",)
@@ -133,10 +131,8 @@ class EnvSettings:
             self.camera.check_plausible()
         positive_number("max_depth_mm", self.max_depth_mm)
         if self.depth_scale is not None:
-            scale = positive_number("depth_scale", self.depth_scale)
-            if not _FLOAT32_TINY <= scale <= _FLOAT32_MAX:  # frames are float32 mm: 1e-300 would make every one 0
-                raise ValueError(f"depth_scale must be within {_FLOAT32_TINY:.3g}..{_FLOAT32_MAX:.3g} mm per stored "
-                                 f"unit (what float32 depth frames hold), got {self.depth_scale!r}")
+            positive_number("depth_scale", self.depth_scale)
+            check_depth_scale(self.depth_scale)
         integer("eval_workers", self.eval_workers)
         integer("roi_margin_px", self.roi_margin_px, allow_none=True)
         check_renderer_options(self.backend, self.tessellation, self.threads)

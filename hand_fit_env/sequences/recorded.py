@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import re
 import zipfile
 import zlib
@@ -67,6 +68,8 @@ ENCODINGS = ("mm16", "nyu")
 CAMERA_KEYS = ("fx", "fy", "cx", "cy", "width", "height")
 #: every key ``intrinsics.json`` may hold
 INTRINSICS_KEYS = (*CAMERA_KEYS, "depth_scale", "encoding")
+#: the ``depth_scale`` values accepted (mm per stored unit): from nanometres (1e-6) to kilometres (1e6)
+DEPTH_SCALE_RANGE = (1e-6, 1e6)
 #: float depth (after ``depth_scale``) with most valid values below this many mm is refused as metres-like
 MIN_PLAUSIBLE_MM = 10.0
 
@@ -96,7 +99,7 @@ def load_recording(path: str | Path, encoding: str | None = None, camera: Camera
     ``depth_scale=1000``. A bad ``depth_scale`` argument is a ``ValueError``.
     """
     if depth_scale is not None:
-        depth_scale = _check_depth_scale(depth_scale, "load_recording", ValueError)
+        depth_scale = check_depth_scale(depth_scale, "load_recording")
     path = Path(path)
     if not path.exists():
         raise SequenceFileError(f"{path}: no such file or folder")
@@ -111,7 +114,7 @@ def load_recording(path: str | Path, encoding: str | None = None, camera: Camera
 
 def _read_intrinsics(folder: Path) -> dict[str, Any] | None:
     path = folder / "intrinsics.json"
-    if not path.exists():
+    if not os.path.lexists(path):  # a broken symlink is a damaged file, not a missing one
         return None
     try:
         data = read_json(path)
@@ -181,13 +184,20 @@ def _camera_from(intrinsics: dict[str, Any] | None, source: Path, shape: tuple[i
     return camera
 
 
-def _check_depth_scale(scale: Any, where: str, error: type[ValueError]) -> float:
+def check_depth_scale(scale: Any, where: str = "", error: type[ValueError] = ValueError) -> float:
+    """``scale`` (mm per stored depth unit) as a float within :data:`DEPTH_SCALE_RANGE`, else ``error`` with
+    ``where`` (a file, a function) before the message; the one rule for the argument, the setting and the
+    ``intrinsics.json`` key."""
+    prefix = f"{where}: " if where else ""
     try:
         value = float(scale)
     except (TypeError, ValueError):
-        raise error(f"{where}: depth_scale must be a number (mm per stored unit), got {scale!r}") from None
+        raise error(f"{prefix}depth_scale must be a number (mm per stored unit), got {scale!r}") from None
     if not np.isfinite(value) or value <= 0:
-        raise error(f"{where}: depth_scale must be > 0 (mm per stored unit: 1000 for metres), got {scale!r}")
+        raise error(f"{prefix}depth_scale must be > 0 (mm per stored unit: 1000 for metres), got {scale!r}")
+    if not DEPTH_SCALE_RANGE[0] <= value <= DEPTH_SCALE_RANGE[1]:
+        raise error(f"{prefix}depth_scale must be within {DEPTH_SCALE_RANGE[0]:g}..{DEPTH_SCALE_RANGE[1]:g} mm per "
+                    f"stored unit (1 for mm, 1000 for metres; no depth format stores other units), got {scale!r}")
     return value
 
 
@@ -195,7 +205,7 @@ def _depth_scale(intrinsics: dict[str, Any] | None, source: Path, override: floa
     if override is not None:
         return override
     scale = 1.0 if intrinsics is None else intrinsics.get("depth_scale", 1.0)
-    return _check_depth_scale(scale, str(source), SequenceFileError)
+    return check_depth_scale(scale, str(source), SequenceFileError)
 
 
 def _check_millimetres(depth: np.ndarray, source: Path, scale: float) -> None:
@@ -307,11 +317,22 @@ def png_header(path: Path) -> tuple[int, int, int, int]:
     return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big"), head[24], head[25]
 
 
+#: deflate's largest expansion: one compressed byte yields at most about 1032 bytes (RFC 1951's longest match,
+#: 258 bytes, in at least 2 bits), so a PNG cannot hold more raw image bytes than this many times its size
+DEFLATE_MAX_RATIO = 1033
+
+
 def _check_png_kind(path: Path, header: tuple[int, int, int, int], encoding: str) -> None:
-    """The depth formats: mm16 = 16-bit grey; NYU = 8-bit RGB(A) with depth = (G << 8) | B."""
+    """The depth formats: mm16 = 16-bit grey; NYU = 8-bit RGB(A) with depth = (G << 8) | B. A header that
+    claims more pixels than the file's bytes can inflate to is damage (checked before anything is decoded)."""
     width, height, bits, colour = header
     if width == 0 or height == 0:
         raise SequenceFileError(f"{path}: PNG header gives an empty {width} x {height} image")
+    channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}.get(colour, 4)
+    raw = height * (1 + (width * channels * max(bits, 8) + 7) // 8)  # a filter byte starts each row
+    if raw > DEFLATE_MAX_RATIO * path.stat().st_size:
+        raise SequenceFileError(f"{path}: PNG header claims {width} x {height} pixels, more than the file's "
+                                f"{path.stat().st_size} bytes can hold (truncated or damaged)")
     if encoding == "nyu":
         if bits != 8 or colour not in (PNG_RGB, PNG_RGBA):
             raise SequenceFileError(f"{path}: NYU depth is an 8-bit RGB PNG with depth = (G << 8) | B; got a "
@@ -381,8 +402,11 @@ def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name
     cam = _camera_from(intrinsics, source, source_frames.shape, NYU_CAMERA if encoding == "nyu" else None, camera)
     truth = _load_ground_truth(folder / "poses.npy", len(files))
     keypoints, names = _load_keypoints(folder, len(files))
-    return DepthSequence(source_frames, cam, ground_truth=truth, name=name or folder.name, keypoints=keypoints,
-                         keypoint_names=names)
+    try:
+        return DepthSequence(source_frames, cam, ground_truth=truth, name=name or folder.name, keypoints=keypoints,
+                             keypoint_names=names)
+    except (TypeError, ValueError) as exc:  # values the side files hold (NaN poses, string keypoints)
+        raise SequenceFileError(f"{folder}: {exc}") from None
 
 
 def _load_numpy(path: Path, camera: Camera | None, name: str | None,
