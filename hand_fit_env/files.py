@@ -94,6 +94,12 @@ def check_regular_file(path: str | os.PathLike[str]) -> None:
         raise FileContentError("not a regular file (a pipe, a device or a folder)")
 
 
+def read_text(path: str | os.PathLike[str]) -> str:
+    """The UTF-8 text in the regular file ``path``; bad UTF-8 or a pipe is a :class:`FileContentError`, a
+    missing or unreadable file an ``OSError``."""
+    return _read_text(path)
+
+
 def _read_text(path: str | os.PathLike[str]) -> str:
     check_regular_file(path)
     data = Path(path).read_bytes()

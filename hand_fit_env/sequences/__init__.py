@@ -7,6 +7,13 @@ from pathlib import Path
 
 from hand_fit_env.model import HandModel
 from hand_fit_env.sequences.base import DepthSequence, FrameSequence
+from hand_fit_env.sequences.datasets import (
+    DATASETS,
+    DatasetSequence,
+    is_nyu_dataset_folder,
+    load_dataset,
+    parse_dataset_name,
+)
 from hand_fit_env.sequences.foreign import FOREIGN_SEQUENCES, foreign_hand_sequence, is_foreign_name
 from hand_fit_env.sequences.mask import MaskError, apply_mask
 from hand_fit_env.sequences.recorded import (
@@ -51,6 +58,9 @@ def absolute_sequence_name(name: str) -> str:
     so that the error shows it as it was typed."""
     if is_suite_name(name) or is_foreign_name(name):
         return name
+    dataset = parse_dataset_name(name)
+    if dataset is not None:
+        return dataset.spelled(str(Path(dataset.path).resolve())) if Path(dataset.path).exists() else name
     encoding, path = split_encoding(name)
     if not Path(path).exists():
         return name
@@ -64,7 +74,9 @@ def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = No
     ``"wrist-turn"`` and ``"crossing-fingers"``, each also with ``-noisy`` appended (the default
     :class:`~hand_fit_env.noise.SensorNoise`, Kinect v1, seeded by the env's ``reset(seed=...)``).
     Any other string is a path for :func:`~hand_fit_env.sequences.recorded.load_recording`
-    (a PNG folder or a ``.npy``/``.npz`` file); ``"nyu:<folder>"`` reads NYU-encoded PNGs.
+    (a PNG folder or a ``.npy``/``.npz`` file); ``"nyu:<folder>"`` reads NYU-encoded PNGs, or the NYU
+    dataset where the folder holds ``joint_data.mat``; ``"icvl:<label file>"`` and ``"msra:<gesture folder>"``
+    the other datasets (:mod:`hand_fit_env.sequences.datasets`, with options such as ``[0:100,crop]``).
     ``depth_scale`` (recordings only): millimetres per stored depth unit, e.g. 1000 for metres
     (default: the recording's ``intrinsics.json`` value, else 1).
     """
@@ -75,6 +87,12 @@ def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = No
         if depth_scale is not None:
             raise ValueError(f"depth_scale applies to recordings, not to the synthetic sequence {name!r}")
         return named
+    dataset = parse_dataset_name(name)  # a ValueError for options it cannot read
+    if dataset is not None and (dataset.dataset != "nyu" or dataset.path != name.partition(":")[2]
+                                or is_nyu_dataset_folder(dataset.path)):
+        if depth_scale is not None:
+            raise ValueError(f"depth_scale applies to recordings, not to the dataset sequence {name!r} (in mm)")
+        return load_dataset(dataset)
     encoding, path = split_encoding(name)
     if encoding is None and not Path(path).exists():
         close = difflib.get_close_matches(Path(name).name, SUITE + FOREIGN_SEQUENCES, n=1, cutoff=0.75)
@@ -86,6 +104,10 @@ def make_sequence(name: str, model: HandModel, *, depth_scale: float | None = No
 
 
 __all__ = [
+    "DATASETS",
+    "DatasetSequence",
+    "load_dataset",
+    "parse_dataset_name",
     "ENCODINGS",
     "FOREIGN_SEQUENCES",
     "MaskError",
