@@ -111,9 +111,11 @@ class HandFitEnv(gym.Env, EzPickle):
               options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Start the sequence again at frame 0.
 
-        ``options["initial_pose"]`` overrides the initial pose; otherwise it is the ground
-        truth of frame 0 where known, else the rest pose moved to the observed hand's 3-D
-        centroid. ``seed`` seeds ``self.np_random``; a sequence with sensor noise draws each
+        ``options["initial_pose"]`` overrides the initial pose; ``options["initial_pose_from"] =
+        "keypoints"`` fits it to frame 0's annotated keypoints (:mod:`hand_fit_env.pose_from_keypoints`, as
+        the field's trackers start from a dataset's first annotation; ``info["keypoint_fit_residual_mm"]``
+        says how well); otherwise it is the ground truth of frame 0 where known, else the rest pose moved to
+        the observed hand's 3-D centroid. ``seed`` seeds ``self.np_random``; a sequence with sensor noise draws each
         episode's noise from it (the same seed gives the same noisy frames). Clean sequences
         do not depend on the seed.
         """
@@ -122,11 +124,18 @@ class HandFitEnv(gym.Env, EzPickle):
             raise TypeError(f"reset options must be a dict such as {{'initial_pose': pose}}, got "
                             f"{type(options).__name__}")
         options = dict(options or {})
-        unknown = set(options) - {"initial_pose"}
+        unknown = set(options) - {"initial_pose", "initial_pose_from"}
         if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; supported: ['initial_pose']")
+            raise ValueError(f"unknown reset options {sorted(unknown)}; supported: ['initial_pose', "
+                             "'initial_pose_from']")
         requested = options.get("initial_pose")
         checked = None if requested is None else self._check_pose(requested, "options['initial_pose']")
+        fit_residual = None
+        if options.get("initial_pose_from") is not None:
+            if options["initial_pose_from"] != "keypoints" or requested is not None:
+                raise ValueError("options['initial_pose_from'] must be 'keypoints' (and no 'initial_pose' with it), "
+                                 f"got {options['initial_pose_from']!r}")
+            checked, fit_residual = self._pose_from_keypoints()
         # everything that can fail runs before the episode state changes; a failure restores the generator
         # (a copy of its state: with seed=None reset() draws from the same Generator object)
         before = (copy.deepcopy(self._np_random), self._np_random_seed, self._noise_seed)
@@ -145,11 +154,23 @@ class HandFitEnv(gym.Env, EzPickle):
             self._np_random, self._np_random_seed, self._noise_seed = before
             self._restore_frame()
             raise
-        source = "option" if checked is not None else (
+        source = ("keypoints" if fit_residual is not None else "option") if checked is not None else (
             "ground_truth" if self.sequence.ground_truth is not None else "centroid")
         self._t, self._frame_evaluations, self._total_evaluations = 0, 0, 0
         self._observed, self._previous, self._needs_reset = observed, initial, False
-        return self._observation(), self._get_info(initial_pose=initial.copy(), initial_pose_source=source)
+        extra = {} if fit_residual is None else {"keypoint_fit_residual_mm": fit_residual}
+        return self._observation(), self._get_info(initial_pose=initial.copy(), initial_pose_source=source, **extra)
+
+    def _pose_from_keypoints(self) -> tuple[np.ndarray, float]:
+        """Frame 0's annotated keypoints fitted (:func:`~hand_fit_env.pose_from_keypoints.fit_pose_to_keypoints`)
+        and the fit's mean residual in mm."""
+        from hand_fit_env.pose_from_keypoints import fit_pose_to_keypoints
+
+        keypoints = getattr(self.sequence, "keypoints", None)
+        if keypoints is None:
+            raise ValueError(f"sequence {self.sequence.name!r} has no keypoints to start from")
+        fit = fit_pose_to_keypoints(self.model, keypoints[0], self.sequence.keypoint_names)
+        return fit.pose, fit.mean_residual_mm
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         self._check_running()

@@ -54,6 +54,8 @@ class TrackResult:
         keypoint_names: the ``K`` keypoints' names (``[]`` without keypoints).
         relocated_frames: ``(R,)`` int64 the frames re-initialised after a lost track, or ``None`` where the
             tracking did not re-initialise (files without them read as ``None``).
+        subset_keypoints: the keypoints (among ``keypoint_names``) of a dataset's standard evaluation subset
+            (NYU's 14 joints, ICVL's 16, MSRA's 21, those of them with a counterpart of ours), ``[]`` elsewhere.
     """
 
     method: str
@@ -70,6 +72,7 @@ class TrackResult:
     keypoint_errors_mm: np.ndarray | None = None
     keypoint_names: list[str] = field(default_factory=list)
     relocated_frames: np.ndarray | None = None
+    subset_keypoints: list[str] = field(default_factory=list)
 
     @property
     def keypoint_error_mm(self) -> np.ndarray | None:
@@ -97,8 +100,9 @@ class TrackResult:
         ground truth ``joint_angle_error_deg_mean`` / ``_std`` / ``_max`` (degrees); and where there are
         keypoints, in mm: ``keypoint_error_mm_mean`` (over frames and keypoints), ``keypoint_error_mm_max``
         (the worst keypoint of the worst frame), ``tip_error_mm_mean`` (the five fingertips) and
-        ``<finger>_tip_error_mm_mean`` per fingertip. The first frame, which a recording starts from a
-        guess, also alone: ``first_frame_matching_error``, ``first_frame_joint_angle_error_deg``,
+        ``<finger>_tip_error_mm_mean`` per fingertip, and on a dataset ``subset_error_mm_mean`` (the
+        mean over :attr:`subset_keypoints`, the field's standard subset). The first frame, which a recording
+        starts from a guess, also alone: ``first_frame_matching_error``, ``first_frame_joint_angle_error_deg``,
         ``first_frame_keypoint_error_mm``.
         """
         out = {
@@ -121,7 +125,16 @@ class TrackResult:
                 out["tip_error_mm_mean"] = float(np.mean(errors[:, tips]))
             for i in tips:
                 out[f"{self.keypoint_names[i]}_error_mm_mean"] = float(np.mean(errors[:, i]))
+            subset = [self.keypoint_names.index(n) for n in self.subset_keypoints if n in self.keypoint_names]
+            if subset:
+                out["subset_error_mm_mean"] = float(np.mean(errors[:, subset]))
         return out
+
+    def per_keypoint_mm(self) -> dict[str, float]:
+        """Each keypoint's mean 3-D error over the frames (mm), by name; ``{}`` without keypoints."""
+        if self.keypoint_errors_mm is None:
+            return {}
+        return {name: float(np.mean(self.keypoint_errors_mm[:, i])) for i, name in enumerate(self.keypoint_names)}
 
     def save(self, path: str | Path, timing: bool = True, extra_meta: dict[str, Any] | None = None) -> Path:
         """Write to ``path`` atomically (:func:`~hand_fit_env.files.write_atomic`): ``.json`` (text) or ``.npz``
@@ -153,6 +166,8 @@ class TrackResult:
                 "params": self.params, **(extra_meta or {})}
         if self.keypoint_errors_mm is not None:  # absent otherwise, as in files written before keypoints
             meta["keypoint_names"] = list(self.keypoint_names)
+        if self.subset_keypoints:  # absent elsewhere, so other files keep their bytes
+            meta["subset_keypoints"] = list(self.subset_keypoints)
         arrays = {key: np.asarray(getattr(self, attribute)) for attribute, key in _FILE_KEYS.items()
                   if getattr(self, attribute) is not None and (timing or attribute != "wall_time_s")}
         return meta, arrays
@@ -221,6 +236,7 @@ class TrackResult:
             params=dict(meta.get("params", {})),
             keypoint_errors_mm=optional("keypoint_errors_mm"),
             keypoint_names=list(meta.get("keypoint_names", [])),
+            subset_keypoints=list(meta.get("subset_keypoints", [])),
             relocated_frames=None if "relocated_frames" not in stored else np.asarray(stored["relocated_frames"],
                                                                                       dtype=np.int64),
         )

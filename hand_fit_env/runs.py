@@ -14,6 +14,9 @@ A run folder holds:
   truth), ``keypoint_error_mm`` (the mean 3-D error over the sequence's keypoints; empty without
   them), ``evaluations``, ``wall_time_s``, ``observed_pixels`` (0: no hand seen in that frame), ``relocated``
   (1: the frame was re-initialised after a lost track; empty where re-initialisation was off);
+- where the sequence has keypoints, ``keypoints.csv`` (each keypoint's mean 3-D error in mm and whether it is
+  in a dataset's standard evaluation subset) and ``keypoint_curve.csv`` (the field's curve: the fraction
+  of frames whose worst keypoint is within 0, 1, ..., 80 mm);
 - ``tracking.mp4`` (OpenCV ``mp4v``; ``tracking.avi`` with Motion-JPEG where no MP4 encoder
   exists) and ``strip.png``: observed depth with the estimate's contour | rendered estimate |
   silhouette overlay, under a header with column titles, the overlay legend, a depth colour bar and the
@@ -35,7 +38,7 @@ import numpy as np
 
 from hand_fit_env.drawing import View, draw_rows, make_view
 from hand_fit_env.files import atomic_path, read_json, write_atomic
-from hand_fit_env.results import TrackResult
+from hand_fit_env.results import CURVE_THRESHOLDS_MM, TrackResult
 from hand_fit_env.settings import EnvSettings
 
 RUN_FILE = "run.json"
@@ -55,6 +58,14 @@ def write_run(out: Path, env: Any, result: Any, settings: dict[str, Any], strip_
     write_atomic(out / "estimates.csv", _csv(["frame", *base.model.dof_names], poses))
     write_atomic(out / "errors.csv", _csv(ERRORS_COLUMNS, _error_rows(result, observed_pixels)))
     written = [out / RUN_FILE, out / "estimates.npz", out / "estimates.csv", out / "errors.csv"]
+    if getattr(result, "keypoint_errors_mm", None) is not None:
+        subset = set(getattr(result, "subset_keypoints", ()))
+        rows = ([name, f"{error:.4f}", int(name in subset)] for name, error in result.per_keypoint_mm().items())
+        write_atomic(out / "keypoints.csv", _csv(["keypoint", "error_mm_mean", "in_subset"], rows))
+        curve = zip(CURVE_THRESHOLDS_MM, result.fraction_within_mm(), strict=True)
+        write_atomic(out / "keypoint_curve.csv", _csv(["within_mm", "fraction_of_frames"],
+                                                      ([f"{x:g}", f"{f:.4f}"] for x, f in curve)))
+        written += [out / "keypoints.csv", out / "keypoint_curve.csv"]
     return written + write_pictures(out, env, result.estimates, strip_frames, video,
                                     relocated=_relocated_of(result))
 

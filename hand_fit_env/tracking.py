@@ -40,6 +40,7 @@ def track(
     seed: int | None = None,
     max_frames: int | None = None,
     reinitialise: bool | str | LossTest = "auto",
+    start: str = "auto",
 ) -> TrackResult:
     """Track a whole sequence of ``env`` (a ``HandFit-v0`` env, wrapped or not) with ``optimizer``.
 
@@ -79,6 +80,10 @@ def track(
             forearm cut is on: recordings and sequences drawn with a scene; sequences with jumps), off for the
             suite's hand-alone sequences, whose results are those of earlier versions; ``True``, ``False``, or a
             ``LossTest`` with other thresholds.
+        start: where the first frame starts: ``"auto"`` (the default: the ground truth where known, else the
+            coarse search from the depth centroid) or ``"keypoints"``: the pose fitted to frame 0's annotated
+            keypoints (``env.reset(options={"initial_pose_from": "keypoints"})``; a dataset's first annotation,
+            as the field's trackers start), searched as a known start.
 
     Returns:
         A :class:`~hand_fit_env.results.TrackResult` of ``T`` frames: estimates ``(T, D)`` (mm, degrees),
@@ -88,7 +93,9 @@ def track(
         frames (``None`` where re-initialisation was off).
     """
     check_arguments(optimizer, evaluations_per_frame, progress, seed, max_frames)  # before the env is read
-    adapter = GymTracking(env)
+    if start not in ("auto", "keypoints"):
+        raise ValueError(f"start must be 'auto' or 'keypoints', got {start!r}")
+    adapter = GymTracking(env, {"initial_pose_from": "keypoints"} if start == "keypoints" else None)
     loss_test = _loss_test(reinitialise, env)
     record = track_frames(adapter, optimizer, evaluations_per_frame, progress, seed, max_frames, loss_test)
     return result_of(record, env, loss_test is not None)
@@ -112,14 +119,16 @@ def _loss_test(reinitialise: bool | str | LossTest, env: Any) -> LossTest | None
 
 
 class GymTracking:
-    """:class:`optimizers.tracking.TrackedEnv` for a ``HandFit-v0`` environment ``env``, wrapped or not.
+    """:class:`optimizers.tracking.TrackedEnv` for a ``HandFit-v0`` environment ``env``, wrapped or not, reset
+    with ``reset_options`` (``env.reset``'s ``options``).
 
     Raises ``ValueError`` (from :class:`~hand_fit_env.actions.ActionChain`) for an action wrapper whose change of
     action space cannot be undone.
     """
 
-    def __init__(self, env: Any) -> None:
+    def __init__(self, env: Any, reset_options: dict[str, Any] | None = None) -> None:
         self.env = env
+        self._reset_options = reset_options
         model, box = env.unwrapped.model, env.unwrapped.action_space
         self._space = SearchSpace(box.low, box.high, tuple(model.dof_names), model.finger_dofs)
         self._actions = ActionChain(env)
@@ -131,7 +140,7 @@ class GymTracking:
 
     def reset(self, seed: int | None) -> tuple[np.ndarray, bool]:
         """``env.reset(seed=seed)``: its ``initial_pose``, known unless it is the depth centroid's guess."""
-        _, info = self.env.reset(seed=seed)
+        _, info = self.env.reset(seed=seed, options=self._reset_options)
         return np.asarray(info["initial_pose"], np.float64), info.get("initial_pose_source") != "centroid"
 
     def frames(self) -> int:
@@ -200,6 +209,7 @@ def result_of(record: TrackRecord, env: Any, relocating: bool = False) -> TrackR
         keypoint_errors_mm=np.stack(keypoints) if has_keypoints else None,
         keypoint_names=list(getattr(env.unwrapped, "keypoint_names", ())) if has_keypoints else [],
         relocated_frames=np.asarray(record.relocated, dtype=np.int64) if relocating else None,
+        subset_keypoints=list(getattr(env.unwrapped.sequence, "evaluation_keypoints", ())) if has_keypoints else [],
     )
 
 

@@ -37,9 +37,15 @@ def truth(hand, paper_frames):
 
 
 def depth_frames(shape: tuple[int, int], seed: int) -> np.ndarray:
-    """Whole-mm depth with no data, hand-range values and a far background (what a depth camera gives)."""
-    frames = np.random.default_rng(seed).integers(400, 1500, size=(FRAMES, *shape)).astype(np.uint16)
-    frames[:, : shape[0] // 4] = 0
+    """Whole-mm depth as a camera gives it: a far wall with a little noise, a near blob, a band of no data."""
+    rng = np.random.default_rng(seed)
+    height, width = shape
+    frames = (1500 + rng.integers(-3, 4, size=(FRAMES, *shape))).astype(np.uint16)
+    rows, columns = np.mgrid[:height, :width]
+    for t in range(FRAMES):
+        blob = (rows - height // 2) ** 2 + (columns - width // 2 - 5 * t) ** 2 < (height // 5) ** 2
+        frames[t][blob] = 600 + t
+    frames[:, : height // 8] = 0
     return frames
 
 
@@ -189,3 +195,23 @@ def test_dataset_options_are_checked():
     for bad in ("icvl:a[kinect=2]", "nyu:a[kinect=4]", "msra:a[crop=-1]", "nyu:a[frames]", "nyu:"):
         with pytest.raises(ValueError):
             parse_dataset_name(bad)
+
+
+@pytest.mark.slow
+def test_a_bench_on_a_dataset_reports_the_subset_the_per_joint_table_and_the_curve(datasets, tmp_path):
+    import json
+
+    from hand_fit_env.cli import main
+
+    out = tmp_path / "bench"
+    assert main(["bench", "--methods", "pso", "--sequence", datasets["nyu"][0], "--seeds", "1", "--frames", "2",
+                 "--evaluations-per-frame", "60", "--backend", "raycast", "--threads", "1", "--start", "keypoints",
+                 "--no-plots", "--out", str(out)]) == 0
+    row = json.loads((out / "summary.json").read_text())["rows"][0]
+    assert row["sequence"].endswith("[keypoints start]")
+    assert set(row["subset_keypoints"]) == {NYU.ours[n] for n in NYU.evaluation if n in NYU.ours}
+    assert len(row["within_mm"]) == 81 and set(row["per_keypoint_mm"]) == set(NYU.ours.values())
+    subset_mean = np.mean([row["per_keypoint_mm"][n] for n in row["subset_keypoints"]])
+    assert row["subset_error_mm_mean"] == pytest.approx(subset_mean)
+    text = (out / "summary.md").read_text()
+    assert "Per keypoint (mm)" in text and "index tip *" in text

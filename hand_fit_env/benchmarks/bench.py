@@ -156,7 +156,8 @@ class BenchOutcome:
 def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",), *, seeds: int | Sequence[int] = 3,
          evaluations_per_frame: Sequence[int] = (1800,), env: EnvSettings = CLI_DEFAULTS, frames: int | None = None,
          params: dict[str, Any] | None = None, out: str | os.PathLike[str] = "results", reference: str | None = None,
-         plots: bool = True, metric: str = report.DEFAULT_METRIC, calibrate: bool = False) -> BenchPlan:
+         plots: bool = True, metric: str = report.DEFAULT_METRIC, calibrate: bool = False,
+         start: str = "auto") -> BenchPlan:
     """Check everything that can fail before work starts and list the jobs.
 
     Args:
@@ -178,6 +179,8 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
         plots: whether :func:`summarise` draws PNG plots (needs matplotlib).
         metric: what the comparison and the leaderboard rank by, one of
             :data:`~hand_fit_env.benchmarks.report.METRICS` (one metric for every sequence).
+        start: :func:`~hand_fit_env.tracking.track`'s ``start`` for every job (``"keypoints"``: from the pose
+            fitted to frame 0's annotated keypoints; such rows are labelled ``[keypoints start]``).
         calibrate: also run every job at the shape calibrated on its sequence (:func:`run` calibrates each
             sequence once, seed 0, with :func:`~hand_fit_env.calibration.calibrate`'s defaults, and keeps the
             shape in ``out/calibration/``).
@@ -214,7 +217,10 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
         check_available()
     reference = (method_label(*parse_method_spec(reference)) if reference
                  else report.DEFAULT_REFERENCE if report.DEFAULT_REFERENCE in methods else None)
-    jobs = [BenchJob(m, seed, b, envs[name], frames, specs[m][1], content={"sequence": data[name], "method": code[m]})
+    if start not in ("auto", "keypoints"):
+        raise ValueError(f"start must be 'auto' or 'keypoints', got {start!r}")
+    jobs = [BenchJob(m, seed, b, envs[name], frames, specs[m][1], start=start,
+                     content={"sequence": data[name], "method": code[m]})
             for name in names for b in budgets for seed in seeds for m in methods]
     return BenchPlan(jobs, lengths, folder, methods, names, seeds, budgets, env, reference, plots, metric,
                      bool(calibrate), truths)

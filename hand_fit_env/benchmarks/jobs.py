@@ -78,14 +78,19 @@ class BenchJob:
     variant: str = ""
     #: :func:`~hand_fit_env.tracking.track`'s ``reinitialise``: ``"auto"`` (the bench's), ``"on"`` or ``"off"``
     reinitialise: str = "auto"
+    #: :func:`~hand_fit_env.tracking.track`'s ``start``: ``"auto"`` or ``"keypoints"`` (the first frame from the
+    #: pose fitted to its annotated keypoints; in the record only then, so other jobs keep their keys)
+    start: str = "auto"
     #: digests of what the job reads beyond its settings (``"sequence"``: :func:`sequence_digest`,
     #: ``"method"``: :func:`method_digest`), filled by :func:`~hand_fit_env.benchmarks.bench.plan`
     content: dict[str, str] = field(default_factory=dict, hash=False, compare=False)
 
     @property
     def label(self) -> str:
-        """The sequence as the summary's rows name it: ``"<sequence> [calibrated]"`` for that variant."""
-        return f"{self.sequence} [{self.variant}]" if self.variant else self.sequence
+        """The sequence as the summary's rows name it: ``"<sequence> [calibrated]"`` for that variant,
+        ``"<sequence> [keypoints start]"`` for jobs started from the annotated keypoints."""
+        tags = [t for t in (self.variant, "keypoints start" if self.start == "keypoints" else "") if t]
+        return f"{self.sequence} [{', '.join(tags)}]" if tags else self.sequence
 
     @property
     def sequence(self) -> str:
@@ -118,7 +123,8 @@ class BenchJob:
         return {"format": JOB_FORMAT, "method": self.method,
                 "configuration": method_configuration(self.method_name, self.params), "seed": self.seed,
                 "evaluations_per_frame": self.evaluations_per_frame, "frames": self.frames,
-                "variant": self.variant, "reinitialise": self.reinitialise, **self.env.identity()}
+                "variant": self.variant, "reinitialise": self.reinitialise, **self.env.identity(),
+                **({"start": self.start} if self.start != "auto" else {})}
 
     def config(self) -> dict[str, Any]:
         """What the job file's metadata holds under ``"bench_job"``: :meth:`record`, ``params`` (the keyword
@@ -286,7 +292,7 @@ def run_job(job: BenchJob, progress: FrameProgress | None = None) -> JobOutput:
                              f"the one planned ({planned}): its files differ on this machine")
         result = track(env, optimizers.make(job.method_name, **job.params), job.evaluations_per_frame,
                        seed=job.seed, max_frames=job.frames, progress=report,
-                       reinitialise=REINITIALISE[job.reinitialise])
+                       reinitialise=REINITIALISE[job.reinitialise], start=job.start)
     finally:
         env.close()
     data = result.npz_bytes(timing=False, extra_meta={"bench_job": job.config()})

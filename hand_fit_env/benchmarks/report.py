@@ -58,19 +58,19 @@ import numpy as np
 from hand_fit_env.benchmarks.jobs import BenchJob
 from hand_fit_env.benchmarks.stats import average_ranks, t_halfwidth, wilcoxon_signed_rank
 from hand_fit_env.files import write_atomic
-from hand_fit_env.keypoints import TIP_NAMES
+from hand_fit_env.keypoints import KEYPOINT_NAMES, TIP_NAMES
 from hand_fit_env.objective import ObjectiveWeights
 
 #: the paper's Table 1 (degrees): mean, std, max of the joint-angle error at 1800 evaluations per frame
 PAPER_TABLE_1 = {"pf": (13.83, 10.77, 38.49), "pso": (5.30, 4.02, 13.98), "psopf": (2.29, 1.66, 5.93)}
 TIMING_FIELDS = ("seconds_per_frame",)
-#: row fields that hold a list (in summary.json only)
-CURVE_FIELDS = ("within_mm",)
+#: row fields that hold a list or a mapping (in summary.json only)
+CURVE_FIELDS = ("within_mm", "per_keypoint_mm", "subset_keypoints")
 
 _STATS = ("joint_angle_error_deg_mean", "joint_angle_error_deg_std", "joint_angle_error_deg_max", "matching_error_mean",
           "keypoint_error_mm_mean", "tip_error_mm_mean", "keypoint_error_mm_max", "first_frame_matching_error",
           "first_frame_joint_angle_error_deg", "first_frame_keypoint_error_mm",
-          *(f"{tip}_error_mm_mean" for tip in TIP_NAMES))
+          *(f"{tip}_error_mm_mean" for tip in TIP_NAMES), "subset_error_mm_mean")
 #: the statistics with a 95 % interval across seeds
 _WITH_INTERVAL = ("joint_angle_error_deg_mean", "matching_error_mean", "keypoint_error_mm_mean", "tip_error_mm_mean")
 
@@ -181,6 +181,8 @@ def summary_rows(results: Sequence[tuple[BenchJob, Any]], methods: Sequence[str]
         scores = _statistics(row, summaries, metric)
         row["_per_seed"] = dict(zip([job.seed for job, _ in members], scores.tolist(), strict=True))
         row["within_mm"] = _curve([r for _, r in members])
+        row["per_keypoint_mm"] = _per_keypoint([r for _, r in members])
+        row["subset_keypoints"] = list(members[0][1].subset_keypoints)
         used = np.concatenate([r.evaluations for _, r in members])
         row["evaluations_used_per_frame"] = float(np.mean(used))
         row["evaluations_total"] = int(np.sum(used))
@@ -227,6 +229,14 @@ def _curve(results: list[Any]) -> list[float] | None:
     if any(r.keypoint_errors_mm is None for r in results):
         return None
     return [float(v) for v in np.mean([r.fraction_within_mm() for r in results], axis=0)]
+
+
+def _per_keypoint(results: list[Any]) -> dict[str, float] | None:
+    """Each keypoint's mean error (mm) over frames, mean over the seeds (``None`` without keypoints)."""
+    if any(r.keypoint_errors_mm is None for r in results):
+        return None
+    per_seed = [r.per_keypoint_mm() for r in results]
+    return {name: float(np.mean([p[name] for p in per_seed])) for name in per_seed[0]}
 
 
 def _compare_with_reference(rows: list[dict[str, Any]], reference: str | None) -> None:
@@ -361,7 +371,7 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         notes.append(f"vs {reference}: paired difference of the per-seed {label}{f' ({unit})' if unit else ''}, "
                      "negative is better; p: exact two-sided Wilcoxon signed-rank test on the same seeds.")
     parts = ["\n".join(lines + [""] + [" ".join(notes)])]
-    for table in (keypoint_markdown(rows), group_markdown(rows)):
+    for table in (keypoint_markdown(rows), per_keypoint_markdown(rows), group_markdown(rows)):
         if table:
             parts.append(table)
     board = leaderboard_markdown(rows)
@@ -395,6 +405,31 @@ def keypoint_markdown(rows: list[dict[str, Any]]) -> str:
                  *(f"{100 * curve[x]:.0f} %" for x in (10, 20, 40))]
         lines.append(f"| {cell(r['sequence'])} | {cell(r['method'])} | {r['evaluations_per_frame']} | {r['seeds']} | "
                      + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def per_keypoint_markdown(rows: list[dict[str, Any]]) -> str:
+    """Per keypoint: each one's mean 3-D error (mm) over frames, mean over seeds, one column a keypoint (``*``:
+    in a dataset's standard evaluation subset, whose mean is the ``subset`` column); empty without keypoints."""
+    keyed = [r for r in rows if r.get("per_keypoint_mm")]
+    if not keyed:
+        return ""
+    names = [n for n in KEYPOINT_NAMES if any(n in r["per_keypoint_mm"] for r in keyed)]
+    subset = {n for r in keyed for n in r.get("subset_keypoints", ())}
+    lines = [
+        "Per keypoint (mm): mean 3-D error over frames, mean over seeds; * marks a dataset's standard evaluation "
+        "subset (the joints of it that have a counterpart of ours), whose mean is the subset column.",
+        "",
+        "| sequence | method | evaluations/frame | seeds | subset (mm) | "
+        + " | ".join(n.replace("_", " ") + (" *" if n in subset else "") for n in names) + " |",
+        "| --- " * (5 + len(names)) + "|",
+    ]
+    for r in keyed:
+        values = r["per_keypoint_mm"]
+        cells = [f"{values[n]:.1f}" if n in values else "-" for n in names]
+        subset_cell = "-" if np.isnan(r.get("subset_error_mm_mean", np.nan)) else f"{r['subset_error_mm_mean']:.1f}"
+        lines.append(f"| {cell(r['sequence'])} | {cell(r['method'])} | {r['evaluations_per_frame']} | {r['seeds']} | "
+                     f"{subset_cell} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -79,6 +79,10 @@ def add_bench(command) -> None:
     add("--reference", default=None,
         help="method every other is compared with, seed by seed, in the summary (default: psopf when it is among "
              "--methods, else no comparison)")
+    add("--start", default="auto", choices=("auto", "keypoints"),
+        help="every job's first-frame start: auto (the ground truth where known, else a coarse search from the "
+             "depth centroid) or keypoints (the pose fitted to frame 0's annotated keypoints: rows '<sequence> "
+             "[keypoints start]')")
     add("--calibrate", action="store_true",
         help="also run every job at the hand shape calibrated on its sequence (hand-fit calibrate's defaults but on "
              "this bench's backend, seed 0; kept in --out/calibration/): rows '<sequence> [calibrated]' beside the "
@@ -125,7 +129,8 @@ def _plan(parser: argparse.ArgumentParser, args: argparse.Namespace) -> library.
             split_methods(args.methods), args.sequence.split(","), seeds=args.seeds,
             evaluations_per_frame=args.evaluations_per_frame, env=env_settings(args, "paper-synthetic"),
             frames=args.frames, params=method_params(args.method_param), out=args.out, reference=args.reference,
-            plots=not args.no_plots, metric=args.rank_by, calibrate=args.calibrate)
+            plots=not args.no_plots, metric=args.rank_by, calibrate=args.calibrate,
+            start=args.start)
     except (ValueError, ImportError) as exc:
         parser.error(str(exc))
     own = [name for name in the_plan.sequences if the_plan.job_env(name).camera is None]

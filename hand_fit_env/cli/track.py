@@ -53,6 +53,10 @@ def add_track(command) -> argparse.ArgumentParser:
     track.add_argument("--reinitialise", default="auto", choices=("auto", "on", "off"),
                        help="re-initialise a lost track from the observed blob (auto: on for recordings and "
                             "sequences with a scene or a jump)")
+    track.add_argument("--start", default="auto", choices=("auto", "keypoints"),
+                       help="the first frame's start: auto (the ground truth where known, else a coarse search "
+                            "from the depth centroid) or keypoints (the pose fitted to frame 0's annotated "
+                            "keypoints, as the field's trackers start on a dataset)")
     track.add_argument("--strip-frames", type=parse_int_list, default=None,
                        help="frames pictured in strip.png (default: 4 spread over the run)")
     track.add_argument("--no-video", action="store_true", help="skip the video")
@@ -145,7 +149,7 @@ def _job_record(args: argparse.Namespace, params: dict, settings: EnvSettings, f
     from hand_fit_env.benchmarks.jobs import BenchJob, method_digest, sequence_digest
 
     job = BenchJob(args.method, args.seed, args.evaluations_per_frame, settings, frames, params,
-                   reinitialise=args.reinitialise,
+                   reinitialise=args.reinitialise, start=args.start,
                    content={"sequence": sequence_digest(base.sequence), "method": method_digest(args.method, params)})
     return job.config()
 
@@ -188,7 +192,8 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     run = {"method": args.method, "method_params": params, "seed": args.seed,
-           "evaluations_per_frame": args.evaluations_per_frame, "frames": frames, "reinitialise": args.reinitialise}
+           "evaluations_per_frame": args.evaluations_per_frame, "frames": frames, "reinitialise": args.reinitialise,
+           "start": args.start}
     try:
         base = env.unwrapped
         logger.info(f"{base.sequence.name}: tracking {frames} of {base.num_frames} frames at {base.camera.width}x"
@@ -198,7 +203,8 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         done = [0]
         try:
             result = track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames,
-                           reinitialise=reinitialise, progress=lambda k, _: done.__setitem__(0, k))
+                           reinitialise=reinitialise, start=args.start,
+                           progress=lambda k, _: done.__setitem__(0, k))
         except KeyboardInterrupt:
             print(f"\ninterrupted after {done[0]} of {frames} frames; nothing was written to {out} (a run folder is "
                   "written whole or not at all): run the same command again", file=sys.stderr)

@@ -1,0 +1,142 @@
+"""A pose from 3-D keypoints: the model's 26 DOF fitted to keypoints in mm (inverse kinematics by least
+squares), so that a tracker can start from a dataset's first annotated frame, as the field's trackers do, and
+a keypoint sequence can be turned into joint angles.
+
+The fit minimises the sum of squared distances (mm^2) between the model's keypoints
+(:meth:`~hand_fit_env.model.HandModel.keypoints`) and the targets over the pose box, by Levenberg-Marquardt
+with forward-difference Jacobians, steps projected onto the box. Without a start it first fits the six global
+DOF to the palm's points (wrist, MCPs, thumb CMC; all targets where fewer than three of those are given) from
+a grid of 27 rotations (the hand's orientation is
+the one thing a local search can miss), then all DOF from the best.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import product
+
+import numpy as np
+
+from hand_fit_env.model import HandModel
+
+#: the keypoints whose positions fix the palm (and so the global pose) when they are among the targets
+PALM_POINTS = ("wrist", "thumb_tm", "index_mcp", "middle_mcp", "ring_mcp", "little_mcp")
+#: the global rotation starts (degrees) tried without a start pose
+ROTATION_STARTS = (-120.0, 0.0, 120.0)
+#: finite-difference step (mm or degrees)
+STEP = 1e-4
+
+
+@dataclass(frozen=True)
+class KeypointFit:
+    """A fitted ``pose`` ``(D,)`` (mm, degrees) and ``residual_mm`` ``(K,)``: each target's distance to the
+    model's keypoint after the fit; ``iterations`` of the last stage."""
+
+    pose: np.ndarray
+    residual_mm: np.ndarray
+    iterations: int
+
+    @property
+    def mean_residual_mm(self) -> float:
+        """The mean distance in mm between the fitted model's keypoints and the targets."""
+        return float(np.mean(self.residual_mm))
+
+
+def fit_pose_to_keypoints(model: HandModel, keypoints_mm: np.ndarray, names: tuple[str, ...] | list[str],
+                          start: np.ndarray | None = None, iterations: int = 200) -> KeypointFit:
+    """The pose of ``model`` whose keypoints ``names`` lie closest to ``keypoints_mm`` ``(K, 3)`` (mm, camera
+    frame: x right, y down, z forward).
+
+    ``start`` ``(D,)``: a pose to start from (the previous frame's fit, in a sequence); without it the global
+    pose is searched first (module docstring), on the palm points among ``names`` where there are three,
+    else on all of them. Fewer than four keypoints is a ``ValueError``.
+    """
+    target = np.asarray(keypoints_mm, dtype=np.float64)
+    names = tuple(names)
+    if target.shape != (len(names), 3) or not np.all(np.isfinite(target)):
+        raise ValueError(f"keypoints must be finite (K, 3) mm with K = {len(names)} names, got {target.shape}")
+    unknown = [n for n in names if n not in model.keypoint_names]
+    if unknown:
+        raise ValueError(f"unknown keypoint names {unknown}; known: {', '.join(model.keypoint_names)}")
+    index = np.array([model.keypoint_names.index(n) for n in names])
+    palm = [i for i, n in enumerate(names) if n in PALM_POINTS]
+    if len(palm) < 3:  # NYU's matched joints hold no palm point: the global search uses them all
+        palm = list(range(len(names)))
+    if len(names) < 4:
+        raise ValueError(f"a pose needs at least 4 keypoints; got {list(names)}")
+    if start is None:
+        start = _global_start(model, target, index, palm)
+    else:
+        start = np.clip(model.validate_poses(start)[0], model.lower, model.upper)
+    pose, used = _levenberg_marquardt(model, target, index, start, np.arange(model.dim), iterations)
+    residual = np.linalg.norm(model.keypoints(pose)[0, index] - target, axis=1)
+    return KeypointFit(pose, residual, used)
+
+
+def fit_sequence(model: HandModel, keypoints_mm: np.ndarray, names: tuple[str, ...] | list[str],
+                 iterations: int = 200) -> list[KeypointFit]:
+    """:func:`fit_pose_to_keypoints` for each frame of ``keypoints_mm`` ``(T, K, 3)``, each frame from the
+    previous frame's pose (the first from the global search)."""
+    fits: list[KeypointFit] = []
+    for frame in np.asarray(keypoints_mm, dtype=np.float64):
+        fits.append(fit_pose_to_keypoints(model, frame, names, fits[-1].pose if fits else None, iterations))
+    return fits
+
+
+def _global_start(model: HandModel, target: np.ndarray, index: np.ndarray, palm: list[int]) -> np.ndarray:
+    """The best of :data:`ROTATION_STARTS` (cubed) after fitting the global DOF to the palm points."""
+    rotations = [model.index(n) for n in ("global_rx", "global_ry", "global_rz")]
+    translations = model.translation_dofs
+    best, best_cost = model.rest_pose, np.inf
+    for angles in product(ROTATION_STARTS, repeat=3):
+        pose = model.rest_pose.copy()
+        pose[rotations] = angles
+        moved = model.keypoints(pose)[0, index[palm]]
+        pose[translations] += np.mean(target[palm] - moved, axis=0)  # the translation DOF move along x, y, z
+        pose = np.clip(pose, model.lower, model.upper)
+        pose, _ = _levenberg_marquardt(model, target[palm], index[palm], pose, model.global_dofs, 30)
+        cost = float(np.sum((model.keypoints(pose)[0, index[palm]] - target[palm]) ** 2))
+        if cost < best_cost:
+            best, best_cost = pose, cost
+    return best
+
+
+def _levenberg_marquardt(model: HandModel, target: np.ndarray, index: np.ndarray, pose: np.ndarray,
+                         free: np.ndarray, iterations: int) -> tuple[np.ndarray, int]:
+    """Minimise the squared keypoint distances over the DOF ``free``, within the pose box."""
+    pose = pose.copy()
+    damping = 1e-3
+    residual = (model.keypoints(pose)[0, index] - target).ravel()
+    cost = float(residual @ residual)
+    for iteration in range(1, iterations + 1):
+        jacobian = _jacobian(model, pose, index, free, residual + target.ravel())
+        normal = jacobian.T @ jacobian
+        gradient = jacobian.T @ residual
+        improved = False
+        while damping < 1e10:
+            scaled = normal + damping * (np.diag(np.diag(normal)) + 1e-9 * np.eye(len(free)))
+            step = np.linalg.solve(scaled, -gradient)
+            trial = pose.copy()
+            trial[free] = np.clip(pose[free] + step, model.lower[free], model.upper[free])
+            trial_residual = (model.keypoints(trial)[0, index] - target).ravel()
+            trial_cost = float(trial_residual @ trial_residual)
+            if trial_cost < cost:
+                improved = cost - trial_cost > 1e-12 * max(cost, 1e-12)
+                pose, residual, cost = trial, trial_residual, trial_cost
+                damping = max(damping / 3.0, 1e-9)
+                break
+            damping *= 4.0
+        if not improved or cost < 1e-16:
+            return pose, iteration
+    return pose, iterations
+
+
+def _jacobian(model: HandModel, pose: np.ndarray, index: np.ndarray, free: np.ndarray,
+              keypoints: np.ndarray) -> np.ndarray:
+    """``(3K, len(free))`` forward differences (backward at an upper bound) of the flattened ``keypoints``
+    (the model's at ``pose``) in one batch of poses."""
+    steps = np.where(pose[free] + STEP <= model.upper[free], STEP, -STEP)
+    batch = np.repeat(pose[None, :], len(free), axis=0)
+    batch[np.arange(len(free)), free] += steps
+    moved = model.keypoints(batch)[:, index].reshape(len(free), -1)
+    return ((moved - keypoints) / steps[:, None]).T
