@@ -18,6 +18,7 @@ from itertools import product
 import numpy as np
 
 from hand_fit_env.model import HandModel
+from hand_fit_env.shape import HandShape
 
 #: the keypoints whose positions fix the palm (and so the global pose) when they are among the targets
 PALM_POINTS = ("wrist", "thumb_tm", "index_mcp", "middle_mcp", "ring_mcp", "little_mcp")
@@ -81,6 +82,92 @@ def fit_sequence(model: HandModel, keypoints_mm: np.ndarray, names: tuple[str, .
     for frame in np.asarray(keypoints_mm, dtype=np.float64):
         fits.append(fit_pose_to_keypoints(model, frame, names, fits[-1].pose if fits else None, iterations))
     return fits
+
+
+@dataclass(frozen=True)
+class ShapeFit:
+    """A fitted ``shape`` and, per frame, the pose fitted with it (:class:`KeypointFit`, residuals in mm)."""
+
+    shape: HandShape
+    fits: list[KeypointFit]
+
+
+def fit_shape_and_poses(model: HandModel, keypoints_mm: np.ndarray, names: tuple[str, ...] | list[str],
+                        iterations: int = 60) -> ShapeFit:
+    """The hand shape (:class:`~hand_fit_env.shape.HandShape`, within its bounds) and the poses of ``F``
+    frames ``keypoints_mm`` ``(F, K, 3)`` fitted together: each frame's pose first at ``model``'s shape
+    (:func:`fit_pose_to_keypoints`), then the shape's 26 parameters and all ``F`` poses by one least-squares
+    fit (Levenberg-Marquardt, the shape's columns of the Jacobian by rebuilding the model). A few frames of
+    different poses (4-8) fix the segment lengths; the finger widths only move the fingertips a little."""
+    targets = np.asarray(keypoints_mm, dtype=np.float64)
+    names = tuple(names)
+    if targets.ndim != 3 or targets.shape[1:] != (len(names), 3) or targets.shape[0] < 1:
+        raise ValueError(f"keypoints must be (F, K, 3) mm with K = {len(names)} names, got {targets.shape}")
+    index = np.array([model.keypoint_names.index(n) for n in names]) if all(
+        n in model.keypoint_names for n in names) else None
+    if index is None:
+        raise ValueError(f"unknown keypoint names among {list(names)}")
+    poses = np.stack([f.pose for f in fit_sequence(model, targets, names)])
+    base = model.shape if model.shape is not None else HandShape()
+    low, high = HandShape.bounds()
+    frames, dim = poses.shape
+    lower = np.concatenate([low, np.tile(model.lower, frames)])
+    upper = np.concatenate([high, np.tile(model.upper, frames)])
+    x = np.concatenate([base.to_vector(), poses.ravel()])
+
+    def keypoints_of(vector: np.ndarray) -> np.ndarray:
+        shaped = model.with_shape(HandShape.from_vector(vector[:low.size]))
+        return shaped.keypoints(vector[low.size:].reshape(frames, dim))[:, index].ravel()
+
+    def jacobian(vector: np.ndarray, at: np.ndarray) -> np.ndarray:
+        columns = np.empty((at.size, vector.size))
+        for j in range(low.size):  # the shape: one rebuilt model per parameter
+            step = STEP if vector[j] + STEP <= upper[j] else -STEP
+            moved = vector.copy()
+            moved[j] += step
+            columns[:, j] = (keypoints_of(moved) - at) / step
+        shaped = model.with_shape(HandShape.from_vector(vector[:low.size]))
+        for f in range(frames):  # each frame's pose moves only its own keypoints
+            pose = vector[low.size + f * dim: low.size + (f + 1) * dim]
+            rows = slice(f * index.size * 3, (f + 1) * index.size * 3)
+            columns[:, low.size + f * dim: low.size + (f + 1) * dim] = 0.0
+            columns[rows, low.size + f * dim: low.size + (f + 1) * dim] = _jacobian(
+                shaped, pose, index, np.arange(dim), at[rows])
+        return columns
+
+    x = _least_squares(lambda v: keypoints_of(v) - targets.ravel(), lambda v, r: jacobian(v, r + targets.ravel()),
+                       x, lower, upper, iterations)
+    shape = HandShape.from_vector(x[:low.size])
+    shaped = model.with_shape(shape)
+    fitted = x[low.size:].reshape(frames, dim)
+    residuals = np.linalg.norm(shaped.keypoints(fitted)[:, index] - targets, axis=2)
+    return ShapeFit(shape, [KeypointFit(p, r, iterations) for p, r in zip(fitted, residuals, strict=True)])
+
+
+def _least_squares(residual_of, jacobian_of, x: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                   iterations: int) -> np.ndarray:
+    """Levenberg-Marquardt on ``residual_of(x)`` with ``jacobian_of(x, residual)``, steps clipped to the box."""
+    damping = 1e-3
+    residual = residual_of(x)
+    cost = float(residual @ residual)
+    for _ in range(iterations):
+        jacobian = jacobian_of(x, residual)
+        normal, gradient = jacobian.T @ jacobian, jacobian.T @ residual
+        improved = False
+        while damping < 1e10:
+            scaled = normal + damping * (np.diag(np.diag(normal)) + 1e-9 * np.eye(x.size))
+            trial = np.clip(x + np.linalg.solve(scaled, -gradient), lower, upper)
+            trial_residual = residual_of(trial)
+            trial_cost = float(trial_residual @ trial_residual)
+            if trial_cost < cost:
+                improved = cost - trial_cost > 1e-12 * max(cost, 1e-12)
+                x, residual, cost = trial, trial_residual, trial_cost
+                damping = max(damping / 3.0, 1e-9)
+                break
+            damping *= 4.0
+        if not improved or cost < 1e-16:
+            break
+    return x
 
 
 def _global_start(model: HandModel, target: np.ndarray, index: np.ndarray, palm: list[int]) -> np.ndarray:

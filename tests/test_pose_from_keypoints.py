@@ -75,3 +75,23 @@ def test_a_track_starts_from_the_first_annotated_frame(tmp_path, hand):
             env.reset(options={"initial_pose_from": "centroid"})
     finally:
         env.close()
+
+
+@pytest.mark.slow
+def test_fitting_the_shape_too_recovers_a_shape_mismatch_member(hand):
+    """Member 2 of the shape population, 5 frames: the pose alone leaves fingertips 4.4 mm off; with the shape
+    fitted they and the shape come back (member 1 does not: docs/datasets.md)."""
+    from hand_fit_env.pose_from_keypoints import fit_shape_and_poses
+    from hand_fit_env.sequences import population_shape
+
+    truth = make_sequence("paper-synthetic", hand).ground_truth[[10, 45, 80, 115, 140]]
+    member = population_shape(2)
+    keypoints = hand.with_shape(member).keypoints(truth)
+    tips = [i for i, n in enumerate(hand.keypoint_names) if n.endswith("_tip")]
+    alone = fit_sequence(hand, keypoints, hand.keypoint_names)
+    assert max(f.residual_mm[tips].max() for f in alone) > 3.0
+    fitted = fit_shape_and_poses(hand, keypoints, hand.keypoint_names)
+    assert max(f.residual_mm[tips].max() for f in fitted.fits) < 3.0
+    # every segment length but the distal ones, whose length trades with the width in the tip's position
+    lengths = [i for i in range(15) if i % 3 != 2]
+    np.testing.assert_allclose(fitted.shape.to_vector()[lengths], member.to_vector()[lengths], atol=0.01)

@@ -95,7 +95,7 @@ def _nyu_names() -> tuple[str, ...]:
 #: 14-joint subset that name a point of ours: each finger's tip (``KNU3_A``) and PIP (``KNU2_B``), the
 #: thumb's tip (``TH_KNU3_A``), IP (``TH_KNU3_B``) and MCP (``TH_KNU2_B``); the three palm points of the
 #: subset (``PALM_1``, ``PALM_2``: the wrist's two sides; ``PALM_3``: the palm's centre) have no counterpart.
-#: The other 19 joints (``KNU3_B``, ``KNU2_A``, ``KNU1_*``, ``PALM_4..6``) are loaded but not matched: their
+#: The other 22 joints (``KNU3_B``, ``KNU2_A``, ``KNU1_*``, ``PALM_4..6``) are loaded but not matched: their
 #: anatomy is not stated by the sources above.
 _NYU_FINGERS = {"F1": "little", "F2": "ring", "F3": "middle", "F4": "index"}
 NYU = JointConvention(
