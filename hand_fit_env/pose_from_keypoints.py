@@ -26,6 +26,8 @@ PALM_POINTS = ("wrist", "thumb_tm", "index_mcp", "middle_mcp", "ring_mcp", "litt
 ROTATION_STARTS = (-120.0, 0.0, 120.0)
 #: finite-difference step (mm or degrees)
 STEP = 1e-4
+#: how often :func:`fit_shape_and_poses` searches every frame's pose again at the shape it found
+RESTARTS = 3
 
 
 @dataclass(frozen=True)
@@ -97,7 +99,9 @@ def fit_shape_and_poses(model: HandModel, keypoints_mm: np.ndarray, names: tuple
     """The hand shape (:class:`~hand_fit_env.shape.HandShape`, within its bounds) and the poses of ``F``
     frames ``keypoints_mm`` ``(F, K, 3)`` fitted together: each frame's pose first at ``model``'s shape
     (:func:`fit_pose_to_keypoints`), then the shape's 26 parameters and all ``F`` poses by one least-squares
-    fit (Levenberg-Marquardt, the shape's columns of the Jacobian by rebuilding the model). A few frames of
+    fit (Levenberg-Marquardt, the shape's columns of the Jacobian by rebuilding the model), then up to
+    :data:`RESTARTS` times each pose searched again from a cold start at the shape found and the whole fit
+    redone from there while that lowers the residual. A few frames of
     different poses (4-8) fix the segment lengths; the finger widths only move the fingertips a little."""
     targets = np.asarray(keypoints_mm, dtype=np.float64)
     names = tuple(names)
@@ -135,8 +139,21 @@ def fit_shape_and_poses(model: HandModel, keypoints_mm: np.ndarray, names: tuple
                 shaped, pose, index, np.arange(dim), at[rows])
         return columns
 
-    x = _least_squares(lambda v: keypoints_of(v) - targets.ravel(), lambda v, r: jacobian(v, r + targets.ravel()),
-                       x, lower, upper, iterations)
+    def solve(start: np.ndarray) -> tuple[np.ndarray, float]:
+        found = _least_squares(lambda v: keypoints_of(v) - targets.ravel(),
+                               lambda v, r: jacobian(v, r + targets.ravel()), start, lower, upper, iterations)
+        residual = keypoints_of(found) - targets.ravel()
+        return found, float(residual @ residual)
+
+    x, cost = solve(x)
+    for _ in range(RESTARTS):  # poses first fitted at the wrong shape can hold the fit in a wrong grip: each
+        # frame searched again from a cold start at the shape found, the whole fit again from there if better
+        shaped = model.with_shape(HandShape.from_vector(x[:low.size]))
+        again = np.stack([fit_pose_to_keypoints(shaped, frame, names).pose for frame in targets])
+        candidate, candidate_cost = solve(np.concatenate([x[:low.size], again.ravel()]))
+        if candidate_cost >= cost * (1 - 1e-9):
+            break
+        x, cost = candidate, candidate_cost
     shape = HandShape.from_vector(x[:low.size])
     shaped = model.with_shape(shape)
     fitted = x[low.size:].reshape(frames, dim)

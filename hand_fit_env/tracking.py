@@ -18,7 +18,7 @@ import numpy as np
 from hand_fit_env.actions import ActionChain
 from hand_fit_env.results import TrackResult
 from optimizers.protocol import Optimizer, SearchSpace
-from optimizers.tracking import FIRST_FRAME_ROUNDS, LossTest, Progress, TrackRecord, check_arguments
+from optimizers.tracking import FIRST_FRAME_ROUNDS, LossTest, Progress, TrackInterrupted, TrackRecord, check_arguments
 from optimizers.tracking import track as track_frames
 
 #: the coarse search, in two stages: the palm's place (offsets from the depth centroid, mm), then its
@@ -91,13 +91,21 @@ def track(
         ``evaluations`` ``(T,)``, ``wall_time_s`` ``(T,)`` (seconds), and where the sequence has keypoints
         ``keypoint_errors_mm`` ``(T, K)`` with ``keypoint_names``; ``relocated_frames`` lists the re-initialised
         frames (``None`` where re-initialisation was off).
+
+    Raises:
+        optimizers.tracking.TrackInterrupted: a Ctrl-C after at least one frame; its ``result`` is the
+            :class:`~hand_fit_env.results.TrackResult` of the frames committed before it.
     """
     check_arguments(optimizer, evaluations_per_frame, progress, seed, max_frames)  # before the env is read
     if start not in ("auto", "keypoints"):
         raise ValueError(f"start must be 'auto' or 'keypoints', got {start!r}")
     adapter = GymTracking(env, {"initial_pose_from": "keypoints"} if start == "keypoints" else None)
     loss_test = _loss_test(reinitialise, env)
-    record = track_frames(adapter, optimizer, evaluations_per_frame, progress, seed, max_frames, loss_test)
+    try:
+        record = track_frames(adapter, optimizer, evaluations_per_frame, progress, seed, max_frames, loss_test)
+    except TrackInterrupted as exc:  # the frames so far as a result too: the caller may keep them
+        exc.result = result_of(exc.record, env, loss_test is not None)
+        raise
     return result_of(record, env, loss_test is not None)
 
 

@@ -50,7 +50,7 @@ from optimizers.registry import (
     register_family,
     unregister,
 )
-from optimizers.tracking import LossTest, TrackedEnv, TrackRecord, check_budget, track
+from optimizers.tracking import LossTest, TrackedEnv, TrackInterrupted, TrackRecord, check_budget, track
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())  # a library's logger: the application shows it
 
@@ -107,6 +107,7 @@ __all__ = [
     "register",
     "register_family",
     "track",
+    "TrackInterrupted",
     "unregister",
     "with_motion_prior",
 ]

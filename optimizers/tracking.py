@@ -146,6 +146,17 @@ class TrackRecord:
         return int(self.values.shape[0])
 
 
+class TrackInterrupted(KeyboardInterrupt):
+    """A Ctrl-C (``KeyboardInterrupt``) during :func:`track` after at least one committed frame: ``record`` is
+    the :class:`TrackRecord` of the frames committed before it, ``frames`` how many were to be tracked. A
+    ``KeyboardInterrupt``, so code that stops on one stops on this too."""
+
+    def __init__(self, record: Any, frames: int) -> None:
+        super().__init__(f"interrupted after {record.num_frames} of {frames} frames")
+        self.record = record
+        self.frames = frames
+
+
 @dataclass
 class _Frames:
     """The frames committed so far (lists, made arrays by :meth:`record`)."""
@@ -187,7 +198,8 @@ def track(
     and the method starts from its best, then searches that frame :data:`FIRST_FRAME_ROUNDS` times over and the
     round estimate that scores lowest is committed (``evaluations[0]`` says what it all spent; every method gets
     the same). An ``ask()`` may return fewer hypotheses than are left; one that returns more raises
-    :class:`OptimizerError` and nothing of it is scored (batches are never silently truncated). The optimizer gets
+    :class:`OptimizerError` and nothing of it is scored (batches are never silently truncated); a Ctrl-C after a
+    committed frame raises :class:`TrackInterrupted` with the frames committed so far. The optimizer gets
     ``np.random.default_rng(seed)``; the run is deterministic for a seed where the environment is.
 
     Args:
@@ -212,6 +224,20 @@ def track(
     rng = np.random.default_rng(seed)
     optimizer.start(space, initial, budget, rng)
     frames_done, watch = _Frames(), _Watch(loss_test)
+    try:
+        _track_frames(env, optimizer, space, budget, rng, watch, frames_done, frames, started, spent_before,
+                      progress)
+    except KeyboardInterrupt as exc:
+        if not frames_done.estimates or isinstance(exc, TrackInterrupted):
+            raise
+        raise TrackInterrupted(frames_done.record(optimizer, seed, budget, space), frames) from None
+    return frames_done.record(optimizer, seed, budget, space)  # params() after the run, as start() may size it
+
+
+def _track_frames(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, budget: int, rng: np.random.Generator,
+                  watch: _Watch, frames_done: _Frames, frames: int, started: float, spent_before: int,
+                  progress: Progress | None) -> None:
+    """:func:`track`'s loop over the frames, into ``frames_done``."""
     for t in range(frames):
         if t > 0:
             started = time.perf_counter()
@@ -228,7 +254,6 @@ def track(
             _log_frame(optimizer.name, t + 1, frames, frames_done, env.frame_note(info))
         if done:
             break
-    return frames_done.record(optimizer, seed, budget, space)  # params() after the run, as start() may size it
 
 
 def _watched_frame(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, budget: int, rng: np.random.Generator,

@@ -220,13 +220,25 @@ def _interrupted(argv: list[str], after: str, tmp_path: Path) -> subprocess.Comp
 
 
 @pytest.mark.slow
-def test_an_interrupted_track_says_so_in_one_line_and_writes_no_half_run(tmp_path):
+def test_an_interrupted_track_says_so_in_one_line_and_keeps_the_frames_so_far_as_a_whole_run(tmp_path):
+    """The frames committed before the Ctrl-C are written as a run of that many frames, whose estimates are
+    those of a run asked for that many frames (and whose record is that run's)."""
     pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
-    done = _interrupted(["track", "--backend", "raycast", "--threads", "1", "--scale", "0.25", "--method", "pso",
-                         "--evaluations-per-frame", "600", "--out", "run"], "frame 11/", tmp_path)
+    argv = ["track", "--backend", "raycast", "--threads", "1", "--scale", "0.25", "--method", "pso",
+            "--evaluations-per-frame", "600", "--no-video"]
+    done = _interrupted([*argv, "--out", "run"], "frame 11/", tmp_path)
     assert done.returncode == 130, done.stderr
-    assert "interrupted after" in done.stderr and "nothing was written" in done.stderr
-    assert "Traceback" not in done.stderr and not (tmp_path / "run" / "estimates.npz").exists()
+    assert "Traceback" not in done.stderr and "interrupted after" in done.stderr
+    assert "frames were written whole" in done.stderr
+    kept = hand_fit_env.TrackResult.load(tmp_path / "run" / "estimates.npz")
+    assert 11 <= kept.num_frames < 150
+    run = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert run["frames"] == kept.num_frames and run["interrupted"] == {"frames_asked": 150}
+    assert main([*argv, "--frames", str(kept.num_frames), "--quiet", "--out", str(tmp_path / "again")]) == 0
+    again = hand_fit_env.TrackResult.load(tmp_path / "again" / "estimates.npz")
+    np.testing.assert_array_equal(kept.estimates, again.estimates)
+    assert (hand_fit_env.TrackResult.load_meta(tmp_path / "run" / "estimates.npz")["bench_job"]["frames"]
+            == kept.num_frames)
 
 
 @pytest.mark.slow

@@ -31,6 +31,7 @@ from hand_fit_env.runs import default_strip_frames, show_run, write_run
 from hand_fit_env.sequences import MaskError, SequenceFileError, absolute_sequence_name
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 from hand_fit_env.tracking import track
+from optimizers.tracking import TrackInterrupted
 
 logger = logging.getLogger(__name__)
 
@@ -205,9 +206,11 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             result = track(env, optimizer, args.evaluations_per_frame, seed=args.seed, max_frames=frames,
                            reinitialise=reinitialise, start=args.start,
                            progress=lambda k, _: done.__setitem__(0, k))
+        except TrackInterrupted as exc:  # the frames tracked so far become a run of their own, written whole
+            return _write_interrupted(out, env, exc, settings.to_json() | run, args, params, settings, strip, frames)
         except KeyboardInterrupt:
-            print(f"\ninterrupted after {done[0]} of {frames} frames; nothing was written to {out} (a run folder is "
-                  "written whole or not at all): run the same command again", file=sys.stderr)
+            print(f"\ninterrupted after {done[0]} of {frames} frames; nothing was written to {out} (no frame was "
+                  "finished): run the same command again", file=sys.stderr)
             return 130
         except SequenceFileError as exc:  # a frame read on demand turned out damaged
             parser.exit(2, f"{parser.prog}: error: --sequence {args.sequence}: {exc} (after {done[0]} of {frames} "
@@ -229,6 +232,23 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         logger.warning(f"no hand seen in frames {empty} (observed_pixels = 0 in errors.csv)")
     logger.info(f"wrote {', '.join(p.name for p in written)} in {out}")
     return 0
+
+
+def _write_interrupted(out: Path, env, interrupted: TrackInterrupted, run: dict, args: argparse.Namespace,
+                       params: dict, settings: EnvSettings, strip: list[int], frames: int) -> int:
+    """A Ctrl-C during tracking: the frames committed before it written as a run of that many frames (its
+    record is that of ``--frames k``, the same estimates), without a video; exit 130."""
+    result = interrupted.result
+    done = result.num_frames
+    base = env.unwrapped
+    kept = [t for t in strip if t < done] or default_strip_frames(done)
+    pixels = [int(np.count_nonzero(base.observed_frame(t))) for t in range(done)]
+    with _interrupts_held():
+        write_run(out, env, result, run | {"frames": done, "interrupted": {"frames_asked": frames}}, kept,
+                  video=False, observed_pixels=pixels, record=_job_record(args, params, settings, done, base))
+    print(f"\ninterrupted after {done} of {frames} frames; those {done} frames were written whole to {out} (a run "
+          f"of --frames {done}, no video): run the command again for all {frames}", file=sys.stderr)
+    return 130
 
 
 def run_show(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
