@@ -16,7 +16,8 @@ A run folder holds:
   (1: the frame was re-initialised after a lost track; empty where re-initialisation was off);
 - where the sequence has keypoints, ``keypoints.csv`` (each keypoint's mean 3-D error in mm and whether it is
   in a dataset's standard evaluation subset) and ``keypoint_curve.csv`` (the field's curve: the fraction
-  of frames whose worst keypoint is within 0, 1, ..., 80 mm);
+  of frames whose worst keypoint is within 0, 1, ..., 80 mm; ``keypoint_curve.png`` its plot, where matplotlib
+  is installed);
 - ``tracking.mp4`` (OpenCV ``mp4v``; ``tracking.avi`` with Motion-JPEG where no MP4 encoder
   exists) and ``strip.png``: observed depth with the estimate's contour | rendered estimate |
   silhouette overlay, under a header with column titles, the overlay legend, a depth colour bar and the
@@ -66,8 +67,21 @@ def write_run(out: Path, env: Any, result: Any, settings: dict[str, Any], strip_
         write_atomic(out / "keypoint_curve.csv", _csv(["within_mm", "fraction_of_frames"],
                                                       ([f"{x:g}", f"{f:.4f}"] for x, f in curve)))
         written += [out / "keypoints.csv", out / "keypoint_curve.csv"]
+        written += _curve_plot(out, result)
     return written + write_pictures(out, env, result.estimates, strip_frames, video,
                                     relocated=_relocated_of(result))
+
+
+def _curve_plot(out: Path, result: Any) -> list[Path]:
+    """``keypoint_curve.png`` where matplotlib is installed (the ``[bench]`` extra), else nothing."""
+    try:
+        from hand_fit_env.benchmarks.plots import check_available, keypoint_curve_plot
+
+        check_available()
+    except ImportError:
+        return []
+    title = f"{result.sequence}: {result.method}, {result.evaluations_per_frame} evaluations/frame"
+    return [keypoint_curve_plot(out / "keypoint_curve.png", {result.method: result.fraction_within_mm()}, title)]
 
 
 #: the columns of ``errors.csv``

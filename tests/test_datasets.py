@@ -215,3 +215,23 @@ def test_a_bench_on_a_dataset_reports_the_subset_the_per_joint_table_and_the_cur
     assert row["subset_error_mm_mean"] == pytest.approx(subset_mean)
     text = (out / "summary.md").read_text()
     assert "Per keypoint (mm)" in text and "index tip *" in text
+
+
+@pytest.mark.slow
+def test_a_track_run_on_a_dataset_holds_the_per_keypoint_table_and_the_curve(datasets, tmp_path):
+    import csv
+
+    from hand_fit_env.cli import main
+
+    out = tmp_path / "run"
+    assert main(["track", "--sequence", datasets["icvl"][0], "--method", "pso", "--evaluations-per-frame", "60",
+                 "--backend", "raycast", "--threads", "1", "--start", "keypoints", "--no-video", "--quiet",
+                 "--out", str(out)]) == 0
+    rows = list(csv.DictReader((out / "keypoints.csv").open()))
+    assert {r["keypoint"] for r in rows} == set(ICVL.ours.values())
+    assert all(r["in_subset"] == "1" for r in rows)  # every matched ICVL joint is in its subset
+    curve = list(csv.DictReader((out / "keypoint_curve.csv").open()))
+    assert [float(r["within_mm"]) for r in curve] == list(range(81))
+    fractions = [float(r["fraction_of_frames"]) for r in curve]
+    assert fractions == sorted(fractions) and fractions[-1] <= 1.0
+    assert (out / "keypoint_curve.png").stat().st_size > 1000

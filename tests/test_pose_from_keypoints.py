@@ -80,7 +80,7 @@ def test_a_track_starts_from_the_first_annotated_frame(tmp_path, hand):
 @pytest.mark.slow
 def test_fitting_the_shape_too_recovers_a_shape_mismatch_member(hand):
     """Member 2 of the shape population, 5 frames: the pose alone leaves fingertips 4.4 mm off; with the shape
-    fitted they and the shape come back (member 1 does not: docs/datasets.md)."""
+    fitted they and the shape come back (scripts/keypoint_fit.py: members 0-7)."""
     from hand_fit_env.pose_from_keypoints import fit_shape_and_poses
     from hand_fit_env.sequences import population_shape
 

@@ -130,6 +130,20 @@ def _keypoint_plots(out: Path, sequence: str, budget: int, results, rows, method
     return [per_frame, _save(figure, axes, out / f"keypoint_curve-{_slug(sequence)}-e{budget}.png")]
 
 
+def keypoint_curve_plot(path: Path, curves: dict[str, Sequence[float]], title: str) -> Path:
+    """The field's curve (frames whose worst keypoint is within x mm, x = 0..80) of each ``label -> fractions``
+    as one PNG at ``path``."""
+    figure = _figure()
+    axes = figure.add_subplot()
+    for label, fractions in curves.items():
+        axes.plot(CURVE_THRESHOLDS_MM, 100 * np.asarray(fractions), label=label, linewidth=1.2)
+    axes.set_xlabel("worst keypoint error within x (mm)")
+    axes.set_ylabel("frames (%)")
+    axes.set_ylim(0, 100)
+    axes.set_title(title, fontsize=9)
+    return _save(figure, axes, path)
+
+
 def _per_frame(path: Path, results, methods, field: str, ylabel: str, title: str) -> Path:
     figure = _figure()
     axes = figure.add_subplot()
