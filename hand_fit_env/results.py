@@ -26,6 +26,7 @@ _FILE_KEYS = {
     "wall_time_s": "wall_time_s",
     "keypoint_errors_mm": "keypoint_errors_mm",
     "relocated_frames": "relocated_frames",
+    "anytime": "anytime",
 }
 
 #: thresholds (mm) of the fraction-of-frames curve (:meth:`TrackResult.fraction_within_mm`)
@@ -54,6 +55,9 @@ class TrackResult:
         keypoint_names: the ``K`` keypoints' names (``[]`` without keypoints).
         relocated_frames: ``(R,)`` int64 the frames re-initialised after a lost track, or ``None`` where the
             tracking did not re-initialise (files without them read as ``None``).
+        anytime: ``(M, 3)`` rows ``(frame, evaluations, best E)``: within each frame the best ``E`` scored after
+            that many of its evaluations, at each one that improved it (:attr:`optimizers.tracking.TrackRecord.
+            anytime`), or ``None`` (files written before it).
         subset_keypoints: the keypoints (among ``keypoint_names``) of a dataset's standard evaluation subset
             (NYU's 14 joints, ICVL's 16, MSRA's 21, those of them with a counterpart of ours), ``[]`` elsewhere.
     """
@@ -73,6 +77,7 @@ class TrackResult:
     keypoint_names: list[str] = field(default_factory=list)
     relocated_frames: np.ndarray | None = None
     subset_keypoints: list[str] = field(default_factory=list)
+    anytime: np.ndarray | None = None
 
     @property
     def keypoint_error_mm(self) -> np.ndarray | None:
@@ -237,6 +242,7 @@ class TrackResult:
             keypoint_errors_mm=optional("keypoint_errors_mm"),
             keypoint_names=list(meta.get("keypoint_names", [])),
             subset_keypoints=list(meta.get("subset_keypoints", [])),
+            anytime=None if "anytime" not in stored else np.asarray(stored["anytime"], dtype=np.float64).reshape(-1, 3),
             relocated_frames=None if "relocated_frames" not in stored else np.asarray(stored["relocated_frames"],
                                                                                       dtype=np.int64),
         )

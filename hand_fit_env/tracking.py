@@ -218,6 +218,7 @@ def result_of(record: TrackRecord, env: Any, relocating: bool = False) -> TrackR
         keypoint_names=list(getattr(env.unwrapped, "keypoint_names", ())) if has_keypoints else [],
         relocated_frames=np.asarray(record.relocated, dtype=np.int64) if relocating else None,
         subset_keypoints=list(getattr(env.unwrapped.sequence, "evaluation_keypoints", ())) if has_keypoints else [],
+        anytime=record.anytime if record.anytime.size else None,
     )
 
 

@@ -126,6 +126,10 @@ class TrackRecord:
         evaluations: ``(T,)`` int64 evaluations spent per frame; wall_time_s: ``(T,)`` float64 seconds per frame.
         infos: ``T`` dicts, what the environment recorded of each frame.
         relocated: the frames re-initialised after a lost track (:class:`LossTest`), in order.
+        anytime: ``(M, 3)`` float64 rows ``(frame, evaluations, best)``: within each frame, the best value
+            scored so far after that many of the frame's evaluations, at each evaluation where it improved
+            (every scored hypothesis counts, a first frame's wider search included; empty where the env's
+            ``score`` could not be watched).
     """
 
     method: str
@@ -139,6 +143,7 @@ class TrackRecord:
     wall_time_s: np.ndarray
     infos: list[dict[str, Any]]
     relocated: list[int] = field(default_factory=list)
+    anytime: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     @property
     def num_frames(self) -> int:
@@ -167,6 +172,7 @@ class _Frames:
     wall_time_s: list[float] = field(default_factory=list)
     infos: list[dict[str, Any]] = field(default_factory=list)
     relocated: list[int] = field(default_factory=list)
+    anytime: Anytime | None = None
 
     def add(self, pose: np.ndarray, value: float, spent: int, seconds: float, info: dict[str, Any]) -> None:
         for items, item in ((self.estimates, pose), (self.values, float(value)), (self.evaluations, spent),
@@ -177,7 +183,40 @@ class _Frames:
         return TrackRecord(optimizer.name, seed, budget, space, optimizer.params(),
                            np.asarray(self.estimates, dtype=np.float64).reshape(-1, space.dim),
                            np.asarray(self.values, dtype=np.float64), np.asarray(self.evaluations, dtype=np.int64),
-                           np.asarray(self.wall_time_s, dtype=np.float64), self.infos, self.relocated)
+                           np.asarray(self.wall_time_s, dtype=np.float64), self.infos, self.relocated,
+                           np.zeros((0, 3)) if self.anytime is None else self.anytime.points(len(self.values)))
+
+
+class Anytime:
+    """Watches a ``score`` function: within each frame, the best value so far at each evaluation that improved
+    it (:attr:`TrackRecord.anytime`). One running minimum per batch: negligible beside the scoring."""
+
+    def __init__(self, score: Callable[[np.ndarray], np.ndarray]) -> None:
+        self._score = score
+        self._rows: list[np.ndarray] = []
+        self._frame, self._spent, self._best = 0, 0, np.inf
+
+    def __call__(self, poses: np.ndarray) -> np.ndarray:
+        values = self._score(poses)
+        flat = np.asarray(values, dtype=np.float64).reshape(-1)
+        if flat.size and flat.min() < self._best:  # most batches improve nothing: one min() and done
+            running = np.minimum.accumulate(flat)
+            better = np.flatnonzero((running < self._best) & np.concatenate([[True], running[1:] < running[:-1]]))
+            if better.size:
+                self._rows.append(np.column_stack([np.full(better.size, self._frame), self._spent + better + 1,
+                                                   running[better]]))
+                self._best = float(running[-1])
+        self._spent += flat.size
+        return values
+
+    def next_frame(self) -> None:
+        """The frame was committed: the next evaluations belong to the next frame."""
+        self._frame, self._spent, self._best = self._frame + 1, 0, np.inf
+
+    def points(self, frames: int) -> np.ndarray:
+        """``(M, 3)`` rows ``(frame, evaluations, best)`` of the first ``frames`` frames."""
+        rows = np.concatenate(self._rows) if self._rows else np.zeros((0, 3))
+        return rows[rows[:, 0] < frames]
 
 
 def track(
@@ -224,6 +263,7 @@ def track(
     rng = np.random.default_rng(seed)
     optimizer.start(space, initial, budget, rng)
     frames_done, watch = _Frames(), _Watch(loss_test)
+    watched = _watch_score(env, frames_done)
     try:
         _track_frames(env, optimizer, space, budget, rng, watch, frames_done, frames, started, spent_before,
                       progress)
@@ -231,7 +271,28 @@ def track(
         if not frames_done.estimates or isinstance(exc, TrackInterrupted):
             raise
         raise TrackInterrupted(frames_done.record(optimizer, seed, budget, space), frames) from None
+    finally:
+        watched()
     return frames_done.record(optimizer, seed, budget, space)  # params() after the run, as start() may size it
+
+
+def _watch_score(env: TrackedEnv, frames_done: _Frames) -> Callable[[], None]:
+    """``env.score`` replaced by an :class:`Anytime` watching it (the env's own searches call it too) for the
+    loop; returns what puts the env's own back. An env whose ``score`` cannot be replaced is not watched."""
+    original = env.__dict__.get("score") if hasattr(env, "__dict__") else None
+    watcher = Anytime(env.score)
+    try:
+        env.score = watcher  # type: ignore[misc]
+    except (AttributeError, TypeError):
+        return lambda: None
+    frames_done.anytime = watcher
+
+    def restore() -> None:
+        if original is None:
+            del env.score  # type: ignore[misc]
+        else:
+            env.score = original  # type: ignore[misc]
+    return restore
 
 
 def _track_frames(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, budget: int, rng: np.random.Generator,
@@ -248,6 +309,8 @@ def _track_frames(env: TrackedEnv, optimizer: Optimizer, space: SearchSpace, bud
         spent, spent_before = spent + spent_before, 0
         value, info, done = env.commit(pose)
         frames_done.add(pose, value, spent, time.perf_counter() - started, info)
+        if frames_done.anytime is not None:
+            frames_done.anytime.next_frame()
         if progress is not None:
             progress(t + 1, frames)
         if t % LOG_EVERY == 0 or t == frames - 1 or done:

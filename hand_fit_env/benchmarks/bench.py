@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 import optimizers
-from hand_fit_env.benchmarks import report
+from hand_fit_env.benchmarks import anytime, report
 from hand_fit_env.benchmarks.executors import Runner
 from hand_fit_env.benchmarks.jobs import (
     BenchJob,
@@ -743,8 +743,10 @@ def summarise(plan: BenchPlan, outcome: BenchOutcome | None = None) -> tuple[lis
     model = HandModel(plan.env.model_path, plan.env.shape)
     rows = report.summary_rows(results, plan.methods, ground_truth=plan.truths, model=model, reference=plan.reference,
                                metric=plan.metric)
+    entries = _anytime_entries(plan, results)
     try:
         written = report.write_summary(plan.out, rows, _header(plan, outcome))
+        written += anytime.write_anytime(plan.out, entries, plan.plots)
         if plan.plots:
             from hand_fit_env.benchmarks.plots import write_plots
 
@@ -752,6 +754,18 @@ def summarise(plan: BenchPlan, outcome: BenchOutcome | None = None) -> tuple[lis
     except OSError as exc:
         raise ResultWriteError(plan.out, exc) from exc
     return rows, written
+
+
+def _anytime_entries(plan: BenchPlan, results: list[tuple[BenchJob, Any]]) -> list[dict[str, Any]]:
+    """:func:`~hand_fit_env.benchmarks.anytime.summarise_anytime` of the jobs with anytime data, the truth's E
+    scored once per (sequence label, seed) where the sequence has ground truth."""
+    with_data = [(job, r) for job, r in results if getattr(r, "anytime", None) is not None]
+    references: dict[tuple[str, int], Any] = {}
+    for job, _ in with_data:
+        if (job.label, job.seed) not in references:
+            references[(job.label, job.seed)] = (anytime.reference_values(job) if plan.truths.get(job.sequence)
+                                                 is not None else None)
+    return anytime.summarise_anytime(with_data, references)
 
 
 def _header(plan: BenchPlan, outcome: BenchOutcome | None) -> dict[str, Any]:

@@ -130,6 +130,44 @@ def _keypoint_plots(out: Path, sequence: str, budget: int, results, rows, method
     return [per_frame, _save(figure, axes, out / f"keypoint_curve-{_slug(sequence)}-e{budget}.png")]
 
 
+def anytime_plots(out: Path, entries: list[dict[str, Any]]) -> list[Path]:
+    """Per sequence and budget: the anytime curve (median and interquartile band of best E minus the reference
+    against evaluations, log-log) and the ECDF of fixed-target runtimes, one line per method."""
+    written = []
+    for sequence, budget in dict.fromkeys((e["sequence"], e["evaluations_per_frame"]) for e in entries):
+        chosen = [e for e in entries if (e["sequence"], e["evaluations_per_frame"]) == (sequence, budget)]
+        curve, ecdf_figure = _figure(), _figure()
+        axes, ecdf_axes = curve.add_subplot(), ecdf_figure.add_subplot()
+        for e in chosen:
+            colour = method_colour(e["method"])
+            grid = np.asarray(e["grid"], dtype=np.float64)
+            low, mid, high = (np.clip(np.asarray(e[k], dtype=np.float64), 1e-3, None)
+                              for k in ("gap_q25", "gap_median", "gap_q75"))
+            axes.plot(grid, mid, label=e["method"], color=colour, linewidth=1.2)
+            axes.fill_between(grid, low, high, color=colour, alpha=0.15)
+            ecdf_axes.plot(grid, 100 * np.asarray(e["ecdf"]), label=e["method"], color=colour, linewidth=1.2)
+        axes.set_xscale("log")
+        axes.set_yscale("log")
+        axes.set_xlabel("evaluations in the frame")
+        axes.set_ylabel(f"best E - reference ({chosen[0]['reference']}), floor 1e-3")
+        axes.set_title(f"{sequence}, {budget} evaluations/frame: median and quartiles over frames and seeds",
+                       fontsize=9)
+        axes.grid(alpha=0.3, which="both")
+        axes.legend(fontsize=8)
+        curve.tight_layout()
+        path = out / f"anytime-{_slug(sequence)}-e{budget}.png"
+        with atomic_path(path) as temporary:
+            curve.savefig(temporary)
+        ecdf_axes.set_xscale("log")
+        ecdf_axes.set_xlabel("evaluations in the frame")
+        ecdf_axes.set_ylabel("(frame, target) pairs solved (%)")
+        ecdf_axes.set_ylim(0, 100)
+        ecdf_axes.set_title(f"{sequence}, {budget} evaluations/frame: targets reference + "
+                            f"{min(chosen[0]['target_deltas']):g}..{max(chosen[0]['target_deltas']):g}", fontsize=9)
+        written += [path, _save(ecdf_figure, ecdf_axes, out / f"ecdf-{_slug(sequence)}-e{budget}.png")]
+    return written
+
+
 def keypoint_curve_plot(path: Path, curves: dict[str, Sequence[float]], title: str) -> Path:
     """The field's curve (frames whose worst keypoint is within x mm, x = 0..80) of each ``label -> fractions``
     as one PNG at ``path``."""
