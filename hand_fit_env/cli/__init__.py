@@ -1,4 +1,4 @@
-"""The ``hand-fit`` command: ``demo``, ``track``, ``show``, ``bench``, ``calibrate`` and ``speed`` (also
+"""The ``hand-fit`` command: ``demo``, ``track``, ``show``, ``bench``, ``calibrate``, ``speed`` and ``export`` (also
 ``python -m hand_fit_env``).
 
 Each subcommand lives in its own module and only parses, calls the library, and turns its errors into
@@ -13,7 +13,7 @@ import argparse
 import os
 import sys
 
-from hand_fit_env.cli import bench, calibrate, speed, track
+from hand_fit_env.cli import bench, calibrate, export, speed, track
 from hand_fit_env.cli.messages import messages_to_stderr
 from hand_fit_env.cli.options import HelpFormatter
 
@@ -45,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_bench(command)
     calibrate.add_calibrate(command)
     speed.add_speed(command)
+    export.add_export(command)
     return parser
 
 
