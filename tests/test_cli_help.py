@@ -13,9 +13,9 @@ from helpers import help_options, help_text
 
 from hand_fit_env.cli import build_parser
 
-COMMANDS = ("demo", "track", "show", "bench", "calibrate", "speed")
+COMMANDS = ("demo", "track", "show", "bench", "calibrate", "speed", "export")
 #: arguments a command needs besides its options (to read its defaults with parse_args)
-REQUIRED = {"show": ["run"]}
+REQUIRED = {"show": ["run"], "export": ["bench-folder"]}
 #: options that take a value but do nothing unless given, so have no default to state
 NO_DEFAULT = {"bench": ("--list", "--dask-local", "--scheduler")}
 
@@ -59,7 +59,8 @@ def test_help_states_every_default(command, capsys, monkeypatch):
                 continue
         assert "(default:" in option.text, (command, option.names, option.text)
         checked += 1
-    assert checked >= (0 if command == "show" else 3), command  # show's options all default to None or False
+    # show's options all default to None or False; export has two that take a value
+    assert checked >= {"show": 0, "export": 2}.get(command, 3), command
 
 
 # ------------------------------------------------------------------------------------------- plain text

@@ -17,7 +17,7 @@ def add_export(command) -> argparse.ArgumentParser:
                                  "per (sequence, frame), the seed as the instance (docs/bench.md).")
     parser.add_argument("folder", help="a bench folder (hand-fit bench --out)")
     parser.add_argument("--format", default="ioh", choices=("ioh",), help="the format")
-    parser.add_argument("--out", required=True, help="the folder to write (made if missing)")
+    parser.add_argument("--out", default="ioh-export", help="the folder to write (made if missing)")
     parser.add_argument("--quiet", action="store_true", help="hide progress messages")
     return parser
 
