@@ -64,3 +64,24 @@ def test_the_suite_and_bad_instances():
         ProblemInstance("fast-motion", 0)
     with pytest.raises(ValueError, match="frame must be 1.."):
         FrameProblem(ProblemInstance("fast-motion", 10_000), camera=SMALL)
+
+
+def test_a_frame_is_a_nevergrad_experiment_function_its_optimisers_minimise():
+    pytest.importorskip("nevergrad")
+    import nevergrad as ng
+
+    from hand_fit_env.nevergrad_problems import FrameExperiment
+
+    function = FrameExperiment("wrist-turn-noisy", 12, "perturbed")
+    copy = function.copy()
+    try:
+        assert isinstance(function, ng.functions.ExperimentFunction)
+        assert function.descriptors["sequence"] == "wrist-turn-noisy" and function.descriptors["frame"] == 12
+        start = function(function.parametrization.value)
+        optimizer = ng.optimizers.NGOpt(parametrization=function.parametrization.copy(), budget=120)
+        found = optimizer.minimize(function)
+        assert function.evaluation_function(found) <= start
+        assert copy(function.parametrization.value) == start  # the copy is the same problem
+    finally:
+        function.close()
+        copy.close()
