@@ -84,7 +84,9 @@ def test_every_job_has_a_file_and_the_summary_is_table_1(serial_run):
 
 def test_plots_are_written(serial_run):
     names = sorted(p.name for p in serial_run.glob("*.png"))
-    assert names == ["budget_sweep-paper-synthetic.png", "joint_error-paper-synthetic-e120.png",
+    assert names == ["anytime-paper-synthetic-e120.png", "anytime-paper-synthetic-e60.png",
+                     "budget_sweep-paper-synthetic.png", "ecdf-paper-synthetic-e120.png",
+                     "ecdf-paper-synthetic-e60.png", "joint_error-paper-synthetic-e120.png",
                      "joint_error-paper-synthetic-e60.png", "keypoint_curve-paper-synthetic-e120.png",
                      "keypoint_curve-paper-synthetic-e60.png", "keypoint_error-paper-synthetic-e120.png",
                      "keypoint_error-paper-synthetic-e60.png", "matching_error-paper-synthetic-e120.png",

@@ -131,6 +131,7 @@ def summarise_anytime(results: list[tuple[Any, Any]], references: dict[tuple[str
             quartiles = np.nanpercentile(gaps_all, [25, 50, 75], axis=0)
         entries.append({
             "sequence": label, "evaluations_per_frame": budget, "method": method, "seeds": len(members),
+            "backend": ", ".join(sorted({job.env.backend for job, _ in members})),
             "reference": " / ".join(sorted(kinds)), "target_deltas": TARGET_DELTAS.tolist(),
             "aRT": [float(v) for v in art], "successes": [int(v) for v in successes], "pairs": int(times_all.shape[0]),
             "grid": cut.tolist(), "ecdf": ecdf(times_all, cut).tolist(),

@@ -150,8 +150,8 @@ def anytime_plots(out: Path, entries: list[dict[str, Any]]) -> list[Path]:
         axes.set_yscale("log")
         axes.set_xlabel("evaluations in the frame")
         axes.set_ylabel(f"best E - reference ({chosen[0]['reference']}), floor 1e-3")
-        axes.set_title(f"{sequence}, {budget} evaluations/frame: median and quartiles over frames and seeds",
-                       fontsize=9)
+        titled = f"{sequence} ({', '.join(sorted({e['backend'] for e in chosen}))}), {budget} evaluations/frame"
+        axes.set_title(f"{titled}: median and quartiles over frames and seeds", fontsize=9)
         axes.grid(alpha=0.3, which="both")
         axes.legend(fontsize=8)
         curve.tight_layout()
@@ -162,8 +162,8 @@ def anytime_plots(out: Path, entries: list[dict[str, Any]]) -> list[Path]:
         ecdf_axes.set_xlabel("evaluations in the frame")
         ecdf_axes.set_ylabel("(frame, target) pairs solved (%)")
         ecdf_axes.set_ylim(0, 100)
-        ecdf_axes.set_title(f"{sequence}, {budget} evaluations/frame: targets reference + "
-                            f"{min(chosen[0]['target_deltas']):g}..{max(chosen[0]['target_deltas']):g}", fontsize=9)
+        ecdf_axes.set_title(f"{titled}: targets reference + {min(chosen[0]['target_deltas']):g}.."
+                            f"{max(chosen[0]['target_deltas']):g}", fontsize=9)
         written += [path, _save(ecdf_figure, ecdf_axes, out / f"ecdf-{_slug(sequence)}-e{budget}.png")]
     return written
 
