@@ -82,7 +82,7 @@ def test_a_bench_writes_the_art_table_the_ecdf_and_the_anytime_curves(tmp_path):
     entries = json.loads((out / "anytime.json").read_text())["entries"]
     assert {e["method"] for e in entries} == {"psopf", "pso"} and all(e["reference"] == "ground truth" for e in entries)
     for e in entries:
-        assert e["pairs"] == 6 and len(e["aRT"]) == len(e["target_deltas"]) == 7
+        assert e["pairs"] == 4 and len(e["aRT"]) == len(e["target_deltas"]) == 7  # frames 1-2 of 2 seeds
         assert np.all(np.diff(e["ecdf"]) >= 0) and e["successes"] == sorted(e["successes"], reverse=True)
     assert "aRT" in (out / "anytime.md").read_text()
     assert (out / "anytime-fast-motion-noisy-e120.png").exists() and (out / "ecdf-fast-motion-noisy-e120.png").exists()

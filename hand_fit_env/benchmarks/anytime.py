@@ -11,7 +11,8 @@ Each job file holds, per frame, the best ``E`` after each evaluation that improv
 - **targets** per frame: reference + delta for each delta of :data:`TARGET_DELTAS` (E's units; COCO's
   10^2..10^-8 precisions, cut to the range E's noise leaves meaningful);
 - **runtime** of a (frame, target) pair: the evaluations spent in the frame until its best first reached the
-  target, censored at the evaluations the frame had (a frame that never reached it is unsuccessful);
+  target, censored at the evaluations the frame had (a frame that never reached it is unsuccessful); with
+  ground truth the first frame is left out (it starts at the truth, so every method solves it at once);
 - **aRT** per target (COCO's average runtime): the evaluations of all pairs, successful ones up to their success
   and unsuccessful ones in full, divided by the successes (``inf`` without one);
 - **ECDF**: the fraction of all (frame, target) pairs solved within ``x`` evaluations, ``x`` on a log grid;
@@ -122,9 +123,10 @@ def summarise_anytime(results: list[tuple[Any, Any]], references: dict[tuple[str
                 reference, kind = reference[: result.num_frames], "ground truth"
             kinds.add(kind)
             targets = reference[:, None] + TARGET_DELTAS[None, :]
-            times.append(runtimes(result.anytime, targets))
-            spent.append(result.evaluations.astype(np.float64))
-            gaps.append(best_so_far(result.anytime, result.num_frames, cut) - reference[:, None])
+            first = 1 if kind == "ground truth" else 0  # frame 0 starts at the truth there: solved at once
+            times.append(runtimes(result.anytime, targets)[first:])
+            spent.append(result.evaluations.astype(np.float64)[first:])
+            gaps.append((best_so_far(result.anytime, result.num_frames, cut) - reference[:, None])[first:])
         times_all, spent_all, gaps_all = np.concatenate(times), np.concatenate(spent), np.concatenate(gaps)
         art, successes = average_runtime(times_all, spent_all)
         with np.errstate(all="ignore"):
