@@ -10,6 +10,7 @@ the hand's DOF names. :func:`track` runs the loop on it and returns a :class:`~h
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from typing import Any
 
@@ -20,6 +21,8 @@ from hand_fit_env.results import TrackResult
 from optimizers.protocol import Optimizer, SearchSpace
 from optimizers.tracking import FIRST_FRAME_ROUNDS, LossTest, Progress, TrackInterrupted, TrackRecord, check_arguments
 from optimizers.tracking import track as track_frames
+
+logger = logging.getLogger(__name__)
 
 #: the coarse search, in two stages: the palm's place (offsets from the depth centroid, mm), then its
 #: rotation about the camera's axis and the other two, and the fingers' flexion (deg)
@@ -149,6 +152,9 @@ class GymTracking:
     def reset(self, seed: int | None) -> tuple[np.ndarray, bool]:
         """``env.reset(seed=seed)``: its ``initial_pose``, known unless it is the depth centroid's guess."""
         _, info = self.env.reset(seed=seed, options=self._reset_options)
+        if "keypoint_fit_residual_mm" in info:
+            logger.info(f"frame 0 starts from the pose fitted to its keypoints: mean residual "
+                        f"{info['keypoint_fit_residual_mm']:.2f} mm")
         return np.asarray(info["initial_pose"], np.float64), info.get("initial_pose_source") != "centroid"
 
     def frames(self) -> int:

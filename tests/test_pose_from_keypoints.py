@@ -50,7 +50,7 @@ def test_bad_keypoints_are_refused(hand):
         fit_pose_to_keypoints(hand, np.full((4, 3), np.nan), ["wrist", "index_mcp", "middle_mcp", "ring_mcp"])
 
 
-def test_a_track_starts_from_the_first_annotated_frame(tmp_path, hand):
+def test_a_track_starts_from_the_first_annotated_frame(tmp_path, hand, caplog):
     """A recording with keypoints and no poses: start="keypoints" begins at the pose fitted to frame 0's
     keypoints (known, so no coarse search), and env.reset says how well it fitted."""
     from hand_fit_env import DepthSequence
@@ -69,8 +69,10 @@ def test_a_track_starts_from_the_first_annotated_frame(tmp_path, hand):
         _, info = env.reset(seed=0, options={"initial_pose_from": "keypoints"})
         assert info["initial_pose_source"] == "keypoints" and info["keypoint_fit_residual_mm"] < 0.1
         assert hand.joint_angle_error_deg(info["initial_pose"], truth[0]) < 1.0
-        result = hand_fit_env.track(env, optimizers.make("psopf"), 60, seed=0, max_frames=2, start="keypoints")
+        with caplog.at_level("INFO", logger="hand_fit_env"):
+            result = hand_fit_env.track(env, optimizers.make("psopf"), 60, seed=0, max_frames=2, start="keypoints")
         assert result.evaluations[0] <= 60  # a known start: no coarse first-frame search
+        assert "starts from the pose fitted to its keypoints: mean residual 0.00 mm" in caplog.text
         with pytest.raises(ValueError, match="initial_pose_from"):
             env.reset(options={"initial_pose_from": "centroid"})
     finally:
