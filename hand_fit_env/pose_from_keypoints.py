@@ -140,8 +140,8 @@ def fit_shape_and_poses(model: HandModel, keypoints_mm: np.ndarray, names: tuple
         return columns
 
     def solve(start: np.ndarray) -> tuple[np.ndarray, float]:
-        found = _least_squares(lambda v: keypoints_of(v) - targets.ravel(),
-                               lambda v, r: jacobian(v, r + targets.ravel()), start, lower, upper, iterations)
+        found, _ = _least_squares(lambda v: keypoints_of(v) - targets.ravel(),
+                                  lambda v, r: jacobian(v, r + targets.ravel()), start, lower, upper, iterations)
         residual = keypoints_of(found) - targets.ravel()
         return found, float(residual @ residual)
 
@@ -162,12 +162,13 @@ def fit_shape_and_poses(model: HandModel, keypoints_mm: np.ndarray, names: tuple
 
 
 def _least_squares(residual_of, jacobian_of, x: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                   iterations: int) -> np.ndarray:
-    """Levenberg-Marquardt on ``residual_of(x)`` with ``jacobian_of(x, residual)``, steps clipped to the box."""
+                   iterations: int) -> tuple[np.ndarray, int]:
+    """Levenberg-Marquardt on ``residual_of(x)`` with ``jacobian_of(x, residual)``, steps clipped to the box;
+    the solution and the iterations used (the one that no longer improved included)."""
     damping = 1e-3
     residual = residual_of(x)
     cost = float(residual @ residual)
-    for _ in range(iterations):
+    for iteration in range(1, iterations + 1):
         jacobian = jacobian_of(x, residual)
         normal, gradient = jacobian.T @ jacobian, jacobian.T @ residual
         improved = False
@@ -183,8 +184,8 @@ def _least_squares(residual_of, jacobian_of, x: np.ndarray, lower: np.ndarray, u
                 break
             damping *= 4.0
         if not improved or cost < 1e-16:
-            break
-    return x
+            return x, iteration
+    return x, iterations
 
 
 def _global_start(model: HandModel, target: np.ndarray, index: np.ndarray, palm: list[int]) -> np.ndarray:
@@ -207,32 +208,22 @@ def _global_start(model: HandModel, target: np.ndarray, index: np.ndarray, palm:
 
 def _levenberg_marquardt(model: HandModel, target: np.ndarray, index: np.ndarray, pose: np.ndarray,
                          free: np.ndarray, iterations: int) -> tuple[np.ndarray, int]:
-    """Minimise the squared keypoint distances over the DOF ``free``, within the pose box."""
-    pose = pose.copy()
-    damping = 1e-3
-    residual = (model.keypoints(pose)[0, index] - target).ravel()
-    cost = float(residual @ residual)
-    for iteration in range(1, iterations + 1):
-        jacobian = _jacobian(model, pose, index, free, residual + target.ravel())
-        normal = jacobian.T @ jacobian
-        gradient = jacobian.T @ residual
-        improved = False
-        while damping < 1e10:
-            scaled = normal + damping * (np.diag(np.diag(normal)) + 1e-9 * np.eye(len(free)))
-            step = np.linalg.solve(scaled, -gradient)
-            trial = pose.copy()
-            trial[free] = np.clip(pose[free] + step, model.lower[free], model.upper[free])
-            trial_residual = (model.keypoints(trial)[0, index] - target).ravel()
-            trial_cost = float(trial_residual @ trial_residual)
-            if trial_cost < cost:
-                improved = cost - trial_cost > 1e-12 * max(cost, 1e-12)
-                pose, residual, cost = trial, trial_residual, trial_cost
-                damping = max(damping / 3.0, 1e-9)
-                break
-            damping *= 4.0
-        if not improved or cost < 1e-16:
-            return pose, iteration
-    return pose, iterations
+    """Minimise the squared keypoint distances over the DOF ``free``, within the pose box
+    (:func:`_least_squares` on ``pose[free]``); the pose and the iterations used."""
+    def with_free(values: np.ndarray) -> np.ndarray:
+        full = pose.copy()
+        full[free] = values
+        return full
+
+    def residual_of(values: np.ndarray) -> np.ndarray:
+        return (model.keypoints(with_free(values))[0, index] - target).ravel()
+
+    def jacobian_of(values: np.ndarray, residual: np.ndarray) -> np.ndarray:
+        return _jacobian(model, with_free(values), index, free, residual + target.ravel())
+
+    found, used = _least_squares(residual_of, jacobian_of, pose[free].copy(), model.lower[free], model.upper[free],
+                                 iterations)
+    return with_free(found), used
 
 
 def _jacobian(model: HandModel, pose: np.ndarray, index: np.ndarray, free: np.ndarray,
