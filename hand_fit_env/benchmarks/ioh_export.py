@@ -21,13 +21,13 @@ Jobs without anytime data (files written before it) are left out and counted.
 from __future__ import annotations
 
 import json
-import re
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from hand_fit_env.benchmarks.jobs import portable_name
 from hand_fit_env.files import write_atomic
 from hand_fit_env.results import ResultFileError, TrackResult
 
@@ -72,10 +72,10 @@ def export(folder: str | Path, out: str | Path) -> tuple[list[Path], int]:
             runs.setdefault((record["method"], functions[(_label(record), t)]), []).append(
                 {"instance": int(record["seed"]), "evals": int(result.evaluations[t]), "rows": rows,
                  "x": result.estimates[t]})
-    names = {number: f"{_portable(label)}_f{t}" for (label, t), number in functions.items()}
+    names = {number: f"{portable_name(label)}_f{t}" for (label, t), number in functions.items()}
     written = []
     for (method, number), method_runs in sorted(runs.items()):
-        written += _write_function(out / _portable(method), method, number, names[number], method_runs)
+        written += _write_function(out / portable_name(method), method, number, names[number], method_runs)
     return written, without
 
 
@@ -112,10 +112,6 @@ def _label(record: dict[str, Any]) -> str:
     sequence = Path(str(record.get("sequence", "sequence"))).name or "sequence"
     variant = record.get("variant") or ""
     return f"{sequence}[{variant}]" if variant else sequence
-
-
-def _portable(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text)
 
 
 def _number(value: float) -> str:

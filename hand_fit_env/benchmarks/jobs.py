@@ -154,7 +154,7 @@ def job_stem(sequence: str, method: str, evaluations_per_frame: int, seed: int, 
     ``<sequence>[__<variant>]__<method>__e<budget>__seed<seed>`` made portable, e.g.
     ``fast-motion_shape1-noisy__prior_psopf-es__e1800__seed0``; :func:`job_files` finds a job's files by it."""
     variant = f"__{variant}" if variant else ""
-    return f"{sequence_stem(sequence)}{variant}__{_portable(method)}__e{evaluations_per_frame}__seed{seed}"
+    return f"{sequence_stem(sequence)}{variant}__{portable_name(method)}__e{evaluations_per_frame}__seed{seed}"
 
 
 def job_files(folder: Path, readable: str) -> list[Path]:
@@ -169,8 +169,8 @@ def sequence_stem(sequence: str) -> str:
     first 10 hex digits of the SHA-256 of its path as given (``rec1-3f2a...``: two folders of one name
     stay apart); characters other than letters, digits, ``_ . -`` made ``_``."""
     if is_suite_name(sequence) or is_foreign_name(sequence):
-        return _portable(sequence)
-    return f"{_portable(Path(sequence).name or sequence)}-{hashlib.sha256(sequence.encode()).hexdigest()[:10]}"
+        return portable_name(sequence)
+    return f"{portable_name(Path(sequence).name or sequence)}-{hashlib.sha256(sequence.encode()).hexdigest()[:10]}"
 
 
 def sequence_digest(sequence: Any) -> str:
@@ -257,7 +257,8 @@ def code_digest(source: str) -> str:
     return hashlib.sha256(ast.dump(tree, annotate_fields=False).encode()).hexdigest()
 
 
-def _portable(text: str) -> str:
+def portable_name(text: str) -> str:
+    """``text`` for a file name: characters other than letters, digits, ``_ . -`` become ``_``."""
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text)
 
 

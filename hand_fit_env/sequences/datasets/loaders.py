@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hand_fit_env.files import read_text
 from hand_fit_env.sequences.datasets.conventions import ICVL, INVALID_DEPTH_MM, MSRA, NYU, JointConvention
 from hand_fit_env.sequences.recorded import PngFrames, SequenceFileError
 
@@ -63,8 +64,7 @@ def cube_mask(depth_mm: np.ndarray, camera, centre_mm: np.ndarray, side_mm: floa
     x, y, z = (float(v) for v in centre_mm)
     half = side_mm / 2.0
     height, width = depth_mm.shape
-    u0, u1 = (camera.fx * (x - half) / z + camera.cx, camera.fx * (x + half) / z + camera.cx)
-    v0, v1 = (camera.fy * (y - half) / z + camera.cy, camera.fy * (y + half) / z + camera.cy)
+    (u0, v0), (u1, v1) = camera.project(np.array([[x - half, y - half, z], [x + half, y + half, z]]))
     columns, rows = np.arange(width), np.arange(height)
     inside = ((rows[:, None] >= v0) & (rows[:, None] <= v1)) & ((columns[None, :] >= u0) & (columns[None, :] <= u1))
     return inside & (np.abs(depth_mm - z) <= half) & (depth_mm > 0)
@@ -185,8 +185,6 @@ def icvl_png_reader(path: Path) -> np.ndarray:
 
 
 def _text_lines(path: Path) -> list[str]:
-    from hand_fit_env.files import read_text
-
     try:
         return read_text(path).splitlines()
     except (OSError, ValueError) as exc:
