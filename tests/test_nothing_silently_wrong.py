@@ -225,7 +225,7 @@ def test_an_interrupted_track_says_so_in_one_line_and_keeps_the_frames_so_far_as
     those of a run asked for that many frames (and whose record is that run's)."""
     pytest.importorskip("numba", reason="the [raycast] extra is part of [dev]")
     argv = ["track", "--backend", "raycast", "--threads", "1", "--scale", "0.25", "--method", "pso",
-            "--evaluations-per-frame", "600", "--no-video"]
+            "--evaluations-per-frame", "3000", "--no-video"]  # 0.1 s a frame: the signal lands well before the end
     done = _interrupted([*argv, "--out", "run"], "frame 11/", tmp_path)
     assert done.returncode == 130, done.stderr
     assert "Traceback" not in done.stderr and "interrupted after" in done.stderr
