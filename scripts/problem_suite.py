@@ -3,7 +3,9 @@ function by SciPy's Nelder-Mead, pycma's fmin2 and nevergrad's NGOpt, and by our
 the ask/tell protocol (optimizers.tracking.search_frame), each with the instance's 1800 evaluations; every
 scored value watched (optimizers.tracking.Anytime), so all methods share one ECDF of fixed-target runtimes
 (targets reference + 10 .. 0.01, hand_fit_env.benchmarks.anytime): ``python scripts/problem_suite.py [--out
-DIR] [--instances N]``. Writes ``DIR/problem_suite.json``, ``.md`` and ``ecdf.png``."""
+DIR] [--instances N]``. Writes ``DIR/problem_suite.json``, ``.md``, ``ecdf.png`` and ``DIR/ioh/`` (the runs in
+the IOHprofiler format, as ``hand-fit export`` writes a bench folder's: a function per instance, the seed as
+the instance)."""
 
 from __future__ import annotations
 
@@ -16,6 +18,8 @@ import numpy as np
 
 import optimizers
 from hand_fit_env.benchmarks.anytime import GRID, TARGET_DELTAS, average_runtime, ecdf, runtimes
+from hand_fit_env.benchmarks.ioh_export import write_runs
+from hand_fit_env.benchmarks.jobs import portable_name
 from hand_fit_env.problems import FrameProblem, suite_instances
 from optimizers.protocol import SearchSpace
 from optimizers.tracking import Anytime, search_frame
@@ -57,6 +61,23 @@ METHODS = {"scipy:Nelder-Mead": scipy_nelder_mead, "pycma:fmin2": pycma, "neverg
            "psopf": ours("psopf"), "pso": ours("pso"), "cma": ours("cma")}
 
 
+class BestPose:
+    """``f`` on poses clipped to its box, remembering the best pose scored within the budget (``pose``)."""
+
+    def __init__(self, f: FrameProblem) -> None:
+        self._f, self._scored, self._best = f, 0, np.inf
+        self.pose = f.start
+
+    def __call__(self, poses: np.ndarray) -> np.ndarray:
+        clipped = np.clip(poses, self._f.lower, self._f.upper)
+        values = np.atleast_1d(self._f(clipped))
+        within = values[: max(0, self._f.budget - self._scored)]
+        if within.size and within.min() < self._best:
+            self._best, self.pose = float(within.min()), clipped.reshape(len(values), -1)[int(within.argmin())]
+        self._scored += values.size
+        return values
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("results/problem-suite"),
@@ -67,11 +88,13 @@ def main() -> None:
     times = {m: [] for m in METHODS}
     spent = {m: [] for m in METHODS}
     seconds = {m: 0.0 for m in METHODS}
-    for instance in suite_instances()[: args.instances]:
+    ioh_runs = {}
+    for number, instance in enumerate(suite_instances()[: args.instances], start=1):
         with FrameProblem(instance) as f:
             targets = (f.reference_value + TARGET_DELTAS)[None, :]
             for method, run in METHODS.items():
-                watched = Anytime(lambda poses: f(np.clip(poses, f.lower, f.upper)))
+                best = BestPose(f)
+                watched = Anytime(best)
                 start = time.perf_counter()
                 run(f, watched, f.budget, instance.seed)
                 seconds[method] += time.perf_counter() - start
@@ -79,6 +102,9 @@ def main() -> None:
                 rows = rows[rows[:, 1] <= f.budget]  # what a method scored beyond the budget does not count
                 times[method].append(runtimes(rows, targets)[0])
                 spent[method].append(min(f.budget, int(watched._spent)))
+                name = portable_name(f"{instance.sequence}_f{instance.frame}_{instance.start}")
+                ioh_runs[(method, number, name)] = [{"instance": instance.seed, "evals": spent[method][-1],
+                                                     "rows": rows, "x": best.pose}]
     entries = []
     for method in METHODS:
         all_times, all_spent = np.array(times[method]), np.array(spent[method], dtype=np.float64)
@@ -87,6 +113,7 @@ def main() -> None:
         entries.append({"method": method, "pairs": len(all_times), "aRT": art.tolist(), "successes": successes.tolist(),
                         "grid": grid.tolist(), "ecdf": ecdf(all_times, grid).tolist(),
                         "seconds": round(seconds[method], 1)})
+    write_runs(args.out / "ioh", ioh_runs, "scripts/problem_suite.py")
     (args.out / "problem_suite.json").write_text(json.dumps({"target_deltas": TARGET_DELTAS.tolist(),
                                                              "entries": entries}, indent=1) + "\n")
     lines = ["| method | " + " | ".join(f"+{d:.2g}" for d in TARGET_DELTAS) + " | seconds |",

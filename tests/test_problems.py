@@ -85,3 +85,54 @@ def test_a_frame_is_a_nevergrad_experiment_function_its_optimisers_minimise():
     finally:
         function.close()
         copy.close()
+
+
+def test_a_short_sequence_is_one_nevergrad_function_whose_value_is_the_mean_of_its_frames():
+    pytest.importorskip("nevergrad")
+    import nevergrad as ng
+
+    from hand_fit_env.nevergrad_problems import SequenceExperiment
+
+    function = SequenceExperiment("fast-motion-noisy", first=8, frames=2, seed=3, budget=200)
+    frames = [FrameProblem(ProblemInstance("fast-motion-noisy", t, "previous", 3)) for t in (8, 9)]
+    try:
+        assert function.dimension == 2 * frames[0].dimension
+        np.testing.assert_array_equal(function.parametrization.value, np.tile(frames[0].start, 2))
+        truths = np.concatenate([f.reference_pose for f in frames])
+        assert function(truths) == pytest.approx(np.mean([f.reference_value for f in frames]), rel=1e-12)
+        assert function.reference_value == pytest.approx(function(truths), rel=1e-12)
+        mixed = np.concatenate([frames[0].start, frames[1].reference_pose])  # frame 8 off, frame 9 right
+        assert function(mixed) == pytest.approx((frames[0](frames[0].start) + frames[1].reference_value) / 2)
+        optimizer = ng.optimizers.OnePlusOne(parametrization=function.parametrization.copy(), budget=60)
+        found = optimizer.minimize(function)
+        assert function.evaluation_function(found) < function(function.parametrization.value)
+        copy = function.copy()
+        assert copy(mixed) == function(mixed)
+        copy.close()
+        with pytest.raises(RuntimeError):
+            copy(mixed)
+    finally:
+        function.close()
+        for f in frames:
+            f.close()
+
+
+def test_nevergrads_own_benchmark_runner_runs_our_experiments_and_draws_its_plots(tmp_path, monkeypatch):
+    """Where ``nevergrad.benchmark`` imports (it needs torch, torchvision, matplotlib, pyproj and gym, which are
+    not our dependencies; docs/problems.md says how the reported run was made)."""
+    pytest.importorskip("nevergrad")
+    try:
+        from nevergrad.benchmark import __main__ as runner
+        from nevergrad.benchmark import utils
+    except ImportError as exc:
+        pytest.skip(f"nevergrad.benchmark does not import here: {exc}")
+    from pathlib import Path
+
+    monkeypatch.chdir(tmp_path)
+    script = Path(__file__).parents[1] / "scripts" / "nevergrad_benchmark.py"
+    runner.repeated_launch("handfit_frames", seed=1, cap_index=3, output=tmp_path / "frames.csv",
+                           plot=tmp_path / "plots", imports=[script])
+    results = utils.Selector.read_csv(tmp_path / "frames.csv")
+    assert len(results) == 3 and set(results["error"].fillna("")) == {""}
+    assert (results["loss"] > 0).all() and (results["elapsed_budget"] == results["budget"]).all()
+    assert list((tmp_path / "plots").rglob("*.png"))

@@ -73,13 +73,25 @@ def export(folder: str | Path, out: str | Path) -> tuple[list[Path], int]:
                 {"instance": int(record["seed"]), "evals": int(result.evaluations[t]), "rows": rows,
                  "x": result.estimates[t]})
     names = {number: f"{portable_name(label)}_f{t}" for (label, t), number in functions.items()}
+    named = {(method, number, names[number]): method_runs for (method, number), method_runs in runs.items()}
+    return write_runs(out, named, "hand-fit bench"), without
+
+
+def write_runs(out: str | Path, runs: dict[tuple[str, int, str], list[dict[str, Any]]], info: str) -> list[Path]:
+    """Write ``runs`` into ``out`` in the IOHprofiler layout (module docstring); returns the files written.
+
+    ``runs`` maps (algorithm, function number, function name) to that function's runs, each a dict of
+    ``instance`` (int), ``evals`` (the evaluations the run had), ``rows`` (``(M, 3)``: any first column, then
+    the evaluation count and the best value after it, at each improvement, in order) and ``x`` (``(D,)`` the
+    run's best point); ``info`` is the algorithm's ``info`` in the meta files."""
     written = []
-    for (method, number), method_runs in sorted(runs.items()):
-        written += _write_function(out / portable_name(method), method, number, names[number], method_runs)
-    return written, without
+    for (method, number, name), method_runs in sorted(runs.items()):
+        written += _write_function(Path(out) / portable_name(method), method, number, name, method_runs, info)
+    return written
 
 
-def _write_function(folder: Path, method: str, number: int, name: str, runs: list[dict[str, Any]]) -> list[Path]:
+def _write_function(folder: Path, method: str, number: int, name: str, runs: list[dict[str, Any]],
+                    info: str) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     dimension = len(runs[0]["x"])
     data = f"data_f{number}_{name}/IOHprofiler_f{number}_DIM{dimension}.dat"
@@ -96,7 +108,7 @@ def _write_function(folder: Path, method: str, number: int, name: str, runs: lis
                        f'{best_evals}, "y": {_number(best_y)}, "x": [{x}]}}}}')
     meta = (f'{{\n\t"version": "{IOH_FORMAT_VERSION}", \n\t"suite": "{SUITE}", \n\t"function_id": {number}, \n\t'
             f'"function_name": "{name}", \n\t"maximization": false, \n\t"algorithm": {{"name": {json.dumps(method)}, '
-            f'"info": "hand-fit bench"}},\n\t"attributes": ["evaluations", "raw_y"],\n\t"scenarios": [\n\t\t'
+            f'"info": {json.dumps(info)}}},\n\t"attributes": ["evaluations", "raw_y"],\n\t"scenarios": [\n\t\t'
             f'{{"dimension": {dimension},\n\t\t"path": "{data}",\n\t\t"runs": [\n' + ",\n".join(entries)
             + "\n\t\t]}\n\t]\n}\n")
     meta_path = folder / f"IOHprofiler_f{number}_{name}.json"
