@@ -356,8 +356,8 @@ class HandFitEnv(gym.Env, EzPickle):
 
     def _cut_at_hand_length(self, observed: np.ndarray) -> np.ndarray:
         """``observed`` ``(H, W)`` mm cut one hand length (the model's, middle fingertip to the hand's farthest
-        point past the wrist) and ``forearm_cut_mm`` plus :data:`~hand_fit_env.forearm.HAND_LENGTH_SLACK_MM` from the blob's far
-        end (:func:`~hand_fit_env.forearm.cut_at_hand_length`), where the forearm cut is on."""
+        point past the wrist) and ``forearm_cut_mm`` plus :data:`~hand_fit_env.forearm.HAND_LENGTH_SLACK_MM`
+        from the blob's far end (:func:`~hand_fit_env.forearm.cut_at_hand_length`), where the cut is on."""
         if self.config.forearm_cut_mm is None:
             return observed
         try:

@@ -21,8 +21,8 @@ names it.
 Where no estimate is known yet (a recording's first frame, whose pose the tracker guesses from the observed
 blob), :func:`cut_at_hand_length` cuts from the blob alone: a forearm leaves the image, so the blob's far end from
 where it touches the image border is the hand's fingertips, and the hand ends one hand length (the model's,
-middle fingertip to the hand's farthest point past the wrist) plus ``forearm_cut_mm`` and :data:`HAND_LENGTH_SLACK_MM` from
-there along the line to the border.
+middle fingertip to the hand's farthest point past the wrist) plus ``forearm_cut_mm`` and
+:data:`HAND_LENGTH_SLACK_MM` from there along the line to the border.
 """
 
 from __future__ import annotations
@@ -50,9 +50,9 @@ MAX_CUT_FRACTION = 0.75
 
 
 def resolve_forearm_cut(forearm_cut_mm: float | str | None, has_surroundings: bool) -> float | None:
-    """``"auto"`` -> :data:`DEFAULT_FOREARM_CUT_MM` (mm past the hand) where the frames may show a forearm (a recording, a synthetic
-    sequence drawn with a scene), ``None`` (no cut) for a synthetic hand alone; a finite number (mm, any sign:
-    negative cuts into the palm) or ``None`` as given; anything else a ``ValueError``."""
+    """``"auto"`` -> :data:`DEFAULT_FOREARM_CUT_MM` (mm past the hand) where the frames may show a forearm (a
+    recording, a synthetic sequence drawn with a scene), ``None`` (no cut) for a synthetic hand alone; a finite
+    number (mm, any sign: negative cuts into the hand) or ``None`` as given; anything else a ``ValueError``."""
     if forearm_cut_mm == "auto":
         return DEFAULT_FOREARM_CUT_MM if has_surroundings else None
     if forearm_cut_mm is None:

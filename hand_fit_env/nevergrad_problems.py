@@ -79,7 +79,7 @@ class SequenceExperiment(ExperimentFunction):
 
     def _score(self, x: np.ndarray) -> float:
         poses = np.asarray(x, dtype=np.float64).reshape(len(self.problems), -1)
-        return float(np.mean([problem(pose) for problem, pose in zip(self.problems, poses)]))
+        return float(np.mean([problem(pose) for problem, pose in zip(self.problems, poses, strict=True)]))
 
     def evaluation_function(self, *recommendations: ng.p.Parameter) -> float:
         return min(self._score(r.value) for r in recommendations)

@@ -25,8 +25,8 @@ from hand_fit_env.objective import ObjectiveWeights
 from hand_fit_env.observation import resolve_segment_band
 from hand_fit_env.render import check_renderer_options, check_tessellation
 from hand_fit_env.sequences import apply_mask, make_sequence
-from hand_fit_env.sequences.suite import has_scene_parts, is_suite_name
 from hand_fit_env.sequences.recorded import check_depth_scale
+from hand_fit_env.sequences.suite import has_scene_parts, is_suite_name
 from hand_fit_env.shape import HandShape, resolve_shape
 from optimizers.checks import integer, positive_number
 
