@@ -97,6 +97,14 @@ class HandFitEnv(gym.Env, EzPickle):
         return self._previous.copy()
 
     @property
+    def renderer_work_counts(self) -> dict[str, int] | None:
+        """The ray caster's work counters in this process
+        (:meth:`~hand_fit_env.render.raycast.RaycastDepthRenderer.work_counts`), ``None`` for other backends
+        or before the first frame."""
+        counts = getattr(getattr(self._evaluator, "renderer", None), "work_counts", None)
+        return None if counts is None else counts()
+
+    @property
     def full_frame_renders(self) -> int:
         """Hypotheses re-rendered at full frame because they left the region of interest (diagnostics)."""
         return 0 if self._evaluator is None else self._evaluator.full_frame_renders

@@ -354,6 +354,40 @@ def test_one_and_two_threads_give_identical_results(hand, frame_pose):
         np.testing.assert_array_equal(one.render(batch), images)  # and run to run
 
 
+def test_the_work_counters_count_each_hypothesis_and_at_least_every_drawn_pixel(hand, frame_pose):
+    """Ray tests: at least one per drawn pixel (a pixel is drawn only by a ray test that hit), at most the sum of
+    the geoms' pixel boxes' areas padded to whole SIMD vectors; pixels summed: at least the drawn ones; both the
+    same in one and two threads."""
+    rng = np.random.default_rng(3)
+    batch = scattered(hand, frame_pose, 12, rng)
+    counts = []
+    for threads in (1, 2):
+        with RaycastDepthRenderer(hand, SMALL, threads=threads) as renderer:
+            assert renderer.work_counts() == {"hypotheses": 0, "ray_tests": 0, "pixels_summed": 0}
+            images = renderer.render(batch)
+            rendered = renderer.work_counts()
+            renderer.pixel_sums(batch, renderer.observe(images[0], 40.0))
+            counts.append((rendered, renderer.work_counts()))
+            boxes = np.zeros(len(batch), dtype=np.int64)
+            geoms = np.empty((1, len(renderer.scene.geom_ids), kernels.GEOM_FLOATS))
+            bodies = np.empty((1, len(renderer.scene.arrays.body_parent), kernels.BODY_FLOATS))
+            for i, qpos in enumerate(hand.pose_to_qpos(batch)):
+                kernels.kinematics_serial(qpos[None, :], renderer.scene.arrays, renderer._view, bodies, geoms)
+                pixel_boxes = np.zeros((geoms.shape[1], kernels.BOX_INTS), dtype=np.int64)
+                kernels._pixel_boxes(geoms[0], renderer.scene.arrays, renderer._view, renderer._full, pixel_boxes)
+                heights = np.maximum(pixel_boxes[:, 1] - pixel_boxes[:, 0], 0)
+                widths = np.maximum(pixel_boxes[:, 3] - pixel_boxes[:, 2], 0)
+                simd = kernels.SIMD_WIDTH
+                padded = (widths + simd - 1) // simd * simd + simd
+                boxes[i] = int(np.sum(heights * padded))
+        assert rendered["hypotheses"] == len(batch) and counts[-1][1]["hypotheses"] == 2 * len(batch)
+        drawn = int(np.count_nonzero(images > 0))
+        assert drawn <= rendered["ray_tests"] <= int(boxes.sum())
+        summed = counts[-1][1]["pixels_summed"]
+        assert drawn <= summed <= rendered["ray_tests"] and counts[-1][1]["ray_tests"] == 2 * rendered["ray_tests"]
+    assert counts[0] == counts[1]
+
+
 def test_a_hypothesis_owes_nothing_to_those_traced_before_it(hand, frame_pose):
     """The z-buffer is reset by whoever reads it: each pose, scored or rendered alone in a fresh renderer,
     equals the same pose after a batch of others, through either path, and after a region's render."""

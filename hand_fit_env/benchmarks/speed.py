@@ -17,6 +17,9 @@ Measures, in one process on this machine:
    run and each run's rate.
 3. Memory: resident memory before and after 10,000 further evaluations, and the process's
    peak resident memory (which includes the naive renderer).
+4. What is counted: the ray caster's ray tests and summed pixels per hypothesis over the timed calls
+   (exact counts, not timings), beside the frame's pixels and the naive loop's rendered region, and from
+   them pixel tests per second per thread (docs/raycast.md, "What a hypothesis costs").
 """
 
 from __future__ import annotations
@@ -106,7 +109,10 @@ def measure(
     taken from it, the tessellation for ``"egl"`` only); returns a flat dict keyed by setup
     ``"<backend>x<workers>"`` (raycast: ``"raycastx<workers>t<threads>"``): ``<setup>_per_s``, ``<setup>_ratio``,
     ``<setup>_track_frames_per_s`` (the median run) and ``<setup>_track_frames_per_s_runs``,
-    ``<setup>_rss_before_mb``/``_after_mb``; ``setups`` lists them."""
+    ``<setup>_rss_before_mb``/``_after_mb``; ``setups`` lists them. The ray caster (one evaluation process) also
+    gives ``<setup>_ray_tests_per_hypothesis`` and ``<setup>_pixels_summed_per_hypothesis`` (means over the
+    timed calls, :meth:`~hand_fit_env.render.raycast.RaycastDepthRenderer.work_counts`); ``frame_pixels`` and
+    ``naive_pixels_per_hypothesis`` (the region the naive loop renders and reads back) go beside them."""
     tessellation = settings.tessellation
     setups = [settings.replace(backend=backend, eval_workers=workers, threads=count if backend == "raycast" else None,
                                tessellation=tessellation if backend == "egl" else None)
@@ -129,6 +135,7 @@ def measure(
         for env in envs.values():
             env.unwrapped.evaluate(poses[:8])  # warm-up (Warp, raycast: compile or load their kernels)
         renders_before = {name: env.unwrapped.full_frame_renders for name, env in envs.items()}
+        work_before = {name: env.unwrapped.renderer_work_counts for name, env in envs.items()}
         rates: dict[str, list[float]] = {name: [] for name in ("naive", *names)}
         with NaiveEvaluator(reference.model, reference.camera, region, reference.weights) as naive:
             naive.terms(observed, poses[:2], reference.previous_estimate)  # warm-up
@@ -139,6 +146,16 @@ def measure(
                 for name, env in envs.items():
                     rates[name].append(_steady_rate(env.unwrapped, poses, min_seconds))
         out["naive_per_s"] = float(np.median(rates["naive"]))
+        frame_pixels = reference.camera.width * reference.camera.height
+        out.update(naive_pixels_per_hypothesis=region.width * region.height, frame_pixels=frame_pixels)
+        for name, setup in zip(names, setups, strict=True):
+            before, after = work_before[name], envs[name].unwrapped.renderer_work_counts
+            if before is None or after is None or setup.eval_workers != 1:
+                continue  # counted by the ray caster in this process only
+            hypotheses = after["hypotheses"] - before["hypotheses"]
+            out[f"{name}_ray_tests_per_hypothesis"] = (after["ray_tests"] - before["ray_tests"]) / hypotheses
+            summed = after["pixels_summed"] - before["pixels_summed"]
+            out[f"{name}_pixels_summed_per_hypothesis"] = summed / hypotheses
         out["full_frame_renders_per_repetition"] = {
             name: (env.unwrapped.full_frame_renders - renders_before[name]) / repeats
             for name, env in envs.items() if name.startswith("egl")}

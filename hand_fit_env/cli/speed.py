@@ -79,8 +79,11 @@ def _print(r: dict) -> None:
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, load average {load}, "
           f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}; image {r['image']}, region of interest {r['roi']}; "
           f"median of {r['repeats']} interleaved repetitions")
+    naive_pixels = r["naive_pixels_per_hypothesis"]
     print(f"naive mujoco.Renderer loop (default quality, {r['naive_poses']} poses): {r['naive_per_s']:.0f} "
-          "evaluations/s")
+          f"evaluations/s; {naive_pixels} pixels rasterised and read back per hypothesis "
+          f"({100 * naive_pixels / r['frame_pixels']:.1f} % of the frame), "
+          f"{r['naive_per_s'] * naive_pixels / 1e6:.1f} M pixels/s on one thread")
     for b in r["setups"]:
         backend, workers = b.split("x")
         workers, _, count = workers.partition("t")
@@ -94,6 +97,13 @@ def _print(r: dict) -> None:
               f"{', '.join(f'{v:.2f}' for v in r[f'{b}_track_frames_per_s_runs'])}); "
               f"resident memory {r[f'{b}_rss_before_mb']:.0f} MB -> {r[f'{b}_rss_after_mb']:.0f} MB over "
               f"{r['memory_evaluations']} evaluations")
+        tests = r.get(f"{b}_ray_tests_per_hypothesis")
+        if tests is not None:
+            per_thread = r[f"{b}_per_s"] * tests / int(count or 1)
+            print(f"  counted [{backend}, {count or 1} thread(s)]: {tests:.0f} ray tests per hypothesis (one pixel's "
+                  f"ray against one geom; {100 * tests / r['frame_pixels']:.1f} % of the frame's "
+                  f"{r['frame_pixels']} pixels), {r[f'{b}_pixels_summed_per_hypothesis']:.0f} pixels summed one "
+                  f"by one (the rest from prefix sums); {per_thread / 1e6:.1f} M ray tests/s per thread")
     for name, count in r["full_frame_renders_per_repetition"].items():
         print(f"({name}: {count:.0f} hypotheses per repetition re-rendered at full frame)")
     print(f"peak resident memory of this process {r['peak_rss_mb']:.0f} MB")

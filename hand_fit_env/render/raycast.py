@@ -233,7 +233,8 @@ class RaycastDepthRenderer:
                                 bounds=np.empty((1, 3, c.height), dtype=np.float64),
                                 bodies=np.empty((1, nbody, k.BODY_FLOATS), dtype=np.float64),
                                 geoms=np.empty((1, ngeom, k.GEOM_FLOATS), dtype=np.float64),
-                                boxes=np.empty((1, ngeom, k.BOX_INTS), dtype=np.int64)) for _ in range(rows)]
+                                boxes=np.empty((1, ngeom, k.BOX_INTS), dtype=np.int64),
+                                counts=np.zeros((1, k.COUNTS), dtype=np.int64)) for _ in range(rows)]
         self._pool: PartWorkers | None = None
         self._pool_pid: int | None = None
         self._closed = False
@@ -246,6 +247,17 @@ class RaycastDepthRenderer:
     @property
     def closed(self) -> bool:
         return self._closed
+
+    def work_counts(self) -> dict[str, int]:
+        """What the kernels did since this renderer was made, over all its threads: ``hypotheses`` traced,
+        ``ray_tests`` (one pixel's ray against one geom: the pixels of each geom's pixel box, narrowed row by row
+        to the columns the geom can cover and padded to whole SIMD vectors; a pixel two geoms may cover is
+        tested twice, one no geom's box holds not at all) and ``pixels_summed`` (the pixels the objective's
+        sums read one by one: each traced row's columns in use; the rest of the frame comes from prefix sums).
+        """
+        total = np.sum([row.counts[0] for row in self._rows], axis=0)
+        return {"hypotheses": int(total[self._k.COUNT_HYPOTHESES]), "ray_tests": int(total[self._k.COUNT_RAY_TESTS]),
+                "pixels_summed": int(total[self._k.COUNT_PIXELS_SUMMED])}
 
     def _check_open(self) -> None:
         if self._closed:

@@ -150,6 +150,12 @@ class ObservedFrame(NamedTuple):
     clamp: np.float32
 
 
+#: Scratch.counts' columns: hypotheses traced, ray tests (one ray of one pixel against one geom: each pixel of
+#: each geom's narrowed rows, padded to whole SIMD vectors), pixels the sums read (the traced rows' extents)
+COUNT_HYPOTHESES, COUNT_RAY_TESTS, COUNT_PIXELS_SUMMED = 0, 1, 2
+COUNTS = 3
+
+
 class Scratch(NamedTuple):
     """Work buffers; the batch kernels use row 0 (the renderer gives each of its threads a Scratch of its own,
     ``T = 1``). ``T`` rows, ``G`` drawn geoms (at least 1 row)."""
@@ -161,6 +167,7 @@ class Scratch(NamedTuple):
     bodies: np.ndarray  # (T, nbody, BODY_FLOATS) float64, body poses
     geoms: np.ndarray  # (T, max(G, 1), GEOM_FLOATS) float64, drawn geoms in the camera frame
     boxes: np.ndarray  # (T, max(G, 1), BOX_INTS) int64, their pixel boxes
+    counts: np.ndarray  # (T, COUNTS) int64, what the kernels did so far (COUNT_*): counters, never reset here
 
 
 # --------------------------------------------------------------------------- small vector algebra
@@ -628,6 +635,7 @@ def _cast(kind, row, size, box, spans, view, zbuf, extents, bounds):
     ox32, oy32, oz32 = np.float32(ox), np.float32(oy), np.float32(oz)
     ex32, ey32, ez32 = np.float32(exx), np.float32(exy), np.float32(exz)
     columns = view.columns
+    tested = 0
     if spans:
         spans = _row_spans(kind, row, (ox, oy, oz), (exx, exy, exz), (eyx, eyy, eyz), (ezx, ezy, ezz), size, view,
                            (y0, y1), bounds)
@@ -653,6 +661,7 @@ def _cast(kind, row, size, box, spans, view, zbuf, extents, bounds):
         bx32, by32, bz32 = np.float32(bx), np.float32(by), np.float32(bz)
         segment = zbuf[y, xa:xb]  # indices from 0 and selects: the loop vectorises
         xns = columns[xa:xb]
+        tested += segment.shape[0]
         if kind == CAPSULE and spans and bounds[2, y] > 0.5:  # rays that can only enter through the side
             for i in range(segment.shape[0]):
                 xn = xns[i]
@@ -667,6 +676,7 @@ def _cast(kind, row, size, box, spans, view, zbuf, extents, bounds):
             # "+ 0" (exact: no depth is -0) makes the stored value a new one: storing "the old value or t"
             # compiles to a masked store (vmaskmovps), which costs far more than a whole one on AMD's CPUs
             segment[i] = min(segment[i], visible) + _ZERO
+    return tested
 
 
 # One function with the loop inside: a helper inlined per geom, taking View and array arguments, measured
@@ -726,7 +736,8 @@ def _trace(qpos, model, view, region, scratch):
     reader of the result (:func:`_sums`, :func:`_render_one`) sets the extents back to inf. Uses row 0 of every
     :class:`Scratch` buffer."""
     zbuf, bodies, geoms, boxes = scratch.zbufs[0], scratch.bodies[0], scratch.geoms[0], scratch.boxes[0]
-    extents, bounds = scratch.extents[0], scratch.bounds[0]
+    extents, bounds, counts = scratch.extents[0], scratch.bounds[0], scratch.counts[0]
+    counts[COUNT_HYPOTHESES] += 1
     _kinematics(qpos, model, bodies)
     _geoms_in_camera(bodies, model, view, geoms)
     uy0, uy1, ux0, ux1 = _pixel_boxes(geoms, model, view, region, boxes)
@@ -744,15 +755,16 @@ def _trace(qpos, model, view, region, scratch):
         row, size, kind = geoms[g], geom_size[g], geom_type[g]
         # each kind gets its own copy of the pixel loop, with no branch on the kind inside
         if kind == CAPSULE:
-            _cast(CAPSULE, row, size, box, spans, view, zbuf, extents, bounds)
+            tested = _cast(CAPSULE, row, size, box, spans, view, zbuf, extents, bounds)
         elif kind == SPHERE:
-            _cast(SPHERE, row, size, box, spans, view, zbuf, extents, bounds)
+            tested = _cast(SPHERE, row, size, box, spans, view, zbuf, extents, bounds)
         elif kind == BOX:
-            _cast(BOX, row, size, box, spans, view, zbuf, extents, bounds)
+            tested = _cast(BOX, row, size, box, spans, view, zbuf, extents, bounds)
         elif kind == CYLINDER:
-            _cast(CYLINDER, row, size, box, spans, view, zbuf, extents, bounds)
+            tested = _cast(CYLINDER, row, size, box, spans, view, zbuf, extents, bounds)
         else:
-            _cast(ELLIPSOID, row, size, box, spans, view, zbuf, extents, bounds)
+            tested = _cast(ELLIPSOID, row, size, box, spans, view, zbuf, extents, bounds)
+        counts[COUNT_RAY_TESTS] += tested
     return uy0, uy1, ux0, ux1
 
 
@@ -853,7 +865,11 @@ def _take(typingctx, counter):
 @njit(cache=True, error_model="numpy")
 def _score_one(i, qpos, model, view, region, frame, scratch, out):
     box = _trace(qpos[i], model, view, region, scratch)
-    residual, rendered, overlap = _sums(scratch.zbufs[0], scratch.extents[0], (box[0], box[1]), frame)
+    extents, summed = scratch.extents[0], 0
+    for y in range(box[0], box[1]):
+        summed += max(0, extents[y, 1] - extents[y, 0])
+    scratch.counts[0, COUNT_PIXELS_SUMMED] += summed
+    residual, rendered, overlap = _sums(scratch.zbufs[0], extents, (box[0], box[1]), frame)
     out[i, 0] = residual
     out[i, 1] = rendered
     out[i, 2] = overlap
