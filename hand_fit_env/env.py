@@ -20,7 +20,7 @@ from gymnasium.utils import EzPickle
 from hand_fit_env.drawing import draw_frame
 from hand_fit_env.env_config import EnvConfig, make_drawer
 from hand_fit_env.evaluation import Evaluator
-from hand_fit_env.forearm import HAND_LENGTH_SLACK_MM, cut_at_hand_length, cut_forearm, wrist_plane
+from hand_fit_env.forearm import cut_at_hand_length, cut_forearm, wrist_plane
 from hand_fit_env.keypoints import keypoint_indices
 from hand_fit_env.objective import ErrorTerms, likelihood
 from hand_fit_env.observation import Observations
@@ -364,8 +364,8 @@ class HandFitEnv(gym.Env, EzPickle):
 
     def _cut_at_hand_length(self, observed: np.ndarray) -> np.ndarray:
         """``observed`` ``(H, W)`` mm cut one hand length (the model's, middle fingertip to the hand's farthest
-        point past the wrist) and ``forearm_cut_mm`` plus :data:`~hand_fit_env.forearm.HAND_LENGTH_SLACK_MM`
-        from the blob's far end (:func:`~hand_fit_env.forearm.cut_at_hand_length`), where the cut is on."""
+        point past the wrist) and ``forearm_cut_mm`` from the blob's far end
+        (:func:`~hand_fit_env.forearm.cut_at_hand_length`), where the cut is on."""
         if self.config.forearm_cut_mm is None:
             return observed
         try:
@@ -377,7 +377,7 @@ class HandFitEnv(gym.Env, EzPickle):
         length = float(np.linalg.norm(tip - wrist))  # then the hand's reach past the wrist, away from the tip
         length += self.model.reach_mm(self.model.rest_pose, (wrist - tip) / length) - float(
             (wrist - tip) @ wrist) / length
-        cut, _ = cut_at_hand_length(observed, self.camera, length, self.config.forearm_cut_mm + HAND_LENGTH_SLACK_MM)
+        cut, _ = cut_at_hand_length(observed, self.camera, length, self.config.forearm_cut_mm)
         return cut
 
     def _restore_frame(self) -> None:

@@ -21,8 +21,8 @@ names it.
 Where no estimate is known yet (a recording's first frame, whose pose the tracker guesses from the observed
 blob), :func:`cut_at_hand_length` cuts from the blob alone: a forearm leaves the image, so the blob's far end from
 where it touches the image border is the hand's fingertips, and the hand ends one hand length (the model's,
-middle fingertip to the hand's farthest point past the wrist) plus ``forearm_cut_mm`` and
-:data:`HAND_LENGTH_SLACK_MM` from there along the line to the border.
+middle fingertip to the hand's farthest point past the wrist) plus ``forearm_cut_mm`` from there along the line
+to the border.
 """
 
 from __future__ import annotations
@@ -37,12 +37,9 @@ from optimizers.checks import number
 logger = logging.getLogger(__name__)
 
 #: the cut's plane lies this far (mm) beyond the farthest point of the previous estimate's hand, towards the
-#: forearm
-DEFAULT_FOREARM_CUT_MM = 0.0
-#: the cut from the blob alone (:func:`cut_at_hand_length`) lies this much farther (mm): its far end is the 99th
-#: percentile of the blob's reach, and the hand's pose is not known (15 mm past the wrist keypoint for the bundled
-#: hand, as in versions before the hand's reach)
-HAND_LENGTH_SLACK_MM = 9.0
+#: forearm: room for the frame's motion and the estimate's error (15 mm past the bundled hand's wrist keypoint,
+#: as before the margin followed the hand's shape; 0 mm was tried, docs/scenes.md)
+DEFAULT_FOREARM_CUT_MM = 9.0
 #: what the margin is measured from, in job records (versions before it measured it from the wrist keypoint)
 FOREARM_CUT_PAST = "hand"
 #: a cut that would remove more than this fraction of the observed pixels is not made

@@ -69,7 +69,7 @@ class EnvSettings:
             ``None``: never segment.
         forearm_cut_mm: observed pixels beyond the previous estimate's wrist plane, moved past its hand's
             farthest point and then this far (mm) towards the forearm, are not the hand
-            (:mod:`~hand_fit_env.forearm`); ``"auto"``: 0 mm where the frames may show a forearm (recordings,
+            (:mod:`~hand_fit_env.forearm`); ``"auto"``: 9 mm where the frames may show a forearm (recordings,
             sequences drawn with a scene), no cut for a synthetic hand alone; ``None``: never cut.
         max_depth_mm: farther observed pixels are no data.
         depth_scale: recordings only: millimetres per stored depth unit (``None``: the recording's own

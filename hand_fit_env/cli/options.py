@@ -282,7 +282,7 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
              "recordings, synthetic frames are not segmented")
     add("--forearm-cut-mm", type=parse_cut, default=d.forearm_cut_mm,
         help="observed pixels beyond the previous estimate's hand (its wrist plane moved past the hand's farthest "
-             "point) and this far towards the forearm are not the hand, or 'none' (never cut); 'auto': 0 for "
+             "point) and this far towards the forearm are not the hand, or 'none' (never cut); 'auto': 9 for "
              "recordings and sequences drawn with a scene, a synthetic hand alone is not cut "
              f"(default: {_shown(d.forearm_cut_mm)})")
     add("--max-depth-mm", type=number_text, default=d.max_depth_mm,
