@@ -20,7 +20,7 @@ from gymnasium.utils import EzPickle
 from hand_fit_env.drawing import draw_frame
 from hand_fit_env.env_config import EnvConfig, make_drawer
 from hand_fit_env.evaluation import Evaluator
-from hand_fit_env.forearm import cut_at_hand_length, cut_forearm, wrist_plane
+from hand_fit_env.forearm import cut_at_hand_length, cut_forearm
 from hand_fit_env.keypoints import keypoint_indices
 from hand_fit_env.objective import ErrorTerms, likelihood
 from hand_fit_env.observation import Observations
@@ -356,16 +356,13 @@ class HandFitEnv(gym.Env, EzPickle):
             keypoints = self.model.keypoints(pose)[0]
         except ValueError:  # a hand without the bundled hand's keypoints has no wrist to cut at
             return observed
-        names = self.model.keypoint_names
-        point, normal = wrist_plane(keypoints, names)
-        reach = self.model.reach_mm(pose, normal) - float(normal @ point)  # the hand's reach past the wrist
-        cut, _ = cut_forearm(observed, self.camera, keypoints, names, reach + self.config.forearm_cut_mm, t)
+        cut, _ = cut_forearm(observed, self.camera, keypoints, self.model.keypoint_names,
+                             self.config.forearm_cut_mm, t)
         return cut
 
     def _cut_at_hand_length(self, observed: np.ndarray) -> np.ndarray:
-        """``observed`` ``(H, W)`` mm cut one hand length (the model's, middle fingertip to the hand's farthest
-        point past the wrist) and ``forearm_cut_mm`` from the blob's far end
-        (:func:`~hand_fit_env.forearm.cut_at_hand_length`), where the cut is on."""
+        """``observed`` ``(H, W)`` mm cut one hand length (the model's, fingertip to wrist) from the blob's far end
+        (:func:`~hand_fit_env.forearm.cut_at_hand_length`), where the forearm cut is on."""
         if self.config.forearm_cut_mm is None:
             return observed
         try:
@@ -373,10 +370,7 @@ class HandFitEnv(gym.Env, EzPickle):
         except ValueError:  # a hand without the bundled hand's keypoints
             return observed
         names = self.model.keypoint_names
-        tip, wrist = keypoints[names.index("middle_tip")], keypoints[names.index("wrist")]
-        length = float(np.linalg.norm(tip - wrist))  # then the hand's reach past the wrist, away from the tip
-        length += self.model.reach_mm(self.model.rest_pose, (wrist - tip) / length) - float(
-            (wrist - tip) @ wrist) / length
+        length = float(np.linalg.norm(keypoints[names.index("middle_tip")] - keypoints[names.index("wrist")]))
         cut, _ = cut_at_hand_length(observed, self.camera, length, self.config.forearm_cut_mm)
         return cut
 

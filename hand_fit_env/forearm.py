@@ -6,13 +6,11 @@ pixels as "observed only" and pulls the palm down the arm to explain them, and a
 hand over it. Trackers of the field mark where the hand ends (a wristband, Tagliasacchi et al. 2015) or crop
 around the hand. Here the cut follows the track: the plane through the previous estimate's ``wrist`` keypoint,
 normal to the palm's long axis (from midway between the middle and ring fingers' MCP joints, the palm's centre
-line, to the wrist), moved towards the forearm to the farthest point of the estimate's hand
-(:meth:`~hand_fit_env.model.HandModel.reach_mm`: mostly the palm's heel, about 6 mm past the wrist keypoint
-for the bundled hand, 4.5-7.6 mm for the shape population's members; a thumb drawn back reaches farther) and
-then ``forearm_cut_mm`` more; every observed
-pixel whose 3-D point (back-projected through the camera) lies beyond it is set to 0 (no hand) before the
-frame is scored. So nothing the estimate's hand covers is cut, whatever its shape; the low-level functions
-below take the whole distance past the wrist keypoint as ``margin_mm``.
+line, to the wrist), moved ``margin_mm`` towards the
+forearm; every observed pixel whose 3-D point (back-projected through the camera) lies beyond it is set to 0
+(no hand) before the frame is scored. The hand itself lies on the fingers' side of the plane (the palm's heel
+reaches about 6 mm past the wrist keypoint; the margin covers that, a calibrated hand's other proportions and
+the previous frame's motion).
 
 A cut that would take away more than :data:`MAX_CUT_FRACTION` of the observed hand is not made (the previous
 estimate is then likely lost, or the hand is seen end-on along the arm); the frame is scored whole and a warning
@@ -21,8 +19,7 @@ names it.
 Where no estimate is known yet (a recording's first frame, whose pose the tracker guesses from the observed
 blob), :func:`cut_at_hand_length` cuts from the blob alone: a forearm leaves the image, so the blob's far end from
 where it touches the image border is the hand's fingertips, and the hand ends one hand length (the model's,
-middle fingertip to the hand's farthest point past the wrist) plus ``forearm_cut_mm`` from there along the line
-to the border.
+fingertip to wrist) plus the margin from there along the line to the border.
 """
 
 from __future__ import annotations
@@ -36,20 +33,16 @@ from optimizers.checks import number
 
 logger = logging.getLogger(__name__)
 
-#: the cut's plane lies this far (mm) beyond the farthest point of the previous estimate's hand, towards the
-#: forearm: room for the frame's motion and the estimate's error (15 mm past the bundled hand's wrist keypoint,
-#: as before the margin followed the hand's shape; 0 mm was tried, docs/scenes.md)
-DEFAULT_FOREARM_CUT_MM = 9.0
-#: what the margin is measured from, in job records (versions before it measured it from the wrist keypoint)
-FOREARM_CUT_PAST = "hand"
+#: the cut's plane lies this far (mm) beyond the previous estimate's wrist keypoint, towards the forearm
+DEFAULT_FOREARM_CUT_MM = 15.0
 #: a cut that would remove more than this fraction of the observed pixels is not made
 MAX_CUT_FRACTION = 0.75
 
 
 def resolve_forearm_cut(forearm_cut_mm: float | str | None, has_surroundings: bool) -> float | None:
-    """``"auto"`` -> :data:`DEFAULT_FOREARM_CUT_MM` (mm past the hand) where the frames may show a forearm (a
-    recording, a synthetic sequence drawn with a scene), ``None`` (no cut) for a synthetic hand alone; a finite
-    number (mm, any sign: negative cuts into the hand) or ``None`` as given; anything else a ``ValueError``."""
+    """``"auto"`` -> :data:`DEFAULT_FOREARM_CUT_MM` where the frames may show a forearm (a recording, a synthetic
+    sequence drawn with a scene), ``None`` (no cut) for a synthetic hand alone; a finite number (mm, any sign:
+    negative cuts into the palm) or ``None`` as given; anything else a ``ValueError``."""
     if forearm_cut_mm == "auto":
         return DEFAULT_FOREARM_CUT_MM if has_surroundings else None
     if forearm_cut_mm is None:

@@ -254,44 +254,6 @@ class HandModel:
             pose[self.translation_dofs[:3]] = centroid[: len(self.translation_dofs[:3])]
         return np.clip(pose, self.lower, self.upper)
 
-    def reach_mm(self, pose: np.ndarray, direction: np.ndarray) -> float:
-        """The farthest the hand's drawn geoms (groups 0-2, not transparent: what the renderers draw) reach
-        along ``direction`` ``(3,)`` (a unit vector, camera frame) at ``pose`` ``(D,)`` (mm, degrees):
-        ``max n . P`` over their surfaces, mm. Boxes, capsules, spheres, cylinders and ellipsoids exactly; any
-        other geom by its bounding sphere."""
-        m = self.mj_model
-        data = self._data_for_thread()
-        data.qpos[:] = self.pose_to_qpos(self.validate_poses(pose))[0]
-        mujoco.mj_kinematics(m, data)
-        n = np.asarray(direction, dtype=np.float64)
-        reach = -np.inf
-        for g in np.flatnonzero((m.geom_group < 3) & (m.geom_rgba[:, 3] > 0)):
-            size, kind = m.geom_size[g], int(m.geom_type[g])
-            local = data.geom_xmat[g].reshape(3, 3).T @ n  # the direction in the geom's frame
-            if kind == int(mujoco.mjtGeom.mjGEOM_BOX):
-                extent = float(np.abs(local) @ size)
-            elif kind == int(mujoco.mjtGeom.mjGEOM_CAPSULE):
-                extent = abs(local[2]) * size[1] + size[0]
-            elif kind == int(mujoco.mjtGeom.mjGEOM_SPHERE):
-                extent = size[0]
-            elif kind == int(mujoco.mjtGeom.mjGEOM_CYLINDER):
-                extent = abs(local[2]) * size[1] + size[0] * np.sqrt(max(0.0, 1.0 - local[2] ** 2))
-            elif kind == int(mujoco.mjtGeom.mjGEOM_ELLIPSOID):
-                extent = float(np.sqrt(np.sum((local * size) ** 2)))
-            else:
-                extent = float(m.geom_rbound[g])
-            reach = max(reach, float(n @ data.geom_xpos[g]) + extent)
-        if not np.isfinite(reach):
-            raise ValueError(f"{self.path}: the model draws no geoms; no hand to measure")
-        return 1000.0 * reach
-
-    def _data_for_thread(self) -> mujoco.MjData:
-        """This thread's ``MjData`` for kinematics (making one costs about 0.8 ms, more than the kinematics)."""
-        data = self._keypoint_data.get(threading.get_ident())
-        if data is None:
-            data = self._keypoint_data[threading.get_ident()] = mujoco.MjData(self.mj_model)
-        return data
-
     @property
     def keypoint_names(self) -> tuple[str, ...]:
         """The names of :meth:`keypoints`' points (:data:`~hand_fit_env.keypoints.KEYPOINT_NAMES`): ``wrist``,
@@ -317,7 +279,9 @@ class HandModel:
         batch = model.validate_poses(poses)
         if model._keypoints is None:
             model._keypoints = KeypointReader(model.mj_model)
-        data = model._data_for_thread()
+        data = model._keypoint_data.get(threading.get_ident())
+        if data is None:
+            data = model._keypoint_data[threading.get_ident()] = mujoco.MjData(model.mj_model)
         out = np.empty((batch.shape[0], len(KEYPOINT_NAMES), 3))
         for i, qpos in enumerate(model.pose_to_qpos(batch)):
             data.qpos[:] = qpos

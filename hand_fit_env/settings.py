@@ -19,14 +19,13 @@ from typing import Any
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
-from hand_fit_env.forearm import FOREARM_CUT_PAST, resolve_forearm_cut
+from hand_fit_env.forearm import resolve_forearm_cut
 from hand_fit_env.model import OUT_OF_BOUNDS_POLICIES
 from hand_fit_env.objective import ObjectiveWeights
 from hand_fit_env.observation import resolve_segment_band
 from hand_fit_env.render import check_renderer_options, check_tessellation
 from hand_fit_env.sequences import apply_mask, make_sequence
 from hand_fit_env.sequences.recorded import check_depth_scale
-from hand_fit_env.sequences.suite import has_scene_parts, is_suite_name
 from hand_fit_env.shape import HandShape, resolve_shape
 from optimizers.checks import integer, positive_number
 
@@ -67,10 +66,10 @@ class EnvSettings:
         segment_band_mm: depth band of :func:`~hand_fit_env.segmentation.segment_depth_band`;
             ``"auto"``: 150 mm for recordings and sequences drawn with a scene, none for a synthetic hand alone;
             ``None``: never segment.
-        forearm_cut_mm: observed pixels beyond the previous estimate's wrist plane, moved past its hand's
-            farthest point and then this far (mm) towards the forearm, are not the hand
-            (:mod:`~hand_fit_env.forearm`); ``"auto"``: 9 mm where the frames may show a forearm (recordings,
-            sequences drawn with a scene), no cut for a synthetic hand alone; ``None``: never cut.
+        forearm_cut_mm: observed pixels beyond the previous estimate's wrist plane moved this far (mm) towards
+            the forearm are not the hand (:mod:`~hand_fit_env.forearm`); ``"auto"``: 15 mm where the frames may
+            show a forearm (recordings, sequences drawn with a scene), no cut for a synthetic hand alone;
+            ``None``: never cut.
         max_depth_mm: farther observed pixels are no data.
         depth_scale: recordings only: millimetres per stored depth unit (``None``: the recording's own
             ``intrinsics.json`` value, else 1).
@@ -199,22 +198,8 @@ class EnvSettings:
         except :data:`RESULT_NEUTRAL`. Two runs with equal identities give the same numbers (``eval_workers``
         is in it: with EGL the split across processes can move depth by the renderer's tile rounding)."""
         mine, theirs = self.to_json(), (defaults or CLI_DEFAULTS).replace(sequence=self.sequence).to_json()
-        identity = {k: v for k, v in mine.items()
-                    if k not in RESULT_NEUTRAL and (k in _IDENTITY_ALWAYS or v != theirs.get(k))}
-        if self._cuts_forearm():  # the cut's margin is past the hand's reach (earlier: past the wrist keypoint)
-            identity["forearm_cut_past"] = FOREARM_CUT_PAST
-        return identity
-
-    def _cuts_forearm(self) -> bool:
-        """Whether the forearm cut may be on for these settings' sequence: ``"auto"`` is off only for a suite
-        name without scene parts (a hand alone; the environment resolves it from the loaded frames)."""
-        if self.forearm_cut_mm is None:
-            return False
-        if self.forearm_cut_mm != "auto":
-            return True
-        if isinstance(self.sequence, str):
-            return has_scene_parts(self.sequence) or not is_suite_name(self.sequence)
-        return getattr(self.sequence, "camera", None) is not None or getattr(self.sequence, "scene", None) is not None
+        return {k: v for k, v in mine.items()
+                if k not in RESULT_NEUTRAL and (k in _IDENTITY_ALWAYS or v != theirs.get(k))}
 
     # ------------------------------------------------------------------ building
     def load_sequence(self, model: Any) -> Any:

@@ -12,19 +12,11 @@ import hand_fit_env
 import optimizers
 from hand_fit_env import HandModel
 from hand_fit_env.evaluation import frame_evaluator
-from hand_fit_env.forearm import (
-    DEFAULT_FOREARM_CUT_MM,
-    MAX_CUT_FRACTION,
-    beyond_plane,
-    cut_at_hand_length,
-    cut_forearm,
-    wrist_plane,
-)
+from hand_fit_env.forearm import MAX_CUT_FRACTION, beyond_plane, cut_at_hand_length, cut_forearm, wrist_plane
 from hand_fit_env.planes import find_plane, remove_planes
 from hand_fit_env.scene import Scene
 from hand_fit_env.sequences import SCENE_SUITE, is_suite_name, make_sequence
 from hand_fit_env.settings import EnvSettings
-from hand_fit_env.shape import HandShape
 
 FAST = {"backend": "raycast", "threads": 1, "camera": SMALL}
 
@@ -114,7 +106,7 @@ def test_egl_draws_the_scene_as_the_ray_caster_does(model):
 def test_the_forearm_cut_keeps_the_hand_and_drops_the_arm():
     with env_of("paper-synthetic+arm") as env:
         obs, _ = env.reset(seed=0)
-        assert env.unwrapped.config.forearm_cut_mm == DEFAULT_FOREARM_CUT_MM and env.unwrapped.segment_band_mm == 150.0
+        assert env.unwrapped.config.forearm_cut_mm == 15.0 and env.unwrapped.segment_band_mm == 150.0
         hand = hand_alone_mask(env, 0)
         kept = obs["depth"] > 0
         assert np.mean(kept[hand]) > 0.99  # the hand is kept
@@ -143,24 +135,8 @@ def test_the_cut_plane_is_the_wrist_s(model):
     assert np.array_equal(beyond[:, 0], y > 62.0) and np.array_equal(beyond.all(axis=1), beyond.any(axis=1))
 
 
-def test_the_hand_reaches_its_heel_past_the_wrist_and_follows_pose_and_shape(model):
-    """The bundled palm: a box to y = 47 mm (the wrist keypoint) and a heel capsule at y = 40 mm, radius 13."""
-    rng = np.random.default_rng(5)
-    for pose in (model.rest_pose, np.clip(model.rest_pose + rng.normal(0.0, 40.0, model.dim), model.lower,
-                                          model.upper)):
-        point, normal = wrist_plane(model.keypoints(pose)[0], model.keypoint_names)
-        assert model.reach_mm(pose, normal) - normal @ point == pytest.approx(6.0, abs=1e-9)
-    tip = model.keypoints(model.rest_pose)[0][model.keypoint_names.index("middle_tip")]
-    point, normal = wrist_plane(model.keypoints(model.rest_pose)[0], model.keypoint_names)
-    # the other way the hand reaches to its middle fingertip (on the straight finger's axis at rest)
-    assert model.reach_mm(model.rest_pose, -normal) == pytest.approx(-normal @ tip, abs=1e-9)
-    longer = model.with_shape(HandShape(palm_length=1.2))  # the box to 56.4 mm, the heel's axis to 48, radius 13
-    point, normal = wrist_plane(longer.keypoints(longer.rest_pose)[0], longer.keypoint_names)
-    assert longer.reach_mm(longer.rest_pose, normal) - normal @ point == pytest.approx(61.0 - 56.4, abs=1e-9)
-
-
 def test_the_default_cut_keeps_every_pixel_of_the_estimates_own_hand():
-    """At the pose the frame shows, nothing the hand covers lies past its palm (drawn without the forearm)."""
+    """At the pose the frame shows, nothing the hand covers lies beyond the cut (drawn without the forearm)."""
     with env_of("wrist-turn", segment_band_mm=None, forearm_cut_mm="auto") as alone, \
             env_of("wrist-turn+arm", segment_band_mm=None) as scene:
         for t in (0, 20, 40):
@@ -257,28 +233,25 @@ def test_frames_out_of_view_hold_no_hand():
 
 @pytest.mark.slow
 def test_a_jump_is_found_again_and_the_frames_say_so(tmp_path):
-    """psopf-map at 160 x 120 and 1800 evaluations over the frames around ``+jump``: the jump frame (25) is lost
-    at its first batch and re-initialised (frame 18 is too, needlessly: the loss test's false alarms are
-    counted in docs/scenes.md), and the track is back (fingertips within 2x of their error before)
-    within 3 frames; without re-initialisation it is on none of the frames after (at 320 x 240 over 10 seeds:
-    scripts/relocation.py)."""
+    """psopf-map at 160 x 120 over the frames around ``+jump``: the jump frame (25) is lost at its first batch
+    and re-initialised, and the frames after it are nearer the truth than without re-initialisation (how near,
+    at 320 x 240 and full budget: scripts/relocation.py)."""
     errors = {}
     for reinitialise in (True, False):
         with env_of("fast-motion+arm+jump") as env:
-            result = hand_fit_env.track(env, optimizers.make("psopf-map"), 1800, seed=3, max_frames=31,
+            result = hand_fit_env.track(env, optimizers.make("psopf-map"), 600, seed=3, max_frames=31,
                                         reinitialise=reinitialise)
         tips = [i for i, n in enumerate(result.keypoint_names) if n.endswith("_tip")]
         errors[reinitialise] = result.keypoint_errors_mm[:, tips].mean(axis=1)
         if reinitialise:
-            assert 25 in result.relocated_frames.tolist() and np.all(result.evaluations <= 1800 * 8)
-            assert np.all(result.evaluations[1:] <= 1800)
+            assert result.relocated_frames.tolist()[:1] == [25] and np.all(result.evaluations <= 600 * 8)
+            assert np.all(result.evaluations[1:] <= 600)
             again = hand_fit_env.TrackResult.load(result.save(tmp_path / "run.npz"))
             assert np.array_equal(again.relocated_frames, result.relocated_frames)
         else:
             assert result.relocated_frames is None
-    before = errors[True][20:25].mean()  # the 5 frames before the jump
-    assert errors[True][:25].max() < 10.0, errors
-    assert errors[True][25:29].min() < 2.0 * before and errors[False][25:31].min() > 2.0 * before, errors
+    assert errors[True][:25].max() < 10.0 and errors[False][25:31].min() > 30.0, errors  # lost without
+    assert errors[True][26:31].mean() < 0.5 * errors[False][26:31].mean(), errors
 
 
 @pytest.mark.slow

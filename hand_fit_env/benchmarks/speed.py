@@ -89,6 +89,20 @@ def _open_env(settings: EnvSettings, frame: int, seed: int):
     return env
 
 
+def _work_per_hypothesis(names: list[str], setups: list[EnvSettings], envs: dict, before: dict) -> dict[str, float]:
+    """``<setup>_ray_tests_per_hypothesis`` and ``<setup>_pixels_summed_per_hypothesis`` of the ray caster's
+    setups with one evaluation process (counted in this process only), since the counts ``before``."""
+    out = {}
+    for name, setup in zip(names, setups, strict=True):
+        start, end = before[name], envs[name].unwrapped.renderer_work_counts
+        if start is None or end is None or setup.eval_workers != 1:
+            continue
+        hypotheses = end["hypotheses"] - start["hypotheses"]
+        out[f"{name}_ray_tests_per_hypothesis"] = (end["ray_tests"] - start["ray_tests"]) / hypotheses
+        out[f"{name}_pixels_summed_per_hypothesis"] = (end["pixels_summed"] - start["pixels_summed"]) / hypotheses
+    return out
+
+
 def measure(
     settings: EnvSettings = CLI_DEFAULTS,
     batch: int = 512,
@@ -109,10 +123,8 @@ def measure(
     taken from it, the tessellation for ``"egl"`` only); returns a flat dict keyed by setup
     ``"<backend>x<workers>"`` (raycast: ``"raycastx<workers>t<threads>"``): ``<setup>_per_s``, ``<setup>_ratio``,
     ``<setup>_track_frames_per_s`` (the median run) and ``<setup>_track_frames_per_s_runs``,
-    ``<setup>_rss_before_mb``/``_after_mb``; ``setups`` lists them. The ray caster (one evaluation process) also
-    gives ``<setup>_ray_tests_per_hypothesis`` and ``<setup>_pixels_summed_per_hypothesis`` (means over the
-    timed calls, :meth:`~hand_fit_env.render.raycast.RaycastDepthRenderer.work_counts`); ``frame_pixels`` and
-    ``naive_pixels_per_hypothesis`` (the region the naive loop renders and reads back) go beside them."""
+    ``<setup>_rss_before_mb``/``_after_mb``; ``setups`` lists them; the work counts (:func:`_work_per_hypothesis`,
+    beside ``frame_pixels`` and ``naive_pixels_per_hypothesis``, the region the naive loop reads back)."""
     tessellation = settings.tessellation
     setups = [settings.replace(backend=backend, eval_workers=workers, threads=count if backend == "raycast" else None,
                                tessellation=tessellation if backend == "egl" else None)
@@ -135,7 +147,7 @@ def measure(
         for env in envs.values():
             env.unwrapped.evaluate(poses[:8])  # warm-up (Warp, raycast: compile or load their kernels)
         renders_before = {name: env.unwrapped.full_frame_renders for name, env in envs.items()}
-        work_before = {name: env.unwrapped.renderer_work_counts for name, env in envs.items()}
+        work_before = {name: env.unwrapped.renderer_work_counts for name, env in envs.items()}  # the timed calls
         rates: dict[str, list[float]] = {name: [] for name in ("naive", *names)}
         with NaiveEvaluator(reference.model, reference.camera, region, reference.weights) as naive:
             naive.terms(observed, poses[:2], reference.previous_estimate)  # warm-up
@@ -146,16 +158,8 @@ def measure(
                 for name, env in envs.items():
                     rates[name].append(_steady_rate(env.unwrapped, poses, min_seconds))
         out["naive_per_s"] = float(np.median(rates["naive"]))
-        frame_pixels = reference.camera.width * reference.camera.height
-        out.update(naive_pixels_per_hypothesis=region.width * region.height, frame_pixels=frame_pixels)
-        for name, setup in zip(names, setups, strict=True):
-            before, after = work_before[name], envs[name].unwrapped.renderer_work_counts
-            if before is None or after is None or setup.eval_workers != 1:
-                continue  # counted by the ray caster in this process only
-            hypotheses = after["hypotheses"] - before["hypotheses"]
-            out[f"{name}_ray_tests_per_hypothesis"] = (after["ray_tests"] - before["ray_tests"]) / hypotheses
-            summed = after["pixels_summed"] - before["pixels_summed"]
-            out[f"{name}_pixels_summed_per_hypothesis"] = summed / hypotheses
+        out.update(naive_pixels_per_hypothesis=region.width * region.height, frame_pixels=reference.camera.width
+                   * reference.camera.height, **_work_per_hypothesis(names, setups, envs, work_before))
         out["full_frame_renders_per_repetition"] = {
             name: (env.unwrapped.full_frame_renders - renders_before[name]) / repeats
             for name, env in envs.items() if name.startswith("egl")}

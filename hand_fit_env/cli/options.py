@@ -281,10 +281,9 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
         help="the hand's depth band behind its nearest pixel, or 'none' (never segment); 'auto': 150 for "
              "recordings, synthetic frames are not segmented")
     add("--forearm-cut-mm", type=parse_cut, default=d.forearm_cut_mm,
-        help="observed pixels beyond the previous estimate's hand (its wrist plane moved past the hand's farthest "
-             "point) and this far towards the forearm are not the hand, or 'none' (never cut); 'auto': 9 for "
-             "recordings and sequences drawn with a scene, a synthetic hand alone is not cut "
-             f"(default: {_shown(d.forearm_cut_mm)})")
+        help="observed pixels beyond the previous estimate's wrist plane moved this far towards the forearm are not "
+             "the hand, or 'none' (never cut); 'auto': 15 for recordings and sequences drawn with a scene, a "
+             "synthetic hand alone is not cut")
     add("--max-depth-mm", type=number_text, default=d.max_depth_mm,
         help="observed pixels farther than this are no data")
     add("--depth-scale", type=number_text, default=d.depth_scale,

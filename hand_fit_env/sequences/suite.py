@@ -269,12 +269,6 @@ def is_suite_name(name: str) -> bool:
     return _parse(name) is not None
 
 
-def has_scene_parts(name: str) -> bool:
-    """True for a suite name drawn with a scene (``+arm``, ``+body``, ``+table``); False for any other name."""
-    parsed = _parse(name)
-    return parsed is not None and bool(parsed[3])
-
-
 def suite_sequence(name: str, model: HandModel) -> SyntheticSequence | None:
     """The suite's sequence ``name`` for ``model`` (:data:`SUITE`, or any ``<motion>@shape<k>`` with or
     without ``-noisy``), or ``None`` if ``name`` is none of them."""
