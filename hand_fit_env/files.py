@@ -80,7 +80,7 @@ def read_json(path: str | os.PathLike[str]) -> object:
     """The JSON value in ``path`` (UTF-8). Anything its content raises (bad UTF-8, bad JSON, nesting 100,000
     deep: ``RecursionError``, a 5,000-digit number) is a :class:`FileContentError`; an ``OSError`` (missing,
     unreadable, a symlink loop) is raised as it is."""
-    text = _read_text(path)
+    text = read_text(path)
     try:
         return json.loads(text)
     except Exception as exc:  # noqa: BLE001  (whatever the content raises is damage, named by the caller)
@@ -97,10 +97,6 @@ def check_regular_file(path: str | os.PathLike[str]) -> None:
 def read_text(path: str | os.PathLike[str]) -> str:
     """The UTF-8 text in the regular file ``path``; bad UTF-8 or a pipe is a :class:`FileContentError`, a
     missing or unreadable file an ``OSError``."""
-    return _read_text(path)
-
-
-def _read_text(path: str | os.PathLike[str]) -> str:
     check_regular_file(path)
     data = Path(path).read_bytes()
     try:

@@ -17,6 +17,7 @@ from itertools import product
 
 import numpy as np
 
+from hand_fit_env.keypoints import keypoint_indices
 from hand_fit_env.model import HandModel
 from hand_fit_env.shape import HandShape
 
@@ -58,10 +59,7 @@ def fit_pose_to_keypoints(model: HandModel, keypoints_mm: np.ndarray, names: tup
     names = tuple(names)
     if target.shape != (len(names), 3) or not np.all(np.isfinite(target)):
         raise ValueError(f"keypoints must be finite (K, 3) mm with K = {len(names)} names, got {target.shape}")
-    unknown = [n for n in names if n not in model.keypoint_names]
-    if unknown:
-        raise ValueError(f"unknown keypoint names {unknown}; known: {', '.join(model.keypoint_names)}")
-    index = np.array([model.keypoint_names.index(n) for n in names])
+    index = keypoint_indices(names)
     palm = [i for i, n in enumerate(names) if n in PALM_POINTS]
     if len(palm) < 3:  # NYU's matched joints hold no palm point: the global search uses them all
         palm = list(range(len(names)))
@@ -107,10 +105,7 @@ def fit_shape_and_poses(model: HandModel, keypoints_mm: np.ndarray, names: tuple
     names = tuple(names)
     if targets.ndim != 3 or targets.shape[1:] != (len(names), 3) or targets.shape[0] < 1:
         raise ValueError(f"keypoints must be (F, K, 3) mm with K = {len(names)} names, got {targets.shape}")
-    index = np.array([model.keypoint_names.index(n) for n in names]) if all(
-        n in model.keypoint_names for n in names) else None
-    if index is None:
-        raise ValueError(f"unknown keypoint names among {list(names)}")
+    index = keypoint_indices(names)
     poses = np.stack([f.pose for f in fit_sequence(model, targets, names)])
     base = model.shape if model.shape is not None else HandShape()
     low, high = HandShape.bounds()
@@ -124,7 +119,7 @@ def fit_shape_and_poses(model: HandModel, keypoints_mm: np.ndarray, names: tuple
         return shaped.keypoints(vector[low.size:].reshape(frames, dim))[:, index].ravel()
 
     def jacobian(vector: np.ndarray, at: np.ndarray) -> np.ndarray:
-        columns = np.empty((at.size, vector.size))
+        columns = np.zeros((at.size, vector.size))
         for j in range(low.size):  # the shape: one rebuilt model per parameter
             step = STEP if vector[j] + STEP <= upper[j] else -STEP
             moved = vector.copy()
@@ -134,7 +129,6 @@ def fit_shape_and_poses(model: HandModel, keypoints_mm: np.ndarray, names: tuple
         for f in range(frames):  # each frame's pose moves only its own keypoints
             pose = vector[low.size + f * dim: low.size + (f + 1) * dim]
             rows = slice(f * index.size * 3, (f + 1) * index.size * 3)
-            columns[:, low.size + f * dim: low.size + (f + 1) * dim] = 0.0
             columns[rows, low.size + f * dim: low.size + (f + 1) * dim] = _jacobian(
                 shaped, pose, index, np.arange(dim), at[rows])
         return columns

@@ -24,6 +24,9 @@ from optimizers.tracking import track as track_frames
 
 logger = logging.getLogger(__name__)
 
+#: :func:`track`'s ``start``: the default, or the pose fitted to frame 0's annotated keypoints
+STARTS = ("auto", "keypoints")
+
 #: the coarse search, in two stages: the palm's place (offsets from the depth centroid, mm), then its
 #: rotation about the camera's axis and the other two, and the fingers' flexion (deg)
 COARSE_SHIFT_MM = (-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0)
@@ -100,8 +103,7 @@ def track(
             :class:`~hand_fit_env.results.TrackResult` of the frames committed before it.
     """
     check_arguments(optimizer, evaluations_per_frame, progress, seed, max_frames)  # before the env is read
-    if start not in ("auto", "keypoints"):
-        raise ValueError(f"start must be 'auto' or 'keypoints', got {start!r}")
+    check_start(start)
     adapter = GymTracking(env, {"initial_pose_from": "keypoints"} if start == "keypoints" else None)
     loss_test = _loss_test(reinitialise, env)
     try:
@@ -110,6 +112,12 @@ def track(
         exc.result = result_of(exc.record, env, loss_test is not None)
         raise
     return result_of(record, env, loss_test is not None)
+
+
+def check_start(start: object) -> None:
+    """``ValueError`` unless ``start`` is one of :data:`STARTS` (:func:`track`'s ``start``)."""
+    if start not in STARTS:
+        raise ValueError(f"start must be {' or '.join(repr(s) for s in STARTS)}, got {start!r}")
 
 
 def _loss_test(reinitialise: bool | str | LossTest, env: Any) -> LossTest | None:

@@ -62,6 +62,7 @@ from hand_fit_env.sequences import absolute_sequence_name
 from hand_fit_env.sequences.suite import SEQUENCE_GROUPS
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 from hand_fit_env.shape import HandShape
+from hand_fit_env.tracking import check_start
 from optimizers.checks import integer
 from optimizers.configuration import method_label, parse_method_spec
 
@@ -217,8 +218,7 @@ def plan(methods: Sequence[str], sequences: Sequence[str] = ("paper-synthetic",)
         check_available()
     reference = (method_label(*parse_method_spec(reference)) if reference
                  else report.DEFAULT_REFERENCE if report.DEFAULT_REFERENCE in methods else None)
-    if start not in ("auto", "keypoints"):
-        raise ValueError(f"start must be 'auto' or 'keypoints', got {start!r}")
+    check_start(start)
     jobs = [BenchJob(m, seed, b, envs[name], frames, specs[m][1], start=start,
                      content={"sequence": data[name], "method": code[m]})
             for name in names for b in budgets for seed in seeds for m in methods]

@@ -25,6 +25,7 @@ from hand_fit_env.cli.options import (
     positive_int,
 )
 from hand_fit_env.sequences.suite import SUITE
+from hand_fit_env.tracking import STARTS
 from optimizers.configuration import split_methods
 
 logger = logging.getLogger(__name__)
@@ -79,7 +80,7 @@ def add_bench(command) -> None:
     add("--reference", default=None,
         help="method every other is compared with, seed by seed, in the summary (default: psopf when it is among "
              "--methods, else no comparison)")
-    add("--start", default="auto", choices=("auto", "keypoints"),
+    add("--start", default="auto", choices=STARTS,
         help="every job's first-frame start: auto (the ground truth where known, else a coarse search from the "
              "depth centroid) or keypoints (the pose fitted to frame 0's annotated keypoints: rows '<sequence> "
              "[keypoints start]')")

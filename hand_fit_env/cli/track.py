@@ -30,7 +30,7 @@ from hand_fit_env.render import BACKENDS
 from hand_fit_env.runs import default_strip_frames, show_run, write_run
 from hand_fit_env.sequences import MaskError, SequenceFileError, absolute_sequence_name
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
-from hand_fit_env.tracking import track
+from hand_fit_env.tracking import STARTS, track
 from optimizers.tracking import TrackInterrupted
 
 logger = logging.getLogger(__name__)
@@ -54,7 +54,7 @@ def add_track(command) -> argparse.ArgumentParser:
     track.add_argument("--reinitialise", default="auto", choices=("auto", "on", "off"),
                        help="re-initialise a lost track from the observed blob (auto: on for recordings and "
                             "sequences with a scene or a jump)")
-    track.add_argument("--start", default="auto", choices=("auto", "keypoints"),
+    track.add_argument("--start", default="auto", choices=STARTS,
                        help="the first frame's start: auto (the ground truth where known, else a coarse search "
                             "from the depth centroid) or keypoints (the pose fitted to frame 0's annotated "
                             "keypoints, as the field's trackers start on a dataset)")

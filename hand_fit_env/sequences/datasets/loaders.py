@@ -6,13 +6,12 @@ Every problem names its file: a :class:`~hand_fit_env.sequences.SequenceFileErro
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from hand_fit_env.files import read_text
+from hand_fit_env.files import check_regular_file, read_text
 from hand_fit_env.sequences.datasets.conventions import ICVL, INVALID_DEPTH_MM, MSRA, NYU, JointConvention
 from hand_fit_env.sequences.recorded import PngFrames, SequenceFileError
 
@@ -79,8 +78,7 @@ def read_nyu_annotations(path: Path, kinect: int) -> np.ndarray:
         raise SequenceFileError(f"{path}: reading NYU's .mat annotations needs scipy (pip install "
                                 "'hand-fit-env[datasets]')") from None
     try:
-        if not os.path.isfile(path):
-            raise OSError("not a regular file")
+        check_regular_file(path)
         mat = scipy.io.loadmat(str(path), variable_names=["joint_xyz"])
     except Exception as exc:  # noqa: BLE001  (whatever a damaged .mat raises is damage)
         raise SequenceFileError(f"{path}: not a readable MATLAB file ({type(exc).__name__}: {exc})") from None
