@@ -209,6 +209,11 @@ class Anytime:
         self._spent += flat.size
         return values
 
+    @property
+    def spent(self) -> int:
+        """The evaluations scored in the current frame so far."""
+        return self._spent
+
     def next_frame(self) -> None:
         """The frame was committed: the next evaluations belong to the next frame."""
         self._frame, self._spent, self._best = self._frame + 1, 0, np.inf

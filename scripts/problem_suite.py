@@ -101,7 +101,7 @@ def main() -> None:
                 rows = watched.points(1)
                 rows = rows[rows[:, 1] <= f.budget]  # what a method scored beyond the budget does not count
                 times[method].append(runtimes(rows, targets)[0])
-                spent[method].append(min(f.budget, int(watched._spent)))
+                spent[method].append(min(f.budget, watched.spent))
                 name = portable_name(f"{instance.sequence}_f{instance.frame}_{instance.start}")
                 ioh_runs[(method, number, name)] = [{"instance": instance.seed, "evals": spent[method][-1],
                                                      "rows": rows, "x": best.pose}]

@@ -397,16 +397,17 @@ def _load_folder(folder: Path, encoding: str | None, camera: Camera | None, name
                                 "a recording's frames are PNG files")
     scale = _depth_scale(intrinsics, folder / "intrinsics.json", depth_scale)
     source_frames = PngFrames(files, encoding, scale)
-    source_frames.read(0)  # a folder whose first frame cannot be decoded is refused now
     source = folder / "intrinsics.json" if intrinsics is not None else folder
     cam = _camera_from(intrinsics, source, source_frames.shape, NYU_CAMERA if encoding == "nyu" else None, camera)
     truth = _load_ground_truth(folder / "poses.npy", len(files))
     keypoints, names = _load_keypoints(folder, len(files))
     try:
-        return DepthSequence(source_frames, cam, ground_truth=truth, name=name or folder.name, keypoints=keypoints,
-                             keypoint_names=names)
+        sequence = DepthSequence(source_frames, cam, ground_truth=truth, name=name or folder.name,
+                                 keypoints=keypoints, keypoint_names=names)
     except (TypeError, ValueError) as exc:  # values the side files hold (NaN poses, string keypoints)
         raise SequenceFileError(f"{folder}: {exc}") from None
+    sequence.observed_depth(0)  # a first frame that cannot be decoded is refused now (and kept for the first read)
+    return sequence
 
 
 def _load_numpy(path: Path, camera: Camera | None, name: str | None,
