@@ -85,10 +85,12 @@ class CalibrationResult:
 
 
 class _FrameSet:
-    """The chosen frames (segmented observed depth) and the settings to score poses on them at any shape."""
+    """The chosen frames (segmented observed depth, and the pixels of each scored one-sided or ``None``) and the
+    settings to score poses on them at any shape."""
 
-    def __init__(self, settings: EnvSettings, camera, observed: list[np.ndarray], model: HandModel) -> None:
-        self.settings, self.camera, self.observed = settings, camera, observed
+    def __init__(self, settings: EnvSettings, camera, observed: list[np.ndarray],
+                 one_sided: list[np.ndarray | None], model: HandModel) -> None:
+        self.settings, self.camera, self.observed, self.one_sided = settings, camera, observed, one_sided
         self.lower, self.upper = model.lower, model.upper
         self.pose_step = np.where(np.isin(np.arange(model.dim), model.translation_dofs), POSE_STEP_MM, POSE_STEP_DEG)
         self.evaluations = 0
@@ -104,7 +106,7 @@ class _FrameSet:
         try:
             out, total = poses.copy(), 0.0
             for k, frame in enumerate(self.observed):
-                evaluator.set_frame(frame, None)
+                evaluator.set_frame(frame, None, self.one_sided[k])
                 out[k], error = self._local_search(evaluator, poses[k])
                 total += error
             return total, out
@@ -181,10 +183,14 @@ def _initial_poses(settings: EnvSettings, frames: int, span: int, budget: int, s
         chosen = np.unique(np.linspace(0, last, frames).round().astype(np.int64))
         result = track(env, optimizers.make(POSE_METHOD), budget, seed=seed, max_frames=last + 1)
         # each frame as the tracker scored it: without the forearm beyond the previous estimate's wrist (the
-        # frame's own for the first), so the shape is not stretched over the arm
-        observed = [base.cut_forearm(base.observed_frame(int(t)), result.estimates[max(int(t) - 1, 0)], int(t))
-                    for t in chosen]
-        return chosen, result.estimates[chosen].copy(), _FrameSet(base.settings, base.camera, observed, base.model)
+        # frame's own for the first) and the strip before the cut one-sided, so the shape is not stretched over
+        # the arm
+        before = [result.estimates[max(int(t) - 1, 0)] for t in chosen]
+        observed = [base.cut_forearm(base.observed_frame(int(t)), pose, int(t))
+                    for t, pose in zip(chosen, before, strict=True)]
+        one_sided = [base.one_sided_pixels(frame, pose) for frame, pose in zip(observed, before, strict=True)]
+        return chosen, result.estimates[chosen].copy(), _FrameSet(base.settings, base.camera, observed, one_sided,
+                                                                  base.model)
     finally:
         env.close()
 

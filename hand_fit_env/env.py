@@ -20,7 +20,7 @@ from gymnasium.utils import EzPickle
 from hand_fit_env.drawing import draw_frame
 from hand_fit_env.env_config import EnvConfig, make_drawer
 from hand_fit_env.evaluation import Evaluator
-from hand_fit_env.forearm import cut_at_hand_length, cut_forearm
+from hand_fit_env.forearm import cut_at_hand_length, cut_forearm, one_sided_strip
 from hand_fit_env.keypoints import keypoint_indices
 from hand_fit_env.objective import ErrorTerms, likelihood
 from hand_fit_env.observation import Observations
@@ -30,8 +30,8 @@ from hand_fit_env.settings import RENDER_MODES, EnvSettings
 logger = logging.getLogger(__name__)
 
 #: the episode state a pickled environment carries (constructor arguments travel by EzPickle)
-_EPISODE_STATE = ("_t", "_observed", "_previous", "_frame_evaluations", "_total_evaluations", "_needs_reset",
-                  "_noise_seed", "_closed")
+_EPISODE_STATE = ("_t", "_observed", "_one_sided", "_previous", "_frame_evaluations", "_total_evaluations",
+                  "_needs_reset", "_noise_seed", "_closed")
 
 
 class HandFitEnv(gym.Env, EzPickle):
@@ -78,6 +78,7 @@ class HandFitEnv(gym.Env, EzPickle):
         })
         self._t, self._frame_evaluations, self._total_evaluations = 0, 0, 0
         self._observed: np.ndarray | None = None  # (H, W) mm, set by reset()
+        self._one_sided: np.ndarray | None = None  # (H, W) bool, its pixels scored one-sided (None: none)
         self._previous: np.ndarray | None = None  # (D,), the committed estimate
         self._needs_reset, self._noise_seed = True, None
 
@@ -155,9 +156,11 @@ class HandFitEnv(gym.Env, EzPickle):
             if not known:  # the pose is guessed from the blob: cut it one hand from its far end first
                 observed = self._cut_at_hand_length(observed)
             initial = self._observations.initial_pose(observed, self.model) if checked is None else checked
+            one_sided = None
             if known:  # cut at the known pose's wrist
                 observed = self.cut_forearm(observed, initial, 0)
-            self._ready_evaluator().set_frame(observed, initial)
+                one_sided = self.one_sided_pixels(observed, initial)
+            self._ready_evaluator().set_frame(observed, initial, one_sided)
         except BaseException:
             self._np_random, self._np_random_seed, self._noise_seed = before
             self._restore_frame()
@@ -165,7 +168,7 @@ class HandFitEnv(gym.Env, EzPickle):
         source = ("keypoints" if fit_residual is not None else "option") if checked is not None else (
             "ground_truth" if self.sequence.ground_truth is not None else "centroid")
         self._t, self._frame_evaluations, self._total_evaluations = 0, 0, 0
-        self._observed, self._previous, self._needs_reset = observed, initial, False
+        self._observed, self._one_sided, self._previous, self._needs_reset = observed, one_sided, initial, False
         extra = {} if fit_residual is None else {"keypoint_fit_residual_mm": fit_residual}
         return self._observation(), self._get_info(initial_pose=initial.copy(), initial_pose_source=source, **extra)
 
@@ -199,7 +202,8 @@ class HandFitEnv(gym.Env, EzPickle):
         else:
             self._t += 1
             self._observed = self.cut_forearm(self._load_frame(self._t), self._previous, self._t)
-            self._evaluator.set_frame(self._observed, self._previous)
+            self._one_sided = self.one_sided_pixels(self._observed, self._previous)
+            self._evaluator.set_frame(self._observed, self._previous, self._one_sided)
             info["next_frame"] = self._t
             info["next_observed_pixels"] = int(np.count_nonzero(self._observed))
         return self._observation(), 0.0 - float(terms.E[0]), terminated, False, info  # 0.0, not -0.0, for E = 0
@@ -322,7 +326,7 @@ class HandFitEnv(gym.Env, EzPickle):
         alone need no GL context)."""
         self._check_open()
         if self._evaluator is None:  # set to the frame of an episode that was unpickled mid-way
-            self._evaluator = self.config.make_evaluator(self._observed, self._previous)
+            self._evaluator = self.config.make_evaluator(self._observed, self._previous, self._one_sided)
         return self._evaluator
 
     def _load_frame(self, t: int) -> np.ndarray:
@@ -340,7 +344,7 @@ class HandFitEnv(gym.Env, EzPickle):
         returns the rest pose at the observed hand's 3-D centroid, a guess for a wide search, or ``None`` where
         no hand pixel is observed (the hand is out of view). ``step`` then commits as usual."""
         self._check_running()
-        self._observed = self._cut_at_hand_length(self._load_frame(self._t))
+        self._observed, self._one_sided = self._cut_at_hand_length(self._load_frame(self._t)), None
         self._ready_evaluator().set_frame(self._observed, None)
         if not np.any(self._observed > 0):
             return None
@@ -359,6 +363,20 @@ class HandFitEnv(gym.Env, EzPickle):
         cut, _ = cut_forearm(observed, self.camera, keypoints, self.model.keypoint_names,
                              self.config.forearm_cut_mm, t)
         return cut
+
+    def one_sided_pixels(self, observed: np.ndarray, pose: np.ndarray) -> np.ndarray | None:
+        """``(H, W)`` bool: the pixels of the cut frame ``observed`` ``(H, W)`` mm beyond ``pose``'s wrist plane
+        moved ``forearm_one_sided_mm`` towards the forearm (:func:`~hand_fit_env.forearm.one_sided_strip`),
+        which count only where a hypothesis draws on them; ``None`` where there are none or it is off.
+        ``step`` marks them at the previous estimate's wrist."""
+        if self.config.forearm_one_sided_mm is None:
+            return None
+        try:
+            keypoints = self.model.keypoints(pose)[0]
+        except ValueError:  # a hand without the bundled hand's keypoints has no wrist
+            return None
+        return one_sided_strip(observed, self.camera, keypoints, self.model.keypoint_names,
+                               self.config.forearm_one_sided_mm)
 
     def _cut_at_hand_length(self, observed: np.ndarray) -> np.ndarray:
         """``observed`` ``(H, W)`` mm cut one hand length (the model's, fingertip to wrist) from the blob's far end
@@ -380,7 +398,7 @@ class HandFitEnv(gym.Env, EzPickle):
         if self._evaluator is None or self._observed is None:
             return
         try:
-            self._evaluator.set_frame(self._observed, self._previous)
+            self._evaluator.set_frame(self._observed, self._previous, self._one_sided)
         except Exception:  # noqa: BLE001  (the reset's error is the one to show)
             logger.exception("could not put the scorer back on frame %d after a failed reset()", self._t)
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.evaluation import Evaluator, frame_evaluator
-from hand_fit_env.forearm import resolve_forearm_cut
+from hand_fit_env.forearm import resolve_forearm_cut, resolve_one_sided
 from hand_fit_env.keypoints import KeypointReader
 from hand_fit_env.model import HandModel
 from hand_fit_env.objective import ObjectiveWeights
@@ -37,6 +37,8 @@ class EnvConfig:
         camera: the sequence's own camera (a recording), else ``settings.camera``, else the Kinect v1.
         weights: the objective constants.
         forearm_cut_mm: the forearm cut in force (``"auto"`` resolved; ``None``: no cut).
+        forearm_one_sided_mm: where the one-sided strip before the cut begins (``"auto"`` resolved; ``None``:
+            none).
         segment_band_mm: the band in force (``"auto"`` resolved: on for a recording and a sequence drawn with a
             scene; ``None``: no segmentation).
         draw_model: the hand a synthetic sequence's frames are drawn by: ``model`` itself, or ``model`` at
@@ -53,6 +55,7 @@ class EnvConfig:
     weights: ObjectiveWeights
     segment_band_mm: float | None
     forearm_cut_mm: float | None
+    forearm_one_sided_mm: float | None
     draw_model: HandModel
     keypoint_names: tuple[str, ...]
     true_keypoints: np.ndarray | None
@@ -79,6 +82,7 @@ class EnvConfig:
         surroundings = own_camera is not None or scene is not None  # frames that may show more than a hand
         band = resolve_segment_band(settings.segment_band_mm, recorded=surroundings)
         cut = resolve_forearm_cut(settings.forearm_cut_mm, surroundings)
+        one_sided = resolve_one_sided(settings.forearm_one_sided_mm, cut)
         drawn_at = getattr(frames, "shape", None)  # a synthetic sequence's own hand; None: the tracker's
         if drawn_at is None and scene is None:
             draw_model = model
@@ -86,14 +90,17 @@ class EnvConfig:
             draw_model = model.with_shape(model.shape if drawn_at is None else drawn_at, scene)
         names, keypoints = _true_keypoints(frames, draw_model)
         return cls(settings=settings, model=model, sequence=frames, camera=own_camera or camera or Camera(),
-                   weights=weights, segment_band_mm=band, forearm_cut_mm=cut, draw_model=draw_model,
+                   weights=weights, segment_band_mm=band, forearm_cut_mm=cut, forearm_one_sided_mm=one_sided,
+                   draw_model=draw_model,
                    keypoint_names=names, true_keypoints=keypoints)
 
     def make_evaluator(self, observed_mm: np.ndarray | None = None,
-                       previous_estimate: np.ndarray | None = None) -> Evaluator:
+                       previous_estimate: np.ndarray | None = None,
+                       one_sided: np.ndarray | None = None) -> Evaluator:
         """A new evaluator: a :class:`~hand_fit_env.evaluation.FrameEvaluator` on one renderer, or with
         ``eval_workers > 1`` a :class:`~hand_fit_env.parallel.ParallelEvaluator`; set to ``observed_mm``
-        ``(H, W)`` and ``previous_estimate`` ``(D,)`` where given (an unpickled episode)."""
+        ``(H, W)``, ``previous_estimate`` ``(D,)`` and ``one_sided`` ``(H, W)`` bool where given (an unpickled
+        episode)."""
         s = self.settings
         if s.eval_workers > 1:
             evaluator: Evaluator = ParallelEvaluator(self.model, self.camera, s)
@@ -101,7 +108,7 @@ class EnvConfig:
             evaluator = frame_evaluator(self.model, self.camera, s)
         try:
             if observed_mm is not None:
-                evaluator.set_frame(observed_mm, previous_estimate)
+                evaluator.set_frame(observed_mm, previous_estimate, one_sided)
         except Exception:
             evaluator.close()
             raise

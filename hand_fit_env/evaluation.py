@@ -29,7 +29,15 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from hand_fit_env.camera import Camera, RegionOfInterest
-from hand_fit_env.objective import ErrorTerms, ObjectiveWeights, PixelSums, combine, pixel_sums, unknown_pixels
+from hand_fit_env.objective import (
+    ErrorTerms,
+    ObjectiveWeights,
+    PixelSums,
+    checked_one_sided,
+    combine,
+    pixel_sums,
+    unknown_pixels,
+)
 from hand_fit_env.render import make_renderer
 from hand_fit_env.render.base import DepthRenderer, FusedDepthRenderer
 from optimizers.checks import integer
@@ -50,8 +58,10 @@ class Evaluator(Protocol):
     def draw_observation(self, pose: np.ndarray) -> np.ndarray:
         """A synthetic observed frame ``(H, W)`` mm of one pose ``(D,)``."""
 
-    def set_frame(self, observed_mm: np.ndarray, previous_estimate: np.ndarray | None) -> None:
-        """The frame ``(H, W)`` mm and previous estimate ``(D,)`` hypotheses are scored against."""
+    def set_frame(self, observed_mm: np.ndarray, previous_estimate: np.ndarray | None,
+                  one_sided: np.ndarray | None = None) -> None:
+        """The frame ``(H, W)`` mm, previous estimate ``(D,)`` and one-sided pixels ``(H, W)`` bool (``None``:
+        none) hypotheses are scored against."""
 
     def terms(self, poses: np.ndarray) -> ErrorTerms:
         """All error terms of validated ``poses`` ``(N, D)``."""
@@ -79,7 +89,8 @@ def _leaves_region(rendered: np.ndarray, region: RegionOfInterest, shape: tuple[
 def frame_evaluator(model, camera: Camera, settings) -> FrameEvaluator:
     """A :class:`FrameEvaluator` for ``model`` seen by ``camera``, scoring as ``settings`` (an
     :class:`~hand_fit_env.settings.EnvSettings`) say: backend, tessellation, threads, weights, margin."""
-    renderer = make_renderer(model, camera, settings.backend, settings.tessellation, settings.threads)
+    renderer = make_renderer(model, camera, settings.backend, settings.tessellation, settings.threads,
+                             settings.device)
     return FrameEvaluator(renderer, settings.weights, settings.roi_margin_px)
 
 
@@ -111,6 +122,7 @@ class FrameEvaluator:
         self.fused = isinstance(renderer, FusedDepthRenderer)
         self._observed: np.ndarray | None = None
         self._unknown: np.ndarray | None = None  # pixels left out of the sums (ObjectiveWeights.dropout_rim_px)
+        self._one_sided: np.ndarray | None = None  # observed pixels that count only where drawn
         self._prepared = None  # the fused renderer's prepared frame
         self._previous: np.ndarray | None = None
         self.region: RegionOfInterest | None = None
@@ -145,22 +157,32 @@ class FrameEvaluator:
             region = again
         return depth
 
-    def set_frame(self, observed_mm: np.ndarray, previous_estimate: np.ndarray | None) -> None:
-        """Set the segmented observed depth ``(H, W)`` mm and the previous estimate ``(D,)``."""
+    def set_frame(self, observed_mm: np.ndarray, previous_estimate: np.ndarray | None,
+                  one_sided: np.ndarray | None = None) -> None:
+        """Set the segmented observed depth ``(H, W)`` mm, the previous estimate ``(D,)`` and the observed pixels
+        ``one_sided`` ``(H, W)`` bool that count only where a hypothesis draws on them (``None``: none;
+        :func:`~hand_fit_env.objective.pixel_sums`)."""
         camera = self.renderer.camera
         observed_mm = np.asarray(observed_mm, dtype=np.float32)
         if observed_mm.shape != camera.shape:
             raise ValueError(f"observed depth has shape {observed_mm.shape}, expected {camera.shape}")
         self._observed = observed_mm
         self._unknown = unknown_pixels(observed_mm, self.weights.dropout_rim_px)
+        self._one_sided = None if one_sided is None else checked_one_sided(one_sided, observed_mm > 0)
         self._previous = None if previous_estimate is None else np.asarray(previous_estimate, np.float64)
         self.region = self.region_for(observed_mm)
         if self.fused:
-            self._prepared = self.renderer.observe(observed_mm, self.weights.depth_clamp_mm, self._unknown)
+            self._prepared = self.renderer.observe(observed_mm, self.weights.depth_clamp_mm, self._unknown,
+                                                   self._one_sided)
 
     @property
     def previous_estimate(self) -> np.ndarray | None:
         return self._previous
+
+    @property
+    def one_sided(self) -> np.ndarray | None:
+        """The observed pixels ``(H, W)`` bool that count only where drawn (``None``: none)."""
+        return self._one_sided
 
     @property
     def observed(self) -> np.ndarray | None:
@@ -186,16 +208,17 @@ class FrameEvaluator:
         self.renderer.close()
 
     def _pixel_sums(self, poses: np.ndarray) -> PixelSums:
-        clamp, unknown = self.weights.depth_clamp_mm, self._unknown
+        clamp, unknown, one_sided = self.weights.depth_clamp_mm, self._unknown, self._one_sided
         if self.region is None:
-            return pixel_sums(self._observed, self.renderer.render(poses), clamp, unknown)
+            return pixel_sums(self._observed, self.renderer.render(poses), clamp, unknown, one_sided)
         region = self.region
         rendered = self.renderer.render(poses, region)
         sums = pixel_sums(self._observed[region.slices], rendered, clamp,
-                          None if unknown is None else unknown[region.slices])
+                          None if unknown is None else unknown[region.slices],
+                          None if one_sided is None else one_sided[region.slices])
         redo = np.flatnonzero(_leaves_region(rendered, region, self._observed.shape))
         if redo.size:
             self.full_frame_renders += int(redo.size)
-            full = pixel_sums(self._observed, self.renderer.render(poses[redo]), clamp, unknown)
+            full = pixel_sums(self._observed, self.renderer.render(poses[redo]), clamp, unknown, one_sided)
             sums = sums.replaced(redo, full)
         return sums

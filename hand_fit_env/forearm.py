@@ -12,6 +12,11 @@ forearm; every observed pixel whose 3-D point (back-projected through the camera
 reaches about 6 mm past the wrist keypoint; the margin covers that, a calibrated hand's other proportions and
 the previous frame's motion).
 
+Between the plane moved :data:`DEFAULT_ONE_SIDED_MM` and the cut, the observed pixels are kept but scored
+one-sided (:mod:`hand_fit_env.objective`): they count where a hypothesis draws on them and are never missed.
+The strip of forearm the margin leaves then does not pull the palm down the arm, and the palm's heel, which
+reaches past the wrist keypoint, is still scored where it lies on observed depth.
+
 A cut that would take away more than :data:`MAX_CUT_FRACTION` of the observed hand is not made (the previous
 estimate is then likely lost, or the hand is seen end-on along the arm); the frame is scored whole and a warning
 names it.
@@ -35,6 +40,9 @@ logger = logging.getLogger(__name__)
 
 #: the cut's plane lies this far (mm) beyond the previous estimate's wrist keypoint, towards the forearm
 DEFAULT_FOREARM_CUT_MM = 15.0
+#: the observed pixels beyond the wrist plane moved this far (mm) towards the forearm, up to the cut, are scored
+#: one-sided
+DEFAULT_ONE_SIDED_MM = 5.0
 #: a cut that would remove more than this fraction of the observed pixels is not made
 MAX_CUT_FRACTION = 0.75
 
@@ -50,6 +58,18 @@ def resolve_forearm_cut(forearm_cut_mm: float | str | None, has_surroundings: bo
     if isinstance(forearm_cut_mm, str):
         raise ValueError(f"forearm_cut_mm must be 'auto', None or a number (mm), got {forearm_cut_mm!r}")
     return number("forearm_cut_mm", forearm_cut_mm)
+
+
+def resolve_one_sided(one_sided_mm: float | str | None, cut_mm: float | None) -> float | None:
+    """``"auto"`` -> :data:`DEFAULT_ONE_SIDED_MM` where the forearm cut ``cut_mm`` is on, ``None`` (no one-sided
+    pixels) where it is off; a finite number (mm) or ``None`` as given; anything else a ``ValueError``."""
+    if one_sided_mm == "auto":
+        return None if cut_mm is None else DEFAULT_ONE_SIDED_MM
+    if one_sided_mm is None:
+        return None
+    if isinstance(one_sided_mm, str):
+        raise ValueError(f"forearm_one_sided_mm must be 'auto', None or a number (mm), got {one_sided_mm!r}")
+    return number("forearm_one_sided_mm", one_sided_mm)
 
 
 def wrist_plane(keypoints_mm: np.ndarray, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -91,6 +111,20 @@ def cut_forearm(depth_mm: np.ndarray, camera: Camera, keypoints_mm: np.ndarray, 
     out = np.array(depth_mm, copy=True)
     out[cut] = 0
     return out, removed
+
+
+def one_sided_strip(depth_mm: np.ndarray, camera: Camera, keypoints_mm: np.ndarray, names: tuple[str, ...],
+                    margin_mm: float) -> np.ndarray | None:
+    """``(H, W)`` bool: the observed pixels of ``depth_mm`` ``(H, W)`` (a frame the cut has already been applied
+    to) beyond the wrist plane of ``keypoints_mm`` (the previous estimate's ``(K, 3)``, named ``names``) moved
+    ``margin_mm`` towards the forearm, to be scored one-sided; ``None`` where there are none, or where they would
+    be more than :data:`MAX_CUT_FRACTION` of the observed pixels (as the cut, the estimate is then likely lost)."""
+    point, normal = wrist_plane(keypoints_mm, names)
+    strip = beyond_plane(depth_mm, camera, point, normal, margin_mm)
+    marked = int(np.count_nonzero(strip))
+    if marked == 0 or marked > MAX_CUT_FRACTION * np.count_nonzero(depth_mm):
+        return None
+    return strip
 
 
 def _ring(shape: tuple[int, int], width: int = 2) -> np.ndarray:

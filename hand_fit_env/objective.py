@@ -19,6 +19,13 @@ and is not counted in ``Es`` or the union. Depth sensors lose the hand's silhoue
 (:class:`~hand_fit_env.noise.SensorNoise`'s edge dropout); under the paper's objective each lost edge
 pixel that the model covers costs the full ``T_d``.
 
+One-sided pixels (ours; none unless the caller marks them, :func:`pixel_sums`' ``one_sided``): observed
+hand pixels that count only where a hypothesis draws on them. Drawn there, such a pixel is scored as any
+observed and drawn pixel (its depth residual, the union, the overlap); not drawn, it adds to no sum, so it is
+never "missed". The forearm cut (:mod:`hand_fit_env.forearm`) marks the observed pixels just beyond the
+previous estimate's wrist this way: the model's heel may lie on them, and the forearm's strip there does not
+pull the model onto the arm.
+
 Degenerate cases, all finite:
 
 - empty union (nothing observed, nothing rendered): ``Ed = 0``, ``Es = 0``;
@@ -126,9 +133,11 @@ def unknown_pixels(observed_mm: np.ndarray, rim_px: int) -> np.ndarray | None:
 
 
 def pixel_sums(observed_mm: np.ndarray, rendered_mm: np.ndarray, depth_clamp_mm: float,
-               unknown: np.ndarray | None = None) -> PixelSums:
+               unknown: np.ndarray | None = None, one_sided: np.ndarray | None = None) -> PixelSums:
     """Pixel sums of ``observed_mm`` ``(H, W)`` against ``rendered_mm`` ``(N, H, W)``; the pixels where
-    ``unknown`` ``(H, W)`` bool is set (:func:`unknown_pixels`; no-data pixels only) add to no sum."""
+    ``unknown`` ``(H, W)`` bool is set (:func:`unknown_pixels`; no-data pixels only) add to no sum, those where
+    ``one_sided`` ``(H, W)`` bool is set (observed pixels only) add only where a hypothesis draws on them
+    (module docstring)."""
     observed_mm = np.asarray(observed_mm, dtype=np.float32)
     rendered_mm = np.asarray(rendered_mm, dtype=np.float32)
     if observed_mm.ndim != 2:
@@ -147,7 +156,13 @@ def pixel_sums(observed_mm: np.ndarray, rendered_mm: np.ndarray, depth_clamp_mm:
         r_s = r_s & ~unknown
         residual = np.where(unknown, np.float32(0), residual)
     flat = (n, observed_mm.size)
-    n_observed = np.full(n, float(np.count_nonzero(z_s)))
+    if one_sided is None:
+        n_observed = np.full(n, float(np.count_nonzero(z_s)))
+    else:
+        one_sided = checked_one_sided(one_sided, z_s)
+        residual = np.where(one_sided & ~r_s, np.float32(0), residual)
+        drawn_one_sided = np.count_nonzero((r_s & one_sided).reshape(flat), axis=1).astype(np.float64)
+        n_observed = float(np.count_nonzero(z_s & ~one_sided)) + drawn_one_sided
     rendered = np.count_nonzero(r_s.reshape(flat), axis=1).astype(np.float64)
     overlap = np.count_nonzero((r_s & z_s).reshape(flat), axis=1).astype(np.float64)
     return PixelSums(
@@ -169,6 +184,17 @@ def checked_unknown(unknown: np.ndarray, hand: np.ndarray) -> np.ndarray:
     if np.any(unknown & hand):
         raise ValueError("unknown marks observed hand pixels; only no-data pixels (depth 0) can be unknown")
     return unknown
+
+
+def checked_one_sided(one_sided: np.ndarray, hand: np.ndarray) -> np.ndarray:
+    """``one_sided`` as an ``(H, W)`` bool mask within ``hand`` ``(H, W)`` bool (the observed silhouette);
+    ``ValueError`` otherwise."""
+    one_sided = np.asarray(one_sided)
+    if one_sided.dtype != bool or one_sided.shape != hand.shape:
+        raise ValueError(f"one_sided must be an {hand.shape} bool mask, got {one_sided.dtype} {one_sided.shape}")
+    if np.any(one_sided & ~hand):
+        raise ValueError("one_sided marks pixels without observed depth; only observed hand pixels can be one-sided")
+    return one_sided
 
 
 def depth_term(sums: PixelSums) -> np.ndarray:

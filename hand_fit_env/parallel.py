@@ -45,7 +45,7 @@ def _serve(connection, camera: Camera, settings: EnvSettings) -> None:
                 break
             try:
                 if message[0] == "frame":
-                    evaluator.set_frame(message[1], message[2])
+                    evaluator.set_frame(message[1], message[2], message[3])
                     continue
                 before = evaluator.full_frame_renders
                 connection.send(("sums", (evaluator.sums(message[1]), evaluator.full_frame_renders - before)))
@@ -114,10 +114,11 @@ class ParallelEvaluator:
     def draw_observation(self, pose: np.ndarray) -> np.ndarray:
         return self.local.draw_observation(pose)
 
-    def set_frame(self, observed_mm: np.ndarray, previous_estimate: np.ndarray | None) -> None:
-        self.local.set_frame(observed_mm, previous_estimate)
+    def set_frame(self, observed_mm: np.ndarray, previous_estimate: np.ndarray | None,
+                  one_sided: np.ndarray | None = None) -> None:
+        self.local.set_frame(observed_mm, previous_estimate, one_sided)
         for _, connection in self._workers:
-            connection.send(("frame", self.local.observed, self.local.previous_estimate))
+            connection.send(("frame", self.local.observed, self.local.previous_estimate, self.local.one_sided))
 
     def sums(self, poses: np.ndarray) -> PixelSums:
         parts = np.array_split(poses, len(self._workers) + 1)

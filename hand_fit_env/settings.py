@@ -19,7 +19,7 @@ from typing import Any
 
 from hand_fit_env.camera import Camera
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
-from hand_fit_env.forearm import resolve_forearm_cut
+from hand_fit_env.forearm import resolve_forearm_cut, resolve_one_sided
 from hand_fit_env.model import OUT_OF_BOUNDS_POLICIES
 from hand_fit_env.objective import ObjectiveWeights
 from hand_fit_env.observation import resolve_segment_band
@@ -59,6 +59,8 @@ class EnvSettings:
             28 x 16). The ray-tracing backends draw exact primitives and need ``None``.
         threads: ``"raycast"`` only: threads per evaluation process (``None``: all cores); results do
             not depend on it.
+        device: ``"raycast"`` only: ``"cpu"`` or ``"cuda"`` (the kernels on an NVIDIA GPU,
+            :class:`~hand_fit_env.render.cuda.CudaRaycastRenderer`; results equal the CPU's to float32 rounding).
         eval_workers: processes that score each batch, each with its own renderer
             (:class:`~hand_fit_env.parallel.ParallelEvaluator`).
         roi_margin_px: region-of-interest margin (pixels) for rendering hypotheses with EGL (``None``:
@@ -70,6 +72,9 @@ class EnvSettings:
             the forearm are not the hand (:mod:`~hand_fit_env.forearm`); ``"auto"``: 15 mm where the frames may
             show a forearm (recordings, sequences drawn with a scene), no cut for a synthetic hand alone;
             ``None``: never cut.
+        forearm_one_sided_mm: where the forearm cut is on, the observed pixels beyond the previous estimate's
+            wrist plane moved this far (mm) towards the forearm, up to the cut, count only where a hypothesis
+            draws on them (:mod:`~hand_fit_env.forearm`); ``"auto"``: 5 mm where the cut is on; ``None``: none.
         max_depth_mm: farther observed pixels are no data.
         depth_scale: recordings only: millimetres per stored depth unit (``None``: the recording's own
             ``intrinsics.json`` value, else 1).
@@ -90,10 +95,12 @@ class EnvSettings:
     backend: str = "egl"
     tessellation: tuple[int, int] | None = None
     threads: int | None = None
+    device: str = "cpu"
     eval_workers: int = 1
     roi_margin_px: int | None = DEFAULT_ROI_MARGIN_PX
     segment_band_mm: float | str | None = "auto"
     forearm_cut_mm: float | str | None = "auto"
+    forearm_one_sided_mm: float | str | None = "auto"
     max_depth_mm: float = 2000.0
     depth_scale: float | None = None
     mask: str | None = None
@@ -135,10 +142,11 @@ class EnvSettings:
             check_depth_scale(self.depth_scale)
         integer("eval_workers", self.eval_workers)
         integer("roi_margin_px", self.roi_margin_px, allow_none=True)
-        check_renderer_options(self.backend, self.tessellation, self.threads)
+        check_renderer_options(self.backend, self.tessellation, self.threads, self.device)
         self.weights  # noqa: B018  (ObjectiveWeights checks the constants)
         resolve_segment_band(self.segment_band_mm, recorded=True)
         resolve_forearm_cut(self.forearm_cut_mm, True)
+        resolve_one_sided(self.forearm_one_sided_mm, 0.0)
 
     @classmethod
     def from_kwargs(cls, sequence: Any = "paper-synthetic", **kwargs: Any) -> EnvSettings:

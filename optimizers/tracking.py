@@ -80,7 +80,8 @@ class LossTest:
 
     The test watches each frame's first batch: the best value of the first hypotheses the method asks for,
     which lie about the previous estimate. Above ``factor`` times the median of that value over the last
-    ``window`` frames not lost, and above ``floor``, after at least ``min_frames`` such frames, the track is lost:
+    ``window`` frames not lost, more than ``margin`` above that median, and above ``floor``, after at least
+    ``min_frames`` such frames, the track is lost:
     the rest of the frame's budget goes to re-initialising it. :meth:`TrackedEnv.relocate` searches the frame
     widely with ``share`` of what is left and proposes ``K`` starts; the method is started again at each
     (``start()``, as on a new sequence) and searches the frame with an equal part of half the rest, the start or
@@ -91,11 +92,16 @@ class LossTest:
     first-batch values stay above the line, a frame whose value is lower than the frame before is recovering
     and is tracked on; one that is not is lost again. After ``window`` frames in a row above the line, the
     recent values are forgotten (their level has changed, not the track) and relearnt.
+
+    The ratio alone fires on normal frames where the recent values are low (a clean frame whose forearm strip is
+    scored one-sided: a median of 0.8, a fast frame's first batch 3.2-4.6, up to 3.8 above it); a lost track's
+    first batch is far above (a 100 mm jump: 35-43 above its median), so ``margin`` lies between.
     """
 
     factor: float = 3.0
     window: int = 10
     floor: float = 1.5
+    margin: float = 10.0
     min_frames: int = 3
     share: float = 0.5
 
@@ -103,6 +109,7 @@ class LossTest:
         number("factor", self.factor, 1.0, exclusive_minimum=True)
         integer("window", self.window)
         number("floor", self.floor, 0.0)
+        number("margin", self.margin, 0.0)
         integer("min_frames", self.min_frames)
         number("share", self.share, 0.0, 1.0, exclusive_minimum=True, exclusive_maximum=True)
 
@@ -110,8 +117,10 @@ class LossTest:
         """Whether ``value`` (a frame's first-batch best) is above the line after ``history``, the values of the
         frames not lost."""
         recent = history[-self.window:]
-        return len(recent) >= self.min_frames and value > self.floor and value > self.factor * float(
-            np.median(recent))
+        if len(recent) < self.min_frames or value <= self.floor:
+            return False
+        median = float(np.median(recent))
+        return value > self.factor * median and value > median + self.margin
 
 
 @dataclass

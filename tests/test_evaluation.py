@@ -24,16 +24,20 @@ def mixed_batch(hand, truth, rng):
     return np.clip(batch, hand.lower, hand.upper)
 
 
-@pytest.mark.parametrize("rim", [0, 3])
-def test_region_errors_equal_full_frame_errors(hand, renderer, frame_pose, rng, rim):
+@pytest.mark.parametrize("rim, strip", [(0, False), (3, False), (0, True)])
+def test_region_errors_equal_full_frame_errors(hand, renderer, frame_pose, rng, rim, strip):
     weights = ObjectiveWeights(dropout_rim_px=rim)
     full = FrameEvaluator(renderer, weights, roi_margin_px=None)
     roi = FrameEvaluator(renderer, weights, roi_margin_px=4)
     observed = full.draw_observation(frame_pose)
     observed[(rng.random(observed.shape) < 0.3) & (observed > 0)] = 0.0  # holes, some of them unknown
+    one_sided = None
+    if strip:  # the lower rows of the hand count only where drawn, as the forearm cut's strip
+        rows = np.flatnonzero((observed > 0).any(axis=1))
+        one_sided = (observed > 0) & (np.arange(observed.shape[0])[:, None] > np.percentile(rows, 75))
     previous = frame_pose + 1.0
-    full.set_frame(observed, previous)
-    roi.set_frame(observed, previous)
+    full.set_frame(observed, previous, one_sided)
+    roi.set_frame(observed, previous, one_sided)
     assert roi.region is not None and roi.region.width < renderer.camera.width
     batch = mixed_batch(hand, frame_pose, rng)
     a, b = full.terms(batch), roi.terms(batch)

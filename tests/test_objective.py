@@ -142,3 +142,26 @@ def test_bad_unknown_masks_and_rims_are_refused():
         with pytest.raises(ValueError, match="dropout_rim_px"):
             ObjectiveWeights(dropout_rim_px=bad)
     assert ObjectiveWeights(dropout_rim_px=2.0).dropout_rim_px == 2
+
+
+def test_one_sided_pixels_count_only_where_drawn():
+    """A one-sided pixel drawn is scored as any observed pixel drawn; not drawn, it adds to no sum: each
+    hypothesis's sums equal those against the frame without the one-sided pixels it does not draw."""
+    rng = np.random.default_rng(7)
+    observed = np.where(rng.random((12, 16)) < 0.6, rng.uniform(500, 700, (12, 16)), 0).astype(np.float32)
+    rendered = np.where(rng.random((5, 12, 16)) < 0.5, rng.uniform(480, 720, (5, 12, 16)), 0).astype(np.float32)
+    rendered[0] = 0  # draws nothing
+    one_sided = (observed > 0) & (np.arange(16)[None, :] >= 10)
+    unknown = (observed == 0) & (np.arange(12)[:, None] < 2)
+    got = pixel_sums(observed, rendered, 40.0, unknown, one_sided)
+    for i in range(5):
+        alone = np.where(one_sided & (rendered[i] == 0), np.float32(0), observed)
+        want = pixel_sums(alone, rendered[i:i + 1], 40.0, unknown)
+        for name in ("depth_residual", "union", "observed", "rendered", "missed", "extra"):
+            assert getattr(got, name)[i] == pytest.approx(getattr(want, name)[0], rel=1e-12), (i, name)
+    assert got.observed[0] == np.count_nonzero(observed > 0) - np.count_nonzero(one_sided)
+    assert np.all(got.observed[1:] > got.observed[0])  # each draws some of them
+    with pytest.raises(ValueError, match="only observed hand pixels can be one-sided"):
+        pixel_sums(observed, rendered, 40.0, None, observed == 0)
+    with pytest.raises(ValueError, match="one_sided must be an"):
+        pixel_sums(observed, rendered, 40.0, None, one_sided[:, :5])

@@ -301,10 +301,13 @@ def test_pixel_sums_equal_the_sums_of_rendered_images(hand, traced, traced_mediu
     observed[speckle] = rng.uniform(300.0, 1500.0, speckle.sum())  # observed pixels no hypothesis draws
     special = special_poses(hand, frame_pose, rng)
     batch = np.vstack([frame_pose, scattered(hand, frame_pose, 20, rng), *special.values()])
-    for clamp, rim in ((40.0, 0), (17.5, 0), (40.0, 2)):
+    rows = np.flatnonzero((observed > 0).any(axis=1))
+    one_sided = (observed > 0) & (np.arange(observed.shape[0])[:, None] > np.percentile(rows, 70))  # a strip
+    for clamp, rim, strip in ((40.0, 0, None), (17.5, 0, None), (40.0, 2, None), (40.0, 0, one_sided),
+                              (17.5, 2, one_sided)):
         unknown = unknown_pixels(observed, rim)
-        fused = r.pixel_sums(batch, r.observe(observed, clamp, unknown))
-        images = pixel_sums(observed, r.render(batch), clamp, unknown)
+        fused = r.pixel_sums(batch, r.observe(observed, clamp, unknown, strip))
+        images = pixel_sums(observed, r.render(batch), clamp, unknown, strip)
         for name in SUM_FIELDS[1:]:
             np.testing.assert_array_equal(getattr(fused, name), getattr(images, name), err_msg=name)
         # the fused rows' residuals are summed in float32 lanes of at most W / 8 pixels each, then in float64:
@@ -316,6 +319,8 @@ def test_pixel_sums_equal_the_sums_of_rendered_images(hand, traced, traced_mediu
     assert np.all(fused.rendered <= paper.rendered) and np.any(fused.rendered < paper.rendered)
     with pytest.raises(ValueError, match="only no-data pixels"):
         r.observe(observed, 40.0, observed > 0)
+    with pytest.raises(ValueError, match="only observed hand pixels can be one-sided"):
+        r.observe(observed, 40.0, None, observed == 0)
 
 
 def test_observe_prefix_sums_are_numpys_cumulative_sums(traced_medium, frame_pose):

@@ -117,6 +117,35 @@ def test_the_forearm_cut_keeps_the_hand_and_drops_the_arm():
         assert info["next_observed_pixels"] < np.count_nonzero(env.unwrapped.observed_frame(1))
 
 
+def test_the_strip_before_the_cut_is_scored_one_sided():
+    """Beyond the wrist plane moved 5 mm, up to the cut (15 mm), the observed pixels count only where a
+    hypothesis draws on them: the forearm's pixels there, which the hand's model does not draw, are not
+    charged as missed, and the frame the environment shows is the same."""
+    with env_of("paper-synthetic+arm") as env, env_of("paper-synthetic+arm", forearm_one_sided_mm=None) as off:
+        base = env.unwrapped
+        assert base.config.forearm_one_sided_mm == 5.0 and off.unwrapped.config.forearm_one_sided_mm is None
+        obs, _ = env.reset(seed=0)
+        off.reset(seed=0)
+        truth = base.sequence.ground_truth
+        strip = base.one_sided_pixels(obs["depth"], truth[0])
+        hand = obs["depth"] > 0
+        assert strip is not None and np.all(hand[strip]) and 0 < strip.sum() < 0.2 * hand.sum()
+        assert np.array_equal(obs["depth"], off.reset(seed=0)[0]["depth"])  # the observation is the same frame
+        shorter = truth[0].copy()
+        shorter[base.model.index("global_ty")] -= 8.0  # the hand moved 8 mm towards the fingers
+        on_e, off_e = env.unwrapped.evaluate(np.stack([truth[0], shorter])), off.unwrapped.evaluate(
+            np.stack([truth[0], shorter]))
+        # the truth leaves the strip's forearm pixels uncovered: missed without one-sided scoring (E 1.30 at
+        # 160 x 120), not with it (0.22: the forearm's pixels within 5 mm of the wrist are left)
+        assert on_e[0] < 0.25 * off_e[0]
+        assert on_e[1] < off_e[1]
+    with env_of("paper-synthetic") as alone:
+        alone.reset(seed=0)
+        assert alone.unwrapped.config.forearm_one_sided_mm is None
+    with pytest.raises(ValueError, match="forearm_one_sided_mm must be 'auto', None or a number"):
+        env_of("paper-synthetic+arm", forearm_one_sided_mm="strip")
+
+
 def test_the_hand_alone_is_neither_cut_nor_segmented():
     with env_of("paper-synthetic") as env:
         assert env.unwrapped.config.forearm_cut_mm is None and env.unwrapped.segment_band_mm is None

@@ -98,7 +98,7 @@ def _tracked(env, loss_test, budget=30):
 
 def test_a_lost_track_is_found_again_in_the_same_frame_within_its_budget():
     env = Quadratic(frames=12, jump_at=8)
-    record = _tracked(env, optimizers.LossTest(min_frames=3, floor=5.0))
+    record = _tracked(env, optimizers.LossTest(min_frames=3, floor=5.0, margin=0.0))
     assert record.relocated == [8]  # its first batch (10 poses about the last estimate) is far off
     assert env.relocations == [(8, 10)]  # half of what the first batch left for the wide search
     assert np.all(record.values[8:] < 0.5) and record.values[:8].max() < 0.5
@@ -113,7 +113,7 @@ def test_without_a_loss_test_the_track_stays_lost():
 
 def test_a_hand_out_of_view_is_held_and_searched_for_until_it_is_back():
     env = Quadratic(frames=14, absent=(8, 9, 10))
-    record = _tracked(env, optimizers.LossTest(min_frames=3, floor=5.0))
+    record = _tracked(env, optimizers.LossTest(min_frames=3, floor=5.0, margin=0.0))
     assert [t for t, _ in env.relocations] == [8, 9, 10, 11] and record.relocated == [11]
     assert record.evaluations[8:11].tolist() == [10, 0, 0]  # the first batch of frame 8, then no search
     assert np.array_equal(record.estimates[10], record.estimates[7]) and np.all(record.values[11:] < 0.5)
@@ -128,7 +128,7 @@ def test_several_starts_are_refined_within_the_frame_s_budget(budget):
             return decoys, min(2, budget)
 
     env = ThreeStarts(frames=12, jump_at=8)
-    record = _tracked(env, optimizers.LossTest(min_frames=3, floor=5.0), budget=budget)
+    record = _tracked(env, optimizers.LossTest(min_frames=3, floor=5.0, margin=0.0), budget=budget)
     assert np.all(record.evaluations <= budget)
     if budget >= 20:  # room for the three starts to be scored: the one on the target wins
         assert record.relocated == [8] and record.values[8] < 0.5
@@ -142,13 +142,23 @@ def test_a_lasting_change_of_level_is_relearnt_not_relocated_for_ever():
             return super().score(poses) + (4.0 if self.t >= 5 else 0.0)
 
     env = Offset(frames=30)
-    test = optimizers.LossTest(min_frames=3, window=4)
+    test = optimizers.LossTest(min_frames=3, window=4, margin=0.0)
     record = _tracked(env, test)
     assert len(record.relocated) <= test.window and max(record.relocated) < 5 + test.window + 1
     assert np.median(record.values[-10:]) < 5.0  # tracked at the new level (4)
 
 
-@pytest.mark.parametrize("field, value", [("factor", 1.0), ("window", 0), ("floor", -1.0), ("share", 1.0),
+def test_a_value_far_above_the_median_in_ratio_but_not_in_margin_is_not_lost():
+    test = optimizers.LossTest()  # factor 3, margin 10, floor 1.5
+    history = [0.8, 0.9, 0.7, 0.8]
+    assert not test.lost(history, 4.6)  # 5.8 times the median, 3.8 above it: a fast frame, not a lost track
+    assert test.lost(history, 11.0) and not test.lost([5.0] * 4, 14.0)  # 14 > 5 + 10 but < 3 x 5
+    assert not optimizers.LossTest(margin=0.0).lost(history, 1.4) and optimizers.LossTest(margin=0.0).lost(
+        history, 2.6)  # below the floor (1.5) / above the floor, 3x and any margin
+
+
+@pytest.mark.parametrize("field, value", [("factor", 1.0), ("window", 0), ("floor", -1.0), ("margin", -0.5),
+                                          ("share", 1.0),
                                           ("share", 0.0), ("min_frames", 0)])
 def test_a_loss_test_out_of_range_is_refused(field, value):
     with pytest.raises(ValueError, match=field):

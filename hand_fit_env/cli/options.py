@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from hand_fit_env.camera import Camera
-from hand_fit_env.render import BACKENDS, check_tessellation
+from hand_fit_env.render import BACKENDS, DEVICES, check_tessellation
 from hand_fit_env.settings import CLI_DEFAULTS, EnvSettings
 from hand_fit_env.shape import HandShape
 
@@ -272,6 +272,9 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
         help=f"egl only (refused with the ray-tracing backends): primitive meshes SLICESxSTACKS, or 'default' for "
              f"MuJoCo's 28x16 (default: {_shown(meshes)}, with --backend egl)")
     add("--threads", type=positive_int, default=d.threads, help=f"raycast only: {threads_help}")
+    add("--device", default=d.device, choices=DEVICES,
+        help="raycast only: cast on the CPU or on an NVIDIA GPU (numba's CUDA target; NUMBA_ENABLE_CUDASIM=1 "
+             f"simulates one) (default: {d.device})")
     add("--eval-workers", type=integer_text, default=d.eval_workers,
         help="processes that score each batch, each with its own renderer")
     add("--roi-margin-px", type=parse_margin, default=d.roi_margin_px,
@@ -284,6 +287,10 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
         help="observed pixels beyond the previous estimate's wrist plane moved this far towards the forearm are not "
              "the hand, or 'none' (never cut); 'auto': 15 for recordings and sequences drawn with a scene, a "
              "synthetic hand alone is not cut")
+    add("--forearm-one-sided-mm", type=parse_cut, default=d.forearm_one_sided_mm,
+        help="where the forearm cut is on: observed pixels beyond the wrist plane moved this far towards the "
+             "forearm, up to the cut, count only where a hypothesis draws on them, or 'none'; 'auto': 5 where "
+             "the cut is on")
     add("--max-depth-mm", type=number_text, default=d.max_depth_mm,
         help="observed pixels farther than this are no data")
     add("--depth-scale", type=number_text, default=d.depth_scale,
@@ -323,8 +330,10 @@ def env_settings(args: argparse.Namespace, sequence: Any) -> EnvSettings:
         model_path=str(Path(args.model_path).resolve()) if args.model_path else None, shape=args.shape,
         backend=args.backend,
         tessellation=value_of(args.tessellation) if args.backend == "egl" else None, threads=args.threads,
+        device=args.device,
         eval_workers=args.eval_workers, roi_margin_px=args.roi_margin_px, segment_band_mm=args.segment_band_mm,
-        forearm_cut_mm=args.forearm_cut_mm, max_depth_mm=args.max_depth_mm, depth_scale=args.depth_scale,
+        forearm_cut_mm=args.forearm_cut_mm, forearm_one_sided_mm=args.forearm_one_sided_mm,
+        max_depth_mm=args.max_depth_mm, depth_scale=args.depth_scale,
         mask=str(Path(args.mask).resolve()) if args.mask else None, out_of_bounds=args.out_of_bounds,
         lambda_d=args.lambda_d, lambda_s=args.lambda_s, lambda_m=args.lambda_m,
         depth_clamp_mm=args.depth_clamp_mm, lambda_e=args.lambda_e, dropout_rim_px=args.dropout_rim_px)

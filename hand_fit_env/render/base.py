@@ -46,14 +46,16 @@ class DepthRenderer(Protocol):
 class FusedDepthRenderer(DepthRenderer, Protocol):
     """A renderer that also reduces the objective's pixel sums itself, without depth images.
 
-    ``observe(observed_mm, depth_clamp_mm, unknown)`` prepares an ``(H, W)`` segmented frame (mm)
+    ``observe(observed_mm, depth_clamp_mm, unknown, one_sided)`` prepares an ``(H, W)`` segmented frame (mm)
     once, with ``unknown`` ``None`` or the ``(H, W)`` bool no-data pixels that add to no sum
-    (:func:`~hand_fit_env.objective.unknown_pixels`); ``pixel_sums(poses, prepared)`` returns the
+    (:func:`~hand_fit_env.objective.unknown_pixels`) and ``one_sided`` ``None`` or the ``(H, W)`` bool observed
+    pixels that add only where drawn; ``pixel_sums(poses, prepared)`` returns the
     full-frame :class:`~hand_fit_env.objective.PixelSums` of ``(N, D)`` poses against it, equal to
     :func:`~hand_fit_env.objective.pixel_sums` of their depth images.
     :class:`~hand_fit_env.evaluation.FrameEvaluator` uses this path where a renderer has it.
     """
 
-    def observe(self, observed_mm: np.ndarray, depth_clamp_mm: float, unknown: np.ndarray | None = None) -> Any: ...
+    def observe(self, observed_mm: np.ndarray, depth_clamp_mm: float, unknown: np.ndarray | None = None,
+                one_sided: np.ndarray | None = None) -> Any: ...
 
     def pixel_sums(self, poses: np.ndarray, prepared: Any) -> PixelSums: ...

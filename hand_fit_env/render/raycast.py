@@ -37,7 +37,7 @@ import numpy as np
 
 from hand_fit_env.camera import Camera, RegionOfInterest
 from hand_fit_env.model import HandModel
-from hand_fit_env.objective import PixelSums, checked_unknown
+from hand_fit_env.objective import PixelSums, checked_one_sided, checked_unknown
 from hand_fit_env.render.base import RendererError
 from hand_fit_env.render.workers import PartWorkers
 from optimizers.checks import integer
@@ -305,20 +305,29 @@ class RaycastDepthRenderer:
         return out
 
     def observe(self, observed_mm: np.ndarray, depth_clamp_mm: float,
-                unknown: np.ndarray | None = None) -> ObservedFrame:
+                unknown: np.ndarray | None = None, one_sided: np.ndarray | None = None) -> ObservedFrame:
         """Prepare the segmented observed depth ``(H, W)`` mm for :meth:`pixel_sums`: its prefix sums of
         ``min(z, T)`` with ``T`` = ``depth_clamp_mm`` (:class:`~hand_fit_env.render.raycast_kernels.ObservedFrame`).
-        ``unknown`` ``(H, W)`` bool: no-data pixels that add to no sum (stored as depth -1 there)."""
+        ``unknown`` ``(H, W)`` bool: no-data pixels that add to no sum (stored as depth -1 there); ``one_sided``
+        ``(H, W)`` bool: observed pixels that add only where drawn (stored as depth -1, their depth kept in the
+        frame's ``one_sided`` layer)."""
         depth = np.ascontiguousarray(observed_mm, dtype=np.float32)
         if depth.shape != self.camera.shape:
             raise ValueError(f"observed depth has shape {depth.shape}, expected {self.camera.shape}")
+        hand = depth > 0
+        layer = np.zeros((0, 0), dtype=np.float32)  # read only in the rows marked in `rows`
+        rows = np.zeros(depth.shape[0], dtype=np.bool_)
         if unknown is not None:
-            depth = np.where(checked_unknown(unknown, depth > 0), np.float32(-1), depth)
+            depth = np.where(checked_unknown(unknown, hand), np.float32(-1), depth)
+        if one_sided is not None and np.any(checked_one_sided(one_sided, hand)):
+            layer = np.where(one_sided, depth, np.float32(0))
+            rows = one_sided.any(axis=1)
+            depth = np.where(one_sided, np.float32(-1), depth)
         clamp = np.float32(depth_clamp_mm)
         row_prefix = np.empty((depth.shape[0], depth.shape[1] + 1))  # of min(z, T): what a pixel drawn by none adds
         rows_prefix = np.empty(depth.shape[0] + 1)
         pixels = self._k.prefix_sums(depth, clamp, row_prefix, rows_prefix)
-        return self._k.ObservedFrame(depth, int(pixels), row_prefix, rows_prefix, clamp)
+        return self._k.ObservedFrame(depth, int(pixels), row_prefix, rows_prefix, clamp, layer, rows)
 
     def pixel_sums(self, poses: np.ndarray, frame: ObservedFrame) -> PixelSums:
         """The objective's pixel sums of ``poses`` ``(N, D)`` against ``frame``, over the full image.
@@ -332,11 +341,11 @@ class RaycastDepthRenderer:
             raise ValueError(f"the observed frame is {frame.depth.shape}, this renderer's image {self.camera.shape}; "
                              "prepare it with this renderer's observe()")
         qpos = self._qpos(poses)
-        raw = np.zeros((qpos.shape[0], 3), dtype=np.float64)
+        raw = np.zeros((qpos.shape[0], 4), dtype=np.float64)
         if qpos.shape[0]:
             arrays, view, full, score = self.scene.arrays, self._view, self._full, self._k.score_batch
             self._run(lambda rows, taken: score(qpos, arrays, view, full, frame, rows, raw, taken), qpos.shape[0])
-        observed = np.full(qpos.shape[0], float(frame.pixels))
+        observed = float(frame.pixels) + raw[:, 3]  # and the one-sided pixels drawn
         rendered, overlap = raw[:, 1], raw[:, 2]
         return PixelSums(depth_residual=raw[:, 0], union=observed + rendered - overlap, observed=observed,
                          rendered=rendered, missed=observed - overlap, extra=rendered - overlap)

@@ -137,10 +137,12 @@ class ObservedFrame(NamedTuple):
     """An observed frame prepared for scoring (:meth:`~hand_fit_env.render.raycast.RaycastDepthRenderer.observe`).
 
     ``depth``: ``(H, W)`` float32 mm (0 = no hand, -1 = unknown: a pixel that adds to no sum,
-    ``ObjectiveWeights.dropout_rim_px``); ``pixels``: its hand pixel count;
+    ``ObjectiveWeights.dropout_rim_px``, or one-sided); ``pixels``: its hand pixel count;
     ``row_prefix`` ``(H, W + 1)`` float64: per row, the running sum over columns of
     ``min(z, T)`` (0 where there is no hand or it is unknown); ``rows_prefix`` ``(H + 1,)`` float64: the
-    running sum of whole rows; ``clamp``: ``T_d`` in mm as float32.
+    running sum of whole rows; ``clamp``: ``T_d`` in mm as float32; ``one_sided`` ``(H, W)`` float32 mm: the
+    depth of the one-sided pixels (observed pixels that add only where drawn; 0 elsewhere), read only in the
+    rows ``one_sided_rows`` ``(H,)`` bool marks (``(0, 0)`` where none is).
     """
 
     depth: np.ndarray
@@ -148,6 +150,8 @@ class ObservedFrame(NamedTuple):
     row_prefix: np.ndarray
     rows_prefix: np.ndarray
     clamp: np.float32
+    one_sided: np.ndarray
+    one_sided_rows: np.ndarray
 
 
 #: Scratch.counts' columns: hypotheses traced, ray tests (one ray of one pixel against one geom: each pixel of
@@ -778,8 +782,8 @@ def _residual(t, z, clamp):
 
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def _sums(zbuf, extents, rows, frame):
-    """``(depth residual, rendered, overlap)`` of one traced hypothesis against the :class:`ObservedFrame`;
-    sets the z-buffer's extents back to inf as it reads them.
+    """``(depth residual, rendered, overlap, one-sided drawn)`` of one traced hypothesis against the
+    :class:`ObservedFrame`; sets the z-buffer's extents back to inf as it reads them.
 
     ``rows``: the traced rows ``(y0, y1)``; ``extents`` ``(H, 2)``: the columns in use in each. There every
     pixel adds :func:`_residual` (branch-free; one float32 sum per row, which ``reassoc`` lets LLVM vectorise
@@ -787,7 +791,9 @@ def _sums(zbuf, extents, rows, frame):
     except an unknown one (observed depth < 0), which adds nothing, drawn or not;
     elsewhere nothing is drawn, so each observed pixel adds ``min(z, T)``, taken from the
     frame's prefix sums. Differences of equal prefixes are exactly 0, so a hypothesis that covers every
-    observed pixel gets no rounding from them.
+    observed pixel gets no rounding from them. A one-sided pixel (stored as unknown) that is drawn adds its
+    residual against the frame's one-sided layer and counts as drawn, observed and overlapping (a pass of its
+    own over the rows that have one).
     """
     uy0, uy1 = rows
     observed, row_prefix, rows_prefix, clamp = frame.depth, frame.row_prefix, frame.rows_prefix, frame.clamp
@@ -795,6 +801,7 @@ def _sums(zbuf, extents, rows, frame):
     residual = rows_prefix[uy0] + (rows_prefix[height] - rows_prefix[uy1])
     rendered = 0
     overlap = 0
+    one_sided_drawn = 0
     for y in range(uy0, uy1):
         lo, hi = extents[y, 0], extents[y, 1]
         if lo >= hi:
@@ -804,6 +811,12 @@ def _sums(zbuf, extents, rows, frame):
         zseg = zbuf[y, lo:hi]
         oseg = observed[y, lo:hi]
         n = zseg.shape[0]
+        if frame.one_sided_rows[y]:  # before the loop below sets the z-buffer back to inf
+            drawn_residual, drawn = _one_sided_row(zseg, frame.one_sided[y, lo:hi], clamp)
+            residual += drawn_residual
+            rendered += drawn
+            overlap += drawn
+            one_sided_drawn += drawn
         row_sum = _ZERO
         row_rendered = row_overlap = _ZERO  # counts in float32, exact up to 2**24 per row, 8 lanes wide
         for i in range(n):
@@ -818,7 +831,22 @@ def _sums(zbuf, extents, rows, frame):
         residual += row_sum
         rendered += int(row_rendered)
         overlap += int(row_overlap)
-    return residual, rendered, overlap
+    return residual, rendered, overlap, one_sided_drawn
+
+
+@njit(cache=True, error_model="numpy")
+def _one_sided_row(zseg, layer, clamp):
+    """``(residual, drawn)``: the sum of :func:`_residual` over the pixels of one row segment where the layer has
+    a one-sided depth (> 0) and the z-buffer ``zseg`` a drawn one, and how many they are."""
+    residual = 0.0
+    drawn = 0
+    for i in range(zseg.shape[0]):
+        o = layer[i]
+        t = zseg[i]
+        if o > _ZERO and t < np.inf:
+            residual += np.float64(_residual(t, o, clamp))
+            drawn += 1
+    return residual, drawn
 
 
 @njit(cache=True, error_model="numpy")
@@ -869,17 +897,19 @@ def _score_one(i, qpos, model, view, region, frame, scratch, out):
     for y in range(box[0], box[1]):
         summed += max(0, extents[y, 1] - extents[y, 0])
     scratch.counts[0, COUNT_PIXELS_SUMMED] += summed
-    residual, rendered, overlap = _sums(scratch.zbufs[0], extents, (box[0], box[1]), frame)
+    residual, rendered, overlap, one_sided_drawn = _sums(scratch.zbufs[0], extents, (box[0], box[1]), frame)
     out[i, 0] = residual
     out[i, 1] = rendered
     out[i, 2] = overlap
+    out[i, 3] = one_sided_drawn
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def score_batch(qpos, model, view, region, frame, scratch, out, taken):
-    """``out[i] = (depth residual, rendered, overlap)`` ``(N, 3)`` float64 of the poses ``qpos[i]`` against
-    ``frame`` over ``region`` (the full image, for the objective), taking one ``i`` at a time from ``taken``
-    ``(1,)`` int64 (the first hypothesis no thread has taken: 0 at the start of the batch) until none is left.
+    """``out[i] = (depth residual, rendered, overlap, one-sided drawn)`` ``(N, 4)`` float64 of the poses
+    ``qpos[i]`` against ``frame`` over ``region`` (the full image, for the objective), taking one ``i`` at a time
+    from ``taken`` ``(1,)`` int64 (the first hypothesis no thread has taken: 0 at the start of the batch) until
+    none is left.
     Threads that share ``taken`` share the batch, each pose scored once, by whichever thread is free."""
     i = _take(taken)
     while i < qpos.shape[0]:
@@ -910,6 +940,20 @@ def render_batch(qpos, model, view, region, scratch, out, taken):
     while i < qpos.shape[0]:
         _render_one(i, qpos, model, view, region, scratch, out)
         i = _take(taken)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def cast_inputs(qpos, model, view, region, bodies, geoms_out, boxes_out, unions_out):
+    """What the device ray caster (:mod:`~hand_fit_env.render.cuda_kernels`) needs of poses ``qpos`` ``(N, nq)``:
+    the drawn geoms in the camera frame ``geoms_out`` ``(N, G, GEOM_FLOATS)``, their pixel boxes within
+    ``region`` ``boxes_out`` ``(N, G, BOX_INTS)`` and the boxes' union ``unions_out`` ``(N, 4)`` (``y0, y1, x0,
+    x1``; ``y0 >= y1``: nothing seen), as :func:`_trace` computes them; ``bodies`` ``(nbody, BODY_FLOATS)``:
+    scratch."""
+    for i in range(qpos.shape[0]):
+        _kinematics(qpos[i], model, bodies)
+        _geoms_in_camera(bodies, model, view, geoms_out[i])
+        uy0, uy1, ux0, ux1 = _pixel_boxes(geoms_out[i], model, view, region, boxes_out[i])
+        unions_out[i, 0], unions_out[i, 1], unions_out[i, 2], unions_out[i, 3] = uy0, uy1, ux0, ux1
 
 
 @njit(cache=True, error_model="numpy")
