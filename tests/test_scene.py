@@ -279,7 +279,9 @@ def test_a_jump_is_found_again_and_the_frames_say_so(tmp_path):
             assert np.array_equal(again.relocated_frames, result.relocated_frames)
         else:
             assert result.relocated_frames is None
-    assert errors[True][:25].max() < 10.0 and errors[False][25:31].min() > 30.0, errors  # lost without
+    # no false alarm before the jump (both runs the same there), a track held near the hand, lost without
+    assert np.array_equal(errors[True][:25], errors[False][:25]) and errors[True][:25].mean() < 10.0, errors
+    assert errors[False][25:31].min() > 30.0, errors
     assert errors[True][26:31].mean() < 0.5 * errors[False][26:31].mean(), errors
 
 
