@@ -98,6 +98,9 @@ def _work_per_hypothesis(names: list[str], setups: list[EnvSettings], envs: dict
         if start is None or end is None or setup.eval_workers != 1:
             continue
         hypotheses = end["hypotheses"] - start["hypotheses"]
+        if "pixels_cast" in end:  # the device path counts the pixels it casts
+            out[f"{name}_pixels_cast_per_hypothesis"] = (end["pixels_cast"] - start["pixels_cast"]) / hypotheses
+            continue
         out[f"{name}_ray_tests_per_hypothesis"] = (end["ray_tests"] - start["ray_tests"]) / hypotheses
         out[f"{name}_pixels_summed_per_hypothesis"] = (end["pixels_summed"] - start["pixels_summed"]) / hypotheses
     return out
@@ -126,11 +129,14 @@ def measure(
     ``<setup>_rss_before_mb``/``_after_mb``; ``setups`` lists them; the work counts (:func:`_work_per_hypothesis`,
     beside ``frame_pixels`` and ``naive_pixels_per_hypothesis``, the region the naive loop reads back)."""
     tessellation = settings.tessellation
-    setups = [settings.replace(backend=backend, eval_workers=workers, threads=count if backend == "raycast" else None,
-                               tessellation=tessellation if backend == "egl" else None)
+    setups = [settings.replace(backend=backend.removesuffix("-cuda"), eval_workers=workers,
+                               threads=count if backend == "raycast" else None,
+                               tessellation=tessellation if backend == "egl" else None,
+                               device="cuda" if backend == "raycast-cuda" else "cpu")
               for backend in backends for workers in eval_workers
               for count in (threads if backend == "raycast" else (None,))]
-    names = [f"{s.backend}x{s.eval_workers}" + (f"t{s.threads}" if s.threads else "") for s in setups]
+    names = [f"{s.backend}{'-cuda' if s.device == 'cuda' else ''}x{s.eval_workers}" + (f"t{s.threads}" if s.threads
+                                                                                      else "") for s in setups]
     out: dict[str, object] = {"batch": batch, "repeats": repeats, "naive_poses": naive_poses, "setups": names}
     envs = {}
     try:

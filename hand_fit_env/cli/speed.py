@@ -45,7 +45,8 @@ def add_speed(command) -> None:
     add("--threads", type=positive_int_list, default=None,
         help="comma-separated raycast thread counts to measure (default: 1 and all cores)")
     add("--backends", default=None,
-        help="comma-separated renderer backends (default: egl, and warp and raycast where installed)")
+        help="comma-separated renderer backends, and 'raycast-cuda' for the ray caster on an NVIDIA GPU (default: "
+             "egl, and warp and raycast where installed)")
 
 
 def _backends(parser: argparse.ArgumentParser, text: str | None) -> tuple[str, ...]:
@@ -53,8 +54,8 @@ def _backends(parser: argparse.ArgumentParser, text: str | None) -> tuple[str, .
         return ("egl",) + (("warp",) if importlib.util.find_spec("mujoco_warp") else ()) \
             + (("raycast",) if importlib.util.find_spec("numba") else ())
     backends = tuple(b for b in text.split(",") if b)
-    if not backends or any(b not in BACKENDS for b in backends):
-        parser.error(f"--backends must list some of {', '.join(BACKENDS)}, got {text!r}")
+    if not backends or any(b not in (*BACKENDS, "raycast-cuda") for b in backends):
+        parser.error(f"--backends must list some of {', '.join(BACKENDS)}, raycast-cuda, got {text!r}")
     return backends
 
 
@@ -97,6 +98,11 @@ def _print(r: dict) -> None:
               f"{', '.join(f'{v:.2f}' for v in r[f'{b}_track_frames_per_s_runs'])}); "
               f"resident memory {r[f'{b}_rss_before_mb']:.0f} MB -> {r[f'{b}_rss_after_mb']:.0f} MB over "
               f"{r['memory_evaluations']} evaluations")
+        cast = r.get(f"{b}_pixels_cast_per_hypothesis")
+        if cast is not None:
+            print(f"  counted [{backend}]: {cast:.0f} pixels cast per hypothesis (its union box; "
+                  f"{100 * cast / r['frame_pixels']:.1f} % of the frame), {r[f'{b}_per_s'] * cast / 1e9:.2f} G "
+                  "pixels/s on the device")
         tests = r.get(f"{b}_ray_tests_per_hypothesis")
         if tests is not None:
             per_thread = r[f"{b}_per_s"] * tests / int(count or 1)

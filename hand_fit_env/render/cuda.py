@@ -64,9 +64,13 @@ class CudaRaycastRenderer(RaycastDepthRenderer):
         self._sizes = cuda.to_device(np.ascontiguousarray(arrays.geom_size, dtype=np.float32))
         self._columns = cuda.to_device(view.columns)
         self._view_scalars = cuda.to_device(np.array([view.fy, view.cy, view.znear, view.zfar], dtype=np.float64))
-        self._bodies = np.empty((len(arrays.body_parent), self._k.BODY_FLOATS), dtype=np.float64)
         self.device_hypotheses = 0  # hypotheses cast on the device so far
         self.device_pixels = 0  # pixels of their union boxes (each a ray against the geoms whose box holds it)
+
+    def work_counts(self) -> dict[str, int]:
+        """What the device path did since this renderer was made: ``hypotheses`` cast and ``pixels_cast`` (the
+        pixels of their union boxes, each ray tested against the geoms whose box holds the pixel)."""
+        return {"hypotheses": self.device_hypotheses, "pixels_cast": self.device_pixels}
 
     def _device_inputs(self, poses: np.ndarray, region: np.ndarray):
         """The batch's geoms, boxes and unions on the device, and the unions on the host."""
@@ -75,7 +79,20 @@ class CudaRaycastRenderer(RaycastDepthRenderer):
         geoms = np.zeros((n, g, k.GEOM_FLOATS))
         boxes = np.zeros((n, g, k.BOX_INTS), dtype=np.int64)
         unions = np.zeros((n, 4), dtype=np.int64)
-        k.cast_inputs(qpos, self.scene.arrays, self._view, region, self._bodies, geoms, boxes, unions)
+        # the kinematics in this renderer's CPU threads, each over a contiguous part with its own scratch
+        count = min(self._threads, max(n, 1))
+        edges = np.linspace(0, n, count + 1).round().astype(np.int64)
+        parts = [slice(int(edges[t]), int(edges[t + 1])) for t in range(count)]
+        arrays, view = self.scene.arrays, self._view
+
+        def part(t: int) -> None:
+            p = parts[t]
+            k.cast_inputs(qpos[p], arrays, view, region, self._rows[t].bodies[0], geoms[p], boxes[p], unions[p])
+
+        if len(parts) <= 1:
+            part(0)
+        else:
+            self._workers().run(lambda: part(0), [(part, (t,)) for t in range(1, len(parts))])
         self.device_hypotheses += n
         self.device_pixels += int(np.sum(np.clip(unions[:, 1] - unions[:, 0], 0, None)
                                          * np.clip(unions[:, 3] - unions[:, 2], 0, None)))
