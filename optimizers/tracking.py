@@ -93,9 +93,10 @@ class LossTest:
     and is tracked on; one that is not is lost again. After ``window`` frames in a row above the line, the
     recent values are forgotten (their level has changed, not the track) and relearnt.
 
-    The ratio alone fires on normal frames where the recent values are low (a clean frame whose forearm strip is
-    scored one-sided: a median of 0.8, a fast frame's first batch 3.2-4.6, up to 3.8 above it); a lost track's
-    first batch is far above (a 100 mm jump: 35-43 above its median), so ``margin`` lies between.
+    The ratio alone fires on normal frames where the recent values are low (clean scene frames, whose forearm
+    strip is scored one-sided: medians of 0.8-0.9, fast frames' first batches 3.2-5.1, up to 4.2 above it);
+    a lost track's first batch is far above (after a 100 mm jump or the hand's return into view: 38-43 above
+    its median), so ``margin`` lies between (measured on tuning seeds 100-101, docs/scenes.md).
     """
 
     factor: float = 3.0
