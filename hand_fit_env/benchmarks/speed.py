@@ -106,6 +106,21 @@ def _work_per_hypothesis(names: list[str], setups: list[EnvSettings], envs: dict
     return out
 
 
+def _setups(settings: EnvSettings, backends: tuple[str, ...], eval_workers: tuple[int, ...],
+            threads: tuple[int, ...]) -> tuple[list[EnvSettings], list[str]]:
+    """The settings of each (backend, evaluation workers, raycast threads) setup and their names
+    (``"<backend>x<workers>"``, raycast ``"raycastx<workers>t<threads>"``, the device path ``"raycast-cudax1"``)."""
+    setups = [settings.replace(backend=backend.removesuffix("-cuda"), eval_workers=workers,
+                               threads=count if backend == "raycast" else None,
+                               tessellation=settings.tessellation if backend == "egl" else None,
+                               device="cuda" if backend == "raycast-cuda" else "cpu")
+              for backend in backends for workers in eval_workers
+              for count in (threads if backend == "raycast" else (None,))]
+    names = [f"{s.backend}{'-cuda' if s.device == 'cuda' else ''}x{s.eval_workers}"
+             + (f"t{s.threads}" if s.threads else "") for s in setups]
+    return setups, names
+
+
 def measure(
     settings: EnvSettings = CLI_DEFAULTS,
     batch: int = 512,
@@ -129,14 +144,7 @@ def measure(
     ``<setup>_rss_before_mb``/``_after_mb``; ``setups`` lists them; the work counts (:func:`_work_per_hypothesis`,
     beside ``frame_pixels`` and ``naive_pixels_per_hypothesis``, the region the naive loop reads back)."""
     tessellation = settings.tessellation
-    setups = [settings.replace(backend=backend.removesuffix("-cuda"), eval_workers=workers,
-                               threads=count if backend == "raycast" else None,
-                               tessellation=tessellation if backend == "egl" else None,
-                               device="cuda" if backend == "raycast-cuda" else "cpu")
-              for backend in backends for workers in eval_workers
-              for count in (threads if backend == "raycast" else (None,))]
-    names = [f"{s.backend}{'-cuda' if s.device == 'cuda' else ''}x{s.eval_workers}" + (f"t{s.threads}" if s.threads
-                                                                                      else "") for s in setups]
+    setups, names = _setups(settings, backends, eval_workers, threads)
     out: dict[str, object] = {"batch": batch, "repeats": repeats, "naive_poses": naive_poses, "setups": names}
     envs = {}
     try:
