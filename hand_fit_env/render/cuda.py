@@ -31,7 +31,7 @@ def _cuda_kernels():
     try:
         from numba import cuda
 
-        from hand_fit_env.render import cuda_kernels
+        import hand_fit_env.render.cuda_kernels as cuda_kernels
     except ImportError as exc:  # pragma: no cover - numba is there wherever the raycast backend is
         raise RendererError(CUDA_HELP) from exc
     if not cuda.is_available():

@@ -29,7 +29,7 @@ import types
 import numpy as np
 from numba import cuda, float64, int32
 
-from hand_fit_env.render import raycast_kernels as rk
+import hand_fit_env.render.raycast_kernels as rk
 
 #: threads per block (one block per hypothesis); the reduction's shared arrays have this size
 BLOCK = 128
