@@ -87,10 +87,13 @@ def beyond_plane(depth_mm: np.ndarray, camera: Camera, point: np.ndarray, normal
     """``(H, W)`` bool: the pixels with depth whose back-projected point ``P`` (mm, camera frame) has
     ``normal . (P - point) > margin_mm``."""
     depth = np.asarray(depth_mm, dtype=np.float64)
-    rows, cols = np.indices(depth.shape, dtype=np.float64)
+    rows, cols = np.nonzero(depth > 0)  # the frame's few hand pixels only
     ray_x, ray_y = (cols - camera.cx) / camera.fx, (rows - camera.cy) / camera.fy  # P = z (ray_x, ray_y, 1)
-    distance = depth * (normal[0] * ray_x + normal[1] * ray_y + normal[2]) - float(normal @ point)
-    return (depth > 0) & (distance > margin_mm)
+    distance = depth[rows, cols] * (normal[0] * ray_x + normal[1] * ray_y + normal[2]) - float(normal @ point)
+    beyond = np.zeros(depth.shape, dtype=bool)
+    far = distance > margin_mm
+    beyond[rows[far], cols[far]] = True
+    return beyond
 
 
 def cut_forearm(depth_mm: np.ndarray, camera: Camera, keypoints_mm: np.ndarray, names: tuple[str, ...],
