@@ -105,6 +105,15 @@ class PixelSums:
     extra: np.ndarray  # sum of r_s (1 - z_s)
 
     @classmethod
+    def from_counts(cls, depth_residual: np.ndarray, observed: np.ndarray, rendered: np.ndarray,
+                    overlap: np.ndarray) -> PixelSums:
+        """The sums from the residual and three counts per hypothesis, each ``(N,)`` (or ``observed`` a scalar):
+        observed, drawn, and both (the union, missed and extra follow)."""
+        observed = np.broadcast_to(np.asarray(observed, dtype=np.float64), np.shape(rendered)).copy()
+        return cls(depth_residual=depth_residual, union=observed + rendered - overlap, observed=observed,
+                   rendered=rendered, missed=observed - overlap, extra=rendered - overlap)
+
+    @classmethod
     def concatenate(cls, parts: list[PixelSums]) -> PixelSums:
         """The sums of consecutive sub-batches as one batch."""
         return cls(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in cls.__dataclass_fields__})
@@ -157,7 +166,7 @@ def pixel_sums(observed_mm: np.ndarray, rendered_mm: np.ndarray, depth_clamp_mm:
         residual = np.where(unknown, np.float32(0), residual)
     flat = (n, observed_mm.size)
     if one_sided is None:
-        n_observed = np.full(n, float(np.count_nonzero(z_s)))
+        n_observed = float(np.count_nonzero(z_s))
     else:
         one_sided = checked_one_sided(one_sided, z_s)
         residual = np.where(one_sided & ~r_s, np.float32(0), residual)
@@ -165,14 +174,8 @@ def pixel_sums(observed_mm: np.ndarray, rendered_mm: np.ndarray, depth_clamp_mm:
         n_observed = float(np.count_nonzero(z_s & ~one_sided)) + drawn_one_sided
     rendered = np.count_nonzero(r_s.reshape(flat), axis=1).astype(np.float64)
     overlap = np.count_nonzero((r_s & z_s).reshape(flat), axis=1).astype(np.float64)
-    return PixelSums(
-        depth_residual=residual.reshape(flat).sum(axis=1, dtype=np.float64),
-        union=n_observed + rendered - overlap,
-        observed=n_observed,
-        rendered=rendered,
-        missed=n_observed - overlap,
-        extra=rendered - overlap,
-    )
+    return PixelSums.from_counts(residual.reshape(flat).sum(axis=1, dtype=np.float64), n_observed, rendered,
+                                 overlap)
 
 
 def checked_unknown(unknown: np.ndarray, hand: np.ndarray) -> np.ndarray:

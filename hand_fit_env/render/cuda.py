@@ -135,8 +135,5 @@ class CudaRaycastRenderer(RaycastDepthRenderer):
                                                      self._view_scalars, frame.depth, frame.one_sided, host.clamp,
                                                      out)
             raw = out.copy_to_host()
-        observed = float(host.pixels) + raw[:, 3]
-        rendered, overlap = raw[:, 1], raw[:, 2]
         residual = float(host.rows_prefix[-1]) + raw[:, 0]  # nothing drawn, then each drawn pixel's change
-        return PixelSums(depth_residual=residual, union=observed + rendered - overlap, observed=observed,
-                         rendered=rendered, missed=observed - overlap, extra=rendered - overlap)
+        return PixelSums.from_counts(residual, float(host.pixels) + raw[:, 3], raw[:, 1], raw[:, 2])

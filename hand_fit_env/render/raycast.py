@@ -345,10 +345,8 @@ class RaycastDepthRenderer:
         if qpos.shape[0]:
             arrays, view, full, score = self.scene.arrays, self._view, self._full, self._k.score_batch
             self._run(lambda rows, taken: score(qpos, arrays, view, full, frame, rows, raw, taken), qpos.shape[0])
-        observed = float(frame.pixels) + raw[:, 3]  # and the one-sided pixels drawn
-        rendered, overlap = raw[:, 1], raw[:, 2]
-        return PixelSums(depth_residual=raw[:, 0], union=observed + rendered - overlap, observed=observed,
-                         rendered=rendered, missed=observed - overlap, extra=rendered - overlap)
+        # observed: the frame's hand pixels and the one-sided pixels drawn
+        return PixelSums.from_counts(raw[:, 0], float(frame.pixels) + raw[:, 3], raw[:, 1], raw[:, 2])
 
     def kinematics(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The kernels' forward kinematics of ``poses`` ``(N, D)``: body poses ``(N, nbody, BODY_FLOATS)``
