@@ -96,7 +96,7 @@ class _FrameSet:
         self.evaluations = 0
 
     def evaluator(self, shape: HandShape) -> FrameEvaluator:
-        return frame_evaluator(HandModel(self.settings.model_path, shape), self.camera, self.settings)
+        return frame_evaluator(self.settings.replace(shape=shape).tracked_model(), self.camera, self.settings)
 
     def profile(self, shape: HandShape, poses: np.ndarray) -> tuple[float, np.ndarray]:
         """The summed E of the frames at ``shape`` after a local search of each pose from ``poses`` ``(K, D)``,

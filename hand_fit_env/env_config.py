@@ -65,7 +65,7 @@ class EnvConfig:
         """Check ``settings`` and resolve the dependent defaults; ``ValueError``/``TypeError`` say what
         was expected."""
         weights = settings.weights  # the settings checked themselves (EnvSettings._check)
-        model = HandModel(settings.model_path, settings.shape)
+        model = settings.tracked_model()
         frames = settings.load_sequence(model)
         if not isinstance(frames, FrameSequence) or len(frames) == 0:
             raise ValueError(f"sequence must be a suite name or a non-empty FrameSequence object, "
@@ -81,10 +81,10 @@ class EnvConfig:
         scene = getattr(frames, "scene", None)  # a synthetic sequence drawn with a forearm, a body, a table
         surroundings = own_camera is not None or scene is not None  # frames that may show more than a hand
         band = resolve_segment_band(settings.segment_band_mm, recorded=surroundings)
-        cut = resolve_forearm_cut(settings.forearm_cut_mm, surroundings)
+        cut = resolve_forearm_cut(settings.forearm_cut_mm, surroundings and not settings.model_forearm)
         one_sided = resolve_one_sided(settings.forearm_one_sided_mm, cut)
         drawn_at = getattr(frames, "shape", None)  # a synthetic sequence's own hand; None: the tracker's
-        if drawn_at is None and scene is None:
+        if drawn_at is None and scene is None and not settings.model_forearm:
             draw_model = model
         else:
             draw_model = model.with_shape(model.shape if drawn_at is None else drawn_at, scene)

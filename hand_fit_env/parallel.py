@@ -33,7 +33,7 @@ def _serve(connection, camera: Camera, settings: EnvSettings) -> None:
     went away (its end of the pipe closed: EOFError, ConnectionResetError, BrokenPipeError) ends the worker
     quietly, as ("close",) does."""
     try:
-        evaluator = frame_evaluator(HandModel(settings.model_path, settings.shape), camera, settings)
+        evaluator = frame_evaluator(settings.tracked_model(), camera, settings)
     except Exception as exc:  # report why, then stop
         connection.send(("error", f"{type(exc).__name__}: {exc}"))
         return

@@ -20,10 +20,11 @@ from typing import Any
 from hand_fit_env.camera import Camera
 from hand_fit_env.evaluation import DEFAULT_ROI_MARGIN_PX
 from hand_fit_env.forearm import resolve_forearm_cut, resolve_one_sided
-from hand_fit_env.model import OUT_OF_BOUNDS_POLICIES
+from hand_fit_env.model import OUT_OF_BOUNDS_POLICIES, HandModel
 from hand_fit_env.objective import ObjectiveWeights
 from hand_fit_env.observation import resolve_segment_band
 from hand_fit_env.render import check_renderer_options, check_tessellation
+from hand_fit_env.scene import Scene
 from hand_fit_env.sequences import apply_mask, make_sequence
 from hand_fit_env.sequences.recorded import check_depth_scale
 from hand_fit_env.shape import HandShape, resolve_shape
@@ -53,6 +54,11 @@ class EnvSettings:
         model_path: an MJCF hand (``None``: the bundled ``assets/hand.xml``).
         shape: the hand's shape, a :class:`~hand_fit_env.shape.HandShape` or the path of its JSON file
             (read here); ``None`` and the identity: the model as drawn.
+        model_forearm: the tracked model gets a forearm part, the suite's drawn forearm
+            (:class:`~hand_fit_env.scene.Scene`'s defaults: 300 mm long, radius 24 mm at the wrist to 36 mm,
+            fixed to the palm; no shape parameter fits it), drawn by every backend and scored like any part;
+            ``forearm_cut_mm="auto"`` is then no cut. Off by default: the cut with its one-sided strip tracks
+            closer (docs/scenes.md, "The forearm in the tracked model").
         backend: ``"egl"`` (MuJoCo's OpenGL renderer, the reference), ``"warp"`` (MuJoCo Warp) or
             ``"raycast"`` (analytic ray casting with the objective fused in, numba).
         tessellation: EGL's primitive meshes ``(slices, stacks)``; ``None`` keeps the model's (MuJoCo's
@@ -92,6 +98,7 @@ class EnvSettings:
     camera: Camera | None = None
     model_path: str | None = None
     shape: HandShape | None = None
+    model_forearm: bool = False
     backend: str = "egl"
     tessellation: tuple[int, int] | None = None
     threads: int | None = None
@@ -141,6 +148,8 @@ class EnvSettings:
             positive_number("depth_scale", self.depth_scale)
             check_depth_scale(self.depth_scale)
         integer("eval_workers", self.eval_workers)
+        if not isinstance(self.model_forearm, bool):
+            raise TypeError(f"model_forearm must be True or False, got {self.model_forearm!r}")
         integer("roi_margin_px", self.roi_margin_px, allow_none=True)
         check_renderer_options(self.backend, self.tessellation, self.threads, self.device)
         self.weights  # noqa: B018  (ObjectiveWeights checks the constants)
@@ -210,6 +219,11 @@ class EnvSettings:
                 if k not in RESULT_NEUTRAL and (k in _IDENTITY_ALWAYS or v != theirs.get(k))}
 
     # ------------------------------------------------------------------ building
+    def tracked_model(self) -> HandModel:
+        """The tracker's :class:`~hand_fit_env.model.HandModel`: ``model_path`` at ``shape``, with a forearm
+        part where ``model_forearm``."""
+        return HandModel(self.model_path, self.shape, Scene(forearm=True) if self.model_forearm else None)
+
     def load_sequence(self, model: Any) -> Any:
         """The sequence these settings name, for ``model``'s DOF (a :class:`~hand_fit_env.model.HandModel`),
         read with ``depth_scale`` and restricted to ``mask``; a sequence object as it is (masked where asked)."""

@@ -153,6 +153,46 @@ def test_the_hand_alone_is_neither_cut_nor_segmented():
         env_of("paper-synthetic", forearm_cut_mm="wrist")
 
 
+# --------------------------------------------------------------------------------- the forearm in the model
+def test_the_tracked_model_can_carry_the_forearm():
+    """``model_forearm``: the tracker's model draws the drawn forearm, so the truth explains the uncut frame
+    (its E is far below the hand alone's on the same frame), the auto cut is off, and the frames are the same."""
+    with env_of("paper-synthetic+arm", model_forearm=True) as env, \
+            env_of("paper-synthetic+arm", forearm_cut_mm=None) as alone:
+        base = env.unwrapped
+        assert base.model.scene == Scene(forearm=True) and base.config.forearm_cut_mm is None
+        assert base.config.forearm_one_sided_mm is None and base.config.draw_model.scene == Scene(forearm=True)
+        obs, _ = env.reset(seed=0)
+        assert np.array_equal(obs["depth"], alone.reset(seed=0)[0]["depth"])  # the uncut frame
+        truth = base.sequence.ground_truth[0][None]
+        assert env.unwrapped.evaluate(truth)[0] < 0.2 * alone.unwrapped.evaluate(truth)[0]
+    with env_of("paper-synthetic+arm", model_forearm=True, forearm_cut_mm=15.0) as cut:
+        assert cut.unwrapped.config.forearm_cut_mm == 15.0  # a cut asked for is made
+
+
+def test_a_hand_alone_stays_alone_with_the_model_s_forearm():
+    """The option changes the tracker's model, not the frames: a hand-alone sequence is drawn without a forearm,
+    its keypoints are the hand's, and worker processes score with the forearm as the environment does."""
+    with env_of("paper-synthetic", model_forearm=True) as env, env_of("paper-synthetic") as alone, \
+            env_of("paper-synthetic", model_forearm=True, eval_workers=2) as workers:
+        obs, _ = env.reset(seed=0)
+        assert env.unwrapped.config.draw_model.scene is None
+        assert np.array_equal(obs["depth"], alone.reset(seed=0)[0]["depth"])
+        workers.reset(seed=0)
+        truth = env.unwrapped.sequence.ground_truth[0]
+        poses = np.stack([truth, truth + np.r_[10.0, np.zeros(25)]])
+        with_arm, without, parallel = (e.unwrapped.evaluate(poses) for e in (env, alone, workers))
+        assert np.all(with_arm > without)  # the model's forearm is drawn where the frame has none
+        np.testing.assert_allclose(parallel, with_arm, rtol=1e-6)
+        _, _, _, _, info = env.step(truth)
+        assert info["keypoint_errors_mm"].max() < 1e-6
+    with pytest.raises(TypeError, match="model_forearm must be True or False"):
+        EnvSettings(model_forearm="yes")
+    settings = EnvSettings(sequence="paper-synthetic+arm", model_forearm=True)
+    assert EnvSettings.from_json(settings.to_json()) == settings and settings.identity()["model_forearm"] is True
+    assert "model_forearm" not in EnvSettings(sequence="paper-synthetic+arm").identity()
+
+
 def test_the_cut_plane_is_the_wrist_s(model):
     keypoints = model.keypoints(model.rest_pose)[0]
     point, normal = wrist_plane(keypoints, model.keypoint_names)

@@ -304,6 +304,9 @@ def add_env_options(parser: argparse.ArgumentParser, defaults: EnvSettings = CLI
     add("--shape", type=parse_shape, default=d.shape, metavar="FILE",
         help="the hand's shape, a JSON file as hand-fit calibrate writes (docs/environment.md, 'Hand shape') "
              "(default: the model as drawn)")
+    add("--model-forearm", action="store_true", default=d.model_forearm,
+        help="the tracked model gets a forearm part fixed to the palm (300 mm, radius 24 mm at the wrist to 36 mm), "
+             "scored like any part; --forearm-cut-mm auto is then no cut (default: off, the hand alone)")
     add("--out-of-bounds", default=d.out_of_bounds, choices=("reject", "clip"),
         help="poses outside the joint limits are rejected (an error) or clipped")
     for name, help_text in (("lambda_d", "weight of the depth term Ed (eq. 1)"),
@@ -328,7 +331,7 @@ def env_settings(args: argparse.Namespace, sequence: Any) -> EnvSettings:
     kwargs = dict(
         sequence=sequence, camera=Camera().scaled(value_of(args.scale)),
         model_path=str(Path(args.model_path).resolve()) if args.model_path else None, shape=args.shape,
-        backend=args.backend,
+        model_forearm=args.model_forearm, backend=args.backend,
         tessellation=value_of(args.tessellation) if args.backend == "egl" else None, threads=args.threads,
         device=args.device,
         eval_workers=args.eval_workers, roi_margin_px=args.roi_margin_px, segment_band_mm=args.segment_band_mm,
