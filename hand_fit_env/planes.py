@@ -60,19 +60,32 @@ def back_project(depth_mm: np.ndarray, camera: Camera) -> np.ndarray:
     return np.stack([(cols - camera.cx) / camera.fx * depth, (rows - camera.cy) / camera.fy * depth, depth], axis=-1)
 
 
+def _points_at(depth_mm: np.ndarray, camera: Camera, pixels: np.ndarray) -> np.ndarray:
+    """``(N, 3)`` float64 camera-frame points (mm) of the flat pixel indices ``pixels`` ``(N,)`` of ``depth_mm``
+    ``(H, W)``: :func:`back_project`'s values at those pixels, the others not computed."""
+    depth = np.asarray(depth_mm, dtype=np.float64).reshape(-1)[pixels]
+    rows, cols = np.divmod(pixels, depth_mm.shape[1])
+    return np.stack([(cols.astype(np.float64) - camera.cx) / camera.fx * depth,
+                     (rows.astype(np.float64) - camera.cy) / camera.fy * depth, depth], axis=-1)
+
+
 def _tolerance(depth_mm: np.ndarray) -> np.ndarray:
     return TOLERANCE_MM + TOLERANCE_PER_M2 * (np.asarray(depth_mm, dtype=np.float64) / 1000.0) ** 2
 
 
-def _plane_through(points: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """The plane through three points ``(3, 3)`` (camera on the positive side), ``None`` where they are in line."""
-    normal = np.cross(points[1] - points[0], points[2] - points[0])
-    length = np.linalg.norm(normal)
-    if length < 1e-9:
-        return None
-    normal = normal / length
-    offset = float(normal @ points[0])
-    return (-normal, -offset) if offset > 0 else (normal, offset)
+def _planes_through(triples: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The planes through each of ``triples`` ``(K, 3, 3)`` (three points each, mm), the camera on the positive
+    side: unit normals ``(K, 3)``, offsets ``(K,)`` and whether the three points span a plane ``(K,)`` (those in
+    line have a zero normal)."""
+    normal = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    length = np.sqrt(np.einsum("ij,ij->i", normal, normal))
+    spans = length >= 1e-9
+    normal = normal / np.where(spans, length, 1.0)[:, None]
+    normal[~spans] = 0.0
+    offset = np.einsum("ij,ij->i", normal, triples[:, 0])
+    flip = offset > 0
+    normal[flip], offset[flip] = -normal[flip], -offset[flip]
+    return normal, offset, spans
 
 
 def _refit(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -91,23 +104,22 @@ def find_plane(depth_mm: np.ndarray, camera: Camera) -> Plane | None:
     valid = np.flatnonzero(depth > 0)
     if valid.size < 3:
         return None
-    points = back_project(depth, camera).reshape(-1, 3)
-    candidates = valid[np.linspace(0, valid.size - 1, min(SAMPLE_POINTS, valid.size)).astype(np.int64)]
-    sample, tolerance = points[candidates], _tolerance(depth.reshape(-1)[candidates])
+    points = _points_at(depth, camera, valid)  # the valid pixels' points, in the order of valid
+    chosen = np.linspace(0, valid.size - 1, min(SAMPLE_POINTS, valid.size)).astype(np.int64)
+    sample, tolerance = points[chosen], _tolerance(depth.reshape(-1)[valid[chosen]])
     rng = np.random.default_rng(SEED)
-    best, best_count = None, 0
-    for _ in range(ITERATIONS):
-        plane = _plane_through(sample[rng.choice(sample.shape[0], 3, replace=False)])
-        if plane is None:
-            continue
-        count = int(np.count_nonzero(np.abs(sample @ plane[0] - plane[1]) <= tolerance))
-        if count > best_count:
-            best, best_count = plane, count
-    if best is None:
+    draws = np.stack([rng.choice(sample.shape[0], 3, replace=False) for _ in range(ITERATIONS)])
+    normals, offsets, spans = _planes_through(sample[draws])
+    # every plane's inliers at once: (candidates, planes)
+    counts = np.count_nonzero(np.abs(sample @ normals.T - offsets) <= tolerance[:, None], axis=0)
+    counts[~spans] = 0
+    k = int(np.argmax(counts))  # the first of the most inliers, as a loop keeping only a larger count would
+    if counts[k] == 0:
         return None
+    best = (normals[k], float(offsets[k]))
     inliers = np.abs(sample @ best[0] - best[1]) <= tolerance
     normal, offset = _refit(sample[inliers]) if np.count_nonzero(inliers) >= 3 else best
-    on_plane = np.abs(points[valid] @ normal - offset) <= _tolerance(depth.reshape(-1)[valid])
+    on_plane = np.abs(points @ normal - offset) <= _tolerance(depth.reshape(-1)[valid])
     z = depth.reshape(-1)[valid][on_plane] / 1000.0
     area = float(np.sum(z * z) / (camera.fx * camera.fy))
     return Plane(normal, offset, area) if area > MIN_PLANE_AREA_M2 else None
@@ -122,8 +134,9 @@ def remove_planes(depth_mm: np.ndarray, camera: Camera) -> tuple[np.ndarray, lis
         plane = find_plane(depth, camera)
         if plane is None:
             break
-        points = back_project(depth, camera)
-        behind = (depth > 0) & (points @ plane.normal - plane.offset <= _tolerance(depth))
-        depth[behind] = 0.0
+        valid = np.flatnonzero(depth > 0)
+        values = depth.reshape(-1)[valid]
+        behind = _points_at(depth, camera, valid) @ plane.normal - plane.offset <= _tolerance(values)
+        depth.reshape(-1)[valid[behind]] = 0.0
         planes.append(plane)
     return depth, planes

@@ -11,6 +11,7 @@ from helpers import SMALL
 import hand_fit_env
 import optimizers
 from hand_fit_env import HandModel
+from hand_fit_env import planes as planes_module
 from hand_fit_env.evaluation import frame_evaluator
 from hand_fit_env.forearm import MAX_CUT_FRACTION, beyond_plane, cut_at_hand_length, cut_forearm, wrist_plane
 from hand_fit_env.planes import find_plane, remove_planes
@@ -248,6 +249,36 @@ def test_a_table_the_hand_touches_is_removed_and_the_hand_kept():
         obs, _ = env.reset(seed=0)
         observed = obs["depth"] > 0
     assert np.mean(observed[hand]) > 0.9 and np.count_nonzero(observed & ~hand) <= 0.05 * observed.sum()
+
+
+def test_the_planes_are_scored_together_as_one_at_a_time():
+    """The RANSAC search scores all its planes in one batch: the plane kept is the one a loop over the same draws
+    would keep (the first of the most inliers), through the same three points."""
+    with env_of("crossing-fingers+table-noisy", segment_band_mm=None, forearm_cut_mm=None) as env:
+        depth = env.reset(seed=0)[0]["depth"].astype(np.float64)
+    valid = np.flatnonzero(depth > 0)
+    points = planes_module.back_project(depth, SMALL).reshape(-1, 3)
+    chosen = np.linspace(0, valid.size - 1, min(planes_module.SAMPLE_POINTS, valid.size)).astype(np.int64)
+    sample, tolerance = points[valid[chosen]], planes_module._tolerance(depth.reshape(-1)[valid[chosen]])
+    rng = np.random.default_rng(planes_module.SEED)
+    draws = [rng.choice(sample.shape[0], 3, replace=False) for _ in range(planes_module.ITERATIONS)]
+    best, best_count = None, 0
+    for draw in draws:  # one plane at a time
+        a, b, c = sample[draw]
+        normal = np.cross(b - a, c - a)
+        normal = normal / np.linalg.norm(normal)
+        normal = -normal if normal @ a > 0 else normal
+        count = np.count_nonzero(np.abs(sample @ normal - normal @ a) <= tolerance)
+        if count > best_count:
+            best, best_count = normal, count
+    normals, offsets, spans = planes_module._planes_through(sample[np.stack(draws)])
+    assert spans.all() and np.allclose(np.linalg.norm(normals, axis=1), 1.0) and np.all(offsets < 0)
+    k = int(np.argmax(np.count_nonzero(np.abs(sample @ normals.T - offsets) <= tolerance[:, None], axis=0)))
+    np.testing.assert_allclose(normals[k], best, atol=1e-12)
+    plane = find_plane(depth, SMALL)
+    assert plane is not None and abs(plane.normal @ best) > 0.99  # refitted to the same plane's inliers
+    line = np.array([[[0.0, 0.0, 500.0], [10.0, 0.0, 500.0], [20.0, 0.0, 500.0]]])
+    assert not planes_module._planes_through(line)[2][0]  # three points in line span no plane
 
 
 def test_a_hand_alone_has_no_plane():

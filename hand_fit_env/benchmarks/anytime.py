@@ -79,20 +79,30 @@ def ecdf(times: np.ndarray, grid: np.ndarray = GRID) -> np.ndarray:
 def reference_values(job: Any) -> np.ndarray | None:
     """``(T,)`` ``E`` of the ground truth per frame, in an environment of ``job``'s settings reset with its seed
     and stepped on the truth; ``None`` without ground truth."""
-    env = job.env.make_env()
+    return references_by_seed(job.env, job.frames, [job.seed])[job.seed]
+
+
+def references_by_seed(settings: Any, frames: int | None, seeds: list[int]) -> dict[int, np.ndarray | None]:
+    """:func:`reference_values` of each of ``seeds`` for jobs of ``settings`` (an
+    :class:`~hand_fit_env.settings.EnvSettings`) over ``frames`` frames (``None``: all), from one environment
+    reset with each seed in turn (a reset makes the frames and their noise those of the seed alone)."""
+    env = settings.make_env()
     try:
         base = env.unwrapped
         truth = base.sequence.ground_truth
         if truth is None:
-            return None
-        frames = len(truth) if job.frames is None else min(job.frames, len(truth))
-        base.reset(seed=job.seed)
-        values = []
-        for t in range(frames):
-            values.append(float(base.evaluate(truth[t][None, :])[0]))
-            if t + 1 < frames:
-                base.step(truth[t])
-        return np.array(values)
+            return {seed: None for seed in seeds}
+        count = len(truth) if frames is None else min(frames, len(truth))
+        out = {}
+        for seed in seeds:
+            base.reset(seed=seed)
+            values = []
+            for t in range(count):
+                values.append(float(base.evaluate(truth[t][None, :])[0]))
+                if t + 1 < count:
+                    base.step(truth[t])
+            out[seed] = np.array(values)
+        return out
     finally:
         env.close()
 

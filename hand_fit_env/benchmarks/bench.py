@@ -758,13 +758,21 @@ def summarise(plan: BenchPlan, outcome: BenchOutcome | None = None) -> tuple[lis
 
 def _anytime_entries(plan: BenchPlan, results: list[tuple[BenchJob, Any]]) -> list[dict[str, Any]]:
     """:func:`~hand_fit_env.benchmarks.anytime.summarise_anytime` of the jobs with anytime data, the truth's E
-    scored once per (sequence label, seed) where the sequence has ground truth."""
+    scored once per (sequence label, seed) where the sequence has ground truth, from one environment per
+    sequence label."""
     with_data = [(job, r) for job, r in results if getattr(r, "anytime", None) is not None]
-    references: dict[tuple[str, int], Any] = {}
+    seeds: dict[str, list[int]] = {}
+    first: dict[str, BenchJob] = {}
     for job, _ in with_data:
-        if (job.label, job.seed) not in references:
-            references[(job.label, job.seed)] = (anytime.reference_values(job) if plan.truths.get(job.sequence)
-                                                 is not None else None)
+        first.setdefault(job.label, job)
+        if job.seed not in seeds.setdefault(job.label, []):
+            seeds[job.label].append(job.seed)
+    references: dict[tuple[str, int], Any] = {}
+    for label, job in first.items():
+        known = plan.truths.get(job.sequence) is not None
+        values = (anytime.references_by_seed(job.env, job.frames, seeds[label]) if known
+                  else dict.fromkeys(seeds[label]))
+        references.update({(label, seed): value for seed, value in values.items()})
     return anytime.summarise_anytime(with_data, references)
 
 
