@@ -215,7 +215,7 @@ def run_track(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         except SequenceFileError as exc:  # a frame read on demand turned out damaged
             parser.exit(2, f"{parser.prog}: error: --sequence {args.sequence}: {exc} (after {done[0]} of {frames} "
                            f"frames; nothing was written to {out})\n")
-        pixels = [int(np.count_nonzero(base.observed_frame(t))) for t in range(result.num_frames)]
+        pixels = _observed_pixels(base, result.num_frames)
         with _interrupts_held() as held:  # a Ctrl-C while the files are written waits for the last one
             written = write_run(out, env, result, settings.to_json() | run, strip, video=not args.no_video,
                                 observed_pixels=pixels, record=_job_record(args, params, settings, frames, base))
@@ -242,13 +242,18 @@ def _write_interrupted(out: Path, env, interrupted: TrackInterrupted, run: dict,
     done = result.num_frames
     base = env.unwrapped
     kept = [t for t in strip if t < done] or default_strip_frames(done)
-    pixels = [int(np.count_nonzero(base.observed_frame(t))) for t in range(done)]
+    pixels = _observed_pixels(base, done)
     with _interrupts_held():
         write_run(out, env, result, run | {"frames": done, "interrupted": {"frames_asked": frames}}, kept,
                   video=False, observed_pixels=pixels, record=_job_record(args, params, settings, done, base))
     print(f"\ninterrupted after {done} of {frames} frames; those {done} frames were written whole to {out} (a run "
           f"of --frames {done}, no video): run the command again for all {frames}", file=sys.stderr)
     return 130
+
+
+def _observed_pixels(base, frames: int) -> list[int]:
+    """The observed hand pixels of each of the first ``frames`` frames (``errors.csv``'s ``observed_pixels``)."""
+    return [int(np.count_nonzero(base.observed_frame(t))) for t in range(frames)]
 
 
 def run_show(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
