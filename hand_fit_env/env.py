@@ -330,12 +330,17 @@ class HandFitEnv(gym.Env, EzPickle):
         return self._evaluator
 
     def _load_frame(self, t: int) -> np.ndarray:
-        drawer = self._ready_evaluator()
-        if self.config.draw_model is not self.model:  # a shape mismatch: the sequence's own hand draws
-            if self._drawer is None:
-                self._drawer = make_drawer(self.config)
-            drawer = self._drawer
-        return self._observations.frame(t, drawer.draw_observation, self._noise_seed)
+        evaluator = self._ready_evaluator()
+        if self.config.draw_model is self.model:
+            return self._observations.frame(t, evaluator.draw_observation, self._noise_seed)
+        return self._observations.frame(t, self._draw_by_own_hand, self._noise_seed)
+
+    def _draw_by_own_hand(self, pose: np.ndarray) -> np.ndarray:
+        """A synthetic frame of ``pose`` drawn by the sequence's own hand (another shape, its scene, no tracked
+        forearm): its evaluator is made at the first frame drawn (a recording draws none)."""
+        if self._drawer is None:
+            self._drawer = make_drawer(self.config)
+        return self._drawer.draw_observation(pose)
 
     def relocate(self) -> np.ndarray | None:
         """The track is lost: the current frame observed again without the cut at the previous estimate's wrist

@@ -41,8 +41,9 @@ class EnvConfig:
             none).
         segment_band_mm: the band in force (``"auto"`` resolved: on for a recording and a sequence drawn with a
             scene; ``None``: no segmentation).
-        draw_model: the hand a synthetic sequence's frames are drawn by: ``model`` itself, or ``model`` at
-            the sequence's own ``shape`` (a shape mismatch) and with its ``scene``.
+        draw_model: the hand a synthetic sequence's frames are drawn by: ``model`` itself, or the hand at
+            the sequence's own ``shape`` (a shape mismatch) with its ``scene`` and without the tracked model's
+            forearm (``model_forearm``).
         keypoint_names: the keypoints the sequence knows (``()``: none).
         true_keypoints: ``(T, K, 3)`` float64 mm in the camera frame, or ``None``: a recording's
             ``keypoints``, or a synthetic sequence's ground truth posed on ``draw_model``.
@@ -116,8 +117,8 @@ class EnvConfig:
 
 
 def make_drawer(config: EnvConfig) -> Evaluator | None:
-    """An evaluator whose :meth:`draw_observation` draws the sequence's frames at its own shape, or ``None``
-    where the environment's evaluator draws them (no shape mismatch)."""
+    """An evaluator whose :meth:`draw_observation` draws the sequence's frames by ``draw_model`` (its own shape
+    and scene, no tracked forearm), or ``None`` where the environment's evaluator draws them (the same hand)."""
     if config.draw_model is config.model:
         return None
     return frame_evaluator(config.draw_model, config.camera, config.settings)

@@ -128,7 +128,7 @@ def find_plane(depth_mm: np.ndarray, camera: Camera) -> Plane | None:
 def remove_planes(depth_mm: np.ndarray, camera: Camera) -> tuple[np.ndarray, list[Plane]]:
     """``depth_mm`` ``(H, W)`` without the points on or behind its large planes (module docstring), as a new
     float32 array, and the planes removed (at most :data:`MAX_PLANES`)."""
-    depth = np.array(depth_mm, dtype=np.float32, copy=True)
+    depth = np.array(depth_mm, dtype=np.float32, copy=True, order="C")  # C order: reshape(-1) is a view
     planes = []
     for _ in range(MAX_PLANES):
         plane = find_plane(depth, camera)

@@ -122,14 +122,16 @@ def check_start(start: object) -> None:
 
 def _loss_test(reinitialise: bool | str | LossTest, env: Any) -> LossTest | None:
     """The :class:`~optimizers.tracking.LossTest` in force: ``"auto"`` -> the default one where the frames may
-    show more than a hand alone drawn by the tracker's model (``env``'s forearm cut is on, or the sequence has
-    jumps), else ``None``; ``True`` / ``False`` / a ``LossTest`` as given."""
+    show more than a hand alone drawn by the tracker's model (``env``'s forearm cut is on, its model carries the
+    forearm, or the sequence has jumps), else ``None``; ``True`` / ``False`` / a ``LossTest`` as given."""
     if isinstance(reinitialise, LossTest):
         return reinitialise
     if reinitialise == "auto":
         base = env.unwrapped  # another env than HandFit-v0 (a user's double) may have neither
-        cut = getattr(getattr(base, "config", None), "forearm_cut_mm", None)
-        on = cut is not None or bool(getattr(getattr(base, "sequence", None), "jumps", ()))
+        config = getattr(base, "config", None)
+        cut = getattr(config, "forearm_cut_mm", None)
+        forearm = bool(getattr(getattr(config, "settings", None), "model_forearm", False))
+        on = cut is not None or forearm or bool(getattr(getattr(base, "sequence", None), "jumps", ()))
         return LossTest() if on else None
     if isinstance(reinitialise, bool):
         return LossTest() if reinitialise else None

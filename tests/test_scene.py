@@ -18,6 +18,7 @@ from hand_fit_env.planes import find_plane, remove_planes
 from hand_fit_env.scene import Scene
 from hand_fit_env.sequences import SCENE_SUITE, is_suite_name, make_sequence
 from hand_fit_env.settings import EnvSettings
+from hand_fit_env.tracking import _loss_test
 
 FAST = {"backend": "raycast", "threads": 1, "camera": SMALL}
 
@@ -194,6 +195,20 @@ def test_a_hand_alone_stays_alone_with_the_model_s_forearm():
     assert "model_forearm" not in EnvSettings(sequence="paper-synthetic+arm").identity()
 
 
+def test_the_model_s_forearm_keeps_re_initialisation_and_draws_no_recording(tmp_path):
+    """With the forearm in the model the auto cut is off but re-initialisation stays on (the frames may show more
+    than a hand alone), and a recording, which nothing draws, gets no second renderer."""
+    with env_of("paper-synthetic+arm", model_forearm=True) as env, env_of("paper-synthetic") as alone:
+        assert env.unwrapped.config.forearm_cut_mm is None and _loss_test("auto", env) is not None
+        assert _loss_test("auto", alone) is None
+        np.save(tmp_path / "frames.npy", np.stack([alone.reset(seed=0)[0]["depth"]] * 2))
+    with env_of(str(tmp_path / "frames.npy"), model_forearm=True, camera=None) as recorded:
+        recorded.reset(seed=0)
+        recorded.step(recorded.unwrapped.previous_estimate)
+        assert recorded.unwrapped.config.draw_model is not recorded.unwrapped.model
+        assert recorded.unwrapped._drawer is None
+
+
 def test_the_cut_plane_is_the_wrist_s(model):
     keypoints = model.keypoints(model.rest_pose)[0]
     point, normal = wrist_plane(keypoints, model.keypoint_names)
@@ -251,32 +266,54 @@ def test_a_table_the_hand_touches_is_removed_and_the_hand_kept():
     assert np.mean(observed[hand]) > 0.9 and np.count_nonzero(observed & ~hand) <= 0.05 * observed.sum()
 
 
-def test_the_planes_are_scored_together_as_one_at_a_time():
-    """The RANSAC search scores all its planes in one batch: the plane kept is the one a loop over the same draws
-    would keep (the first of the most inliers), through the same three points."""
-    with env_of("crossing-fingers+table-noisy", segment_band_mm=None, forearm_cut_mm=None) as env:
-        depth = env.reset(seed=0)[0]["depth"].astype(np.float64)
+def _plane_one_at_a_time(depth: np.ndarray, camera) -> tuple[np.ndarray, float, float] | None:
+    """The RANSAC search of ``hand_fit_env.planes`` written plainly, one plane scored at a time (the reference
+    the batched search must match): ``(normal, offset, area)`` or ``None``."""
+    depth = depth.astype(np.float64)
     valid = np.flatnonzero(depth > 0)
-    points = planes_module.back_project(depth, SMALL).reshape(-1, 3)
-    chosen = np.linspace(0, valid.size - 1, min(planes_module.SAMPLE_POINTS, valid.size)).astype(np.int64)
-    sample, tolerance = points[valid[chosen]], planes_module._tolerance(depth.reshape(-1)[valid[chosen]])
+    points = planes_module.back_project(depth, camera).reshape(-1, 3)
+    chosen = valid[np.linspace(0, valid.size - 1, min(planes_module.SAMPLE_POINTS, valid.size)).astype(np.int64)]
+    sample, tolerance = points[chosen], planes_module._tolerance(depth.reshape(-1)[chosen])
     rng = np.random.default_rng(planes_module.SEED)
-    draws = [rng.choice(sample.shape[0], 3, replace=False) for _ in range(planes_module.ITERATIONS)]
     best, best_count = None, 0
-    for draw in draws:  # one plane at a time
-        a, b, c = sample[draw]
+    for _ in range(planes_module.ITERATIONS):
+        a, b, c = sample[rng.choice(sample.shape[0], 3, replace=False)]
         normal = np.cross(b - a, c - a)
+        if np.linalg.norm(normal) < 1e-9:
+            continue
         normal = normal / np.linalg.norm(normal)
-        normal = -normal if normal @ a > 0 else normal
-        count = np.count_nonzero(np.abs(sample @ normal - normal @ a) <= tolerance)
+        offset = float(normal @ a)
+        normal, offset = (-normal, -offset) if offset > 0 else (normal, offset)
+        count = np.count_nonzero(np.abs(sample @ normal - offset) <= tolerance)
         if count > best_count:
-            best, best_count = normal, count
-    normals, offsets, spans = planes_module._planes_through(sample[np.stack(draws)])
-    assert spans.all() and np.allclose(np.linalg.norm(normals, axis=1), 1.0) and np.all(offsets < 0)
-    k = int(np.argmax(np.count_nonzero(np.abs(sample @ normals.T - offsets) <= tolerance[:, None], axis=0)))
-    np.testing.assert_allclose(normals[k], best, atol=1e-12)
-    plane = find_plane(depth, SMALL)
-    assert plane is not None and abs(plane.normal @ best) > 0.99  # refitted to the same plane's inliers
+            best, best_count = (normal, offset), count
+    if best is None:
+        return None
+    inliers = np.abs(sample @ best[0] - best[1]) <= tolerance
+    normal, offset = planes_module._refit(sample[inliers])
+    on_plane = np.abs(points[valid] @ normal - offset) <= planes_module._tolerance(depth.reshape(-1)[valid])
+    z = depth.reshape(-1)[valid][on_plane] / 1000.0
+    area = float(np.sum(z * z) / (camera.fx * camera.fy))
+    return (normal, offset, area) if area > planes_module.MIN_PLANE_AREA_M2 else None
+
+
+def test_the_planes_are_scored_together_as_one_at_a_time():
+    """The RANSAC search scores all its planes in one batch and back-projects only the valid pixels: it keeps the
+    plane a search scoring one plane at a time keeps (the first of the most inliers), refitted alike; and the
+    removal does the same for a frame stored in either memory order."""
+    for name in ("crossing-fingers+table-noisy", "wrist-turn+arm+body-noisy", "fast-motion+arm-noisy"):
+        with env_of(name, segment_band_mm=None, forearm_cut_mm=None) as env:
+            depth = env.reset(seed=0)[0]["depth"]
+        plane, reference = find_plane(depth, SMALL), _plane_one_at_a_time(depth, SMALL)
+        assert (plane is None) == (reference is None), name
+        if plane is not None:
+            np.testing.assert_allclose(plane.normal, reference[0], rtol=0, atol=1e-12)
+            assert plane.offset == pytest.approx(reference[1], abs=1e-9)
+            assert plane.area_m2 == pytest.approx(reference[2], rel=1e-12)
+        removed, found = remove_planes(depth, SMALL)
+        removed_f, found_f = remove_planes(np.asfortranarray(depth), SMALL)
+        assert np.array_equal(removed, removed_f) and len(found) == len(found_f), name
+    assert name == "fast-motion+arm-noisy" and plane is None  # the last frame has no plane: both say so
     line = np.array([[[0.0, 0.0, 500.0], [10.0, 0.0, 500.0], [20.0, 0.0, 500.0]]])
     assert not planes_module._planes_through(line)[2][0]  # three points in line span no plane
 
