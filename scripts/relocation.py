@@ -7,8 +7,8 @@ prints per run the error before, the frames until the track is back (``-`` where
 sequence) and the frames re-initialised, with re-initialisation on and off, then how many seeds are back within
 :data:`WITHIN` frames. With ``--uninterrupted`` each seed also tracks the same motion without its event (the name
 without ``+jump``/``+leave``), and a second count compares with that track over the same frames: back where the
-fingertip error is within :data:`BACK_FACTOR` times the uninterrupted track's mean over the event's frame and
-the :data:`WITHIN` after it (the motion itself can be harder there than before the event).
+fingertip error is within :data:`BACK_FACTOR` times the uninterrupted track's mean over the jump's frame (or the
+hand's return) and the :data:`WITHIN` after it (the motion itself can be harder there than before the event).
 
     python scripts/relocation.py --sequence fast-motion+arm+jump-noisy --seeds 0-9 --scale 0.5
 """
