@@ -79,20 +79,9 @@ class CudaRaycastRenderer(RaycastDepthRenderer):
         geoms = np.zeros((n, g, k.GEOM_FLOATS))
         boxes = np.zeros((n, g, k.BOX_INTS), dtype=np.int64)
         unions = np.zeros((n, 4), dtype=np.int64)
-        # the kinematics in this renderer's CPU threads, each over a contiguous part with its own scratch
-        count = min(self._threads, max(n, 1))
-        edges = np.linspace(0, n, count + 1).round().astype(np.int64)
-        parts = [slice(int(edges[t]), int(edges[t + 1])) for t in range(count)]
+        # the kinematics in this renderer's CPU threads, as the CPU ray caster shares a batch (_run)
         arrays, view = self.scene.arrays, self._view
-
-        def part(t: int) -> None:
-            p = parts[t]
-            k.cast_inputs(qpos[p], arrays, view, region, self._rows[t].bodies[0], geoms[p], boxes[p], unions[p])
-
-        if len(parts) <= 1:
-            part(0)
-        else:
-            self._workers().run(lambda: part(0), [(part, (t,)) for t in range(1, len(parts))])
+        self._run(lambda rows, taken: k.cast_inputs(qpos, arrays, view, region, rows, geoms, boxes, unions, taken), n)
         self.device_hypotheses += n
         self.device_pixels += int(np.sum(np.clip(unions[:, 1] - unions[:, 0], 0, None)
                                          * np.clip(unions[:, 3] - unions[:, 2], 0, None)))

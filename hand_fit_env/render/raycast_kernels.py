@@ -943,17 +943,20 @@ def render_batch(qpos, model, view, region, scratch, out, taken):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def cast_inputs(qpos, model, view, region, bodies, geoms_out, boxes_out, unions_out):
+def cast_inputs(qpos, model, view, region, scratch, geoms_out, boxes_out, unions_out, taken):
     """What the device ray caster (:mod:`~hand_fit_env.render.cuda_kernels`) needs of poses ``qpos`` ``(N, nq)``:
     the drawn geoms in the camera frame ``geoms_out`` ``(N, G, GEOM_FLOATS)``, their pixel boxes within
     ``region`` ``boxes_out`` ``(N, G, BOX_INTS)`` and the boxes' union ``unions_out`` ``(N, 4)`` (``y0, y1, x0,
-    x1``; ``y0 >= y1``: nothing seen), as :func:`_trace` computes them; ``bodies`` ``(nbody, BODY_FLOATS)``:
-    scratch."""
-    for i in range(qpos.shape[0]):
+    x1``; ``y0 >= y1``: nothing seen), as :func:`_trace` computes them; the poses taken one at a time from
+    ``taken`` as :func:`score_batch` takes them, ``scratch``'s body buffer used."""
+    bodies = scratch.bodies[0]
+    i = _take(taken)
+    while i < qpos.shape[0]:
         _kinematics(qpos[i], model, bodies)
         _geoms_in_camera(bodies, model, view, geoms_out[i])
         uy0, uy1, ux0, ux1 = _pixel_boxes(geoms_out[i], model, view, region, boxes_out[i])
         unions_out[i, 0], unions_out[i, 1], unions_out[i, 2], unions_out[i, 3] = uy0, uy1, ux0, ux1
+        i = _take(taken)
 
 
 @njit(cache=True, error_model="numpy")
