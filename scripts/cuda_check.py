@@ -41,7 +41,8 @@ def main() -> None:
     cpu = make_renderer(base.model, camera, "raycast")
     gpu = make_renderer(base.model, camera, "raycast", device="cuda")
     try:
-        want = cpu.pixel_sums(poses, cpu.observe(observed, weights.depth_clamp_mm))
+        prepared = cpu.observe(observed, weights.depth_clamp_mm)
+        want = cpu.pixel_sums(poses, prepared)
         frame = gpu.observe(observed, weights.depth_clamp_mm)
         got = gpu.pixel_sums(poses, frame)
         for name in ("depth_residual", "union", "observed", "rendered", "missed", "extra"):
@@ -50,12 +51,11 @@ def main() -> None:
         e_cpu, e_gpu = combine(want, poses, previous, weights).E, combine(got, poses, previous, weights).E
         print(f"E: largest difference {np.abs(e_cpu - e_gpu).max():.3g} over {args.batch} hypotheses "
               f"at {camera.width}x{camera.height}")
-        for name, renderer, prepared in (("cpu", cpu, cpu.observe(observed, weights.depth_clamp_mm)),
-                                         ("cuda", gpu, frame)):
+        for name, renderer, ready in (("cpu", cpu, prepared), ("cuda", gpu, frame)):
             times = []
             for _ in range(args.repeats):
                 start = time.perf_counter()
-                renderer.pixel_sums(poses, prepared)
+                renderer.pixel_sums(poses, ready)
                 times.append(time.perf_counter() - start)
             print(f"{name}: {args.batch / np.median(times):.0f} hypotheses/s (median of {args.repeats} calls of "
                   f"{args.batch})")
